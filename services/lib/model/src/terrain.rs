@@ -1,0 +1,523 @@
+//! Terrains as height fields z = h(x, y) and their jets.
+//!
+//! A [`Jet`] holds h and all of its partial derivatives up to third order at
+//! one point (MODEL.md, "Conventions"). Every analytic terrain here gives its
+//! jet in closed form: no finite differences anywhere. The unit tests check
+//! each closed form against forward-mode automatic differentiation
+//! (`num-dual`).
+//!
+//! ```
+//! use rollo_model::terrain::{AnalyticTerrain, Terrain};
+//! let crater = AnalyticTerrain::paper_crater();
+//! let jet = crater.jet(0.0, 0.0).unwrap();
+//! assert!((jet.h + std::f64::consts::E).abs() < 1e-12);
+//! assert!((jet.hxx - 2.0 * std::f64::consts::E).abs() < 1e-12);
+//! ```
+
+use std::f64::consts::TAU;
+
+/// Height and partial derivatives of a height field at one point (m, and
+/// m^(1-k) for a k-th derivative), inertial frame, z up.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Jet {
+    /// Height h (m).
+    pub h: f64,
+    /// ∂h/∂x (dimensionless).
+    pub hx: f64,
+    /// ∂h/∂y (dimensionless).
+    pub hy: f64,
+    /// ∂²h/∂x² (1/m).
+    pub hxx: f64,
+    /// ∂²h/∂x∂y (1/m).
+    pub hxy: f64,
+    /// ∂²h/∂y² (1/m).
+    pub hyy: f64,
+    /// ∂³h/∂x³ (1/m²).
+    pub hxxx: f64,
+    /// ∂³h/∂x²∂y (1/m²).
+    pub hxxy: f64,
+    /// ∂³h/∂x∂y² (1/m²).
+    pub hxyy: f64,
+    /// ∂³h/∂y³ (1/m²).
+    pub hyyy: f64,
+}
+
+impl Jet {
+    /// The jet as an array in the order h, hx, hy, hxx, hxy, hyy, hxxx, hxxy, hxyy, hyyy.
+    pub fn to_array(&self) -> [f64; 10] {
+        [
+            self.h, self.hx, self.hy, self.hxx, self.hxy, self.hyy, self.hxxx, self.hxxy,
+            self.hxyy, self.hyyy,
+        ]
+    }
+
+    /// The inverse of [`Jet::to_array`].
+    pub fn from_array(a: [f64; 10]) -> Self {
+        Self {
+            h: a[0],
+            hx: a[1],
+            hy: a[2],
+            hxx: a[3],
+            hxy: a[4],
+            hyy: a[5],
+            hxxx: a[6],
+            hxxy: a[7],
+            hxyy: a[8],
+            hyyy: a[9],
+        }
+    }
+
+    /// True when every entry is finite.
+    pub fn is_finite(&self) -> bool {
+        self.to_array().iter().all(|v| v.is_finite())
+    }
+
+    /// The jet at (x + dx, y + dy) predicted by the cubic Taylor expansion of
+    /// this one: exact for a cubic surface, and the fallback when a fresh jet
+    /// is not available. The third derivatives are held.
+    pub fn taylor(&self, dx: f64, dy: f64) -> Jet {
+        let (dx2, dy2, dxy) = (dx * dx, dy * dy, dx * dy);
+        Jet {
+            h: self.h
+                + self.hx * dx
+                + self.hy * dy
+                + 0.5 * (self.hxx * dx2 + 2.0 * self.hxy * dxy + self.hyy * dy2)
+                + (self.hxxx * dx2 * dx
+                    + 3.0 * self.hxxy * dx2 * dy
+                    + 3.0 * self.hxyy * dx * dy2
+                    + self.hyyy * dy2 * dy)
+                    / 6.0,
+            hx: self.hx
+                + self.hxx * dx
+                + self.hxy * dy
+                + 0.5 * (self.hxxx * dx2 + 2.0 * self.hxxy * dxy + self.hxyy * dy2),
+            hy: self.hy
+                + self.hxy * dx
+                + self.hyy * dy
+                + 0.5 * (self.hxxy * dx2 + 2.0 * self.hxyy * dxy + self.hyyy * dy2),
+            hxx: self.hxx + self.hxxx * dx + self.hxxy * dy,
+            hxy: self.hxy + self.hxxy * dx + self.hxyy * dy,
+            hyy: self.hyy + self.hxyy * dx + self.hyyy * dy,
+            ..*self
+        }
+    }
+
+    fn add_assign(&mut self, o: &Jet) {
+        self.h += o.h;
+        self.hx += o.hx;
+        self.hy += o.hy;
+        self.hxx += o.hxx;
+        self.hxy += o.hxy;
+        self.hyy += o.hyy;
+        self.hxxx += o.hxxx;
+        self.hxxy += o.hxxy;
+        self.hxyy += o.hxyy;
+        self.hyyy += o.hyyy;
+    }
+}
+
+/// Why a terrain gave no jet.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum TerrainError {
+    /// The point lies outside the terrain's domain.
+    #[error(
+        "point ({x:.4}, {y:.4}) m lies outside the terrain's domain [{x_min}, {x_max}] × [{y_min}, {y_max}] m"
+    )]
+    OutsideDomain {
+        /// x of the query (m).
+        x: f64,
+        /// y of the query (m).
+        y: f64,
+        /// Domain lower x bound (m).
+        x_min: f64,
+        /// Domain upper x bound (m).
+        x_max: f64,
+        /// Domain lower y bound (m).
+        y_min: f64,
+        /// Domain upper y bound (m).
+        y_max: f64,
+    },
+    /// The query point was not finite.
+    #[error("query point ({x}, {y}) is not finite")]
+    NonFinite {
+        /// x of the query.
+        x: f64,
+        /// y of the query.
+        y: f64,
+    },
+}
+
+/// A height field with exact derivatives to third order.
+pub trait Terrain {
+    /// The jet at (x, y) in m, or why there is none. Never NaN on `Ok`.
+    fn jet(&self, x: f64, y: f64) -> Result<Jet, TerrainError>;
+}
+
+impl<T: Terrain + ?Sized> Terrain for &T {
+    fn jet(&self, x: f64, y: f64) -> Result<Jet, TerrainError> {
+        (**self).jet(x, y)
+    }
+}
+
+/// An isotropic Gaussian bump h = a · exp(c − ((x − x0)² + (y − y0)²) / w²).
+///
+/// With a < 0 it is a pit: the paper's crater is a = −1, c = 1, w = 1 m, and
+/// its bowl (eq 31) is a = −6 m, c = 0.1, w = 10 m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GaussianBump {
+    /// Amplitude a (m); the height at the centre is a·e^c.
+    pub amplitude: f64,
+    /// Exponent offset c (dimensionless).
+    pub offset: f64,
+    /// Width w (m): the height falls by e at distance w from the centre.
+    pub width: f64,
+    /// Centre x0 (m).
+    pub x0: f64,
+    /// Centre y0 (m).
+    pub y0: f64,
+}
+
+impl GaussianBump {
+    /// The closed-form jet. With g = a·exp(c − (u² + v²)/w²) and k = −2/w²,
+    /// ∂g/∂x = k u g, ∂²g/∂x² = (k + k²u²) g, ∂³g/∂x³ = (3k²u + k³u³) g, and
+    /// the mixed terms are products of the one-dimensional factors.
+    pub fn jet(&self, x: f64, y: f64) -> Jet {
+        let u = x - self.x0;
+        let v = y - self.y0;
+        let w2 = self.width * self.width;
+        let k = -2.0 / w2;
+        let g = self.amplitude * (self.offset - (u * u + v * v) / w2).exp();
+        let (fu, fv) = (k * u, k * v); // first-derivative factors
+        let (su, sv) = (k + fu * fu, k + fv * fv); // second-derivative factors
+        let (tu, tv) = (3.0 * k * fu + fu * fu * fu, 3.0 * k * fv + fv * fv * fv);
+        Jet {
+            h: g,
+            hx: fu * g,
+            hy: fv * g,
+            hxx: su * g,
+            hxy: fu * fv * g,
+            hyy: sv * g,
+            hxxx: tu * g,
+            hxxy: su * fv * g,
+            hxyy: fu * sv * g,
+            hyyy: tv * g,
+        }
+    }
+}
+
+/// A rectangular domain in the xy-plane (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Domain {
+    /// Lower x bound (m).
+    pub x_min: f64,
+    /// Upper x bound (m).
+    pub x_max: f64,
+    /// Lower y bound (m).
+    pub y_min: f64,
+    /// Upper y bound (m).
+    pub y_max: f64,
+}
+
+impl Domain {
+    /// True when (x, y) lies inside or on the boundary.
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        x >= self.x_min && x <= self.x_max && y >= self.y_min && y <= self.y_max
+    }
+}
+
+/// The analytic terrains of the model, each with its parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AnalyticTerrain {
+    /// h = height.
+    Plane {
+        /// Height (m).
+        height: f64,
+    },
+    /// h = height + slope_x·x + slope_y·y.
+    InclinedPlane {
+        /// Height at the origin (m).
+        height: f64,
+        /// ∂h/∂x (dimensionless).
+        slope_x: f64,
+        /// ∂h/∂y (dimensionless).
+        slope_y: f64,
+    },
+    /// h = amplitude · sin(2π x/λx + φx) · sin(2π y/λy + φy).
+    SinusoidalHills {
+        /// Amplitude (m).
+        amplitude: f64,
+        /// Wavelength along x, λx (m).
+        wavelength_x: f64,
+        /// Wavelength along y, λy (m).
+        wavelength_y: f64,
+        /// Phase along x, φx (rad).
+        phase_x: f64,
+        /// Phase along y, φy (rad).
+        phase_y: f64,
+    },
+    /// A sum of Gaussian bumps (the paper's crater and bowl are single ones).
+    GaussianBumps(Vec<GaussianBump>),
+}
+
+impl AnalyticTerrain {
+    /// The paper's crater (§IV-A): h = −e^{1 − x² − y²}.
+    pub fn paper_crater() -> Self {
+        Self::GaussianBumps(vec![GaussianBump {
+            amplitude: -1.0,
+            offset: 1.0,
+            width: 1.0,
+            x0: 0.0,
+            y0: 0.0,
+        }])
+    }
+
+    /// The paper's bowl (eq 31): h = −6 e^{0.1 − (x² + y²)/100}.
+    pub fn paper_bowl() -> Self {
+        Self::GaussianBumps(vec![GaussianBump {
+            amplitude: -6.0,
+            offset: 0.1,
+            width: 10.0,
+            x0: 0.0,
+            y0: 0.0,
+        }])
+    }
+}
+
+impl Terrain for AnalyticTerrain {
+    fn jet(&self, x: f64, y: f64) -> Result<Jet, TerrainError> {
+        if !(x.is_finite() && y.is_finite()) {
+            return Err(TerrainError::NonFinite { x, y });
+        }
+        Ok(match self {
+            Self::Plane { height } => Jet {
+                h: *height,
+                ..Jet::default()
+            },
+            Self::InclinedPlane {
+                height,
+                slope_x,
+                slope_y,
+            } => Jet {
+                h: height + slope_x * x + slope_y * y,
+                hx: *slope_x,
+                hy: *slope_y,
+                ..Jet::default()
+            },
+            Self::SinusoidalHills {
+                amplitude: a,
+                wavelength_x,
+                wavelength_y,
+                phase_x,
+                phase_y,
+            } => {
+                let kx = TAU / wavelength_x;
+                let ky = TAU / wavelength_y;
+                let (sx, cx) = (kx * x + phase_x).sin_cos();
+                let (sy, cy) = (ky * y + phase_y).sin_cos();
+                Jet {
+                    h: a * sx * sy,
+                    hx: a * kx * cx * sy,
+                    hy: a * ky * sx * cy,
+                    hxx: -a * kx * kx * sx * sy,
+                    hxy: a * kx * ky * cx * cy,
+                    hyy: -a * ky * ky * sx * sy,
+                    hxxx: -a * kx * kx * kx * cx * sy,
+                    hxxy: -a * kx * kx * ky * sx * cy,
+                    hxyy: -a * kx * ky * ky * cx * sy,
+                    hyyy: -a * ky * ky * ky * sx * cy,
+                }
+            }
+            Self::GaussianBumps(bumps) => {
+                let mut jet = Jet::default();
+                for b in bumps {
+                    jet.add_assign(&b.jet(x, y));
+                }
+                jet
+            }
+        })
+    }
+}
+
+/// A terrain restricted to a rectangular domain: outside it, the jet is
+/// [`TerrainError::OutsideDomain`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bounded<T> {
+    /// The unbounded terrain.
+    pub terrain: T,
+    /// Where it is defined.
+    pub domain: Domain,
+}
+
+impl<T: Terrain> Terrain for Bounded<T> {
+    fn jet(&self, x: f64, y: f64) -> Result<Jet, TerrainError> {
+        if !self.domain.contains(x, y) {
+            let d = self.domain;
+            return Err(TerrainError::OutsideDomain {
+                x,
+                y,
+                x_min: d.x_min,
+                x_max: d.x_max,
+                y_min: d.y_min,
+                y_max: d.y_max,
+            });
+        }
+        self.terrain.jet(x, y)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use num_dual::{DualNum, HyperHyperDual64};
+
+    /// Height of each terrain written once, generically, for the AD oracle.
+    fn height<D: DualNum<Primitive = f64> + Copy>(t: &AnalyticTerrain, x: D, y: D) -> D {
+        match t {
+            AnalyticTerrain::Plane { height } => x * 0.0 + *height,
+            AnalyticTerrain::InclinedPlane {
+                height,
+                slope_x,
+                slope_y,
+            } => x * *slope_x + y * *slope_y + *height,
+            AnalyticTerrain::SinusoidalHills {
+                amplitude,
+                wavelength_x,
+                wavelength_y,
+                phase_x,
+                phase_y,
+            } => {
+                (x * (TAU / wavelength_x) + *phase_x).sin()
+                    * (y * (TAU / wavelength_y) + *phase_y).sin()
+                    * *amplitude
+            }
+            AnalyticTerrain::GaussianBumps(bumps) => {
+                let mut s = x * 0.0;
+                for b in bumps {
+                    let u = x - b.x0;
+                    let v = y - b.y0;
+                    s += ((u * u + v * v) / (-b.width * b.width) + b.offset).exp() * b.amplitude;
+                }
+                s
+            }
+        }
+    }
+
+    /// One hyper-hyper-dual evaluation: infinitesimal i runs along y where
+    /// `along_y[i]`, else along x, so eps1eps2eps3 is the matching third partial.
+    fn ad_partial(t: &AnalyticTerrain, x: f64, y: f64, along_y: [bool; 3]) -> HyperHyperDual64 {
+        let sx = |d: bool| if d { 0.0 } else { 1.0 };
+        let sy = |d: bool| 1.0 - sx(d);
+        let [a, b, c] = along_y;
+        let xd = HyperHyperDual64::new(x, sx(a), sx(b), sx(c), 0.0, 0.0, 0.0, 0.0);
+        let yd = HyperHyperDual64::new(y, sy(a), sy(b), sy(c), 0.0, 0.0, 0.0, 0.0);
+        height(t, xd, yd)
+    }
+
+    fn terrains() -> Vec<AnalyticTerrain> {
+        vec![
+            AnalyticTerrain::paper_crater(),
+            AnalyticTerrain::paper_bowl(),
+            AnalyticTerrain::Plane { height: 0.3 },
+            AnalyticTerrain::InclinedPlane {
+                height: 0.1,
+                slope_x: 0.2,
+                slope_y: -0.15,
+            },
+            AnalyticTerrain::SinusoidalHills {
+                amplitude: 0.2,
+                wavelength_x: 3.0,
+                wavelength_y: 4.5,
+                phase_x: 0.3,
+                phase_y: -0.7,
+            },
+            AnalyticTerrain::GaussianBumps(vec![
+                GaussianBump {
+                    amplitude: 0.5,
+                    offset: 0.0,
+                    width: 1.2,
+                    x0: 0.5,
+                    y0: -0.3,
+                },
+                GaussianBump {
+                    amplitude: -0.3,
+                    offset: 0.2,
+                    width: 0.7,
+                    x0: -1.0,
+                    y0: 0.8,
+                },
+            ]),
+        ]
+    }
+
+    #[test]
+    fn closed_form_jets_match_automatic_differentiation() {
+        let close = |a: f64, b: f64, what: &str| {
+            assert!(
+                (a - b).abs() <= 1e-11 * (1.0 + b.abs()),
+                "{what}: closed form {a} vs AD {b}"
+            );
+        };
+        for t in terrains() {
+            for &(x, y) in &[
+                (0.0, 0.0),
+                (-0.5, -0.5),
+                (0.7, -1.3),
+                (3.0, 6.0),
+                (-2.2, 0.4),
+            ] {
+                let j = t.jet(x, y).unwrap();
+                let (f, t_) = (false, true);
+                // xxx: eps1 = eps2 = eps3 = x
+                let xxx = ad_partial(&t, x, y, [f, f, f]);
+                close(j.h, xxx.re, "h");
+                close(j.hx, xxx.eps1, "hx");
+                close(j.hxx, xxx.eps1eps2, "hxx");
+                close(j.hxxx, xxx.eps1eps2eps3, "hxxx");
+                let xxy = ad_partial(&t, x, y, [f, f, t_]);
+                close(j.hy, xxy.eps3, "hy");
+                close(j.hxy, xxy.eps1eps3, "hxy");
+                close(j.hxxy, xxy.eps1eps2eps3, "hxxy");
+                let xyy = ad_partial(&t, x, y, [f, t_, t_]);
+                close(j.hyy, xyy.eps2eps3, "hyy");
+                close(j.hxyy, xyy.eps1eps2eps3, "hxyy");
+                let yyy = ad_partial(&t, x, y, [t_, t_, t_]);
+                close(j.hyyy, yyy.eps1eps2eps3, "hyyy");
+            }
+        }
+    }
+
+    #[test]
+    fn taylor_expansion_is_exact_to_third_order() {
+        let t = AnalyticTerrain::paper_crater();
+        let j0 = t.jet(0.4, -0.3).unwrap();
+        for &s in &[1e-2, 5e-3] {
+            let j1 = t.jet(0.4 + s, -0.3 - 0.5 * s).unwrap();
+            let p = j0.taylor(s, -0.5 * s);
+            // height error is fourth order, gradient third, Hessian second
+            assert!((p.h - j1.h).abs() < 10.0 * s.powi(4));
+            assert!((p.hx - j1.hx).abs() < 20.0 * s.powi(3));
+            assert!((p.hxx - j1.hxx).abs() < 50.0 * s.powi(2));
+        }
+    }
+
+    #[test]
+    fn bounded_terrain_reports_outside_domain() {
+        let t = Bounded {
+            terrain: AnalyticTerrain::paper_bowl(),
+            domain: Domain {
+                x_min: -1.0,
+                x_max: 1.0,
+                y_min: -2.0,
+                y_max: 2.0,
+            },
+        };
+        assert!(t.jet(0.5, 1.5).is_ok());
+        let err = t.jet(1.5, 0.0).unwrap_err();
+        assert!(matches!(err, TerrainError::OutsideDomain { .. }));
+        assert!(err.to_string().contains("outside"));
+        assert!(matches!(
+            AnalyticTerrain::paper_bowl().jet(f64::NAN, 0.0),
+            Err(TerrainError::NonFinite { .. })
+        ));
+    }
+}
