@@ -1,1 +1,5 @@
-fn main() {}
+//! `rollo`: see the library's docs.
+
+fn main() -> std::process::ExitCode {
+    rollo::main_entry()
+}

@@ -137,6 +137,20 @@ impl WaypointPath {
         })
     }
 
+    /// The waypoints `(t, x, y, ψ)` the path was built from.
+    pub fn waypoints(&self) -> Vec<(f64, f64, f64, f64)> {
+        (0..self.times.len())
+            .map(|i| {
+                (
+                    self.times[i],
+                    self.values[0][i],
+                    self.values[1][i],
+                    self.values[2][i],
+                )
+            })
+            .collect()
+    }
+
     fn at(&self, t: f64) -> TrajectoryTarget {
         let n = self.times.len();
         let mut out = TrajectoryTarget {

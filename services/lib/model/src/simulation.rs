@@ -263,12 +263,12 @@ pub fn to_angular_velocity_coordinates(
 impl ClosedLoop {
     /// Sets up the run of `scenario` in `mode`.
     pub fn new(scenario: &Scenario, mode: ControlMode) -> Result<Self, SimulationError> {
-        if let ControlMode::ZeroOrderHold { rate_hz } = mode {
-            if !(rate_hz.is_finite() && rate_hz > 0.0) {
-                return Err(SimulationError::Parameter("control rate must be positive"));
-            }
+        if let ControlMode::ZeroOrderHold { rate_hz } = mode
+            && !positive(rate_hz)
+        {
+            return Err(SimulationError::Parameter("control rate must be positive"));
         }
-        if !(scenario.max_step > 0.0) {
+        if !positive(scenario.max_step) {
             return Err(SimulationError::Parameter("step must be positive"));
         }
         let state = scenario
@@ -379,7 +379,7 @@ impl ClosedLoop {
     where
         F: FnMut(&Sample),
     {
-        if !(sample_interval > 0.0) {
+        if !positive(sample_interval) {
             return Err(SimulationError::Parameter(
                 "sample interval must be positive",
             ));
@@ -462,6 +462,10 @@ impl ClosedLoop {
     }
 }
 
+fn positive(v: f64) -> bool {
+    v.is_finite() && v > 0.0
+}
+
 /// The figures `rollo sim` prints.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Summary {
@@ -483,8 +487,11 @@ pub struct Summary {
     pub peak_generalized_force: f64,
     /// min λ·n (N).
     pub min_normal_force: f64,
-    /// max tangential/normal force ratio: the friction coefficient needed not to slip.
+    /// max tangential/normal force ratio over the samples in contact: the
+    /// friction coefficient needed not to slip.
     pub max_required_friction: f64,
+    /// Samples where λ·n ≤ 0: the sphere would leave the ground.
+    pub contact_lost_samples: usize,
     /// max rotor thrust with ideal allocation (N).
     pub peak_thrust: f64,
     /// min rotor thrust with ideal allocation (N).
@@ -532,7 +539,15 @@ impl Summary {
                 .sqrt(),
             peak_generalized_force: fold(&|s| s.generalized_force.norm(), 0.0, f64::max),
             min_normal_force: fold(&|s| s.contact_force.normal, f64::INFINITY, f64::min),
-            max_required_friction: fold(&|s| s.contact_force.required_friction(), 0.0, f64::max),
+            max_required_friction: samples
+                .iter()
+                .filter(|s| s.contact_force.normal > 0.0)
+                .map(|s| s.contact_force.required_friction())
+                .fold(0.0, f64::max),
+            contact_lost_samples: samples
+                .iter()
+                .filter(|s| s.contact_force.normal <= 0.0)
+                .count(),
             peak_thrust: fold(&|s| s.thrusts.max(), f64::NEG_INFINITY, f64::max),
             min_thrust: fold(&|s| s.thrusts.min(), f64::INFINITY, f64::min),
         })

@@ -1,0 +1,226 @@
+//! `rollo sim`: the paper's experiment, model-in-the-loop in one process.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use rollo_model::control::Law;
+use rollo_model::simulation::{ClosedLoop, ControlMode, Sample, Scenario, Summary};
+use serde::Serialize;
+
+use crate::plot;
+
+/// The columns of `trajectory.csv`, in order (SI units).
+pub const CSV_COLUMNS: [&str; 26] = [
+    "t",
+    "x_c",
+    "y_c",
+    "z_c",
+    "p_x",
+    "p_y",
+    "p_z",
+    "w_x",
+    "w_y",
+    "w_z",
+    "psi",
+    "tau_1",
+    "tau_2",
+    "tau_3",
+    "lambda_n",
+    "e_1",
+    "e_2",
+    "e_3",
+    "lambda_t",
+    "f_1",
+    "f_2",
+    "f_3",
+    "f_4",
+    "f_5",
+    "f_6",
+    "kappa_max",
+];
+
+/// What `summary.json` holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// "continuous" or the zero-order-hold rate.
+    pub control: String,
+    /// Control rate (Hz), if sampled.
+    pub control_rate_hz: Option<f64>,
+    /// Simulated duration (s).
+    pub duration_s: f64,
+    /// Unit of the error: rad/s (angular velocity) or m (trajectory, x/y; ψ in rad).
+    pub error_unit: String,
+    /// |e(0)|.
+    pub initial_error: f64,
+    /// |e| at the end.
+    pub final_error: f64,
+    /// max |e|.
+    pub peak_error: f64,
+    /// |e| at t = 1.5 s (the paper's check), if the run reaches it.
+    pub error_at_1_5_s: Option<f64>,
+    /// e at t = 1.5 s, per component.
+    pub error_vector_at_1_5_s: Option<[f64; 3]>,
+    /// First time after which |e| ≤ settle_fraction·|e(0)| (s).
+    pub settle_time_s: Option<f64>,
+    /// The settle band.
+    pub settle_fraction: f64,
+    /// max |e| after settling.
+    pub max_error_after_settle: Option<f64>,
+    /// RMS of |e|.
+    pub rms_error: f64,
+    /// max |τ| (N·m for eq 18; mixed N and N·m for eq 28).
+    pub peak_generalized_force: f64,
+    /// min λ·n (N).
+    pub min_normal_force_n: f64,
+    /// max |λ_t|/λ_n over the samples in contact: the friction coefficient needed not to slip.
+    pub max_required_friction: f64,
+    /// Samples (of `samples`) with λ·n ≤ 0, where the sphere would leave the ground.
+    pub contact_lost_samples: usize,
+    /// Ideal rotor thrust range (N), minimum-norm allocation.
+    pub thrust_range_n: [f64; 2],
+    /// Number of rows in trajectory.csv.
+    pub samples: usize,
+}
+
+/// Runs `scenario` and writes the outputs into `out`. Returns the report.
+pub fn run(
+    scenario: &Scenario,
+    mode: ControlMode,
+    settle_fraction: f64,
+    out: &Path,
+) -> Result<SimReport> {
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("creating output folder {}", out.display()))?;
+    let mut sim = ClosedLoop::new(scenario, mode)?;
+    let mut samples: Vec<Sample> = Vec::with_capacity((scenario.duration / 0.01) as usize + 2);
+    sim.run(scenario.duration, 0.01, |s| samples.push(*s))
+        .with_context(|| format!("simulating {}", scenario.name))?;
+    let summary = Summary::of(&samples, settle_fraction).context("no samples")?;
+    let at = samples.iter().find(|s| (s.t - 1.5).abs() < 1e-9);
+    let report = SimReport {
+        scenario: scenario.name.clone(),
+        control: match mode {
+            ControlMode::Continuous => "continuous".into(),
+            ControlMode::ZeroOrderHold { rate_hz } => format!("zero-order hold at {rate_hz} Hz"),
+        },
+        control_rate_hz: match mode {
+            ControlMode::Continuous => None,
+            ControlMode::ZeroOrderHold { rate_hz } => Some(rate_hz),
+        },
+        duration_s: scenario.duration,
+        error_unit: match scenario.law {
+            Law::AngularVelocity { .. } => "rad/s".into(),
+            Law::Trajectory { .. } => "m (x, y), rad (psi)".into(),
+        },
+        initial_error: summary.initial_error,
+        final_error: summary.final_error,
+        peak_error: summary.peak_error,
+        error_at_1_5_s: at.map(|s| s.error.norm()),
+        error_vector_at_1_5_s: at.map(|s| s.error.into()),
+        settle_time_s: summary.settle_time,
+        settle_fraction,
+        max_error_after_settle: summary.settle_time.map(|_| summary.max_error_after_settle),
+        rms_error: summary.rms_error,
+        peak_generalized_force: summary.peak_generalized_force,
+        min_normal_force_n: summary.min_normal_force,
+        max_required_friction: summary.max_required_friction,
+        contact_lost_samples: summary.contact_lost_samples,
+        thrust_range_n: [summary.min_thrust, summary.peak_thrust],
+        samples: samples.len(),
+    };
+    write_csv(&out.join("trajectory.csv"), &samples)?;
+    let json = serde_json::to_string_pretty(&report)?;
+    std::fs::write(out.join("summary.json"), json + "\n")
+        .with_context(|| format!("writing {}", out.join("summary.json").display()))?;
+    plot::terrain_with_path(&out.join("terrain.svg"), scenario, &samples)?;
+    plot::errors(&out.join("errors.svg"), scenario, &samples)?;
+    Ok(report)
+}
+
+/// Writes samples as `trajectory.csv` rows.
+pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
+    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(f);
+    writeln!(w, "{}", CSV_COLUMNS.join(","))?;
+    for s in samples {
+        let mut row = vec![
+            s.t,
+            s.contact.x,
+            s.contact.y,
+            s.contact.z,
+            s.centre.x,
+            s.centre.y,
+            s.centre.z,
+            s.omega.x,
+            s.omega.y,
+            s.omega.z,
+            s.psi,
+            s.generalized_force.x,
+            s.generalized_force.y,
+            s.generalized_force.z,
+            s.contact_force.normal,
+            s.error.x,
+            s.error.y,
+            s.error.z,
+            s.contact_force.tangential,
+        ];
+        row.extend(s.thrusts.iter());
+        row.push(s.max_curvature);
+        // `{:?}` prints the shortest representation that round-trips exactly.
+        let line: Vec<String> = row.iter().map(|v| format!("{v:?}")).collect();
+        writeln!(w, "{}", line.join(","))?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Prints the summary for a person.
+pub fn print_summary(r: &SimReport, out: &Path) {
+    let unit = &r.error_unit;
+    println!(
+        "rollo sim: {} ({}), {} s",
+        r.scenario, r.control, r.duration_s
+    );
+    println!(
+        "  error |e|       initial {:.6}  final {:.3e}  peak {:.6}  [{unit}]",
+        r.initial_error, r.final_error, r.peak_error
+    );
+    if let Some(e) = r.error_at_1_5_s {
+        println!("  error at 1.5 s  {e:.3e} [{unit}]");
+    }
+    match r.settle_time_s {
+        Some(t) => println!(
+            "  settle time     {t:.2} s (|e| within {:.0}% of |e(0)| from then on)",
+            r.settle_fraction * 100.0
+        ),
+        None => println!(
+            "  settle time     never (|e| ends outside {:.0}% of |e(0)|)",
+            r.settle_fraction * 100.0
+        ),
+    }
+    println!("  peak |tau|      {:.4}", r.peak_generalized_force);
+    println!(
+        "  min normal force {:.4} N   max friction needed {:.4}   samples off the ground {}",
+        r.min_normal_force_n, r.max_required_friction, r.contact_lost_samples
+    );
+    println!(
+        "  ideal thrusts   [{:.3}, {:.3}] N",
+        r.thrust_range_n[0], r.thrust_range_n[1]
+    );
+    println!(
+        "  wrote {}/{{trajectory.csv, summary.json, terrain.svg, errors.svg}}",
+        out.display()
+    );
+}
+
+/// A fresh output folder under the current directory: runs/<prefix>-<time>.
+pub fn fresh_out_dir(prefix: &str) -> PathBuf {
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis())
+        .unwrap_or(0);
+    PathBuf::from("runs").join(format!("{prefix}-{stamp}"))
+}
