@@ -1,3 +1,376 @@
 //! The wire contract of the rollo process set: messages, their common
-//! header, and service names. (The messages land with the process set; this
-//! crate holds only plain data and never depends on the model.)
+//! header, and service names.
+//!
+//! Every message is plain data: `#[repr(C)]`, `Copy`, fixed-size arrays of
+//! `f64`/`u64`/`u32`, [`ZeroCopySend`] with an explicit versioned type name,
+//! so a binary built against another layout cannot connect. Every field's doc
+//! gives its unit and frame. Frames: *inertial* is z up, gravity along −z;
+//! *body* is fixed to the robot; quaternions are `[w, x, y, z]`, body to
+//! inertial. Times are `CLOCK_MONOTONIC` nanoseconds unless named `_s`.
+//!
+//! Service names are `"{prefix}/{topic}"` ([`service_name`]); the prefix is
+//! also the iceoryx2 domain, so two sets under different prefixes never meet.
+//!
+//! ```
+//! use rollo_interfaces::{Header, ImuSample, service_name, topics};
+//! let imu = ImuSample { header: Header::new(7, 100, 90), ..ImuSample::default() };
+//! assert_eq!(imu.header.sequence, 7);
+//! assert_eq!(service_name("rollo", topics::IMU), "rollo/sensors/imu");
+//! ```
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// The header every message starts with.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.Header.v1")]
+#[repr(C)]
+pub struct Header {
+    /// Publisher's sequence number, +1 per message (count).
+    pub sequence: u64,
+    /// When this message was published (ns, CLOCK_MONOTONIC).
+    pub publish_ns: u64,
+    /// When the sensor sample this message derives from was taken (ns,
+    /// CLOCK_MONOTONIC); travels unchanged from the IMU sample to the rotor
+    /// command, so end-to-end latency is measurable at the end of the chain.
+    pub origin_ns: u64,
+}
+
+impl Header {
+    /// A header.
+    pub fn new(sequence: u64, publish_ns: u64, origin_ns: u64) -> Self {
+        Self {
+            sequence,
+            publish_ns,
+            origin_ns,
+        }
+    }
+}
+
+/// The topics of the set (the part of a service name after the prefix).
+pub mod topics {
+    /// [`crate::ImuSample`], 1 kHz, plant or IMU driver → estimator.
+    pub const IMU: &str = "sensors/imu";
+    /// [`crate::PositionFix`], 50 Hz by default, plant or positioning driver → estimator.
+    pub const POSITION: &str = "sensors/position";
+    /// [`crate::TrueState`], simulation only, plant → observers.
+    pub const TRUTH: &str = "truth/state";
+    /// [`crate::StateEstimate`], 1 kHz, estimator → controller, allocator.
+    pub const ESTIMATE: &str = "state/estimate";
+    /// [`crate::ControlReference`], 1 kHz, the reference the controller tracks.
+    pub const REFERENCE: &str = "control/reference";
+    /// [`crate::WrenchRequest`], 1 kHz, controller → allocator.
+    pub const WRENCH: &str = "control/wrench";
+    /// [`crate::RotorCommand`], 1 kHz, allocator → plant or rotor driver.
+    pub const ROTORS: &str = "actuators/rotors";
+    /// Request–response [`crate::TerrainQuery`] → [`crate::TerrainAnswer`], controller ↔ terrain-map.
+    pub const TERRAIN_JET: &str = "terrain/jet";
+    /// Event: a terrain query was sent (wakes the terrain-map server).
+    pub const TERRAIN_REQUEST_EVENT: &str = "terrain/jet/request";
+    /// Event: a terrain answer was sent (wakes a waiting controller).
+    pub const TERRAIN_ANSWER_EVENT: &str = "terrain/jet/answer";
+    /// [`crate::Diagnostics`], 10 Hz, every process.
+    pub const DIAGNOSTICS: &str = "diagnostics";
+}
+
+/// The full service name of `topic` under `prefix`.
+pub fn service_name(prefix: &str, topic: &str) -> String {
+    format!("{prefix}/{topic}")
+}
+
+/// An IMU sample: gyro and accelerometer, body frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.ImuSample.v1")]
+#[repr(C)]
+pub struct ImuSample {
+    /// Common header; `origin_ns` is the sample time.
+    pub header: Header,
+    /// Scenario time of the sample (s): the plant's simulated clock, or the
+    /// driver's time since the set started.
+    pub sample_time_s: f64,
+    /// Angular velocity (rad/s, body frame), with the configured bias and noise.
+    pub gyro: [f64; 3],
+    /// Specific force a − g (m/s², body frame), with the configured bias and noise.
+    pub accel: [f64; 3],
+}
+
+/// A pose fix of the sphere's centre from an external positioning system
+/// (motion capture, or the plant in simulation).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.PositionFix.v1")]
+#[repr(C)]
+pub struct PositionFix {
+    /// Common header; `origin_ns` is the fix time.
+    pub header: Header,
+    /// Scenario time of the fix (s).
+    pub sample_time_s: f64,
+    /// Centre of the sphere r_P (m, inertial).
+    pub position: [f64; 3],
+    /// Orientation [w, x, y, z], body to inertial; valid when `has_orientation` is 1.
+    pub orientation: [f64; 4],
+    /// Standard deviation of each position component (m).
+    pub position_std_m: f64,
+    /// Standard deviation of the orientation, per axis (rad).
+    pub orientation_std_rad: f64,
+    /// 1 when `orientation` is valid, 0 when the fix is position only.
+    pub has_orientation: u32,
+    /// Padding (zero).
+    pub reserved: u32,
+}
+
+/// The plant's true state (simulation only).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.TrueState.v1")]
+#[repr(C)]
+pub struct TrueState {
+    /// Common header.
+    pub header: Header,
+    /// Scenario time (s).
+    pub sample_time_s: f64,
+    /// Plant step index (count).
+    pub step: u64,
+    /// Contact point r_C (m, inertial).
+    pub contact: [f64; 3],
+    /// Centre r_P (m, inertial).
+    pub centre: [f64; 3],
+    /// Orientation [w, x, y, z], body to inertial.
+    pub orientation: [f64; 4],
+    /// Angular velocity ω (rad/s, inertial).
+    pub omega: [f64; 3],
+    /// Contact-point velocity [ẋ_C, ẏ_C] (m/s, inertial).
+    pub contact_velocity: [f64; 2],
+    /// Spin about the normal ψ (rad).
+    pub psi: f64,
+    /// Normal contact force λ·n (N).
+    pub normal_force: f64,
+    /// Tangential contact force |λ_t| (N).
+    pub tangential_force: f64,
+    /// 1 on the plant's last sample of a lockstep run, else 0.
+    pub done: u32,
+    /// Padding (zero).
+    pub reserved: u32,
+}
+
+/// Validity flags of a [`StateEstimate`].
+pub mod estimate_flags {
+    /// Position (contact, centre) valid.
+    pub const POSITION_VALID: u32 = 1;
+    /// Orientation valid.
+    pub const ORIENTATION_VALID: u32 = 2;
+    /// Angular velocity valid.
+    pub const OMEGA_VALID: u32 = 4;
+    /// All of the above.
+    pub const ALL_VALID: u32 = POSITION_VALID | ORIENTATION_VALID | OMEGA_VALID;
+}
+
+/// The estimator's state estimate: the contract between any estimator and the
+/// controller.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.StateEstimate.v1")]
+#[repr(C)]
+pub struct StateEstimate {
+    /// Common header; `origin_ns` is the IMU sample's.
+    pub header: Header,
+    /// Scenario time the estimate is valid at (s).
+    pub sample_time_s: f64,
+    /// Contact point r_C (m, inertial).
+    pub contact: [f64; 3],
+    /// Centre r_P (m, inertial).
+    pub centre: [f64; 3],
+    /// Orientation [w, x, y, z], body to inertial (unit norm).
+    pub orientation: [f64; 4],
+    /// Angular velocity ω (rad/s, inertial).
+    pub omega: [f64; 3],
+    /// Contact-point velocity [ẋ_C, ẏ_C] (m/s, inertial).
+    pub contact_velocity: [f64; 2],
+    /// Spin about the normal ψ (rad).
+    pub psi: f64,
+    /// Variance of the contact point x, y (m²) and of ψ (rad²).
+    pub position_variance: [f64; 3],
+    /// Variance of the orientation error about inertial x, y, z (rad²).
+    pub orientation_variance: [f64; 3],
+    /// Variance of ω per inertial axis ((rad/s)²).
+    pub omega_variance: [f64; 3],
+    /// [`estimate_flags`] bits.
+    pub flags: u32,
+    /// Identity of the estimator that published this (chosen by the estimator).
+    pub estimator_id: u32,
+}
+
+/// A terrain jet query: the jet at a point.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.TerrainQuery.v1")]
+#[repr(C)]
+pub struct TerrainQuery {
+    /// Common header.
+    pub header: Header,
+    /// Query x (m, inertial).
+    pub x: f64,
+    /// Query y (m, inertial).
+    pub y: f64,
+    /// Sphere radius for the concavity check (m).
+    pub radius: f64,
+}
+
+/// Status codes of a [`TerrainAnswer`].
+pub mod terrain_status {
+    /// The jet is valid.
+    pub const OK: u32 = 0;
+    /// The point lies outside the map.
+    pub const OUTSIDE_MAP: u32 = 1;
+    /// The terrain is too concave for the sphere there (jet still given).
+    pub const TOO_CONCAVE: u32 = 2;
+    /// The query was not valid (non-finite).
+    pub const INVALID_QUERY: u32 = 3;
+}
+
+/// The answer to a [`TerrainQuery`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.TerrainAnswer.v1")]
+#[repr(C)]
+pub struct TerrainAnswer {
+    /// Common header; `origin_ns` copies the query's.
+    pub header: Header,
+    /// The query's sequence number (count).
+    pub query_sequence: u64,
+    /// Query x (m, inertial).
+    pub x: f64,
+    /// Query y (m, inertial).
+    pub y: f64,
+    /// The jet: h (m), h_x, h_y, h_xx, h_xy, h_yy (1/m), h_xxx, h_xxy, h_xyy, h_yyy (1/m²).
+    pub jet: [f64; 10],
+    /// Uncertainty of h (m, one standard deviation; 0 for analytic terrains).
+    pub height_std_m: f64,
+    /// Largest principal curvature at the point (1/m, positive concave up).
+    pub max_curvature: f64,
+    /// [`terrain_status`] code.
+    pub status: u32,
+    /// Padding (zero).
+    pub reserved: u32,
+}
+
+/// The reference the controller tracks at one cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.ControlReference.v1")]
+#[repr(C)]
+pub struct ControlReference {
+    /// Common header.
+    pub header: Header,
+    /// Scenario time (s).
+    pub sample_time_s: f64,
+    /// 0: angular velocity (value = ω_d in rad/s, rate = ω̇_d in rad/s²,
+    /// inertial); 1: contact point (value = θ_d = [x, y, ψ] in m, m, rad;
+    /// rate = θ̇_d; acceleration = θ̈_d).
+    pub mode: u32,
+    /// Padding (zero).
+    pub reserved: u32,
+    /// ω_d or θ_d.
+    pub value: [f64; 3],
+    /// ω̇_d or θ̇_d.
+    pub rate: [f64; 3],
+    /// 0 or θ̈_d.
+    pub acceleration: [f64; 3],
+}
+
+/// Coordinates of a [`WrenchRequest`].
+pub mod coordinates {
+    /// τ = Bᵀ g_p, ω coordinates (N·m).
+    pub const ANGULAR_VELOCITY: u32 = 0;
+    /// τ = B_tᵀ g_p, θ_t = [x_C, y_C, ψ] coordinates (N, N, N·m).
+    pub const CONTACT_POINT: u32 = 1;
+}
+
+/// Flags of a [`WrenchRequest`].
+pub mod wrench_flags {
+    /// The controller holds: no valid estimate or terrain; τ is zero.
+    pub const HOLD: u32 = 1;
+    /// The terrain jet came from the Taylor fallback this cycle.
+    pub const TERRAIN_FALLBACK: u32 = 2;
+}
+
+/// The controller's request: the generalized force τ = Gᵀ g_p with Gᵀ.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.WrenchRequest.v1")]
+#[repr(C)]
+pub struct WrenchRequest {
+    /// Common header; `origin_ns` is the estimate's.
+    pub header: Header,
+    /// Scenario time of the estimate used (s).
+    pub sample_time_s: f64,
+    /// The estimate's sequence number (count).
+    pub estimate_sequence: u64,
+    /// [`coordinates`] code.
+    pub coordinates: u32,
+    /// [`wrench_flags`] bits.
+    pub flags: u32,
+    /// τ (N·m for ω coordinates; N, N, N·m for θ_t).
+    pub generalized_force: [f64; 3],
+    /// Gᵀ, row-major 3×6 (G = B or B_t): any g_p = [f; m] (N, N·m about the
+    /// centre, inertial) with Gᵀ g_p = τ gives the requested motion.
+    pub g_transpose: [[f64; 6]; 3],
+    /// The orientation the controller used [w, x, y, z], body to inertial.
+    pub orientation: [f64; 4],
+    /// Tracking error: ω_d − ω (rad/s) or θ_d − θ_t (m, m, rad).
+    pub error: [f64; 3],
+}
+
+/// Flags of a [`RotorCommand`].
+pub mod rotor_flags {
+    /// The safe output: the wrench request was stale or invalid.
+    pub const SAFE_OUTPUT: u32 = 1;
+    /// The request was not fully allocated (see `unallocated`).
+    pub const SATURATED: u32 = 2;
+}
+
+/// Rotor thrust commands (the driver contract of the actuators).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.RotorCommand.v1")]
+#[repr(C)]
+pub struct RotorCommand {
+    /// Common header; `origin_ns` is the wrench request's.
+    pub header: Header,
+    /// Scenario time of the estimate behind it (s).
+    pub sample_time_s: f64,
+    /// The wrench request's sequence number (count).
+    pub wrench_sequence: u64,
+    /// Thrust of each rotor (N, along its axis).
+    pub thrust: [f64; 6],
+    /// τ − Gᵀ A f, the part of the request not produced (same units as τ).
+    pub unallocated: [f64; 3],
+    /// [`rotor_flags`] bits.
+    pub flags: u32,
+    /// Padding (zero).
+    pub reserved: u32,
+}
+
+/// Per-process health and counters, 10 Hz.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("rollo.Diagnostics.v1")]
+#[repr(C)]
+pub struct Diagnostics {
+    /// Common header.
+    pub header: Header,
+    /// Process name, UTF-8, zero padded.
+    pub process: [u8; 16],
+    /// Cycles or messages handled (count).
+    pub handled: u64,
+    /// Inputs rejected as non-finite, out of range or malformed (count).
+    pub rejected: u64,
+    /// Inputs rejected as stale or out of sequence (count).
+    pub stale: u64,
+    /// Deadline misses (count).
+    pub deadline_misses: u64,
+    /// Fallbacks taken (terrain Taylor fallback, safe output) (count).
+    pub fallbacks: u64,
+    /// Latency percentiles p50, p99, p99.9, p99.99, max of the process's main
+    /// histogram (µs): cycle time for the controller, end-to-end for the allocator.
+    pub latency_us: [f64; 5],
+}
+
+/// Writes `name` into a zero-padded 16-byte field (truncated).
+pub fn process_name(name: &str) -> [u8; 16] {
+    let mut out = [0u8; 16];
+    for (o, b) in out.iter_mut().zip(name.bytes()) {
+        *o = b;
+    }
+    out
+}

@@ -5,8 +5,8 @@
 //! `rollo` with no arguments runs both paper scenarios into a fresh folder.
 
 pub mod plot;
-pub mod scenario_config;
 pub mod sim;
+pub mod up;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -15,7 +15,7 @@ use anyhow::{Result, bail};
 use clap::{Args, Parser, Subcommand};
 use rollo_model::simulation::{ControlMode, Scenario};
 
-use crate::scenario_config::ScenarioConfig;
+use rollo_runtime::scenario::ScenarioConfig;
 
 /// On-board control of spherical rolling robots on uneven terrain.
 #[derive(Debug, Parser)]
@@ -31,6 +31,56 @@ pub struct Cli {
 pub enum Command {
     /// Simulate a paper scenario model-in-the-loop in one process.
     Sim(SimArgs),
+    /// Run the whole process set on a scenario and write the report.
+    Up(UpArgs),
+    /// Run one process of the set (what `rollo up` starts).
+    Service(ServiceArgs),
+}
+
+/// Arguments of `rollo up`.
+#[derive(Debug, Args)]
+pub struct UpArgs {
+    /// Scenario: paper-angular-velocity or paper-trajectory.
+    #[arg(long, default_value = "paper-trajectory")]
+    pub scenario: String,
+    /// Run duration (s); default the scenario's.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Lockstep: the plant steps when the rotor command for its step arrives
+    /// (deterministic, faster than real time).
+    #[arg(long)]
+    pub lockstep: bool,
+    /// Deployment TOML; default deploy/sim.toml (built in).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Leave a process out so another program can take its place (repeatable).
+    #[arg(long)]
+    pub without: Vec<String>,
+    /// Output folder; default a fresh one under ./runs.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// iceoryx2 prefix (domain and service-name prefix); default unique.
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Override a scenario parameter (as `rollo sim --param`).
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    pub params: Vec<String>,
+    /// A TOML file of scenario overrides.
+    #[arg(long, value_name = "FILE")]
+    pub params_file: Option<PathBuf>,
+    /// Override a deployment key, e.g. `--set controller.phase_us=300` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+}
+
+/// Arguments of `rollo service`.
+#[derive(Debug, Args)]
+pub struct ServiceArgs {
+    /// plant, estimator, terrain-map, controller or allocator.
+    pub name: String,
+    /// The run file written by `rollo up`.
+    #[arg(long)]
+    pub run: PathBuf,
 }
 
 /// Arguments of `rollo sim`.
@@ -77,19 +127,43 @@ pub fn main_entry() -> ExitCode {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Some(Command::Sim(args)) => run_sim(&args),
-        None => {
-            let base = sim::fresh_out_dir("sim");
-            for name in Scenario::NAMES {
-                run_sim(&SimArgs {
-                    scenario: name.into(),
-                    duration: None,
-                    out: Some(base.join(name)),
-                    control_rate: None,
-                    params: vec![],
-                    params_file: None,
-                    print_params: false,
-                })?;
+        Some(Command::Up(a)) => {
+            up::up(&up::UpOptions {
+                scenario: a.scenario,
+                duration: a.duration,
+                lockstep: a.lockstep,
+                config: a.config,
+                without: a.without,
+                out: a.out,
+                prefix: a.prefix,
+                params: a.params,
+                params_file: a.params_file,
+                set: a.set,
+                quiet: false,
+            })?;
+            Ok(())
+        }
+        Some(Command::Service(a)) => {
+            let run: fn(&rollo_runtime::config::RunConfig) -> Result<()> = match a.name.as_str() {
+                "plant" => rollo_plant::run,
+                "estimator" => rollo_estimator::run,
+                "terrain-map" => rollo_terrain_map::run,
+                "controller" => rollo_controller::run,
+                "allocator" => rollo_allocator::run,
+                other => bail!(
+                    "service `{other}`: no such process (known: {})",
+                    rollo_runtime::config::PROCESSES.join(", ")
+                ),
+            };
+            let code = rollo_runtime::lifecycle::run_service(&a.name, &a.run, run);
+            if code == ExitCode::SUCCESS {
+                Ok(())
+            } else {
+                std::process::exit(1)
             }
+        }
+        None => {
+            up::up(&up::UpOptions::new("paper-trajectory"))?;
             Ok(())
         }
     }

@@ -231,3 +231,79 @@ pub fn errors(path: &Path, scenario: &Scenario, samples: &[Sample]) -> Result<()
     root.present().map_err(&e)?;
     Ok(())
 }
+
+/// latency.svg: latency against percentile, the HdrHistogram convention:
+/// x is 1/(1 − p) on a log scale (labelled as percentiles), y is µs on a log
+/// scale, with the period drawn as the budget line.
+pub fn latency_percentiles(
+    path: &Path,
+    title: &str,
+    series: &[(&str, &rollo_runtime::histogram::Latency)],
+    budget_us: f64,
+) -> Result<()> {
+    let e = err(path);
+    let curves: Vec<(&str, Vec<(f64, f64)>)> = series
+        .iter()
+        .map(|(name, h)| (*name, h.percentile_curve()))
+        .collect();
+    let ymax = curves
+        .iter()
+        .flat_map(|(_, c)| c.iter().map(|p| p.1))
+        .fold(budget_us, f64::max)
+        * 1.5;
+    let ymin = curves
+        .iter()
+        .flat_map(|(_, c)| c.iter().map(|p| p.1))
+        .fold(f64::INFINITY, f64::min)
+        .clamp(0.1, budget_us)
+        * 0.7;
+    let root = SVGBackend::new(path, (1000, 560)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(20)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d((1.0f64..1e6f64).log_scale(), (ymin..ymax).log_scale())
+        .map_err(&e)?;
+    chart
+        .configure_mesh()
+        .x_desc("percentile")
+        .y_desc("latency (µs)")
+        .x_label_formatter(&|x| {
+            let p = 100.0 * (1.0 - 1.0 / x);
+            if p < 99.0 {
+                format!("{p:.0}%")
+            } else {
+                format!("{p}%")
+            }
+        })
+        .draw()
+        .map_err(&e)?;
+    let colours = [RED, BLUE, GREEN, MAGENTA, BLACK, CYAN];
+    for (i, (name, c)) in curves.iter().enumerate() {
+        let col = colours[i % colours.len()];
+        chart
+            .draw_series(LineSeries::new(c.iter().copied(), col.stroke_width(2)))
+            .map_err(&e)?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+    }
+    chart
+        .draw_series(LineSeries::new(
+            [(1.0, budget_us), (1e6, budget_us)],
+            BLACK.mix(0.5).stroke_width(1),
+        ))
+        .map_err(&e)?
+        .label(format!("period {budget_us} µs"))
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.mix(0.5)));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.8))
+        .draw()
+        .map_err(&e)?;
+    root.present().map_err(&e)?;
+    Ok(())
+}

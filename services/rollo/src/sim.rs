@@ -1,6 +1,5 @@
 //! `rollo sim`: the paper's experiment, model-in-the-loop in one process.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
@@ -9,36 +8,6 @@ use rollo_model::simulation::{ClosedLoop, ControlMode, Sample, Scenario, Summary
 use serde::Serialize;
 
 use crate::plot;
-
-/// The columns of `trajectory.csv`, in order (SI units).
-pub const CSV_COLUMNS: [&str; 26] = [
-    "t",
-    "x_c",
-    "y_c",
-    "z_c",
-    "p_x",
-    "p_y",
-    "p_z",
-    "w_x",
-    "w_y",
-    "w_z",
-    "psi",
-    "tau_1",
-    "tau_2",
-    "tau_3",
-    "lambda_n",
-    "e_1",
-    "e_2",
-    "e_3",
-    "lambda_t",
-    "f_1",
-    "f_2",
-    "f_3",
-    "f_4",
-    "f_5",
-    "f_6",
-    "kappa_max",
-];
 
 /// What `summary.json` holds.
 #[derive(Debug, Clone, Serialize)]
@@ -53,6 +22,8 @@ pub struct SimReport {
     pub duration_s: f64,
     /// Unit of the error: rad/s (angular velocity) or m (trajectory, x/y; ψ in rad).
     pub error_unit: String,
+    /// Which error components the figures cover (those with feedback).
+    pub tracked_axes: [bool; 3],
     /// |e(0)|.
     pub initial_error: f64,
     /// |e| at the end.
@@ -98,8 +69,16 @@ pub fn run(
     let mut samples: Vec<Sample> = Vec::with_capacity((scenario.duration / 0.01) as usize + 2);
     sim.run(scenario.duration, 0.01, |s| samples.push(*s))
         .with_context(|| format!("simulating {}", scenario.name))?;
-    let summary = Summary::of(&samples, settle_fraction).context("no samples")?;
+    let tracked = scenario.law.tracked_axes();
+    let summary = Summary::of(&samples, settle_fraction, tracked).context("no samples")?;
     let at = samples.iter().find(|s| (s.t - 1.5).abs() < 1e-9);
+    let tracked_norm = |e: &nalgebra::Vector3<f64>| {
+        (0..3)
+            .filter(|&i| tracked[i])
+            .map(|i| e[i] * e[i])
+            .sum::<f64>()
+            .sqrt()
+    };
     let report = SimReport {
         scenario: scenario.name.clone(),
         control: match mode {
@@ -118,7 +97,8 @@ pub fn run(
         initial_error: summary.initial_error,
         final_error: summary.final_error,
         peak_error: summary.peak_error,
-        error_at_1_5_s: at.map(|s| s.error.norm()),
+        error_at_1_5_s: at.map(|s| tracked_norm(&s.error)),
+        tracked_axes: tracked,
         error_vector_at_1_5_s: at.map(|s| s.error.into()),
         settle_time_s: summary.settle_time,
         settle_fraction,
@@ -131,50 +111,13 @@ pub fn run(
         thrust_range_n: [summary.min_thrust, summary.peak_thrust],
         samples: samples.len(),
     };
-    write_csv(&out.join("trajectory.csv"), &samples)?;
+    rollo_runtime::record::write_csv(&out.join("trajectory.csv"), &samples)?;
     let json = serde_json::to_string_pretty(&report)?;
     std::fs::write(out.join("summary.json"), json + "\n")
         .with_context(|| format!("writing {}", out.join("summary.json").display()))?;
     plot::terrain_with_path(&out.join("terrain.svg"), scenario, &samples)?;
     plot::errors(&out.join("errors.svg"), scenario, &samples)?;
     Ok(report)
-}
-
-/// Writes samples as `trajectory.csv` rows.
-pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
-    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut w = std::io::BufWriter::new(f);
-    writeln!(w, "{}", CSV_COLUMNS.join(","))?;
-    for s in samples {
-        let mut row = vec![
-            s.t,
-            s.contact.x,
-            s.contact.y,
-            s.contact.z,
-            s.centre.x,
-            s.centre.y,
-            s.centre.z,
-            s.omega.x,
-            s.omega.y,
-            s.omega.z,
-            s.psi,
-            s.generalized_force.x,
-            s.generalized_force.y,
-            s.generalized_force.z,
-            s.contact_force.normal,
-            s.error.x,
-            s.error.y,
-            s.error.z,
-            s.contact_force.tangential,
-        ];
-        row.extend(s.thrusts.iter());
-        row.push(s.max_curvature);
-        // `{:?}` prints the shortest representation that round-trips exactly.
-        let line: Vec<String> = row.iter().map(|v| format!("{v:?}")).collect();
-        writeln!(w, "{}", line.join(","))?;
-    }
-    w.flush()?;
-    Ok(())
 }
 
 /// Prints the summary for a person.

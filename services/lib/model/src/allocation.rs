@@ -89,7 +89,7 @@ impl RotorGeometry {
     pub fn tilted_hexacopter(arm: f64, tilt: f64, k: f64, f_min: f64, f_max: f64) -> Self {
         let rotors = std::array::from_fn(|i| {
             let phi = (i as f64) * std::f64::consts::FRAC_PI_3;
-            let sign = if i % 2 == 0 { 1.0 } else { -1.0 };
+            let sign = if i.is_multiple_of(2) { 1.0 } else { -1.0 };
             let arm_dir = Vector3::new(phi.cos(), phi.sin(), 0.0);
             let alpha = sign * tilt;
             // z rotated by alpha about the arm: cos α z + sin α (arm × z).

@@ -368,6 +368,17 @@ impl Law {
         }
     }
 
+    /// The axes of the error that have feedback (a non-zero gain): the ones
+    /// the law tracks. The paper's trajectory scenario leaves ψ without.
+    pub fn tracked_axes(&self) -> [bool; 3] {
+        match self {
+            Self::AngularVelocity { kv, .. } => [0, 1, 2].map(|i| kv[i] != 0.0),
+            Self::Trajectory { gains, .. } => {
+                [0, 1, 2].map(|i| gains.kp[i] != 0.0 || gains.kv[i] != 0.0 || gains.ki[i] != 0.0)
+            }
+        }
+    }
+
     /// Evaluates the law. Pure and allocation-free.
     pub fn evaluate(&self, body: &Body, input: &LawInput<'_>) -> ControlOutput {
         let terms = body.terms(input.geom, input.q, input.omega);

@@ -243,11 +243,17 @@ impl<T: Terrain> Plant<T> {
     /// Advances by `duration` (s) holding the generalized force τ (N·m,
     /// angular-velocity coordinates) constant: the zero-order hold.
     pub fn advance_held(&mut self, duration: f64, tau: &Vector3<f64>) -> Result<(), PlantError> {
+        self.advance_held_to(self.t + duration, tau)
+    }
+
+    /// As [`Plant::advance_held`], to the absolute time `t_end` (s), so a
+    /// caller on a k·period grid accumulates no round-off in the clock.
+    pub fn advance_held_to(&mut self, t_end: f64, tau: &Vector3<f64>) -> Result<(), PlantError> {
         let held = StageInput {
             generalized_force: *tau,
             aux_rate: Vector3::zeros(),
         };
-        self.advance_to(self.t + duration, |_| Ok(held))
+        self.advance_to(t_end, |_| Ok(held))
     }
 }
 

@@ -330,42 +330,21 @@ impl ClosedLoop {
 
     fn sample(&self) -> Result<Sample, SimulationError> {
         let t = self.plant.t;
-        let plant_err = |source| SimulationError::Plant { t, source };
-        let s = self.plant.state;
-        let (geom, terms) = self.plant.evaluate(&s).map_err(plant_err)?;
-        let now = self.command(&geom, &terms)?;
-        let applied = match self.mode {
-            ControlMode::Continuous => now,
-            ControlMode::ZeroOrderHold { .. } => self.held.unwrap_or(now),
+        let (geom, terms) = self
+            .plant
+            .evaluate(&self.plant.state)
+            .map_err(|source| SimulationError::Plant { t, source })?;
+        let applied = match (self.mode, self.held) {
+            (ControlMode::ZeroOrderHold { .. }, Some(h)) => h,
+            _ => self.command(&geom, &terms)?,
         };
-        let omega_dot = self
-            .plant
-            .angular_acceleration(&geom, &terms, &applied.tau_omega, t)
-            .map_err(plant_err)?;
-        let red = self
-            .plant
-            .body
-            .reduced(&geom, &terms, Coordinates::AngularVelocity, &s.omega);
-        let v_dot = red.velocity_rate(&omega_dot);
-        let g_p = self.rotors.wrench(&s.q, &applied.thrusts);
-        let contact_force = self.plant.body.contact_force(
-            &geom,
-            &terms,
-            &v_dot.fixed_rows::<3>(0).into(),
-            &g_p.fixed_rows::<3>(0).into(),
-        );
-        Ok(Sample {
-            t,
-            contact: geom.contact,
-            centre: geom.centre(),
-            omega: s.omega,
-            psi: s.psi,
-            generalized_force: applied.output.generalized_force,
-            error: now.output.error,
-            contact_force,
-            thrusts: applied.thrusts,
-            max_curvature: geom.max_curvature,
-        })
+        sample_of(
+            &self.plant,
+            &self.law,
+            &self.rotors,
+            &applied.thrusts,
+            &applied.tau_omega,
+        )
     }
 
     /// Runs from the current time to `duration` (s), calling `on_sample` at
@@ -466,9 +445,66 @@ fn positive(v: f64) -> bool {
     v.is_finite() && v > 0.0
 }
 
+/// The record of a plant's current instant under thrusts `thrusts` (N),
+/// whose generalized force is `tau_omega` (ω coordinates): the error and the
+/// generalized force in `law`'s coordinates (τ = Gᵀ A f), and the contact
+/// force those rotors imply.
+pub fn sample_of<T: crate::terrain::Terrain>(
+    plant: &Plant<T>,
+    law: &Law,
+    rotors: &RotorGeometry,
+    thrusts: &Vector6<f64>,
+    tau_omega: &Vector3<f64>,
+) -> Result<Sample, SimulationError> {
+    let t = plant.t;
+    let plant_err = |source| SimulationError::Plant { t, source };
+    let s = plant.state;
+    let (geom, terms) = plant.evaluate(&s).map_err(plant_err)?;
+    let out = law.evaluate_with_terms(
+        &plant.body,
+        &LawInput {
+            t,
+            geom: &geom,
+            q: &s.q,
+            omega: &s.omega,
+            psi: s.psi,
+            integral: &Vector3::zeros(),
+        },
+        &terms,
+    );
+    let omega_dot = plant
+        .angular_acceleration(&geom, &terms, tau_omega, t)
+        .map_err(plant_err)?;
+    let red = plant
+        .body
+        .reduced(&geom, &terms, Coordinates::AngularVelocity, &s.omega);
+    let v_dot = red.velocity_rate(&omega_dot);
+    let g_p = rotors.wrench(&s.q, thrusts);
+    let contact_force = plant.body.contact_force(
+        &geom,
+        &terms,
+        &v_dot.fixed_rows::<3>(0).into(),
+        &g_p.fixed_rows::<3>(0).into(),
+    );
+    Ok(Sample {
+        t,
+        contact: geom.contact,
+        centre: geom.centre(),
+        omega: s.omega,
+        psi: s.psi,
+        generalized_force: out.g.transpose() * g_p,
+        error: out.error,
+        contact_force,
+        thrusts: *thrusts,
+        max_curvature: geom.max_curvature,
+    })
+}
+
 /// The figures `rollo sim` prints.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Summary {
+    /// The axes the error figures cover.
+    pub tracked: [bool; 3],
     /// |e| at the last sample.
     pub final_error: f64,
     /// max |e| over the run.
@@ -499,15 +535,25 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// Computes the summary of a run's samples (at least one).
-    pub fn of(samples: &[Sample], settle_fraction: f64) -> Option<Self> {
+    /// Computes the summary of a run's samples (at least one). The error
+    /// figures are norms over the `tracked` axes (see [`Law::tracked_axes`]):
+    /// an axis without feedback is not tracked, by design, and its drift is
+    /// not a tracking error.
+    pub fn of(samples: &[Sample], settle_fraction: f64, tracked: [bool; 3]) -> Option<Self> {
         let first = samples.first()?;
         let last = samples.last()?;
-        let e0 = first.error.norm();
+        let norm = |s: &Sample| {
+            (0..3)
+                .filter(|&i| tracked[i])
+                .map(|i| s.error[i] * s.error[i])
+                .sum::<f64>()
+                .sqrt()
+        };
+        let e0 = norm(first);
         let band = settle_fraction * e0;
         let mut settle_index = Some(samples.len() - 1);
         for (i, s) in samples.iter().enumerate().rev() {
-            if s.error.norm() > band {
+            if norm(s) > band {
                 settle_index = if i + 1 < samples.len() {
                     Some(i + 1)
                 } else {
@@ -519,22 +565,20 @@ impl Summary {
         }
         let settle_time = settle_index.map(|i| samples[i].t);
         let max_error_after_settle = settle_index.map_or(f64::NAN, |i| {
-            samples[i..]
-                .iter()
-                .map(|s| s.error.norm())
-                .fold(0.0, f64::max)
+            samples[i..].iter().map(norm).fold(0.0, f64::max)
         });
         let fold = |f: &dyn Fn(&Sample) -> f64, init: f64, m: fn(f64, f64) -> f64| {
             samples.iter().map(f).fold(init, m)
         };
         Some(Self {
-            final_error: last.error.norm(),
-            peak_error: fold(&|s| s.error.norm(), 0.0, f64::max),
+            tracked,
+            final_error: norm(last),
+            peak_error: fold(&norm, 0.0, f64::max),
             initial_error: e0,
             settle_time,
             settle_fraction,
             max_error_after_settle,
-            rms_error: (samples.iter().map(|s| s.error.norm_squared()).sum::<f64>()
+            rms_error: (samples.iter().map(|s| norm(s).powi(2)).sum::<f64>()
                 / samples.len() as f64)
                 .sqrt(),
             peak_generalized_force: fold(&|s| s.generalized_force.norm(), 0.0, f64::max),

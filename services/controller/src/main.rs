@@ -1,0 +1,5 @@
+//! `rollo-controller --run RUN.toml`: the controller process (also `rollo service controller`).
+
+fn main() -> std::process::ExitCode {
+    rollo_runtime::lifecycle::service_main("controller", rollo_controller::run)
+}

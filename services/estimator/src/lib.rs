@@ -1,0 +1,343 @@
+//! The estimator process: a complementary estimator of the rolling sphere's
+//! state from the IMU, the rolling constraint and the pose fixes.
+//!
+//! Per IMU sample k (woken by the IMU event, never polling):
+//! - orientation: q̂ ← q̂ ⊗ Exp(½(g_{k−1} + g_k) Δt) from the gyro (body frame);
+//! - contact point: Heun's method on the rolling constraint ṙ_m = S₃⁺ R ω × n
+//!   with ω = R(q̂) g at both ends, on the terrain of the run;
+//! - ψ: trapezoidal ∫ n·ω;
+//! - at a pose fix of the same sample: the contact point that puts the
+//!   centre at the fixed position (Newton on r_C + R n(r_C) = r_P) and the
+//!   fixed orientation are blended in with gain K = Q/(Q + σ²), Q the
+//!   propagation variance since the last fix; a noiseless fix (σ = 0) is
+//!   taken as it is, so with noiseless sensors the estimate is the true state
+//!   at every fix, to rounding.
+//!
+//! A full error-state filter comes with its own issue.
+
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use nalgebra::{Matrix2, UnitQuaternion, Vector2, Vector3};
+use rollo_interfaces::{Header, ImuSample, PositionFix, StateEstimate, estimate_flags, topics};
+use rollo_model::geometry::ContactGeometry;
+use rollo_model::terrain::{AnalyticTerrain, Terrain};
+use rollo_runtime::clock::now_ns;
+use rollo_runtime::config::RunConfig;
+use rollo_runtime::histogram::Latency;
+use rollo_runtime::ipc::{SetNode, wait_event};
+use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::results::ServiceResult;
+use rollo_runtime::validate;
+
+/// The estimate between samples.
+#[derive(Debug, Clone, Copy)]
+struct Estimate {
+    t: f64,
+    contact: Vector2<f64>,
+    q: UnitQuaternion<f64>,
+    gyro: Vector3<f64>,
+    psi: f64,
+    /// Propagation variance since the last fix (position m², orientation rad²).
+    var_pos: f64,
+    var_rot: f64,
+}
+
+/// The complementary estimator, free of IPC.
+#[derive(Debug, Clone)]
+pub struct Complementary {
+    terrain: AnalyticTerrain,
+    radius: f64,
+    margin: f64,
+    gyro_noise: f64,
+    state: Option<Estimate>,
+}
+
+/// What one update produced.
+#[derive(Debug, Clone, Copy)]
+pub struct Output {
+    /// Contact point (m, inertial).
+    pub contact: Vector3<f64>,
+    /// Centre (m, inertial).
+    pub centre: Vector3<f64>,
+    /// Orientation.
+    pub q: UnitQuaternion<f64>,
+    /// ω (rad/s, inertial).
+    pub omega: Vector3<f64>,
+    /// Contact velocity (m/s).
+    pub contact_velocity: Vector2<f64>,
+    /// ψ (rad).
+    pub psi: f64,
+    /// Variances: position (m²), orientation (rad²).
+    pub var_pos: f64,
+    /// Orientation variance (rad²).
+    pub var_rot: f64,
+}
+
+impl Complementary {
+    /// An estimator on `terrain` for a sphere of `radius` (m).
+    pub fn new(terrain: AnalyticTerrain, radius: f64, margin: f64, gyro_noise: f64) -> Self {
+        Self {
+            terrain,
+            radius,
+            margin,
+            gyro_noise,
+            state: None,
+        }
+    }
+
+    fn geometry(&self, c: &Vector2<f64>) -> Result<ContactGeometry> {
+        let jet = self.terrain.jet(c.x, c.y)?;
+        Ok(ContactGeometry::new(
+            c.x,
+            c.y,
+            &jet,
+            self.radius,
+            self.margin,
+        )?)
+    }
+
+    /// The contact point under a centre at `p` (m): Newton on
+    /// [x, y] + R n_xy(x, y) = p_xy, whose Jacobian is the top of S₃.
+    pub fn contact_under(&self, p: &Vector3<f64>) -> Result<Vector2<f64>> {
+        let mut c = Vector2::new(p.x, p.y);
+        for _ in 0..20 {
+            let g = self.geometry(&c)?;
+            let f = Vector2::new(
+                c.x + self.radius * g.n.x - p.x,
+                c.y + self.radius * g.n.y - p.y,
+            );
+            let j = Matrix2::new(g.s3[(0, 0)], g.s3[(0, 1)], g.s3[(1, 0)], g.s3[(1, 1)]);
+            let step = j
+                .lu()
+                .solve(&f)
+                .context("contact projection: singular S₃")?;
+            c -= step;
+            if step.norm() < 1e-14 * (1.0 + c.norm()) {
+                break;
+            }
+        }
+        Ok(c)
+    }
+
+    fn contact_rate(&self, c: &Vector2<f64>, omega: &Vector3<f64>) -> Result<Vector2<f64>> {
+        Ok(self.geometry(c)?.contact_velocity(omega))
+    }
+
+    /// Processes one IMU sample with the fix of the same instant, if any.
+    /// `None` until the first fix arrives.
+    pub fn update(&mut self, imu: &ImuSample, fix: Option<&PositionFix>) -> Result<Option<Output>> {
+        let gyro = Vector3::from(imu.gyro);
+        let t = imu.sample_time_s;
+        let mut est = match self.state {
+            None => {
+                let Some(fix) = fix else { return Ok(None) };
+                let q = quaternion(&fix.orientation);
+                let contact = self.contact_under(&Vector3::from(fix.position))?;
+                Estimate {
+                    t,
+                    contact,
+                    q,
+                    gyro,
+                    psi: 0.0,
+                    var_pos: 0.0,
+                    var_rot: 0.0,
+                }
+            }
+            Some(prev) => {
+                let dt = t - prev.t;
+                let w_prev = prev.q * prev.gyro;
+                let q = prev.q * UnitQuaternion::from_scaled_axis(0.5 * (prev.gyro + gyro) * dt);
+                let w_now = q * gyro;
+                let v0 = self.contact_rate(&prev.contact, &w_prev)?;
+                let pred = prev.contact + v0 * dt;
+                let v1 = self.contact_rate(&pred, &w_now)?;
+                let contact = prev.contact + 0.5 * (v0 + v1) * dt;
+                let n0 = self.geometry(&prev.contact)?.n;
+                let n1 = self.geometry(&contact)?.n;
+                let psi = prev.psi + 0.5 * (n0.dot(&w_prev) + n1.dot(&w_now)) * dt;
+                let q_var = (self.gyro_noise * dt).powi(2);
+                Estimate {
+                    t,
+                    contact,
+                    q,
+                    gyro,
+                    psi,
+                    var_pos: prev.var_pos + q_var * self.radius * self.radius,
+                    var_rot: prev.var_rot + q_var,
+                }
+            }
+        };
+        if let Some(fix) = fix
+            && self.state.is_some()
+        {
+            let fixed = self.contact_under(&Vector3::from(fix.position))?;
+            let rp = fix.position_std_m.powi(2);
+            let k = gain(est.var_pos, rp);
+            est.contact = if k >= 1.0 {
+                fixed
+            } else {
+                est.contact + k * (fixed - est.contact)
+            };
+            est.var_pos *= 1.0 - k;
+            if fix.has_orientation == 1 {
+                let qf = quaternion(&fix.orientation);
+                let k = gain(est.var_rot, fix.orientation_std_rad.powi(2));
+                est.q = blend(&est.q, &qf, k);
+                est.var_rot *= 1.0 - k;
+            }
+        }
+        self.state = Some(est);
+        let g = self.geometry(&est.contact)?;
+        let omega = est.q * gyro;
+        Ok(Some(Output {
+            contact: g.contact,
+            centre: g.centre(),
+            q: est.q,
+            omega,
+            contact_velocity: g.contact_velocity(&omega),
+            psi: est.psi,
+            var_pos: est.var_pos,
+            var_rot: est.var_rot,
+        }))
+    }
+}
+
+/// The blend gain Q/(Q + R); a noiseless measurement (R = 0) gets gain 1.
+fn gain(q: f64, r: f64) -> f64 {
+    if r <= 0.0 { 1.0 } else { q / (q + r) }
+}
+
+/// q ⊗ Exp(k · Log(q⁻¹ ⊗ target)): the fraction k of the rotation from q to
+/// target (k = 1 gives target exactly). Not nalgebra's slerp, which returns
+/// q unchanged for nearby quaternions and panics when they are nearly equal.
+fn blend(q: &UnitQuaternion<f64>, target: &UnitQuaternion<f64>, k: f64) -> UnitQuaternion<f64> {
+    if k >= 1.0 {
+        return *target;
+    }
+    let delta = (q.inverse() * target).scaled_axis();
+    q * UnitQuaternion::from_scaled_axis(k * delta)
+}
+
+fn quaternion(q: &[f64; 4]) -> UnitQuaternion<f64> {
+    UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
+}
+
+/// Runs the estimator process until termination.
+pub fn run(cfg: &RunConfig) -> Result<()> {
+    let started = now_ns();
+    let scenario = cfg.scenario.build(&cfg.scenario_name)?;
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("estimator"));
+    let node = SetNode::new(&cfg.prefix, "estimator")?;
+    let imu_sub = node.subscriber::<ImuSample>(topics::IMU)?;
+    let fix_sub = node.subscriber::<PositionFix>(topics::POSITION)?;
+    let imu_listener = node.listener(topics::IMU)?;
+    let est_pub = node.publisher::<StateEstimate>(topics::ESTIMATE)?;
+    let est_notify = node.notifier(topics::ESTIMATE)?;
+    let mut filter = Complementary::new(
+        scenario.terrain.clone(),
+        scenario.body.radius,
+        scenario.concavity_margin,
+        cfg.deployment.estimator.assumed_gyro_noise_std,
+    );
+    let id = cfg.deployment.estimator.estimator_id;
+    let _epoch = ready_and_wait_for_start("estimator")?;
+    let mut seq = 0u64;
+    let mut rejected = 0u64;
+    let mut stale = 0u64;
+    let mut waiting = 0u64;
+    let mut last_imu_seq = 0u64;
+    let mut fixes: Vec<PositionFix> = Vec::with_capacity(8);
+    let mut compute = Latency::new();
+    let mut failure = None;
+    while !terminating() {
+        if !wait_event(&imu_listener, Duration::from_millis(100)) {
+            // timeouts and signals: look again (samples may also be there without an event)
+        }
+        while let Some(f) = fix_sub.receive().context("receiving position fix")? {
+            let f = *f;
+            let ok = validate::finite(&f.position)
+                && (f.has_orientation == 0 || validate::unit_quaternion(&f.orientation))
+                && f.position_std_m.is_finite()
+                && f.orientation_std_rad.is_finite();
+            if !ok {
+                rejected += 1;
+                continue;
+            }
+            if fixes.len() == fixes.capacity() {
+                fixes.remove(0);
+            }
+            fixes.push(f);
+        }
+        while let Some(s) = imu_sub.receive().context("receiving IMU sample")? {
+            let imu = *s;
+            let t0 = now_ns();
+            if !(validate::finite(&imu.gyro)
+                && validate::finite(&imu.accel)
+                && imu.sample_time_s.is_finite())
+            {
+                rejected += 1;
+                continue;
+            }
+            if imu.header.sequence <= last_imu_seq {
+                stale += 1;
+                continue;
+            }
+            last_imu_seq = imu.header.sequence;
+            let fix = fixes
+                .iter()
+                .rev()
+                .find(|f| f.header.origin_ns == imu.header.origin_ns)
+                .copied();
+            let out = match filter.update(&imu, fix.as_ref()) {
+                Ok(Some(o)) => o,
+                Ok(None) => {
+                    waiting += 1;
+                    continue;
+                }
+                Err(e) => {
+                    failure = Some(format!("{e:#}"));
+                    break;
+                }
+            };
+            seq += 1;
+            let now = now_ns();
+            est_pub
+                .send_copy(StateEstimate {
+                    header: Header::new(seq, now, imu.header.origin_ns),
+                    sample_time_s: imu.sample_time_s,
+                    contact: out.contact.into(),
+                    centre: out.centre.into(),
+                    orientation: [out.q.w, out.q.i, out.q.j, out.q.k],
+                    omega: out.omega.into(),
+                    contact_velocity: out.contact_velocity.into(),
+                    psi: out.psi,
+                    position_variance: [out.var_pos, out.var_pos, out.var_rot],
+                    orientation_variance: [out.var_rot; 3],
+                    omega_variance: [cfg.deployment.estimator.assumed_gyro_noise_std.powi(2); 3],
+                    flags: estimate_flags::ALL_VALID,
+                    estimator_id: id,
+                })
+                .context("publishing estimate")?;
+            est_notify.notify().context("notifying estimate")?;
+            compute.record_ns(now_ns() - t0);
+        }
+        if failure.is_some() {
+            break;
+        }
+    }
+    let mut r = ServiceResult::new("estimator", realtime);
+    r.count("estimates", seq);
+    r.count("rejected_inputs", rejected);
+    r.count("stale_inputs", stale);
+    r.count("samples_before_first_fix", waiting);
+    r.histogram("update_compute", &compute);
+    if let Some(f) = &failure {
+        r.notes.push(f.clone());
+    }
+    r.write(&cfg.out_dir, started)?;
+    if let Some(f) = failure {
+        anyhow::bail!(f);
+    }
+    Ok(())
+}

@@ -1,0 +1,326 @@
+//! The deployment configuration: one TOML describes the set (processes,
+//! cores, priorities, rates, sensors, staleness bounds). Unknown keys are
+//! errors that name the file, line and key.
+//!
+//! ```
+//! use rollo_runtime::config::Deployment;
+//! let d: Deployment = Deployment::parse("period_us = 500\n[controller]\nphase_us = 100\n", "x.toml").unwrap();
+//! assert_eq!(d.period_us, 500);
+//! let err = Deployment::parse("[controller]\nphase = 1\n", "x.toml").unwrap_err().to_string();
+//! assert!(err.contains("x.toml") && err.contains("phase"));
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::rt::RealtimePlan;
+use crate::scenario::ScenarioConfig;
+
+/// The names of the processes of the set, in start order.
+pub const PROCESSES: [&str; 5] = [
+    "terrain-map",
+    "plant",
+    "estimator",
+    "controller",
+    "allocator",
+];
+
+/// Plant settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    /// RK4 substeps per period.
+    pub substeps: u32,
+    /// Gyro white noise, standard deviation per sample (rad/s).
+    pub gyro_noise_std: f64,
+    /// Gyro bias (rad/s, body).
+    pub gyro_bias: [f64; 3],
+    /// Accelerometer white noise, standard deviation per sample (m/s²).
+    pub accel_noise_std: f64,
+    /// Accelerometer bias (m/s², body).
+    pub accel_bias: [f64; 3],
+    /// Pose-fix rate (Hz); must divide the control rate.
+    pub fix_rate_hz: f64,
+    /// Pose-fix position noise, standard deviation per axis (m).
+    pub fix_position_std: f64,
+    /// Pose-fix orientation noise, standard deviation per axis (rad).
+    pub fix_orientation_std: f64,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        Self {
+            substeps: 10,
+            gyro_noise_std: 0.0,
+            gyro_bias: [0.0; 3],
+            accel_noise_std: 0.0,
+            accel_bias: [0.0; 3],
+            fix_rate_hz: 50.0,
+            fix_position_std: 0.0,
+            fix_orientation_std: 0.0,
+            seed: 1,
+        }
+    }
+}
+
+/// Estimator settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// Identity published in every estimate.
+    pub estimator_id: u32,
+    /// Gyro noise density assumed for the blend gains (rad/s per sample).
+    pub assumed_gyro_noise_std: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            estimator_id: 1,
+            assumed_gyro_noise_std: 1e-4,
+        }
+    }
+}
+
+/// How the controller obtains the terrain jet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TerrainQueryMode {
+    /// Ask for the jet at the contact point predicted for the next cycle,
+    /// after publishing; use the answer's Taylor expansion next cycle. No
+    /// wake-up on the critical path.
+    Predicted,
+    /// Ask for the jet at the estimated contact point inside the cycle and
+    /// wait for it (up to the terrain deadline).
+    Exact,
+}
+
+/// Controller settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerConfig {
+    /// Offset of the controller's cycle after the plant's tick (µs): set just
+    /// after the estimate is expected.
+    pub phase_us: u64,
+    /// Deadline of a terrain answer inside the cycle (µs).
+    pub terrain_deadline_us: u64,
+    /// Terrain query mode (lockstep always uses `exact`).
+    pub terrain_query: TerrainQueryMode,
+    /// An estimate older than this many cycles is stale: the controller holds.
+    pub stale_estimate_cycles: u64,
+    /// Spin this long before each deadline (µs); 0 = pure sleep (production).
+    pub spin_margin_us: u64,
+    /// Largest distance between the queried and the estimated contact point
+    /// for which the answer's Taylor expansion is used (m).
+    pub max_taylor_distance_m: f64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            phase_us: 250,
+            terrain_deadline_us: 300,
+            terrain_query: TerrainQueryMode::Predicted,
+            stale_estimate_cycles: 20,
+            spin_margin_us: 0,
+            max_taylor_distance_m: 0.05,
+        }
+    }
+}
+
+/// Allocator settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AllocatorConfig {
+    /// A wrench request older than this many cycles is stale: safe output.
+    pub stale_wrench_cycles: u64,
+}
+
+impl Default for AllocatorConfig {
+    fn default() -> Self {
+        Self {
+            stale_wrench_cycles: 20,
+        }
+    }
+}
+
+/// The deployment: everything about the set except the scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Deployment {
+    /// Control period (µs).
+    pub period_us: u64,
+    /// Per-process pinning and priority, by process name.
+    pub processes: BTreeMap<String, RealtimePlan>,
+    /// Plant settings.
+    pub plant: PlantConfig,
+    /// Estimator settings.
+    pub estimator: EstimatorConfig,
+    /// Controller settings.
+    pub controller: ControllerConfig,
+    /// Allocator settings.
+    pub allocator: AllocatorConfig,
+}
+
+impl Default for Deployment {
+    fn default() -> Self {
+        Self {
+            period_us: 1000,
+            processes: BTreeMap::new(),
+            plant: PlantConfig::default(),
+            estimator: EstimatorConfig::default(),
+            controller: ControllerConfig::default(),
+            allocator: AllocatorConfig::default(),
+        }
+    }
+}
+
+impl Deployment {
+    /// Parses a deployment TOML; errors name `origin`, the line and the key.
+    pub fn parse(text: &str, origin: &str) -> Result<Self> {
+        let d: Self = toml::from_str(text).map_err(|e| anyhow!("{origin}: {e}"))?;
+        d.validate().map_err(|e| anyhow!("{origin}: {e}"))?;
+        Ok(d)
+    }
+
+    /// Loads a deployment file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading deployment file {}", path.display()))?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Checks ranges; each error names the key.
+    pub fn validate(&self) -> Result<()> {
+        if !(10..=1_000_000).contains(&self.period_us) {
+            bail!(
+                "key `period_us`: {} µs is outside 10 µs – 1 s",
+                self.period_us
+            );
+        }
+        for name in self.processes.keys() {
+            if !PROCESSES.contains(&name.as_str()) {
+                bail!(
+                    "key `processes.{name}`: no such process (known: {})",
+                    PROCESSES.join(", ")
+                );
+            }
+        }
+        for (name, p) in &self.processes {
+            if !(0..=99).contains(&p.priority) {
+                bail!(
+                    "key `processes.{name}.priority`: {} is outside 0–99",
+                    p.priority
+                );
+            }
+        }
+        if self.plant.substeps == 0 {
+            bail!("key `plant.substeps`: must be at least 1");
+        }
+        let rate = 1e6 / self.period_us as f64;
+        let ratio = rate / self.plant.fix_rate_hz;
+        let positive = self.plant.fix_rate_hz.is_finite() && self.plant.fix_rate_hz > 0.0;
+        if !positive || (ratio - ratio.round()).abs() > 1e-9 || ratio < 1.0 {
+            bail!(
+                "key `plant.fix_rate_hz`: {} Hz must be positive and divide the control rate {rate} Hz",
+                self.plant.fix_rate_hz
+            );
+        }
+        for (key, v) in [
+            ("plant.gyro_noise_std", self.plant.gyro_noise_std),
+            ("plant.accel_noise_std", self.plant.accel_noise_std),
+            ("plant.fix_position_std", self.plant.fix_position_std),
+            ("plant.fix_orientation_std", self.plant.fix_orientation_std),
+            (
+                "estimator.assumed_gyro_noise_std",
+                self.estimator.assumed_gyro_noise_std,
+            ),
+            (
+                "controller.max_taylor_distance_m",
+                self.controller.max_taylor_distance_m,
+            ),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("key `{key}`: must be finite and non-negative, got {v}");
+            }
+        }
+        if self.controller.stale_estimate_cycles == 0 || self.allocator.stale_wrench_cycles == 0 {
+            bail!(
+                "keys `controller.stale_estimate_cycles`, `allocator.stale_wrench_cycles`: must be at least 1"
+            );
+        }
+        if self.controller.phase_us >= self.period_us {
+            bail!(
+                "key `controller.phase_us`: {} µs must be below the period {} µs",
+                self.controller.phase_us,
+                self.period_us
+            );
+        }
+        Ok(())
+    }
+
+    /// The plan of process `name` (default: no pinning, normal scheduler).
+    pub fn plan(&self, name: &str) -> RealtimePlan {
+        self.processes.get(name).copied().unwrap_or_default()
+    }
+}
+
+/// Everything one run of the set needs: written by the launcher into the run
+/// folder as `run.toml`, read by every process.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The set's prefix (iceoryx2 domain and service-name prefix).
+    pub prefix: String,
+    /// Where every process writes its results.
+    pub out_dir: PathBuf,
+    /// Lockstep (deterministic, as fast as the chain) or real time.
+    pub lockstep: bool,
+    /// Run duration (s).
+    pub duration_s: f64,
+    /// Scenario name.
+    pub scenario_name: String,
+    /// The deployment.
+    pub deployment: Deployment,
+    /// The scenario.
+    pub scenario: ScenarioConfig,
+}
+
+impl RunConfig {
+    /// Loads a run file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading run file {}", path.display()))?;
+        let c: Self = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        c.deployment
+            .validate()
+            .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        Ok(c)
+    }
+
+    /// Writes it.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        std::fs::write(path, toml::to_string(self)?)
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// The period (ns).
+    pub fn period_ns(&self) -> u64 {
+        self.deployment.period_us * 1000
+    }
+
+    /// The period (s).
+    pub fn period_s(&self) -> f64 {
+        self.deployment.period_us as f64 * 1e-6
+    }
+
+    /// Number of plant steps in the run.
+    pub fn steps(&self) -> u64 {
+        (self.duration_s / self.period_s()).round() as u64
+    }
+}

@@ -1,0 +1,268 @@
+//! iceoryx2 set-up under a prefix.
+//!
+//! The prefix is both the iceoryx2 domain (`config.global.prefix`, so every
+//! shared-memory file and socket of the set is named after it and two sets
+//! never share a resource) and the first segment of every service name.
+//! iceoryx2's own signal handling is disabled: [`crate::lifecycle`] owns
+//! SIGTERM/SIGINT.
+
+use std::time::Duration;
+
+use anyhow::{Context, Result, anyhow};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use rollo_interfaces::service_name;
+
+/// The iceoryx2 service flavour of the set: inter-process.
+pub type Svc = ipc::Service;
+/// A publisher of `T`.
+pub type Pub<T> = Publisher<Svc, T, ()>;
+/// A subscriber of `T`.
+pub type Sub<T> = Subscriber<Svc, T, ()>;
+/// A notifier.
+pub type Notify = Notifier<Svc>;
+/// A listener.
+pub type Listen = Listener<Svc>;
+/// A request–response client asking `Q`, answered with `A`.
+pub type Client<Q, A> = iceoryx2::port::client::Client<Svc, Q, (), A, ()>;
+/// A request awaiting its answers.
+pub type Pending<Q, A> = iceoryx2::pending_response::PendingResponse<Svc, Q, (), A, ()>;
+
+/// The set's iceoryx2 configuration for `prefix`.
+pub fn config_for(prefix: &str) -> Result<Config> {
+    let mut config = Config::global_config().clone();
+    let domain = format!("{}_", sanitize(prefix));
+    config.global.prefix = FileName::new(domain.as_bytes())
+        .map_err(|e| anyhow!("prefix `{prefix}` is not usable as a file name: {e:?}"))?;
+    Ok(config)
+}
+
+/// Characters allowed in a domain prefix; others become `_`.
+fn sanitize(prefix: &str) -> String {
+    prefix
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// A node of the set, with the prefix it serves under.
+pub struct SetNode {
+    /// The iceoryx2 node.
+    pub node: Node<Svc>,
+    /// The set's prefix.
+    pub prefix: String,
+}
+
+impl std::fmt::Debug for SetNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SetNode")
+            .field("prefix", &self.prefix)
+            .finish()
+    }
+}
+
+/// Limits of every pub-sub service of the set: several publishers may open
+/// a topic (so a second estimator can be detected rather than mixed), a few
+/// observers may subscribe.
+const MAX_PUBLISHERS: usize = 4;
+const MAX_SUBSCRIBERS: usize = 8;
+const MAX_NODES: usize = 16;
+
+impl SetNode {
+    /// A node named `name` under `prefix`.
+    pub fn new(prefix: &str, name: &str) -> Result<Self> {
+        let config = config_for(prefix)?;
+        let node = NodeBuilder::new()
+            .name(&NodeName::new(name).map_err(|e| anyhow!("node name `{name}`: {e:?}"))?)
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Svc>()
+            .map_err(|e| anyhow!("creating iceoryx2 node `{name}` under `{prefix}`: {e:?}"))?;
+        Ok(Self {
+            node,
+            prefix: prefix.to_string(),
+        })
+    }
+
+    fn name(&self, topic: &str) -> Result<ServiceName> {
+        let full = service_name(&self.prefix, topic);
+        ServiceName::new(&full).map_err(|e| anyhow!("service name `{full}`: {e:?}"))
+    }
+
+    /// A publisher of `T` on `topic` (history 1: a late subscriber gets the last sample).
+    pub fn publisher<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<Publisher<Svc, T, ()>> {
+        let service = self
+            .node
+            .service_builder(&self.name(topic)?)
+            .publish_subscribe::<T>()
+            .history_size(1)
+            .subscriber_max_buffer_size(16)
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| anyhow!("opening service `{topic}`: {e:?}"))?;
+        service
+            .publisher_builder()
+            .create()
+            .map_err(|e| anyhow!("creating publisher on `{topic}`: {e:?}"))
+    }
+
+    /// A subscriber of `T` on `topic`.
+    pub fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<Subscriber<Svc, T, ()>> {
+        let service = self
+            .node
+            .service_builder(&self.name(topic)?)
+            .publish_subscribe::<T>()
+            .history_size(1)
+            .subscriber_max_buffer_size(16)
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| anyhow!("opening service `{topic}`: {e:?}"))?;
+        service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| anyhow!("creating subscriber on `{topic}`: {e:?}"))
+    }
+
+    fn event(
+        &self,
+        topic: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>> {
+        self.node
+            .service_builder(&self.name(topic)?)
+            .event()
+            .max_notifiers(MAX_PUBLISHERS)
+            .max_listeners(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| anyhow!("opening event service `{topic}`: {e:?}"))
+    }
+
+    /// A notifier on the event service of `topic`.
+    pub fn notifier(&self, topic: &str) -> Result<Notifier<Svc>> {
+        self.event(topic)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow!("creating notifier on `{topic}`: {e:?}"))
+    }
+
+    /// A listener on the event service of `topic`.
+    pub fn listener(&self, topic: &str) -> Result<Listener<Svc>> {
+        self.event(topic)?
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow!("creating listener on `{topic}`: {e:?}"))
+    }
+
+    /// The request–response service of `topic`.
+    pub fn request_response<Q, A>(
+        &self,
+        topic: &str,
+    ) -> Result<iceoryx2::service::port_factory::request_response::PortFactory<Svc, Q, (), A, ()>>
+    where
+        Q: std::fmt::Debug + ZeroCopySend + Copy + 'static,
+        A: std::fmt::Debug + ZeroCopySend + Copy + 'static,
+    {
+        self.node
+            .service_builder(&self.name(topic)?)
+            .request_response::<Q, A>()
+            .max_clients(MAX_SUBSCRIBERS)
+            .max_servers(2)
+            .max_nodes(MAX_NODES)
+            .max_active_requests_per_client(4)
+            .max_response_buffer_size(2)
+            .enable_safe_overflow_for_requests(true)
+            .enable_safe_overflow_for_responses(true)
+            .open_or_create()
+            .map_err(|e| anyhow!("opening request-response service `{topic}`: {e:?}"))
+    }
+}
+
+/// Blocks on `listener` until an event or `timeout`; returns whether an
+/// event arrived. Interrupted waits (signals) return `false`.
+pub fn wait_event(listener: &Listener<Svc>, timeout: Duration) -> bool {
+    let mut got = false;
+    match listener.timed_wait(|_| got = true, timeout) {
+        Ok(n) => got || n > 0,
+        Err(_) => false,
+    }
+}
+
+/// Removes the resources of dead nodes under `prefix` (iceoryx2's dead-node
+/// cleanup). Returns how many dead nodes were cleaned.
+pub fn cleanup_dead_nodes(prefix: &str) -> Result<usize> {
+    let config = config_for(prefix)?;
+    let mut cleaned = 0;
+    Node::<Svc>::list(&config, |state| {
+        if let NodeState::Dead(view) = state
+            && view.try_remove_stale_resources().is_ok()
+        {
+            cleaned += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .context("listing iceoryx2 nodes")?;
+    Ok(cleaned)
+}
+
+/// Number of nodes of the set that are alive under `prefix`.
+pub fn alive_nodes(prefix: &str) -> Result<usize> {
+    let config = config_for(prefix)?;
+    let mut n = 0;
+    Node::<Svc>::list(&config, |state| {
+        if let NodeState::Alive(_) = state {
+            n += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .context("listing iceoryx2 nodes")?;
+    Ok(n)
+}
+
+/// Every file iceoryx2 left for `prefix` under /dev/shm and its root
+/// directory (for the "nothing left behind" checks).
+pub fn leftover_files(prefix: &str) -> Vec<std::path::PathBuf> {
+    let domain = format!("{}_", sanitize(prefix));
+    let mut out = Vec::new();
+    let config = Config::global_config();
+    let root = std::path::PathBuf::from(config.global.root_path().to_string());
+    for dir in [std::path::PathBuf::from("/dev/shm"), root] {
+        walk(&dir, &domain, &mut out);
+    }
+    out
+}
+
+fn walk(dir: &std::path::Path, domain: &str, out: &mut Vec<std::path::PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().to_string();
+        if p.is_dir() {
+            walk(&p, domain, out);
+        } else if name.starts_with(domain) {
+            out.push(p);
+        }
+    }
+}

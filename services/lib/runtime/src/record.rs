@@ -1,0 +1,127 @@
+//! Run records: `trajectory.csv` in the columns of `rollo sim`.
+
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use rollo_model::simulation::Sample;
+
+/// The columns of `trajectory.csv`, in order (SI units).
+pub const CSV_COLUMNS: [&str; 26] = [
+    "t",
+    "x_c",
+    "y_c",
+    "z_c",
+    "p_x",
+    "p_y",
+    "p_z",
+    "w_x",
+    "w_y",
+    "w_z",
+    "psi",
+    "tau_1",
+    "tau_2",
+    "tau_3",
+    "lambda_n",
+    "e_1",
+    "e_2",
+    "e_3",
+    "lambda_t",
+    "f_1",
+    "f_2",
+    "f_3",
+    "f_4",
+    "f_5",
+    "f_6",
+    "kappa_max",
+];
+
+/// Writes samples as `trajectory.csv` rows.
+pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
+    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(f);
+    writeln!(w, "{}", CSV_COLUMNS.join(","))?;
+    for s in samples {
+        let mut row = vec![
+            s.t,
+            s.contact.x,
+            s.contact.y,
+            s.contact.z,
+            s.centre.x,
+            s.centre.y,
+            s.centre.z,
+            s.omega.x,
+            s.omega.y,
+            s.omega.z,
+            s.psi,
+            s.generalized_force.x,
+            s.generalized_force.y,
+            s.generalized_force.z,
+            s.contact_force.normal,
+            s.error.x,
+            s.error.y,
+            s.error.z,
+            s.contact_force.tangential,
+        ];
+        row.extend(s.thrusts.iter());
+        row.push(s.max_curvature);
+        // `{:?}` prints the shortest representation that round-trips exactly.
+        let line: Vec<String> = row.iter().map(|v| format!("{v:?}")).collect();
+        writeln!(w, "{}", line.join(","))?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Reads a `trajectory.csv` back into samples (bit-exact: the writer prints
+/// round-trip representations). Errors name the file and line.
+pub fn read_csv(path: &Path) -> Result<Vec<Sample>> {
+    use nalgebra::{Vector3, Vector6};
+    use rollo_model::dynamics::ContactForce;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines().enumerate();
+    let header = lines
+        .next()
+        .map(|(_, l)| l)
+        .ok_or_else(|| anyhow::anyhow!("{}: empty file", path.display()))?;
+    if header != CSV_COLUMNS.join(",") {
+        anyhow::bail!("{}: line 1: unexpected header `{header}`", path.display());
+    }
+    let mut out = Vec::new();
+    for (i, line) in lines {
+        let v: Vec<f64> = line
+            .split(',')
+            .map(|x| x.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| anyhow::anyhow!("{}: line {}: {e}", path.display(), i + 1))?;
+        if v.len() != CSV_COLUMNS.len() {
+            anyhow::bail!(
+                "{}: line {}: {} values, expected {}",
+                path.display(),
+                i + 1,
+                v.len(),
+                CSV_COLUMNS.len()
+            );
+        }
+        let normal = v[14];
+        let tangential = v[18];
+        out.push(Sample {
+            t: v[0],
+            contact: Vector3::new(v[1], v[2], v[3]),
+            centre: Vector3::new(v[4], v[5], v[6]),
+            omega: Vector3::new(v[7], v[8], v[9]),
+            psi: v[10],
+            generalized_force: Vector3::new(v[11], v[12], v[13]),
+            error: Vector3::new(v[15], v[16], v[17]),
+            contact_force: ContactForce {
+                lambda: Vector3::zeros(),
+                normal,
+                tangential,
+            },
+            thrusts: Vector6::from_column_slice(&v[19..25]),
+            max_curvature: v[25],
+        });
+    }
+    Ok(out)
+}

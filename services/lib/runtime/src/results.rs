@@ -1,0 +1,80 @@
+//! What each process leaves in the run folder when it stops:
+//! `<name>.json` with its real-time set-up, CPU time, counters and
+//! histograms. The launcher reads them into the run report.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::histogram::Latency;
+use crate::rt::RealtimeReport;
+
+/// A process's results.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct ServiceResult {
+    /// Process name.
+    pub name: String,
+    /// Its PID.
+    pub pid: u32,
+    /// What real-time set-up was applied or refused.
+    pub realtime: RealtimeReport,
+    /// CPU time used (user + system, µs).
+    pub cpu_time_us: u64,
+    /// Wall time from start to stop (µs).
+    pub wall_time_us: u64,
+    /// Counters by name.
+    pub counters: BTreeMap<String, u64>,
+    /// Histograms by name, as (value ns, count) pairs.
+    pub histograms: BTreeMap<String, Vec<(u64, u64)>>,
+    /// Anything worth reading.
+    pub notes: Vec<String>,
+}
+
+impl ServiceResult {
+    /// A result for process `name` with its real-time report.
+    pub fn new(name: &str, realtime: RealtimeReport) -> Self {
+        Self {
+            name: name.into(),
+            pid: std::process::id(),
+            realtime,
+            ..Self::default()
+        }
+    }
+
+    /// Stores a histogram.
+    pub fn histogram(&mut self, name: &str, h: &Latency) {
+        self.histograms.insert(name.into(), h.to_pairs());
+    }
+
+    /// Stores a counter.
+    pub fn count(&mut self, name: &str, v: u64) {
+        self.counters.insert(name.into(), v);
+    }
+
+    /// Writes `<dir>/<name>.json`, stamping CPU time.
+    pub fn write(mut self, dir: &Path, started_ns: u64) -> Result<()> {
+        self.cpu_time_us = crate::rt::process_cpu_time_us();
+        self.wall_time_us = (crate::clock::now_ns().saturating_sub(started_ns)) / 1000;
+        let path = dir.join(format!("{}.json", self.name));
+        std::fs::write(&path, serde_json::to_string_pretty(&self)?)
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// Reads `<dir>/<name>.json`.
+    pub fn read(dir: &Path, name: &str) -> Result<Self> {
+        let path = dir.join(format!("{name}.json"));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    }
+
+    /// A stored histogram (empty if absent).
+    pub fn latency(&self, name: &str) -> Latency {
+        self.histograms
+            .get(name)
+            .map(|p| Latency::from_pairs(p))
+            .unwrap_or_default()
+    }
+}

@@ -1,0 +1,339 @@
+//! The plant process: the model's rolling sphere standing in for the robot.
+//!
+//! Publishes, every period, an [`ImuSample`] (gyro and accelerometer in the
+//! body frame, with the configured bias and noise) and the [`TrueState`];
+//! every `fix_rate_hz` a [`PositionFix`] (centre and orientation, with the
+//! configured noise). Consumes [`RotorCommand`]s: the thrusts f of step k
+//! give the generalized force τ = B(x_k)ᵀ A(q_k) f, held over the step (the
+//! zero-order hold of `rollo sim --control-rate`).
+//!
+//! Two modes:
+//! - **real time**: its own fixed-rate clock. At tick k+1 it takes the newest
+//!   rotor command; if it answers sample k (same origin stamp) the step from
+//!   k to k+1 uses it, else the previous command is held and the late
+//!   command counted.
+//! - **lockstep**: it advances one step when the rotor command for its
+//!   current sample arrives: deterministic, and as fast as the chain.
+//!
+//! It writes `trajectory.csv` (the columns of `rollo sim`, from the true
+//! state) and `plant.json` into the run folder.
+
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use nalgebra::{UnitQuaternion, Vector3, Vector6};
+use rollo_interfaces::{Header, ImuSample, PositionFix, RotorCommand, TrueState, topics};
+use rollo_model::allocation::RotorGeometry;
+use rollo_model::control::Law;
+use rollo_model::dynamics::Coordinates;
+use rollo_model::plant::Plant;
+use rollo_model::simulation::{Sample, sample_of};
+use rollo_model::terrain::AnalyticTerrain;
+use rollo_runtime::clock::{FixedRate, now_ns};
+use rollo_runtime::config::RunConfig;
+use rollo_runtime::histogram::Latency;
+use rollo_runtime::ipc::{Notify, Pub, SetNode, wait_event};
+use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::results::ServiceResult;
+use rollo_runtime::validate;
+
+mod noise;
+
+use noise::Gaussian;
+
+/// How long lockstep waits for a rotor command before declaring the chain dead.
+const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(10);
+
+struct Sensors {
+    gyro: Gaussian,
+    accel: Gaussian,
+    fix_pos: Gaussian,
+    fix_rot: Gaussian,
+}
+
+struct PlantProcess<'a> {
+    cfg: &'a RunConfig,
+    plant: Plant<AnalyticTerrain>,
+    law: Law,
+    rotors: RotorGeometry,
+    sensors: Sensors,
+    fix_every: u64,
+    sample_every: Option<u64>,
+    step: u64,
+    seq: u64,
+    /// The thrusts in force (N) and their generalized force (ω coordinates).
+    thrusts: Vector6<f64>,
+    tau_omega: Vector3<f64>,
+    last_origin_ns: u64,
+    samples: Vec<Sample>,
+    rejected: u64,
+    late: u64,
+    step_time: Latency,
+}
+
+impl PlantProcess<'_> {
+    /// Publishes the sensors and the truth of the current state.
+    fn publish(
+        &mut self,
+        imu: &Pub<ImuSample>,
+        fix: &Pub<PositionFix>,
+        truth: &Pub<TrueState>,
+        notify: &Notify,
+        done: bool,
+    ) -> Result<()> {
+        let s = self.plant.state;
+        let (geom, terms) = self.plant.evaluate(&s)?;
+        let t = self.plant.t;
+        let origin = now_ns();
+        self.last_origin_ns = origin;
+        let rot = s.q.to_rotation_matrix();
+        // Specific force: the acceleration under the generalized force in force now.
+        let omega_dot = self
+            .plant
+            .angular_acceleration(&geom, &terms, &self.tau_omega, t)?;
+        let red = self
+            .plant
+            .body
+            .reduced(&geom, &terms, Coordinates::AngularVelocity, &s.omega);
+        let accel: Vector3<f64> = red.velocity_rate(&omega_dot).fixed_rows::<3>(0).into();
+        let specific = rot.inverse() * (accel - Vector3::new(0.0, 0.0, -self.plant.body.gravity));
+        let gyro = rot.inverse() * s.omega;
+        let pc = &self.cfg.deployment.plant;
+        let gyro_m =
+            Vector3::from_fn(|i, _| gyro[i] + pc.gyro_bias[i] + self.sensors.gyro.sample());
+        let accel_m =
+            Vector3::from_fn(|i, _| specific[i] + pc.accel_bias[i] + self.sensors.accel.sample());
+        self.seq += 1;
+        let header = Header::new(self.seq, origin, origin);
+        let centre = geom.centre();
+        let qv = |q: &UnitQuaternion<f64>| [q.w, q.i, q.j, q.k];
+        if self.step.is_multiple_of(self.fix_every) {
+            let pos = Vector3::from_fn(|i, _| centre[i] + self.sensors.fix_pos.sample());
+            let dq = UnitQuaternion::from_scaled_axis(Vector3::from_fn(|_, _| {
+                self.sensors.fix_rot.sample()
+            }));
+            let q_fix = dq * s.q;
+            fix.send_copy(PositionFix {
+                header,
+                sample_time_s: t,
+                position: pos.into(),
+                orientation: qv(&q_fix),
+                position_std_m: pc.fix_position_std,
+                orientation_std_rad: pc.fix_orientation_std,
+                has_orientation: 1,
+                reserved: 0,
+            })
+            .context("publishing position fix")?;
+        }
+        let contact_force = self.plant.body.contact_force(
+            &geom,
+            &terms,
+            &accel,
+            &self
+                .rotors
+                .wrench(&s.q, &self.thrusts)
+                .fixed_rows::<3>(0)
+                .into(),
+        );
+        truth
+            .send_copy(TrueState {
+                header,
+                sample_time_s: t,
+                step: self.step,
+                contact: geom.contact.into(),
+                centre: centre.into(),
+                orientation: qv(&s.q),
+                omega: s.omega.into(),
+                contact_velocity: terms.contact_velocity.into(),
+                psi: s.psi,
+                normal_force: contact_force.normal,
+                tangential_force: contact_force.tangential,
+                done: u32::from(done),
+                reserved: 0,
+            })
+            .context("publishing true state")?;
+        imu.send_copy(ImuSample {
+            header,
+            sample_time_s: t,
+            gyro: gyro_m.into(),
+            accel: accel_m.into(),
+        })
+        .context("publishing IMU sample")?;
+        notify.notify().context("notifying the IMU event")?;
+        Ok(())
+    }
+
+    /// Takes rotor command `cmd` as the input of the step from the current
+    /// sample: validates it, converts it to τ, records the sample, advances.
+    fn apply_and_step(&mut self, cmd: Option<RotorCommand>) -> Result<()> {
+        if let Some(c) = cmd {
+            if validate::finite(&c.thrust) {
+                self.thrusts = Vector6::from(c.thrust);
+            } else {
+                self.rejected += 1;
+                self.thrusts = Vector6::zeros();
+            }
+        }
+        let s = self.plant.state;
+        let (geom, _) = self.plant.evaluate(&s)?;
+        let g = self.rotors.wrench(&s.q, &self.thrusts);
+        self.tau_omega = geom.b().transpose() * g;
+        if let Some(n) = self.sample_every
+            && self.step.is_multiple_of(n)
+        {
+            self.samples.push(sample_of(
+                &self.plant,
+                &self.law,
+                &self.rotors,
+                &self.thrusts,
+                &self.tau_omega,
+            )?);
+        }
+        if self.step < self.cfg.steps() {
+            let t0 = now_ns();
+            let t_next = (self.step + 1) as f64 * self.cfg.period_s();
+            self.plant.advance_held_to(t_next, &self.tau_omega)?;
+            self.step_time.record_ns(now_ns() - t0);
+            self.step += 1;
+        }
+        Ok(())
+    }
+}
+
+/// Runs the plant process until the run ends or termination.
+pub fn run(cfg: &RunConfig) -> Result<()> {
+    let started = now_ns();
+    let scenario = cfg.scenario.build(&cfg.scenario_name)?;
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("plant"));
+    let node = SetNode::new(&cfg.prefix, "plant")?;
+    let imu_pub = node.publisher::<ImuSample>(topics::IMU)?;
+    let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
+    let truth_pub = node.publisher::<TrueState>(topics::TRUTH)?;
+    let imu_notify = node.notifier(topics::IMU)?;
+    let rotor_sub = node.subscriber::<RotorCommand>(topics::ROTORS)?;
+    let rotor_listener = node.listener(topics::ROTORS)?;
+
+    let pc = &cfg.deployment.plant;
+    let rate = 1.0 / cfg.period_s();
+    let fix_every = (rate / pc.fix_rate_hz).round().max(1.0) as u64;
+    let per_row = 0.01 / cfg.period_s();
+    let sample_every = ((per_row - per_row.round()).abs() < 1e-9 && per_row >= 1.0)
+        .then(|| per_row.round() as u64);
+    let state = scenario.initial_state()?;
+    let mut plant = Plant::new(
+        scenario.body,
+        scenario.terrain.clone(),
+        state,
+        cfg.period_s() / f64::from(pc.substeps),
+    );
+    plant.concavity_margin = scenario.concavity_margin;
+    let mut p = PlantProcess {
+        cfg,
+        plant,
+        law: scenario.law.clone(),
+        rotors: scenario.rotors,
+        sensors: Sensors {
+            gyro: Gaussian::new(pc.seed, pc.gyro_noise_std),
+            accel: Gaussian::new(pc.seed.wrapping_add(1), pc.accel_noise_std),
+            fix_pos: Gaussian::new(pc.seed.wrapping_add(2), pc.fix_position_std),
+            fix_rot: Gaussian::new(pc.seed.wrapping_add(3), pc.fix_orientation_std),
+        },
+        fix_every,
+        sample_every,
+        step: 0,
+        seq: 0,
+        thrusts: Vector6::zeros(),
+        tau_omega: Vector3::zeros(),
+        last_origin_ns: 0,
+        samples: Vec::with_capacity((cfg.duration_s / 0.01) as usize + 2),
+        rejected: 0,
+        late: 0,
+        step_time: Latency::new(),
+    };
+    let epoch = ready_and_wait_for_start("plant")?;
+    let steps = cfg.steps();
+    let mut failure = None;
+    if cfg.lockstep {
+        rollo_runtime::clock::sleep_until(epoch);
+        p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, false)?;
+        'outer: loop {
+            // Wait for the command that answers the current sample.
+            let waited = now_ns();
+            let cmd = loop {
+                if terminating() {
+                    break 'outer;
+                }
+                let mut found = None;
+                while let Some(s) = rotor_sub.receive().context("receiving rotor command")? {
+                    if s.header.origin_ns == p.last_origin_ns {
+                        found = Some(*s);
+                    }
+                }
+                if found.is_some() {
+                    break found;
+                }
+                if now_ns() - waited > LOCKSTEP_TIMEOUT.as_nanos() as u64 {
+                    failure = Some(format!(
+                        "lockstep: no rotor command for step {} within {:?}: is the chain alive?",
+                        p.step, LOCKSTEP_TIMEOUT
+                    ));
+                    break 'outer;
+                }
+                wait_event(&rotor_listener, Duration::from_millis(100));
+            };
+            let last = p.step >= steps;
+            p.apply_and_step(cmd)?;
+            if last {
+                break;
+            }
+            let done = p.step >= steps;
+            p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, done)?;
+        }
+    } else {
+        let mut clock = FixedRate::new(epoch, cfg.period_ns(), 0, 0);
+        if clock.wait().is_some() {
+            p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, false)?;
+            while let Some(tick) = clock.wait() {
+                p.late += tick.skipped;
+                let mut newest = None;
+                while let Some(s) = rotor_sub.receive().context("receiving rotor command")? {
+                    newest = Some(*s);
+                }
+                let cmd = match newest {
+                    Some(c) if c.header.origin_ns == p.last_origin_ns => Some(c),
+                    other => {
+                        p.late += 1;
+                        other
+                    }
+                };
+                if p.step >= steps {
+                    // The run is over: record the last row, then wait for termination.
+                    if p.sample_every.is_some_and(|n| p.step.is_multiple_of(n))
+                        && p.samples.last().is_none_or(|s| s.t < p.plant.t - 1e-9)
+                    {
+                        p.apply_and_step(cmd)?;
+                    }
+                    continue;
+                }
+                p.apply_and_step(cmd)?;
+                let done = p.step >= steps;
+                p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, done)?;
+            }
+        }
+    }
+    let out = &cfg.out_dir;
+    rollo_runtime::record::write_csv(&out.join("trajectory.csv"), &p.samples)?;
+    let mut r = ServiceResult::new("plant", realtime);
+    r.count("steps", p.step);
+    r.count("rejected_rotor_commands", p.rejected);
+    r.count("late_rotor_commands", p.late);
+    r.histogram("step_compute", &p.step_time);
+    if let Some(f) = &failure {
+        r.notes.push(f.clone());
+    }
+    r.write(out, started)?;
+    if let Some(f) = failure {
+        bail!(f);
+    }
+    Ok(())
+}

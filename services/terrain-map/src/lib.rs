@@ -1,0 +1,99 @@
+//! The terrain-map server: answers [`TerrainQuery`]s with the jet at the
+//! point by iceoryx2 request–response, with a status (ok, outside the map,
+//! too concave for the sphere, invalid query). It sleeps on the request
+//! event and notifies the answer event after each batch, so a waiting client
+//! blocks instead of polling.
+//!
+//! Analytic terrains here; fitted point-cloud maps come with their own issue.
+
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use rollo_interfaces::{Header, TerrainAnswer, TerrainQuery, terrain_status, topics};
+use rollo_model::geometry::{ContactGeometry, GeometryError};
+use rollo_model::terrain::{Terrain, TerrainError};
+use rollo_runtime::clock::now_ns;
+use rollo_runtime::config::RunConfig;
+use rollo_runtime::histogram::Latency;
+use rollo_runtime::ipc::{SetNode, wait_event};
+use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::results::ServiceResult;
+
+/// The answer to `q` on `terrain` (pure).
+pub fn answer<T: Terrain>(terrain: &T, q: &TerrainQuery, margin: f64, seq: u64) -> TerrainAnswer {
+    let mut a = TerrainAnswer {
+        header: Header::new(seq, 0, q.header.origin_ns),
+        query_sequence: q.header.sequence,
+        x: q.x,
+        y: q.y,
+        ..TerrainAnswer::default()
+    };
+    if !(q.x.is_finite() && q.y.is_finite() && q.radius.is_finite() && q.radius > 0.0) {
+        a.status = terrain_status::INVALID_QUERY;
+        return a;
+    }
+    match terrain.jet(q.x, q.y) {
+        Ok(jet) => {
+            a.jet = jet.to_array();
+            match ContactGeometry::new(q.x, q.y, &jet, q.radius, margin) {
+                Ok(g) => a.max_curvature = g.max_curvature,
+                Err(GeometryError::TooConcave { curvature, .. }) => {
+                    a.max_curvature = curvature;
+                    a.status = terrain_status::TOO_CONCAVE;
+                }
+                Err(GeometryError::NonFiniteJet { .. }) => a.status = terrain_status::INVALID_QUERY,
+            }
+        }
+        Err(TerrainError::OutsideDomain { .. }) => a.status = terrain_status::OUTSIDE_MAP,
+        Err(TerrainError::NonFinite { .. }) => a.status = terrain_status::INVALID_QUERY,
+    }
+    a
+}
+
+/// Runs the server until termination.
+pub fn run(cfg: &RunConfig) -> Result<()> {
+    let started = now_ns();
+    let scenario = cfg.scenario.build(&cfg.scenario_name)?;
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("terrain-map"));
+    let node = SetNode::new(&cfg.prefix, "terrain-map")?;
+    let service = node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
+    let server = service
+        .server_builder()
+        .create()
+        .map_err(|e| anyhow::anyhow!("creating terrain server: {e:?}"))?;
+    let requests = node.listener(topics::TERRAIN_REQUEST_EVENT)?;
+    let answered = node.notifier(topics::TERRAIN_ANSWER_EVENT)?;
+    let _epoch = ready_and_wait_for_start("terrain-map")?;
+    let mut seq = 0u64;
+    let mut invalid = 0u64;
+    let mut compute = Latency::new();
+    while !terminating() {
+        wait_event(&requests, Duration::from_millis(100));
+        let mut any = false;
+        while let Some(req) = server.receive().context("receiving terrain query")? {
+            let t0 = now_ns();
+            seq += 1;
+            let mut a = answer(
+                &scenario.terrain,
+                req.payload(),
+                scenario.concavity_margin,
+                seq,
+            );
+            if a.status == terrain_status::INVALID_QUERY {
+                invalid += 1;
+            }
+            a.header.publish_ns = now_ns();
+            req.send_copy(a).context("sending terrain answer")?;
+            compute.record_ns(now_ns() - t0);
+            any = true;
+        }
+        if any {
+            answered.notify().context("notifying terrain answer")?;
+        }
+    }
+    let mut r = ServiceResult::new("terrain-map", realtime);
+    r.count("answers", seq);
+    r.count("invalid_queries", invalid);
+    r.histogram("answer_compute", &compute);
+    r.write(&cfg.out_dir, started)
+}

@@ -1,0 +1,286 @@
+//! System tests of the process set: the real processes, spawned by the real
+//! launcher (`rollo up`), each under its own iceoryx2 prefix.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
+
+fn rollo(args: &[&str]) -> Output {
+    Command::new(ROLLO).args(args).output().expect("run rollo")
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "rollo failed: {}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// A prefix no other test (or run) uses.
+fn prefix(test: &str) -> String {
+    format!("t{}{test}", std::process::id())
+}
+
+fn rows(path: &Path) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+/// Largest difference of the contact point and centre (m) between two runs.
+fn max_position_difference(a: &Path, b: &Path) -> f64 {
+    let (ra, rb) = (rows(a), rows(b));
+    assert_eq!(ra.len(), rb.len(), "same number of rows");
+    ra.iter()
+        .zip(&rb)
+        .map(|(x, y)| {
+            assert_eq!(x[0], y[0], "same sample times");
+            (1..7).map(|i| (x[i] - y[i]).abs()).fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max)
+}
+
+fn shm_entries(prefix: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let mut stack = vec![std::path::PathBuf::from(dir)];
+        while let Some(d) = stack.pop() {
+            let Ok(rd) = std::fs::read_dir(&d) else {
+                continue;
+            };
+            for e in rd.flatten() {
+                let p = e.path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                    out.push(p.display().to_string());
+                }
+            }
+        }
+    }
+    out
+}
+
+fn lockstep_matches_sim(scenario: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let set_out = dir.path().join("set");
+    let sim_out = dir.path().join("sim");
+    let p = prefix(&scenario.replace('-', ""));
+    ok(&rollo(&[
+        "up",
+        "--lockstep",
+        "--scenario",
+        scenario,
+        "--prefix",
+        &p,
+        "--set",
+        "plant.fix_rate_hz=1000",
+        "--out",
+        set_out.to_str().unwrap(),
+    ]));
+    ok(&rollo(&[
+        "sim",
+        "--scenario",
+        scenario,
+        "--control-rate",
+        "1000",
+        "--out",
+        sim_out.to_str().unwrap(),
+    ]));
+    let d = max_position_difference(
+        &set_out.join("trajectory.csv"),
+        &sim_out.join("trajectory.csv"),
+    );
+    assert!(
+        d < 1e-9,
+        "{scenario}: process set and sim differ by {d:e} m"
+    );
+    assert!(
+        shm_entries(&p).is_empty(),
+        "left behind: {:?}",
+        shm_entries(&p)
+    );
+}
+
+/// (a) Lockstep with noiseless sensors reproduces `rollo sim --control-rate
+/// 1000`: the same trajectory to 1e-9 m (with a pose fix every step, so the
+/// estimate is the true state to rounding).
+#[test]
+fn lockstep_reproduces_the_single_process_simulation_trajectory() {
+    lockstep_matches_sim("paper-trajectory");
+}
+
+/// (a), the angular-velocity scenario.
+#[test]
+fn lockstep_reproduces_the_single_process_simulation_angular_velocity() {
+    lockstep_matches_sim("paper-angular-velocity");
+}
+
+/// With the default 50 Hz pose fixes the estimator dead-reckons between
+/// fixes; the closed loop then stays within 1e-5 m of the simulation.
+#[test]
+fn lockstep_with_sparse_fixes_stays_close_to_the_simulation() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("set"), dir.path().join("sim"));
+    let p = prefix("sparse");
+    ok(&rollo(&[
+        "up",
+        "--lockstep",
+        "--duration",
+        "3",
+        "--prefix",
+        &p,
+        "--out",
+        a.to_str().unwrap(),
+    ]));
+    ok(&rollo(&[
+        "sim",
+        "--control-rate",
+        "1000",
+        "--duration",
+        "3",
+        "--out",
+        b.to_str().unwrap(),
+    ]));
+    let d = max_position_difference(&a.join("trajectory.csv"), &b.join("trajectory.csv"));
+    assert!(d < 1e-5, "differ by {d:e} m");
+    assert!(d > 0.0, "dead reckoning between fixes cannot be exact");
+}
+
+/// (b) A real-time run of a few seconds: every process its own PID, a report
+/// with every field, nothing left in /dev/shm.
+#[test]
+fn real_time_run_reports_everything_and_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rt");
+    let p = prefix("rt");
+    let o = rollo(&[
+        "up",
+        "--duration",
+        "2",
+        "--prefix",
+        &p,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    ok(&o);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("of the 1000 µs budget"), "{stdout}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert!(
+        report["cycles"].as_u64().unwrap() > 1500,
+        "cycles {}",
+        report["cycles"]
+    );
+    assert!(report["deadline_misses"].is_u64());
+    assert_eq!(report["period_us"], 1000);
+    for h in ["wake", "cycle", "terrain_query", "end_to_end"] {
+        for k in ["p50", "p99", "p999", "p9999", "max"] {
+            let v = &report["latency_us"][h][k];
+            assert!(
+                v.as_f64().is_some_and(|x| x >= 0.0),
+                "latency_us.{h}.{k} = {v}"
+            );
+        }
+        assert!(
+            report["latency_us"][h]["count"].as_u64().unwrap() > 1000,
+            "{h} recorded"
+        );
+        let hgrm = std::fs::read_to_string(out.join(format!("{h}.hgrm"))).unwrap();
+        assert!(
+            hgrm.contains("Percentile") && hgrm.contains("#[Max"),
+            "{h}.hgrm"
+        );
+    }
+    for k in ["rms_error", "max_error_after_settle"] {
+        assert!(report["tracking"][k].is_number(), "tracking.{k}");
+    }
+    let procs = report["processes"].as_array().unwrap();
+    assert_eq!(procs.len(), 5);
+    let mut pids: Vec<u64> = procs.iter().map(|p| p["pid"].as_u64().unwrap()).collect();
+    pids.sort();
+    pids.dedup();
+    assert_eq!(pids.len(), 5, "every process its own PID");
+    assert!(!pids.contains(&(std::process::id() as u64)));
+    for p in procs {
+        assert!(p["name"].is_string() && p.get("core").is_some());
+    }
+    assert_eq!(report["leftover_iceoryx2_files"], 0);
+    assert!(
+        shm_entries(&p).is_empty(),
+        "left behind: {:?}",
+        shm_entries(&p)
+    );
+    let csv = rows(&out.join("trajectory.csv"));
+    assert!(csv.len() >= 190, "trajectory.csv rows {}", csv.len());
+    assert!(out.join("latency.svg").is_file());
+}
+
+/// (c) Two sets under different prefixes run side by side without meeting:
+/// each reproduces its own single-process simulation exactly, which mixing
+/// a single message of the other would break.
+#[test]
+fn two_sets_under_different_prefixes_do_not_meet() {
+    let dir = tempfile::tempdir().unwrap();
+    let runs = [
+        ("paper-trajectory", prefix("sideA")),
+        ("paper-angular-velocity", prefix("sideB")),
+    ];
+    // Run them truly concurrently: spawn both, then wait.
+    let spawned: Vec<_> = runs
+        .iter()
+        .map(|(scenario, p)| {
+            let out = dir.path().join(format!("{p}-c"));
+            let child = Command::new(ROLLO)
+                .args([
+                    "up",
+                    "--lockstep",
+                    "--duration",
+                    "2",
+                    "--scenario",
+                    scenario,
+                    "--prefix",
+                    p,
+                ])
+                .args([
+                    "--set",
+                    "plant.fix_rate_hz=1000",
+                    "--out",
+                    out.to_str().unwrap(),
+                ])
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap();
+            (scenario, p, out, child)
+        })
+        .collect();
+    for (scenario, p, out, child) in spawned {
+        let o = child.wait_with_output().unwrap();
+        ok(&o);
+        let sim = dir.path().join(format!("{p}-sim"));
+        ok(&rollo(&[
+            "sim",
+            "--scenario",
+            scenario,
+            "--control-rate",
+            "1000",
+            "--duration",
+            "2",
+            "--out",
+            sim.to_str().unwrap(),
+        ]));
+        let d = max_position_difference(&out.join("trajectory.csv"), &sim.join("trajectory.csv"));
+        assert!(
+            d < 1e-9,
+            "{scenario} under {p}: differs by {d:e} m from its own simulation"
+        );
+        assert!(shm_entries(p).is_empty());
+    }
+}
