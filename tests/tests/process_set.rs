@@ -218,7 +218,11 @@ fn real_time_run_reports_everything_and_leaves_nothing() {
         shm_entries(&p)
     );
     let csv = rows(&out.join("trajectory.csv"));
-    assert!(csv.len() >= 190, "trajectory.csv rows {}", csv.len());
+    assert_eq!(
+        csv.len(),
+        201,
+        "trajectory.csv: a row every 0.01 s of the 2 s"
+    );
     assert!(out.join("latency.svg").is_file());
 }
 

@@ -197,3 +197,58 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.histogram("allocation_compute", &compute);
     r.write(&cfg.out_dir, started)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rollo_model::geometry::ContactGeometry;
+    use rollo_model::terrain::{AnalyticTerrain, Terrain};
+
+    fn request(tau: [f64; 3]) -> WrenchRequest {
+        let jet = AnalyticTerrain::paper_bowl().jet(3.0, 6.0).unwrap();
+        let g = ContactGeometry::new(3.0, 6.0, &jet, 0.25, 0.05)
+            .unwrap()
+            .b_t();
+        let gt = g.transpose();
+        WrenchRequest {
+            coordinates: coordinates::CONTACT_POINT,
+            generalized_force: tau,
+            g_transpose: [0, 1, 2].map(|i| [0, 1, 2, 3, 4, 5].map(|j| gt[(i, j)])),
+            orientation: [1.0, 0.0, 0.0, 0.0],
+            ..WrenchRequest::default()
+        }
+    }
+
+    #[test]
+    fn the_allocation_produces_the_requested_generalized_force() {
+        let rotors = RotorGeometry::hexacopter_default();
+        let w = request([3.0, -2.0, 0.4]);
+        assert_eq!(check(&w), None);
+        let (f, residual, flags) = allocate(&rotors, &w);
+        assert_eq!(flags, 0);
+        assert!(residual.norm() < 1e-12, "residual {residual}");
+        assert!(f.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn bad_requests_are_rejected_and_a_hold_gives_the_safe_output() {
+        let rotors = RotorGeometry::hexacopter_default();
+        let mut w = request([1.0, 0.0, 0.0]);
+        w.generalized_force[1] = f64::NAN;
+        assert!(check(&w).is_some());
+        let mut w = request([1.0, 0.0, 0.0]);
+        w.g_transpose[2][4] = f64::INFINITY;
+        assert!(check(&w).is_some());
+        let mut w = request([1.0, 0.0, 0.0]);
+        w.orientation = [0.9, 0.0, 0.0, 0.0];
+        assert!(check(&w).is_some());
+        let mut w = request([1.0, 0.0, 0.0]);
+        w.coordinates = 7;
+        assert!(check(&w).is_some());
+        let mut w = request([1.0, 0.0, 0.0]);
+        w.flags = wrench_flags::HOLD;
+        let (f, _, flags) = allocate(&rotors, &w);
+        assert_eq!(flags, rotor_flags::SAFE_OUTPUT);
+        assert!(f.iter().all(|&v| v == rotors.thrust_min));
+    }
+}

@@ -341,3 +341,82 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rollo_model::plant::{Plant, PlantState};
+
+    #[test]
+    fn contact_under_a_centre_inverts_the_offset_along_the_normal() {
+        let f = Complementary::new(AnalyticTerrain::paper_crater(), 0.25, 0.05, 1e-4);
+        for &(x, y) in &[(-0.5, -0.5), (1.1, 0.3), (-1.4, 0.9)] {
+            let jet = f.terrain.jet(x, y).unwrap();
+            let g = ContactGeometry::new(x, y, &jet, 0.25, 0.05).unwrap();
+            let c = f.contact_under(&g.centre()).unwrap();
+            assert!((c - Vector2::new(x, y)).norm() < 1e-13, "{c} vs ({x}, {y})");
+        }
+    }
+
+    /// With noiseless sensors and a fix every sample the estimate is the
+    /// plant's state to rounding; between sparse fixes it dead-reckons closely.
+    #[test]
+    fn noiseless_sensors_reproduce_the_true_state() {
+        let scn = rollo_model::simulation::Scenario::paper_angular_velocity();
+        let s0 = scn.initial_state().unwrap();
+        let mut body = scn.body;
+        body.drag = None;
+        let mut plant = Plant::new(body, scn.terrain.clone(), s0, 1e-4);
+        let mut every = Complementary::new(scn.terrain.clone(), 0.25, 0.05, 1e-4);
+        let mut sparse = Complementary::new(scn.terrain.clone(), 0.25, 0.05, 1e-4);
+        let (mut worst_every, mut worst_sparse): (f64, f64) = (0.0, 0.0);
+        for k in 0..400u64 {
+            let s: PlantState = plant.state;
+            let (geom, _) = plant.evaluate(&s).unwrap();
+            let header = Header::new(k + 1, k, k);
+            let imu = ImuSample {
+                header,
+                sample_time_s: plant.t,
+                gyro: (s.q.inverse() * s.omega).into(),
+                accel: [0.0; 3],
+            };
+            let fix = PositionFix {
+                header,
+                sample_time_s: plant.t,
+                position: geom.centre().into(),
+                orientation: [s.q.w, s.q.i, s.q.j, s.q.k],
+                has_orientation: 1,
+                ..PositionFix::default()
+            };
+            let o = every.update(&imu, Some(&fix)).unwrap().unwrap();
+            worst_every = worst_every
+                .max((o.contact - geom.contact).norm())
+                .max((o.omega - s.omega).norm())
+                .max(o.q.angle_to(&s.q));
+            let f = (k % 20 == 0).then_some(&fix);
+            let o = sparse.update(&imu, f).unwrap().unwrap();
+            worst_sparse = worst_sparse.max((o.contact - geom.contact).norm());
+            plant
+                .advance_held(1e-3, &Vector3::new(0.2, -0.1, 0.05))
+                .unwrap();
+        }
+        assert!(worst_every < 1e-12, "fix every sample: {worst_every:e}");
+        assert!(
+            worst_sparse < 1e-6 && worst_sparse > 0.0,
+            "fix every 20: {worst_sparse:e}"
+        );
+    }
+
+    #[test]
+    fn a_partial_gain_moves_part_of_the_way() {
+        let a = UnitQuaternion::identity();
+        let b = UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4);
+        assert!((blend(&a, &b, 0.25).angle() - 0.1).abs() < 1e-12);
+        assert_eq!(blend(&a, &b, 1.0), b);
+        // nearby quaternions do not get stuck (nalgebra's slerp would return `a`)
+        let c = UnitQuaternion::from_euler_angles(1e-9, 0.0, 0.0);
+        assert!((blend(&a, &c, 0.5).angle() - 5e-10).abs() < 1e-15);
+        assert_eq!(gain(0.0, 0.0), 1.0);
+        assert!((gain(1.0, 3.0) - 0.25).abs() < 1e-15);
+    }
+}

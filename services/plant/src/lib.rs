@@ -68,6 +68,7 @@ struct PlantProcess<'a> {
     samples: Vec<Sample>,
     rejected: u64,
     late: u64,
+    stalled: u64,
     step_time: Latency,
 }
 
@@ -248,6 +249,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         samples: Vec::with_capacity((cfg.duration_s / 0.01) as usize + 2),
         rejected: 0,
         late: 0,
+        stalled: 0,
         step_time: Latency::new(),
     };
     let epoch = ready_and_wait_for_start("plant")?;
@@ -294,7 +296,16 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         if clock.wait().is_some() {
             p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, false)?;
             while let Some(tick) = clock.wait() {
-                p.late += tick.skipped;
+                // The world does not stop when the computer stalls: ticks the
+                // plant slept through are stepped now, under the command in force.
+                for _ in 0..tick.skipped {
+                    if p.step >= steps {
+                        break;
+                    }
+                    p.stalled += 1;
+                    p.apply_and_step(None)?;
+                    p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, false)?;
+                }
                 let mut newest = None;
                 while let Some(s) = rotor_sub.receive().context("receiving rotor command")? {
                     newest = Some(*s);
@@ -327,6 +338,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.count("steps", p.step);
     r.count("rejected_rotor_commands", p.rejected);
     r.count("late_rotor_commands", p.late);
+    r.count("stalled_ticks_caught_up", p.stalled);
     r.histogram("step_compute", &p.step_time);
     if let Some(f) = &failure {
         r.notes.push(f.clone());

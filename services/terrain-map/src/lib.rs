@@ -97,3 +97,48 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.histogram("answer_compute", &compute);
     r.write(&cfg.out_dir, started)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rollo_model::terrain::{AnalyticTerrain, Bounded, Domain};
+
+    fn q(x: f64, y: f64) -> TerrainQuery {
+        TerrainQuery {
+            header: Header::new(5, 0, 42),
+            x,
+            y,
+            radius: 0.25,
+        }
+    }
+
+    #[test]
+    fn answers_carry_the_jet_and_the_right_status() {
+        let crater = AnalyticTerrain::paper_crater();
+        let a = answer(&crater, &q(-0.5, -0.5), 0.05, 1);
+        assert_eq!(a.status, terrain_status::OK);
+        assert_eq!(a.jet, crater.jet(-0.5, -0.5).unwrap().to_array());
+        assert_eq!((a.query_sequence, a.header.origin_ns), (5, 42));
+        assert_eq!(
+            answer(&crater, &q(0.0, 0.0), 0.05, 2).status,
+            terrain_status::TOO_CONCAVE
+        );
+        assert_eq!(
+            answer(&crater, &q(f64::NAN, 0.0), 0.05, 3).status,
+            terrain_status::INVALID_QUERY
+        );
+        let bounded = Bounded {
+            terrain: crater,
+            domain: Domain {
+                x_min: -1.0,
+                x_max: 1.0,
+                y_min: -1.0,
+                y_max: 1.0,
+            },
+        };
+        assert_eq!(
+            answer(&bounded, &q(2.0, 0.0), 0.05, 4).status,
+            terrain_status::OUTSIDE_MAP
+        );
+    }
+}
