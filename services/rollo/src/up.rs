@@ -308,7 +308,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         // Run: until the duration passed (real time) or the plant finished (lockstep).
         let end = Duration::from_nanos(epoch - now_ns().min(epoch))
             + Duration::from_secs_f64(scenario.duration)
-            + Duration::from_millis(20);
+            + Duration::from_millis(200);
         let started = Instant::now();
         loop {
             std::thread::sleep(Duration::from_millis(10));
