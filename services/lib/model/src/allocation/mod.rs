@@ -20,6 +20,8 @@
 //! assert!((g.transpose() * rotors.wrench(&q, &f) - tau).norm() < 1e-12);
 //! ```
 
+pub mod bounded;
+
 use nalgebra::{Matrix3, Matrix3x6, Matrix6, Matrix6x3, UnitQuaternion, Vector3, Vector6};
 
 /// One rotor, in the body frame.
