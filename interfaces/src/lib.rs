@@ -311,6 +311,11 @@ pub struct WrenchRequest {
     pub orientation: [f64; 4],
     /// Tracking error: ω_d − ω (rad/s) or θ_d − θ_t (m, m, rad).
     pub error: [f64; 3],
+    /// The contact force the requested motion implies without rotors,
+    /// λ₀ = m r̈_P − w − f_d (N, inertial); the rotors' force f_p makes it λ₀ − f_p.
+    pub contact_force_without_rotors: [f64; 3],
+    /// Unit normal of the terrain at the contact (inertial).
+    pub contact_normal: [f64; 3],
 }
 
 /// Flags of a [`RotorCommand`].
@@ -319,6 +324,12 @@ pub mod rotor_flags {
     pub const SAFE_OUTPUT: u32 = 1;
     /// The request was not fully allocated (see `unallocated`).
     pub const SATURATED: u32 = 2;
+    /// The predicted normal force is below the configured margin.
+    pub const NORMAL_FORCE_LOW: u32 = 4;
+    /// The predicted tangential force leaves the friction cone (slip risk).
+    pub const SLIP_RISK: u32 = 8;
+    /// The allocator stopped at its iteration cap.
+    pub const ITERATION_CAP: u32 = 16;
 }
 
 /// Rotor thrust commands (the driver contract of the actuators).
@@ -336,10 +347,18 @@ pub struct RotorCommand {
     pub thrust: [f64; 6],
     /// τ − Gᵀ A f, the part of the request not produced (same units as τ).
     pub unallocated: [f64; 3],
+    /// Predicted normal contact force λ·n with these thrusts (N; NaN if unknown).
+    pub predicted_normal_force: f64,
+    /// Predicted tangential contact force |λ_t| (N; NaN if unknown).
+    pub predicted_tangential_force: f64,
     /// [`rotor_flags`] bits.
     pub flags: u32,
-    /// Padding (zero).
-    pub reserved: u32,
+    /// Bit i set: rotor i at its lower thrust bound.
+    pub at_lower: u32,
+    /// Bit i set: rotor i at its upper thrust bound.
+    pub at_upper: u32,
+    /// Allocator iterations used (count).
+    pub iterations: u32,
 }
 
 /// Per-process health and counters, 10 Hz.

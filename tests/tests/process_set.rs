@@ -121,6 +121,53 @@ fn lockstep_reproduces_the_single_process_simulation_angular_velocity() {
     lockstep_matches_sim("paper-angular-velocity");
 }
 
+/// With MODEL.md's thrust limits the process set's allocator and the
+/// simulation's solve the same problems in the same order from the same warm
+/// start: the trajectories agree to 1e-9 m as well.
+#[test]
+fn lockstep_with_bounded_rotors_reproduces_the_simulation() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("set"), dir.path().join("sim"));
+    let p = prefix("bounded");
+    ok(&rollo(&[
+        "up",
+        "--lockstep",
+        "--duration",
+        "2",
+        "--prefix",
+        &p,
+        "--param",
+        "actuators=\"bounded\"",
+        "--set",
+        "plant.fix_rate_hz=1000",
+        "--out",
+        a.to_str().unwrap(),
+    ]));
+    ok(&rollo(&[
+        "sim",
+        "--control-rate",
+        "1000",
+        "--duration",
+        "2",
+        "--actuators",
+        "bounded",
+        "--out",
+        b.to_str().unwrap(),
+    ]));
+    let d = max_position_difference(&a.join("trajectory.csv"), &b.join("trajectory.csv"));
+    assert!(d < 1e-9, "differ by {d:e} m");
+    // and the rotors really were bounded
+    let thrusts: Vec<f64> = rows(&a.join("trajectory.csv"))
+        .iter()
+        .flat_map(|r| r[19..25].to_vec())
+        .collect();
+    assert!(thrusts.iter().all(|f| (0.0..=6.0).contains(f)));
+    assert!(
+        thrusts.contains(&6.0),
+        "the paper's trajectory saturates the rotors"
+    );
+}
+
 /// With the default 50 Hz pose fixes the estimator dead-reckons between
 /// fixes; the closed loop then stays within 1e-5 m of the simulation.
 #[test]

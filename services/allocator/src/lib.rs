@@ -18,6 +18,8 @@ use rollo_interfaces::{
     topics, wrench_flags,
 };
 use rollo_model::allocation::RotorGeometry;
+use rollo_model::allocation::bounded::{Allocator, ContactModel};
+use rollo_model::simulation::Actuation;
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::histogram::Latency;
@@ -44,13 +46,26 @@ pub fn check(w: &WrenchRequest) -> Option<&'static str> {
     None
 }
 
-/// The thrusts (N) for request `w` on `rotors` (pure): the safe output for a
-/// hold, the minimum-norm allocation otherwise. Returns thrusts, unallocated
-/// τ and flags.
-pub fn allocate(rotors: &RotorGeometry, w: &WrenchRequest) -> (Vector6<f64>, Vector3<f64>, u32) {
+/// The thrusts (N) for request `w` on `rotors`: the safe output for a hold;
+/// otherwise the bounded allocation when `bounded` is given, the
+/// minimum-norm ideal one when not. The command's header is left to the caller.
+pub fn allocate(
+    rotors: &RotorGeometry,
+    bounded: Option<&mut Allocator>,
+    w: &WrenchRequest,
+) -> RotorCommand {
     let safe = Vector6::repeat(rotors.thrust_min);
+    let mut cmd = RotorCommand {
+        sample_time_s: w.sample_time_s,
+        wrench_sequence: w.header.sequence,
+        thrust: safe.into(),
+        predicted_normal_force: f64::NAN,
+        predicted_tangential_force: f64::NAN,
+        ..RotorCommand::default()
+    };
     if w.flags & wrench_flags::HOLD != 0 {
-        return (safe, Vector3::zeros(), rotor_flags::SAFE_OUTPUT);
+        cmd.flags = rotor_flags::SAFE_OUTPUT;
+        return cmd;
     }
     let g = Matrix6x3::from_fn(|i, j| w.g_transpose[j][i]);
     let q = UnitQuaternion::new_normalize(Quaternion::new(
@@ -60,12 +75,57 @@ pub fn allocate(rotors: &RotorGeometry, w: &WrenchRequest) -> (Vector6<f64>, Vec
         w.orientation[3],
     ));
     let tau = Vector3::from(w.generalized_force);
-    match rotors.allocate_ideal(&g, &q, &tau) {
+    if let Some(a) = bounded {
+        let contact = (validate::finite(&w.contact_force_without_rotors)
+            && validate::finite(&w.contact_normal))
+        .then(|| ContactModel {
+            force_without_rotors: Vector3::from(w.contact_force_without_rotors),
+            normal: Vector3::from(w.contact_normal),
+        });
+        let r = a.solve(&g, &q, &tau, contact.as_ref());
+        cmd.thrust = r.thrusts.into();
+        cmd.unallocated = r.residual.into();
+        cmd.at_lower = r.at_lower;
+        cmd.at_upper = r.at_upper;
+        cmd.iterations = r.iterations;
+        cmd.predicted_normal_force = r.normal_force;
+        cmd.predicted_tangential_force = r.tangential_force;
+        for (on, flag) in [
+            (r.saturated(&tau), rotor_flags::SATURATED),
+            (r.normal_force_low, rotor_flags::NORMAL_FORCE_LOW),
+            (r.slip_risk, rotor_flags::SLIP_RISK),
+            (r.capped, rotor_flags::ITERATION_CAP),
+        ] {
+            if on {
+                cmd.flags |= flag;
+            }
+        }
+        return cmd;
+    }
+    let (f, residual, flags) = ideal(rotors, &g, &q, &tau);
+    cmd.thrust = f.into();
+    cmd.unallocated = residual.into();
+    cmd.flags = flags;
+    cmd
+}
+
+fn ideal(
+    rotors: &RotorGeometry,
+    g: &Matrix6x3<f64>,
+    q: &UnitQuaternion<f64>,
+    tau: &Vector3<f64>,
+) -> (Vector6<f64>, Vector3<f64>, u32) {
+    let safe = Vector6::repeat(rotors.thrust_min);
+    match rotors.allocate_ideal(g, q, tau) {
         Some(f) => {
-            let residual = tau - g.transpose() * rotors.wrench(&q, &f);
+            let residual = tau - g.transpose() * rotors.wrench(q, &f);
             (f, residual, 0)
         }
-        None => (safe, tau, rotor_flags::SAFE_OUTPUT | rotor_flags::SATURATED),
+        None => (
+            safe,
+            *tau,
+            rotor_flags::SAFE_OUTPUT | rotor_flags::SATURATED,
+        ),
     }
 }
 
@@ -86,6 +146,12 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let diag_pub = node.publisher::<Diagnostics>(topics::DIAGNOSTICS)?;
     let stale =
         Duration::from_nanos(cfg.deployment.allocator.stale_wrench_cycles * cfg.period_ns());
+    let mut bounded = match scenario.actuation {
+        Actuation::Ideal => None,
+        Actuation::Bounded(settings) => Some(Allocator::new(rotors, settings)),
+    };
+    let mut iterations = Latency::new();
+    let mut saturated = 0u64;
     let _epoch = ready_and_wait_for_start("allocator")?;
     let mut seq = 0u64;
     let mut last_wrench_seq = 0u64;
@@ -116,21 +182,16 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             }
         }
         let now = now_ns();
-        let (thrust, unallocated, flags, header_origin, sample_time, wseq) = match newest {
+        let mut cmd = match newest {
             Some(w) => {
                 last_request_ns = now;
                 safe_since_stale = false;
                 let t0 = now_ns();
-                let (f, r, flags) = allocate(&rotors, &w);
+                let mut c = allocate(&rotors, bounded.as_mut(), &w);
                 compute.record_ns(now_ns() - t0);
-                (
-                    f,
-                    r,
-                    flags,
-                    w.header.origin_ns,
-                    w.sample_time_s,
-                    w.header.sequence,
-                )
+                c.header.origin_ns = w.header.origin_ns;
+                iterations.record_ns(u64::from(c.iterations));
+                c
             }
             None => {
                 // Stale: once per staleness interval, the safe output (real time only).
@@ -141,36 +202,34 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     continue;
                 }
                 safe_since_stale = true;
-                (
-                    Vector6::repeat(rotors.thrust_min),
-                    Vector3::zeros(),
-                    rotor_flags::SAFE_OUTPUT,
-                    now,
-                    0.0,
-                    0,
-                )
+                RotorCommand {
+                    header: Header::new(0, 0, now),
+                    thrust: [rotors.thrust_min; 6],
+                    predicted_normal_force: f64::NAN,
+                    predicted_tangential_force: f64::NAN,
+                    flags: rotor_flags::SAFE_OUTPUT,
+                    ..RotorCommand::default()
+                }
             }
         };
-        if flags & rotor_flags::SAFE_OUTPUT != 0 {
+        if cmd.flags & rotor_flags::SAFE_OUTPUT != 0 {
             safe_outputs += 1;
         }
+        if cmd.flags & rotor_flags::SATURATED != 0 {
+            saturated += 1;
+        }
         seq += 1;
-        let publish = now_ns();
+        cmd.header.sequence = seq;
+        cmd.header.publish_ns = now_ns();
+        let origin = cmd.header.origin_ns;
+        let wseq = cmd.wrench_sequence;
         rotor_pub
-            .send_copy(RotorCommand {
-                header: Header::new(seq, publish, header_origin),
-                sample_time_s: sample_time,
-                wrench_sequence: wseq,
-                thrust: thrust.into(),
-                unallocated: unallocated.into(),
-                flags,
-                reserved: 0,
-            })
+            .send_copy(cmd)
             .context("publishing rotor command")?;
         rotor_notify.notify().context("notifying rotor command")?;
         commands += 1;
         if wseq != 0 {
-            end_to_end.record_ns(now_ns().saturating_sub(header_origin));
+            end_to_end.record_ns(now_ns().saturating_sub(origin));
         }
         if commands.is_multiple_of(100) {
             let s = end_to_end.summary();
@@ -195,6 +254,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.count("safe_outputs", safe_outputs);
     r.histogram("end_to_end", &end_to_end);
     r.histogram("allocation_compute", &compute);
+    r.histogram("allocation_iterations", &iterations);
+    r.count("saturated_commands", saturated);
     r.write(&cfg.out_dir, started)
 }
 
@@ -224,10 +285,24 @@ mod tests {
         let rotors = RotorGeometry::hexacopter_default();
         let w = request([3.0, -2.0, 0.4]);
         assert_eq!(check(&w), None);
-        let (f, residual, flags) = allocate(&rotors, &w);
-        assert_eq!(flags, 0);
-        assert!(residual.norm() < 1e-12, "residual {residual}");
-        assert!(f.iter().all(|v| v.is_finite()));
+        let c = allocate(&rotors, None, &w);
+        assert_eq!(c.flags, 0);
+        assert!(
+            Vector3::from(c.unallocated).norm() < 1e-12,
+            "residual {:?}",
+            c.unallocated
+        );
+        assert!(c.thrust.iter().all(|v| v.is_finite()));
+        let mut b = Allocator::new(
+            rotors,
+            rollo_model::allocation::bounded::AllocatorSettings::default(),
+        );
+        let c = allocate(&rotors, Some(&mut b), &w);
+        assert!(
+            c.thrust
+                .iter()
+                .all(|v| (rotors.thrust_min..=rotors.thrust_max).contains(v))
+        );
     }
 
     #[test]
@@ -247,8 +322,8 @@ mod tests {
         assert!(check(&w).is_some());
         let mut w = request([1.0, 0.0, 0.0]);
         w.flags = wrench_flags::HOLD;
-        let (f, _, flags) = allocate(&rotors, &w);
-        assert_eq!(flags, rotor_flags::SAFE_OUTPUT);
-        assert!(f.iter().all(|&v| v == rotors.thrust_min));
+        let c = allocate(&rotors, None, &w);
+        assert_eq!(c.flags, rotor_flags::SAFE_OUTPUT);
+        assert!(c.thrust.iter().all(|&v| v == rotors.thrust_min));
     }
 }

@@ -26,8 +26,9 @@ use std::time::Duration;
 use anyhow::{Context, Result, anyhow};
 use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
 use rollo_interfaces::{
-    ControlReference, Diagnostics, Header, StateEstimate, TerrainAnswer, TerrainQuery,
-    WrenchRequest, coordinates, estimate_flags, process_name, terrain_status, topics, wrench_flags,
+    ControlReference, Diagnostics, Header, RotorCommand, StateEstimate, TerrainAnswer,
+    TerrainQuery, WrenchRequest, coordinates, estimate_flags, process_name, rotor_flags,
+    terrain_status, topics, wrench_flags,
 };
 use rollo_model::control::{AngularVelocityReference, Law, LawInput, TrajectoryReference};
 use rollo_model::dynamics::{Body, Coordinates};
@@ -69,6 +70,7 @@ struct Ports {
     client: Client,
     query_notify: Notify,
     answers: Listen,
+    rotors: rollo_runtime::ipc::Sub<RotorCommand>,
 }
 
 struct Controller<'a> {
@@ -82,6 +84,8 @@ struct Controller<'a> {
     last_good: Option<(Vector2<f64>, Jet)>,
     pending: Option<(Vector2<f64>, u64, Pending)>,
     last_estimate_seq: u64,
+    /// The newest rotor command said the request was not fully produced.
+    saturated: bool,
     /// When the last wrench request was published (ns).
     last_publish_ns: u64,
     seq: u64,
@@ -237,6 +241,9 @@ impl Controller<'_> {
         lockstep: bool,
     ) -> Result<()> {
         self.counts.cycles += 1;
+        while let Some(r) = ports.rotors.receive().context("receiving rotor command")? {
+            self.saturated = r.flags & rotor_flags::SATURATED != 0;
+        }
         let Some(e) = e else {
             self.counts.holds_no_estimate += 1;
             return self.hold(ports, None);
@@ -308,12 +315,17 @@ impl Controller<'_> {
                 g_transpose: [0, 1, 2].map(|i| [0, 1, 2, 3, 4, 5].map(|j| gt[(i, j)])),
                 orientation: e.orientation,
                 error: out.error.into(),
+                contact_force_without_rotors: out.contact_force_without_rotors.into(),
+                contact_normal: out.normal.into(),
             })
             .context("publishing wrench")?;
         ports.wrench_notify.notify().context("notifying wrench")?;
         self.last_publish_ns = now_ns();
-        // Off the critical path from here.
-        self.integral += out.integral_rate * self.cfg.period_s();
+        // Off the critical path from here. No wind-up: the integral is frozen
+        // while the allocator reports the rotors saturated.
+        if !self.saturated {
+            self.integral += out.integral_rate * self.cfg.period_s();
+        }
         self.publish_reference(ports, &e)?;
         if self.mode == TerrainQueryMode::Predicted && !lockstep {
             let v = geom.contact_velocity(&omega);
@@ -391,6 +403,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             .map_err(|e| anyhow!("creating terrain client: {e:?}"))?,
         query_notify: node.notifier(topics::TERRAIN_REQUEST_EVENT)?,
         answers: node.listener(topics::TERRAIN_ANSWER_EVENT)?,
+        rotors: node.subscriber::<RotorCommand>(topics::ROTORS)?,
     };
     let cc = &cfg.deployment.controller;
     let mut ctl = Controller {
@@ -403,6 +416,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         last_good: None,
         pending: None,
         last_estimate_seq: 0,
+        saturated: false,
         last_publish_ns: 0,
         seq: 0,
         query_seq: 0,

@@ -64,6 +64,7 @@ struct PlantProcess<'a> {
     /// The thrusts in force (N) and their generalized force (ω coordinates).
     thrusts: Vector6<f64>,
     tau_omega: Vector3<f64>,
+    unallocated: Vector3<f64>,
     last_origin_ns: u64,
     samples: Vec<Sample>,
     rejected: u64,
@@ -170,6 +171,11 @@ impl PlantProcess<'_> {
         if let Some(c) = cmd {
             if validate::finite(&c.thrust) {
                 self.thrusts = Vector6::from(c.thrust);
+                self.unallocated = if validate::finite(&c.unallocated) {
+                    Vector3::from(c.unallocated)
+                } else {
+                    Vector3::zeros()
+                };
             } else {
                 self.rejected += 1;
                 self.thrusts = Vector6::zeros();
@@ -188,6 +194,7 @@ impl PlantProcess<'_> {
                 &self.rotors,
                 &self.thrusts,
                 &self.tau_omega,
+                &self.unallocated,
             )?);
         }
         if self.step < self.cfg.steps() {
@@ -245,6 +252,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         seq: 0,
         thrusts: Vector6::zeros(),
         tau_omega: Vector3::zeros(),
+        unallocated: Vector3::zeros(),
         last_origin_ns: 0,
         samples: Vec::with_capacity((cfg.duration_s / 0.01) as usize + 2),
         rejected: 0,

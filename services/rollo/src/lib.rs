@@ -109,6 +109,9 @@ pub struct SimArgs {
     /// Print the scenario's parameters as TOML and exit.
     #[arg(long)]
     pub print_params: bool,
+    /// Actuators: ideal (the paper's, unbounded) or bounded (MODEL.md's thrust limits).
+    #[arg(long)]
+    pub actuators: Option<String>,
 }
 
 /// Entry point: parse arguments, run, map errors to an exit code.
@@ -180,6 +183,9 @@ fn run_sim(args: &SimArgs) -> Result<()> {
     let mut params = args.params.clone();
     if let Some(d) = args.duration {
         params.push(format!("duration={d:?}"));
+    }
+    if let Some(a) = &args.actuators {
+        params.push(format!("actuators={a:?}"));
     }
     let cfg = ScenarioConfig::from_scenario(&preset)
         .with_overrides(args.params_file.as_deref(), &params)?;

@@ -52,8 +52,16 @@ pub struct SimReport {
     pub contact_lost_samples: usize,
     /// Ideal rotor thrust range (N), minimum-norm allocation.
     pub thrust_range_n: [f64; 2],
+    /// "ideal" or "bounded".
+    pub actuators: String,
+    /// Time with τ not fully produced by the rotors (s).
+    pub saturated_time_s: f64,
+    /// max |unallocated τ|.
+    pub peak_unallocated: f64,
     /// Number of rows in trajectory.csv.
     pub samples: usize,
+    /// Why the run stopped before its duration, if it did.
+    pub stopped_early: Option<String>,
 }
 
 /// Runs `scenario` and writes the outputs into `out`. Returns the report.
@@ -67,8 +75,17 @@ pub fn run(
         .with_context(|| format!("creating output folder {}", out.display()))?;
     let mut sim = ClosedLoop::new(scenario, mode)?;
     let mut samples: Vec<Sample> = Vec::with_capacity((scenario.duration / 0.01) as usize + 2);
-    sim.run(scenario.duration, 0.01, |s| samples.push(*s))
-        .with_context(|| format!("simulating {}", scenario.name))?;
+    // A run the plant cannot continue (the sphere rolled where it cannot
+    // touch at one point) still writes what it has, and says why it stopped.
+    let stopped_early = sim
+        .run(scenario.duration, 0.01, |s| samples.push(*s))
+        .err()
+        .map(|e| format!("simulating {}: {e}", scenario.name));
+    if samples.is_empty()
+        && let Some(why) = stopped_early
+    {
+        anyhow::bail!("{why}");
+    }
     let tracked = scenario.law.tracked_axes();
     let summary = Summary::of(&samples, settle_fraction, tracked).context("no samples")?;
     let at = samples.iter().find(|s| (s.t - 1.5).abs() < 1e-9);
@@ -109,7 +126,14 @@ pub fn run(
         max_required_friction: summary.max_required_friction,
         contact_lost_samples: summary.contact_lost_samples,
         thrust_range_n: [summary.min_thrust, summary.peak_thrust],
+        actuators: match scenario.actuation {
+            rollo_model::simulation::Actuation::Ideal => "ideal".into(),
+            rollo_model::simulation::Actuation::Bounded(_) => "bounded".into(),
+        },
+        saturated_time_s: summary.saturated_time,
+        peak_unallocated: summary.peak_unallocated,
         samples: samples.len(),
+        stopped_early: stopped_early.clone(),
     };
     rollo_runtime::record::write_csv(&out.join("trajectory.csv"), &samples)?;
     let json = serde_json::to_string_pretty(&report)?;
@@ -117,6 +141,10 @@ pub fn run(
         .with_context(|| format!("writing {}", out.join("summary.json").display()))?;
     plot::terrain_with_path(&out.join("terrain.svg"), scenario, &samples)?;
     plot::errors(&out.join("errors.svg"), scenario, &samples)?;
+    if let Some(why) = stopped_early {
+        print_summary(&report, out);
+        anyhow::bail!("{why}");
+    }
     Ok(report)
 }
 
@@ -150,9 +178,18 @@ pub fn print_summary(r: &SimReport, out: &Path) {
         r.min_normal_force_n, r.max_required_friction, r.contact_lost_samples
     );
     println!(
-        "  ideal thrusts   [{:.3}, {:.3}] N",
-        r.thrust_range_n[0], r.thrust_range_n[1]
+        "  thrusts ({})   [{:.3}, {:.3}] N",
+        r.actuators, r.thrust_range_n[0], r.thrust_range_n[1]
     );
+    if r.actuators == "bounded" {
+        println!(
+            "  saturated       {:.2} s of {} s, peak unallocated |tau| {:.4}",
+            r.saturated_time_s, r.duration_s, r.peak_unallocated
+        );
+    }
+    if let Some(why) = &r.stopped_early {
+        println!("  STOPPED EARLY   {why}");
+    }
     println!(
         "  wrote {}/{{trajectory.csv, summary.json, terrain.svg, errors.svg}}",
         out.display()

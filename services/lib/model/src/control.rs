@@ -340,6 +340,11 @@ pub struct ControlOutput {
     pub error: Vector3<f64>,
     /// The rate of the integral state: e for the trajectory law, 0 otherwise.
     pub integral_rate: Vector3<f64>,
+    /// The contact force the commanded motion implies without rotors,
+    /// λ₀ = m r̈_P − w − f_d (N, inertial); the rotors' force f_p makes it λ₀ − f_p.
+    pub contact_force_without_rotors: Vector3<f64>,
+    /// The unit normal at the contact (inertial).
+    pub normal: Vector3<f64>,
 }
 
 /// The measured state a law needs.
@@ -399,7 +404,15 @@ impl Law {
                     body.reduced(input.geom, terms, Coordinates::AngularVelocity, input.omega);
                 let error = target.omega - input.omega;
                 let accel = target.omega_dot + kv.component_mul(&error);
-                output(&red, accel, error, Vector3::zeros())
+                output(
+                    body,
+                    input.geom,
+                    terms,
+                    &red,
+                    accel,
+                    error,
+                    Vector3::zeros(),
+                )
             }
             Self::Trajectory { gains, reference } => {
                 let target = reference.at(input.t);
@@ -413,24 +426,31 @@ impl Law {
                     + gains.kv.component_mul(&e_dot)
                     + gains.kp.component_mul(&e)
                     + gains.ki.component_mul(input.integral);
-                output(&red, accel, e, e)
+                output(body, input.geom, terms, &red, accel, e, e)
             }
         }
     }
 }
 
 fn output(
+    body: &Body,
+    geom: &ContactGeometry,
+    terms: &Terms,
     red: &Reduced,
     accel: Vector3<f64>,
     error: Vector3<f64>,
     integral_rate: Vector3<f64>,
 ) -> ControlOutput {
+    let centre_acceleration: Vector3<f64> = red.velocity_rate(&accel).fixed_rows::<3>(0).into();
+    let lambda0 = body.mass * centre_acceleration - body.weight() - terms.g_d.fixed_rows::<3>(0);
     ControlOutput {
         coords: red.coords,
         generalized_force: red.generalized_force(&accel),
         g: red.g,
         error,
         integral_rate,
+        contact_force_without_rotors: lambda0,
+        normal: geom.n,
     }
 }
 

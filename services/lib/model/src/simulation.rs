@@ -27,6 +27,7 @@
 use nalgebra::{UnitQuaternion, Vector2, Vector3, Vector6};
 
 use crate::allocation::RotorGeometry;
+use crate::allocation::bounded::{Allocator, AllocatorSettings, ContactModel};
 use crate::control::{
     AngularVelocityReference, ControlOutput, Gains, Law, LawInput, TrajectoryReference,
 };
@@ -72,8 +73,10 @@ pub struct Scenario {
     pub max_step: f64,
     /// Margin of the concavity check.
     pub concavity_margin: f64,
-    /// The rotors (ideal actuators: used to realise g_p for the contact force).
+    /// The rotors.
     pub rotors: RotorGeometry,
+    /// Ideal or bounded actuators.
+    pub actuation: Actuation,
 }
 
 impl Scenario {
@@ -94,6 +97,7 @@ impl Scenario {
             max_step: 1e-4,
             concavity_margin: DEFAULT_CONCAVITY_MARGIN,
             rotors: RotorGeometry::hexacopter_default(),
+            actuation: Actuation::Ideal,
         }
     }
 
@@ -121,6 +125,7 @@ impl Scenario {
             max_step: 1e-4,
             concavity_margin: DEFAULT_CONCAVITY_MARGIN,
             rotors: RotorGeometry::hexacopter_default(),
+            actuation: Actuation::Ideal,
         }
     }
 
@@ -197,6 +202,8 @@ pub struct Sample {
     pub thrusts: Vector6<f64>,
     /// The larger principal curvature at the contact (1/m).
     pub max_curvature: f64,
+    /// τ not produced by the rotors (law coordinates; zero with ideal actuators).
+    pub unallocated: Vector3<f64>,
 }
 
 /// Why a run stopped.
@@ -226,6 +233,52 @@ struct Held {
     output: ControlOutput,
     tau_omega: Vector3<f64>,
     thrusts: Vector6<f64>,
+    unallocated: Vector3<f64>,
+    saturated: bool,
+}
+
+/// The actuators of a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Actuation {
+    /// Unbounded thrusts, minimum norm (the paper's assumption).
+    Ideal,
+    /// MODEL.md's rotor bounds, with the bounded allocator.
+    Bounded(AllocatorSettings),
+}
+
+/// (thrusts, τ in ω coordinates, unallocated τ, saturated).
+type Realised = (Vector6<f64>, Vector3<f64>, Vector3<f64>, bool);
+
+/// Thrusts for a law's output: (thrusts, τ in ω coordinates actually
+/// produced, unallocated τ in the law's coordinates, saturated).
+fn realise(
+    rotors: &RotorGeometry,
+    allocator: Option<&mut Allocator>,
+    geom: &ContactGeometry,
+    q: &nalgebra::UnitQuaternion<f64>,
+    out: &ControlOutput,
+) -> Option<Realised> {
+    match allocator {
+        None => {
+            let f = rotors.allocate_ideal(&out.g, q, &out.generalized_force)?;
+            let tau_omega = to_angular_velocity_coordinates(geom, out)?;
+            Some((f, tau_omega, Vector3::zeros(), false))
+        }
+        Some(a) => {
+            let cm = ContactModel {
+                force_without_rotors: out.contact_force_without_rotors,
+                normal: out.normal,
+            };
+            let r = a.solve(&out.g, q, &out.generalized_force, Some(&cm));
+            let tau_omega = geom.b().transpose() * rotors.wrench(q, &r.thrusts);
+            Some((
+                r.thrusts,
+                tau_omega,
+                r.residual,
+                r.saturated(&out.generalized_force),
+            ))
+        }
+    }
 }
 
 /// A law in the loop with a plant.
@@ -242,6 +295,22 @@ pub struct ClosedLoop {
     /// ∫e of the trajectory law in zero-order-hold mode (continuous mode keeps it in the plant's aux).
     integral: Vector3<f64>,
     held: Option<Held>,
+    allocator: Option<Allocator>,
+    /// The last allocation problem posed at a control instant (for benchmarks).
+    pub last_problem: Option<AllocationProblem>,
+}
+
+/// One allocation problem: G, orientation, τ and the contact model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AllocationProblem {
+    /// G (B or B_t), 6×3.
+    pub g: nalgebra::Matrix6x3<f64>,
+    /// Orientation.
+    pub q: nalgebra::UnitQuaternion<f64>,
+    /// τ requested.
+    pub tau: Vector3<f64>,
+    /// The contact model.
+    pub contact: ContactModel,
 }
 
 /// The generalized force τ = Bᵀ g_p that a law's output implies, in
@@ -288,7 +357,19 @@ impl ClosedLoop {
             mode,
             integral: Vector3::zeros(),
             held: None,
-        })
+            allocator: None,
+            last_problem: None,
+        }
+        .with_actuation(scenario.actuation))
+    }
+
+    /// Uses `actuation` from now on (default [`Actuation::Ideal`]).
+    pub fn with_actuation(mut self, actuation: Actuation) -> Self {
+        self.allocator = match actuation {
+            Actuation::Ideal => None,
+            Actuation::Bounded(settings) => Some(Allocator::new(self.rotors, settings)),
+        };
+        self
     }
 
     fn integral_now(&self) -> Vector3<f64> {
@@ -299,7 +380,7 @@ impl ClosedLoop {
     }
 
     /// Evaluates the law at the plant's current state.
-    fn command(&self, geom: &ContactGeometry, terms: &Terms) -> Result<Held, SimulationError> {
+    fn command(&mut self, geom: &ContactGeometry, terms: &Terms) -> Result<Held, SimulationError> {
         let t = self.plant.t;
         let s = &self.plant.state;
         let integral = self.integral_now();
@@ -315,20 +396,29 @@ impl ClosedLoop {
             },
             terms,
         );
-        let tau_omega =
-            to_angular_velocity_coordinates(geom, &out).ok_or(SimulationError::Allocation { t })?;
-        let thrusts = self
-            .rotors
-            .allocate_ideal(&out.g, &s.q, &out.generalized_force)
-            .ok_or(SimulationError::Allocation { t })?;
+        let q = s.q;
+        self.last_problem = Some(AllocationProblem {
+            g: out.g,
+            q,
+            tau: out.generalized_force,
+            contact: ContactModel {
+                force_without_rotors: out.contact_force_without_rotors,
+                normal: out.normal,
+            },
+        });
+        let (thrusts, tau_omega, unallocated, saturated) =
+            realise(&self.rotors, self.allocator.as_mut(), geom, &q, &out)
+                .ok_or(SimulationError::Allocation { t })?;
         Ok(Held {
             output: out,
             tau_omega,
             thrusts,
+            unallocated,
+            saturated,
         })
     }
 
-    fn sample(&self) -> Result<Sample, SimulationError> {
+    fn sample(&mut self) -> Result<Sample, SimulationError> {
         let t = self.plant.t;
         let (geom, terms) = self
             .plant
@@ -344,6 +434,7 @@ impl ClosedLoop {
             &self.rotors,
             &applied.thrusts,
             &applied.tau_omega,
+            &applied.unallocated,
         )
     }
 
@@ -395,7 +486,10 @@ impl ClosedLoop {
             self.step_to(t_next)?;
             if period.is_finite() {
                 // integral of e over the hold just finished (rectangle rule)
-                if let Some(h) = self.held {
+                // No wind-up: the integral is frozen while the rotors saturate.
+                if let Some(h) = self.held
+                    && !h.saturated
+                {
                     self.integral += h.output.integral_rate * (t_next - t);
                 }
             }
@@ -415,6 +509,8 @@ impl ClosedLoop {
             _ => {
                 let law = &self.law;
                 let body = self.plant.body;
+                let rotors = self.rotors;
+                let mut allocator = self.allocator.as_mut();
                 self.plant.advance_to(t_next, |stage| {
                     let out = law.evaluate_with_terms(
                         &body,
@@ -428,11 +524,21 @@ impl ClosedLoop {
                         },
                         stage.terms,
                     );
-                    let tau = to_angular_velocity_coordinates(stage.geom, &out)
-                        .ok_or(PlantError::SingularMass { t: stage.t })?;
+                    let (_, tau, _, saturated) = realise(
+                        &rotors,
+                        allocator.as_deref_mut(),
+                        stage.geom,
+                        &stage.state.q,
+                        &out,
+                    )
+                    .ok_or(PlantError::SingularMass { t: stage.t })?;
                     Ok(StageInput {
                         generalized_force: tau,
-                        aux_rate: out.integral_rate,
+                        aux_rate: if saturated {
+                            Vector3::zeros()
+                        } else {
+                            out.integral_rate
+                        },
                     })
                 })
             }
@@ -455,6 +561,7 @@ pub fn sample_of<T: crate::terrain::Terrain>(
     rotors: &RotorGeometry,
     thrusts: &Vector6<f64>,
     tau_omega: &Vector3<f64>,
+    unallocated: &Vector3<f64>,
 ) -> Result<Sample, SimulationError> {
     let t = plant.t;
     let plant_err = |source| SimulationError::Plant { t, source };
@@ -497,6 +604,7 @@ pub fn sample_of<T: crate::terrain::Terrain>(
         contact_force,
         thrusts: *thrusts,
         max_curvature: geom.max_curvature,
+        unallocated: *unallocated,
     })
 }
 
@@ -532,6 +640,10 @@ pub struct Summary {
     pub peak_thrust: f64,
     /// min rotor thrust with ideal allocation (N).
     pub min_thrust: f64,
+    /// Time with τ not fully produced (s, from the samples' spacing).
+    pub saturated_time: f64,
+    /// max |unallocated τ|.
+    pub peak_unallocated: f64,
 }
 
 impl Summary {
@@ -594,6 +706,19 @@ impl Summary {
                 .count(),
             peak_thrust: fold(&|s| s.thrusts.max(), f64::NEG_INFINITY, f64::max),
             min_thrust: fold(&|s| s.thrusts.min(), f64::INFINITY, f64::min),
+            saturated_time: {
+                let dt = if samples.len() > 1 {
+                    (last.t - first.t) / (samples.len() - 1) as f64
+                } else {
+                    0.0
+                };
+                samples
+                    .iter()
+                    .filter(|s| s.unallocated.norm() > 1e-9 * (1.0 + s.generalized_force.norm()))
+                    .count() as f64
+                    * dt
+            },
+            peak_unallocated: fold(&|s| s.unallocated.norm(), 0.0, f64::max),
         })
     }
 }

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use rollo_model::simulation::Sample;
 
 /// The columns of `trajectory.csv`, in order (SI units).
-pub const CSV_COLUMNS: [&str; 26] = [
+pub const CSV_COLUMNS: [&str; 29] = [
     "t",
     "x_c",
     "y_c",
@@ -34,6 +34,9 @@ pub const CSV_COLUMNS: [&str; 26] = [
     "f_5",
     "f_6",
     "kappa_max",
+    "unalloc_1",
+    "unalloc_2",
+    "unalloc_3",
 ];
 
 /// Writes samples as `trajectory.csv` rows.
@@ -65,6 +68,7 @@ pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
         ];
         row.extend(s.thrusts.iter());
         row.push(s.max_curvature);
+        row.extend(s.unallocated.iter());
         // `{:?}` prints the shortest representation that round-trips exactly.
         let line: Vec<String> = row.iter().map(|v| format!("{v:?}")).collect();
         writeln!(w, "{}", line.join(","))?;
@@ -121,6 +125,7 @@ pub fn read_csv(path: &Path) -> Result<Vec<Sample>> {
             },
             thrusts: Vector6::from_column_slice(&v[19..25]),
             max_curvature: v[25],
+            unallocated: Vector3::new(v[26], v[27], v[28]),
         });
     }
     Ok(out)

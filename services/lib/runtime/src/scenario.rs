@@ -6,11 +6,12 @@
 
 use anyhow::{Context, Result, anyhow, bail};
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
+use rollo_model::allocation::bounded::AllocatorSettings;
 use rollo_model::control::{
     AngularVelocityReference, Gains, Law, TrajectoryReference, WaypointPath,
 };
 use rollo_model::dynamics::Drag;
-use rollo_model::simulation::{InitialMotion, Scenario};
+use rollo_model::simulation::{Actuation, InitialMotion, Scenario};
 use rollo_model::terrain::{AnalyticTerrain, GaussianBump};
 use serde::{Deserialize, Serialize};
 
@@ -168,6 +169,27 @@ pub struct ScenarioConfig {
     pub concavity_margin: f64,
     /// Settle band as a fraction of |e(0)|.
     pub settle_fraction: f64,
+    /// "ideal" (unbounded thrusts, the paper's assumption) or "bounded"
+    /// (thrust limits, the bounded allocator).
+    pub actuators: String,
+    /// Hexacopter arm length (m).
+    pub rotor_arm: f64,
+    /// Alternating tilt of the thrust axes about their arms (degrees).
+    pub rotor_tilt_deg: f64,
+    /// Reaction-torque coefficient k (m).
+    pub rotor_torque_coefficient: f64,
+    /// Lower thrust bound f_min (N).
+    pub thrust_min: f64,
+    /// Upper thrust bound f_max (N).
+    pub thrust_max: f64,
+    /// Priority weights of the three components of τ when saturated.
+    pub allocation_weights: [f64; 3],
+    /// Preferred thrusts f_ref (N).
+    pub preferred_thrust: [f64; 6],
+    /// Normal-force margin the allocator keeps where it can (N).
+    pub normal_force_margin: f64,
+    /// Friction coefficient μ of the contact.
+    pub friction: f64,
 }
 
 impl ScenarioConfig {
@@ -184,6 +206,27 @@ impl ScenarioConfig {
             .unwrap_or(Drag::default_for_radius(s.body.radius));
         let default_area = std::f64::consts::PI * s.body.radius.powi(2);
         let (roll, pitch, yaw) = s.initial_orientation.euler_angles();
+        // MODEL.md's default geometry is written with its own round numbers.
+        let r = &s.rotors;
+        let default = rollo_model::allocation::RotorGeometry::tilted_hexacopter(
+            0.15,
+            30f64.to_radians(),
+            r.torque_coefficient,
+            r.thrust_min,
+            r.thrust_max,
+        );
+        let (arm, tilt_deg) = if default == *r {
+            (0.15, 30.0)
+        } else {
+            (
+                r.rotors[0].position.norm(),
+                r.rotors[0].axis.z.clamp(-1.0, 1.0).acos().to_degrees(),
+            )
+        };
+        let alloc = match s.actuation {
+            Actuation::Bounded(a) => a,
+            Actuation::Ideal => AllocatorSettings::default(),
+        };
         let (omega0, contact_velocity0, psi_dot0) = match s.initial_motion {
             InitialMotion::AngularVelocity(w) => (Some([w.x, w.y, w.z]), None, 0.0),
             InitialMotion::ContactVelocity { velocity, psi_dot } => {
@@ -263,6 +306,19 @@ impl ScenarioConfig {
             step: s.max_step,
             concavity_margin: s.concavity_margin,
             settle_fraction: 0.02,
+            actuators: match s.actuation {
+                Actuation::Ideal => "ideal".into(),
+                Actuation::Bounded(_) => "bounded".into(),
+            },
+            rotor_arm: arm,
+            rotor_tilt_deg: tilt_deg,
+            rotor_torque_coefficient: s.rotors.torque_coefficient,
+            thrust_min: s.rotors.thrust_min,
+            thrust_max: s.rotors.thrust_max,
+            allocation_weights: alloc.weights.into(),
+            preferred_thrust: alloc.preferred.into(),
+            normal_force_margin: alloc.normal_force_margin,
+            friction: alloc.friction,
         }
     }
 
@@ -398,6 +454,46 @@ impl ScenarioConfig {
                 bail!("key `{key}`: gains must be finite and non-negative, got {g:?}");
             }
         }
+        let rotors = rollo_model::allocation::RotorGeometry::tilted_hexacopter(
+            self.rotor_arm,
+            self.rotor_tilt_deg.to_radians(),
+            self.rotor_torque_coefficient,
+            self.thrust_min,
+            self.thrust_max,
+        );
+        rotors.check().map_err(|e| {
+            anyhow!("keys `rotor_arm`, `rotor_tilt_deg`, `rotor_torque_coefficient`, `thrust_min`, `thrust_max`: {e}")
+        })?;
+        if !(self.friction.is_finite() && self.friction > 0.0) {
+            bail!("key `friction`: must be positive, got {}", self.friction);
+        }
+        if !(self.normal_force_margin.is_finite() && self.normal_force_margin >= 0.0) {
+            bail!(
+                "key `normal_force_margin`: must be non-negative, got {}",
+                self.normal_force_margin
+            );
+        }
+        if self
+            .allocation_weights
+            .iter()
+            .any(|w| !(w.is_finite() && *w > 0.0))
+        {
+            bail!(
+                "key `allocation_weights`: must be positive, got {:?}",
+                self.allocation_weights
+            );
+        }
+        let actuation = match self.actuators.as_str() {
+            "ideal" => Actuation::Ideal,
+            "bounded" => Actuation::Bounded(AllocatorSettings {
+                weights: self.allocation_weights.into(),
+                preferred: self.preferred_thrust.into(),
+                normal_force_margin: self.normal_force_margin,
+                friction: self.friction,
+                ..AllocatorSettings::default()
+            }),
+            other => bail!("key `actuators`: `{other}` is not known; use `ideal` or `bounded`"),
+        };
         let [r, p, y] = self.orientation0;
         Ok(Scenario {
             name: name.into(),
@@ -410,7 +506,8 @@ impl ScenarioConfig {
             duration: self.duration,
             max_step: self.step,
             concavity_margin: self.concavity_margin,
-            rotors: rollo_model::allocation::RotorGeometry::hexacopter_default(),
+            rotors,
+            actuation,
         })
     }
 
@@ -631,6 +728,28 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("`mass`"), "{err}");
+    }
+
+    #[test]
+    fn a_rotor_geometry_without_full_rank_is_refused() {
+        let base = ScenarioConfig::from_scenario(&Scenario::paper_trajectory());
+        let err = base
+            .with_overrides(None, &["rotor_tilt_deg=0".into()])
+            .unwrap()
+            .build("x")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("rotor_tilt_deg") && err.contains("rank"),
+            "{err}"
+        );
+        let err = base
+            .with_overrides(None, &["thrust_max=-1".into()])
+            .unwrap()
+            .build("x")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("thrust_max"), "{err}");
     }
 
     #[test]
