@@ -132,7 +132,7 @@ fn ideal(
 /// Runs the allocator until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
-    let scenario = cfg.scenario.build(&cfg.scenario_name)?;
+    let scenario = cfg.scenario()?;
     let rotors = scenario.rotors;
     rotors
         .check()

@@ -386,7 +386,7 @@ impl Controller<'_> {
 /// Runs the controller until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
-    let scenario = cfg.scenario.build(&cfg.scenario_name)?;
+    let scenario = cfg.scenario()?;
     let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("controller"));
     let node = SetNode::new(&cfg.prefix, "controller")?;
     let est_sub = node.subscriber::<StateEstimate>(topics::ESTIMATE)?;

@@ -226,7 +226,7 @@ fn quaternion(q: &[f64; 4]) -> UnitQuaternion<f64> {
 /// Runs the estimator process until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
-    let scenario = cfg.scenario.build(&cfg.scenario_name)?;
+    let scenario = cfg.scenario()?;
     let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("estimator"));
     let node = SetNode::new(&cfg.prefix, "estimator")?;
     let imu_sub = node.subscriber::<ImuSample>(topics::IMU)?;

@@ -211,7 +211,7 @@ impl PlantProcess<'_> {
 /// Runs the plant process until the run ends or termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
-    let scenario = cfg.scenario.build(&cfg.scenario_name)?;
+    let scenario = cfg.scenario()?;
     let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("plant"));
     let node = SetNode::new(&cfg.prefix, "plant")?;
     let imu_pub = node.publisher::<ImuSample>(topics::IMU)?;

@@ -53,7 +53,7 @@ pub fn answer<T: Terrain>(terrain: &T, q: &TerrainQuery, margin: f64, seq: u64) 
 /// Runs the server until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
-    let scenario = cfg.scenario.build(&cfg.scenario_name)?;
+    let scenario = cfg.scenario()?;
     let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("terrain-map"));
     let node = SetNode::new(&cfg.prefix, "terrain-map")?;
     let service = node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;

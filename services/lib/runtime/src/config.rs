@@ -8,6 +8,9 @@
 //! assert_eq!(d.period_us, 500);
 //! let err = Deployment::parse("[controller]\nphase = 1\n", "x.toml").unwrap_err().to_string();
 //! assert!(err.contains("x.toml") && err.contains("phase"));
+//! let flat = "[rotors]\narm = 0.15\ntilt_deg = 0\ntorque_coefficient = 0.016\nthrust_min = 0\nthrust_max = 6\n";
+//! let err = Deployment::parse(flat, "robot.toml").unwrap_err().to_string();
+//! assert!(err.contains("robot.toml") && err.contains("rotors") && err.contains("rank"));
 //! ```
 
 use std::collections::BTreeMap;
@@ -149,6 +152,38 @@ impl Default for AllocatorConfig {
     }
 }
 
+/// The robot's rotor geometry (MODEL.md's hexacopter family).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RotorConfig {
+    /// Arm length (m).
+    pub arm: f64,
+    /// Alternating tilt of the thrust axes about the arms (degrees).
+    pub tilt_deg: f64,
+    /// Reaction-torque coefficient k (m).
+    pub torque_coefficient: f64,
+    /// Lower thrust bound (N).
+    pub thrust_min: f64,
+    /// Upper thrust bound (N).
+    pub thrust_max: f64,
+}
+
+impl RotorConfig {
+    /// The geometry, checked (rank 6, ordered bounds); errors name the keys.
+    pub fn geometry(&self) -> Result<rollo_model::allocation::RotorGeometry> {
+        let g = rollo_model::allocation::RotorGeometry::tilted_hexacopter(
+            self.arm,
+            self.tilt_deg.to_radians(),
+            self.torque_coefficient,
+            self.thrust_min,
+            self.thrust_max,
+        );
+        g.check()
+            .map_err(|e| anyhow!("keys `rotors.*`: rotor geometry refused: {e}"))?;
+        Ok(g)
+    }
+}
+
 /// The deployment: everything about the set except the scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -165,6 +200,8 @@ pub struct Deployment {
     pub controller: ControllerConfig,
     /// Allocator settings.
     pub allocator: AllocatorConfig,
+    /// The robot's rotors; when absent, the scenario's (MODEL.md's default).
+    pub rotors: Option<RotorConfig>,
 }
 
 impl Default for Deployment {
@@ -176,6 +213,7 @@ impl Default for Deployment {
             estimator: EstimatorConfig::default(),
             controller: ControllerConfig::default(),
             allocator: AllocatorConfig::default(),
+            rotors: None,
         }
     }
 }
@@ -254,6 +292,9 @@ impl Deployment {
                 "keys `controller.stale_estimate_cycles`, `allocator.stale_wrench_cycles`: must be at least 1"
             );
         }
+        if let Some(r) = &self.rotors {
+            r.geometry()?;
+        }
         if self.controller.phase_us >= self.period_us {
             bail!(
                 "key `controller.phase_us`: {} µs must be below the period {} µs",
@@ -317,6 +358,15 @@ impl RunConfig {
     /// The period (s).
     pub fn period_s(&self) -> f64 {
         self.deployment.period_us as f64 * 1e-6
+    }
+
+    /// The scenario with the deployment's rotor geometry, if it gives one.
+    pub fn scenario(&self) -> Result<rollo_model::simulation::Scenario> {
+        let mut s = self.scenario.build(&self.scenario_name)?;
+        if let Some(r) = &self.deployment.rotors {
+            s.rotors = r.geometry()?;
+        }
+        Ok(s)
     }
 
     /// Number of plant steps in the run.
