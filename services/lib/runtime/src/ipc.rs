@@ -98,13 +98,12 @@ impl SetNode {
         ServiceName::new(&full).map_err(|e| anyhow!("service name `{full}`: {e:?}"))
     }
 
-    /// A publisher of `T` on `topic` (history 1: a late subscriber gets the last sample).
-    pub fn publisher<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    /// The pub-sub service of `T` on `topic`, opened with the set's limits.
+    fn pubsub<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: &str,
-    ) -> Result<Publisher<Svc, T, ()>> {
-        let service = self
-            .node
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>> {
+        self.node
             .service_builder(&self.name(topic)?)
             .publish_subscribe::<T>()
             .history_size(1)
@@ -114,8 +113,15 @@ impl SetNode {
             .max_nodes(MAX_NODES)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(|e| anyhow!("opening service `{topic}`: {e:?}"))?;
-        service
+            .map_err(|e| anyhow!("opening service `{topic}`: {e:?}"))
+    }
+
+    /// A publisher of `T` on `topic` (history 1: a late subscriber gets the last sample).
+    pub fn publisher<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<Publisher<Svc, T, ()>> {
+        self.pubsub::<T>(topic)?
             .publisher_builder()
             .create()
             .map_err(|e| anyhow!("creating publisher on `{topic}`: {e:?}"))
@@ -126,19 +132,7 @@ impl SetNode {
         &self,
         topic: &str,
     ) -> Result<Subscriber<Svc, T, ()>> {
-        let service = self
-            .node
-            .service_builder(&self.name(topic)?)
-            .publish_subscribe::<T>()
-            .history_size(1)
-            .subscriber_max_buffer_size(16)
-            .max_publishers(MAX_PUBLISHERS)
-            .max_subscribers(MAX_SUBSCRIBERS)
-            .max_nodes(MAX_NODES)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|e| anyhow!("opening service `{topic}`: {e:?}"))?;
-        service
+        self.pubsub::<T>(topic)?
             .subscriber_builder()
             .create()
             .map_err(|e| anyhow!("creating subscriber on `{topic}`: {e:?}"))
