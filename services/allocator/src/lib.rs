@@ -223,12 +223,15 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         cmd.header.publish_ns = now_ns();
         let origin = cmd.header.origin_ns;
         let wseq = cmd.wrench_sequence;
+        let flags = cmd.flags;
         rotor_pub
             .send_copy(cmd)
             .context("publishing rotor command")?;
         rotor_notify.notify().context("notifying rotor command")?;
         commands += 1;
-        if wseq != 0 {
+        // End to end is from a fresh sensor sample to its rotor command: a
+        // hold (stale or missing estimate) or the safe output is not one.
+        if wseq != 0 && flags & rotor_flags::SAFE_OUTPUT == 0 {
             end_to_end.record_ns(now_ns().saturating_sub(origin));
         }
         if commands.is_multiple_of(100) {

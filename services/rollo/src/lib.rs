@@ -4,7 +4,9 @@
 //! and writes `trajectory.csv`, `summary.json`, `terrain.svg`, `errors.svg`.
 //! `rollo` with no arguments runs both paper scenarios into a fresh folder.
 
+pub mod bench;
 pub mod plot;
+pub mod reference;
 pub mod sim;
 pub mod up;
 
@@ -35,6 +37,73 @@ pub enum Command {
     Up(UpArgs),
     /// Run one process of the set (what `rollo up` starts).
     Service(ServiceArgs),
+    /// The latency benchmark: the set against a bare timer probe and a
+    /// Unix-socket pipeline, idle and loaded; pinning plans; a rate sweep.
+    Bench(BenchArgs),
+    /// Write the run file for a set started by hand or by systemd.
+    RunFile {
+        /// Deployment TOML; default deploy/sim.toml (built in).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Scenario (its law and reference drive the controller).
+        #[arg(long, default_value = "paper-trajectory")]
+        scenario: String,
+        /// iceoryx2 prefix of the set.
+        #[arg(long, default_value = "rollo")]
+        prefix: String,
+        /// Folder for run.toml and the processes' results.
+        #[arg(long)]
+        out: PathBuf,
+        /// Run duration (s): the plant's, in simulation.
+        #[arg(long, default_value_t = 3600.0)]
+        duration: f64,
+    },
+    /// A CPU hog on one core (the benchmark's load).
+    #[command(hide = true)]
+    Hog {
+        /// Core to spin on.
+        #[arg(long)]
+        core: usize,
+    },
+    /// One stage of the socket pipeline (the benchmark's reference).
+    #[command(hide = true)]
+    ReferenceStage {
+        /// plant, estimator, controller or allocator.
+        name: String,
+        /// The run file.
+        #[arg(long)]
+        run: PathBuf,
+        /// The socket folder.
+        #[arg(long)]
+        dir: PathBuf,
+    },
+    /// The bare timer probe (the benchmark's reference).
+    #[command(hide = true)]
+    ReferenceProbe {
+        /// The run file.
+        #[arg(long)]
+        run: PathBuf,
+    },
+}
+
+/// Arguments of `rollo bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Seconds per run of the main comparison (6 runs: probe, set, sockets; idle and loaded).
+    #[arg(long, default_value_t = 60.0)]
+    pub duration: f64,
+    /// Seconds per run of the plan comparison and the rate sweep (8 runs).
+    #[arg(long, default_value_t = 15.0)]
+    pub compare_duration: f64,
+    /// Scenario.
+    #[arg(long, default_value = "paper-trajectory")]
+    pub scenario: String,
+    /// Output folder; default a fresh one under ./runs.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Only the main comparison (no plans, no rate sweep).
+    #[arg(long)]
+    pub main_only: bool,
 }
 
 /// Arguments of `rollo up`.
@@ -164,6 +233,38 @@ pub fn run(cli: Cli) -> Result<()> {
             } else {
                 std::process::exit(1)
             }
+        }
+        Some(Command::Bench(a)) => {
+            bench::bench(&bench::BenchOptions {
+                duration: a.duration,
+                compare_duration: a.compare_duration,
+                scenario: a.scenario,
+                out: a.out.unwrap_or_else(|| sim::fresh_out_dir("bench")),
+                main_only: a.main_only,
+            })?;
+            Ok(())
+        }
+        Some(Command::Hog { core }) => reference::run_hog(core),
+        Some(Command::RunFile {
+            config,
+            scenario,
+            prefix,
+            out,
+            duration,
+        }) => {
+            let p = up::write_run_file(config.as_deref(), &scenario, &prefix, &out, duration)?;
+            println!("wrote {}", p.display());
+            Ok(())
+        }
+        Some(Command::ReferenceStage { name, run, dir }) => {
+            rollo_runtime::lifecycle::install_signal_handlers();
+            let cfg = rollo_runtime::config::RunConfig::load(&run)?;
+            reference::run_stage(&name, &cfg, &dir)
+        }
+        Some(Command::ReferenceProbe { run }) => {
+            rollo_runtime::lifecycle::install_signal_handlers();
+            let cfg = rollo_runtime::config::RunConfig::load(&run)?;
+            reference::run_probe(&cfg)
         }
         None => {
             up::up(&up::UpOptions::new("paper-trajectory"))?;

@@ -254,90 +254,25 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     run.save(&run_path)?;
     let stale = rollo_runtime::ipc::cleanup_dead_nodes(&prefix).unwrap_or(0);
 
-    let exe = std::env::current_exe().context("locating the rollo executable")?;
-    let mut running: Vec<Running> = Vec::new();
-    let (ready_tx, ready_rx) = mpsc::channel::<(String, Result<u32, String>)>();
     let names: Vec<&str> = PROCESSES
         .iter()
         .copied()
         .filter(|n| !opts.without.iter().any(|w| w == n))
         .collect();
-    let result = (|| -> Result<()> {
-        for name in &names {
-            let log = std::fs::File::create(out.join(format!("{name}.log")))?;
-            let mut child = Command::new(&exe)
-                .args(["service", name, "--run"])
-                .arg(&run_path)
-                .stdin(Stdio::piped())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::from(log.try_clone()?))
-                .spawn()
-                .with_context(|| format!("starting {name}"))?;
-            let stdout = child.stdout.take().expect("piped");
-            let stdin = child.stdin.take();
-            let tx = ready_tx.clone();
-            let n = name.to_string();
-            std::thread::spawn(move || forward(n, stdout, log, tx));
-            running.push(Running {
-                name: name.to_string(),
-                child,
-                stdin,
-            });
-        }
-        // Wait until every process says READY.
-        let deadline = Instant::now() + Duration::from_secs(20);
-        let mut ready = 0;
-        while ready < names.len() {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match ready_rx.recv_timeout(left) {
-                Ok((_, Ok(_))) => ready += 1,
-                Ok((name, Err(e))) => bail!(
-                    "{name} failed to start: {e} (see {}/{name}.log)",
-                    out.display()
-                ),
-                Err(_) => bail!("processes not ready within 20 s"),
-            }
-        }
-        let epoch = now_ns() + 50_000_000;
-        for r in running.iter_mut() {
-            if let Some(stdin) = r.stdin.as_mut() {
-                writeln!(stdin, "START {epoch}").with_context(|| format!("starting {}", r.name))?;
-                stdin.flush()?;
-            }
-        }
-        // Run: until the duration passed (real time) or the plant finished (lockstep).
-        let end = Duration::from_nanos(epoch - now_ns().min(epoch))
-            + Duration::from_secs_f64(scenario.duration)
-            + Duration::from_millis(200);
-        let started = Instant::now();
-        loop {
-            std::thread::sleep(Duration::from_millis(10));
-            if terminating() {
-                break;
-            }
-            for r in running.iter_mut() {
-                if let Some(status) = r.child.try_wait()? {
-                    if opts.lockstep && r.name == "plant" && status.success() {
-                        return Ok(());
-                    }
-                    bail!(
-                        "{} exited early ({status}); see {}/{}.log",
-                        r.name,
-                        out.display(),
-                        r.name
-                    );
-                }
-            }
-            if !opts.lockstep && started.elapsed() >= end {
-                return Ok(());
-            }
-            if opts.lockstep && !names.contains(&"plant") && started.elapsed() >= end {
-                return Ok(());
-            }
-        }
-        Ok(())
-    })();
-    let stop_result = stop_all(&mut running);
+    let children: Vec<(String, Vec<String>)> = names
+        .iter()
+        .map(|n| {
+            let args = vec![
+                "service".into(),
+                n.to_string(),
+                "--run".into(),
+                run_path.display().to_string(),
+            ];
+            (n.to_string(), args)
+        })
+        .collect();
+    let done_when = (opts.lockstep && names.contains(&"plant")).then_some("plant");
+    let (result, stop_result) = launch(&out, &children, scenario.duration, done_when);
     let cleaned = rollo_runtime::ipc::cleanup_dead_nodes(&prefix).unwrap_or(0) + stale;
     let mut leftovers = rollo_runtime::ipc::leftover_files(&prefix);
     for f in &leftovers {
@@ -362,6 +297,96 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         print_report(&report);
     }
     Ok(report)
+}
+
+/// Starts `children` (name, arguments of this executable) with their logs in
+/// `out`, waits for all to be READY, gives them a common epoch, and lets them
+/// run for `duration_s` — or, with `done_when`, until that child exits
+/// successfully — then stops them all. Returns (run result, stop result).
+pub fn launch(
+    out: &Path,
+    children: &[(String, Vec<String>)],
+    duration_s: f64,
+    done_when: Option<&str>,
+) -> (Result<()>, Result<()>) {
+    let exe = match std::env::current_exe().context("locating the rollo executable") {
+        Ok(e) => e,
+        Err(e) => return (Err(e), Ok(())),
+    };
+    let mut running: Vec<Running> = Vec::new();
+    let (ready_tx, ready_rx) = mpsc::channel::<(String, Result<u32, String>)>();
+    let result = (|| -> Result<()> {
+        for (name, args) in children {
+            let log = std::fs::File::create(out.join(format!("{name}.log")))?;
+            let mut child = Command::new(&exe)
+                .args(args)
+                .stdin(Stdio::piped())
+                .stdout(Stdio::piped())
+                .stderr(Stdio::from(log.try_clone()?))
+                .spawn()
+                .with_context(|| format!("starting {name}"))?;
+            let stdout = child.stdout.take().expect("piped");
+            let stdin = child.stdin.take();
+            let tx = ready_tx.clone();
+            let n = name.clone();
+            std::thread::spawn(move || forward(n, stdout, log, tx));
+            running.push(Running {
+                name: name.clone(),
+                child,
+                stdin,
+            });
+        }
+        // Wait until every process says READY.
+        let deadline = Instant::now() + Duration::from_secs(20);
+        let mut ready = 0;
+        while ready < children.len() {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match ready_rx.recv_timeout(left) {
+                Ok((_, Ok(_))) => ready += 1,
+                Ok((name, Err(e))) => bail!(
+                    "{name} failed to start: {e} (see {}/{name}.log)",
+                    out.display()
+                ),
+                Err(_) => bail!("processes not ready within 20 s"),
+            }
+        }
+        let epoch = now_ns() + 50_000_000;
+        for r in running.iter_mut() {
+            if let Some(stdin) = r.stdin.as_mut() {
+                writeln!(stdin, "START {epoch}").with_context(|| format!("starting {}", r.name))?;
+                stdin.flush()?;
+            }
+        }
+        // Run: until the duration passed, or the `done_when` child finished.
+        let end = Duration::from_nanos(epoch - now_ns().min(epoch))
+            + Duration::from_secs_f64(duration_s)
+            + Duration::from_millis(200);
+        let started = Instant::now();
+        loop {
+            std::thread::sleep(Duration::from_millis(10));
+            if terminating() {
+                return Ok(());
+            }
+            for r in running.iter_mut() {
+                if let Some(status) = r.child.try_wait()? {
+                    if done_when == Some(r.name.as_str()) && status.success() {
+                        return Ok(());
+                    }
+                    bail!(
+                        "{} exited early ({status}); see {}/{}.log",
+                        r.name,
+                        out.display(),
+                        r.name
+                    );
+                }
+            }
+            if done_when.is_none() && started.elapsed() >= end {
+                return Ok(());
+            }
+        }
+    })();
+    let stop_result = stop_all(&mut running);
+    (result, stop_result)
 }
 
 fn forward(
@@ -598,6 +623,45 @@ pub fn print_report(r: &Report) {
         "  wrote {}/{{report.json, *.hgrm, latency.svg, trajectory.csv, terrain.svg, errors.svg}}",
         r.out_dir.display()
     );
+}
+
+/// Writes the run file a set started by hand or by systemd reads
+/// (`rollo run-file`): the deployment `config` (default `deploy/sim.toml`),
+/// the scenario, the prefix. Returns its path (`out/run.toml`).
+pub fn write_run_file(
+    config: Option<&Path>,
+    scenario: &str,
+    prefix: &str,
+    out: &Path,
+    duration_s: f64,
+) -> Result<PathBuf> {
+    let deployment = match config {
+        Some(p) => Deployment::load(p)?,
+        None => Deployment::parse(DEFAULT_DEPLOYMENT, "deploy/sim.toml (built in)")?,
+    };
+    let preset = Scenario::by_name(scenario).ok_or_else(|| {
+        anyhow!(
+            "--scenario `{scenario}` is not known; choose one of {}",
+            Scenario::NAMES.join(", ")
+        )
+    })?;
+    let scenario_cfg = ScenarioConfig::from_scenario(&preset)
+        .with_overrides(None, &[format!("duration={duration_s:?}")])?;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let out = out.canonicalize()?;
+    let run = RunConfig {
+        prefix: prefix.into(),
+        out_dir: out.clone(),
+        lockstep: false,
+        duration_s,
+        scenario_name: scenario.into(),
+        deployment,
+        scenario: scenario_cfg,
+    };
+    run.scenario()?;
+    let path = out.join("run.toml");
+    run.save(&path)?;
+    Ok(path)
 }
 
 /// The path of a process's log in a run folder.

@@ -1,0 +1,616 @@
+//! `rollo bench`: the latency benchmark of the set on this machine.
+//!
+//! For each load — idle, then both cores loaded by CPU hogs the benchmark
+//! starts and stops itself — it runs, one after the other:
+//! 1. the bare timer probe at the controller's core and priority;
+//! 2. the whole set in real time (`rollo up`) on the deployment;
+//! 3. the socket pipeline: the same chain with Unix-domain sockets.
+//!
+//! Then the pinning plans compared, and a rate sweep. Writes `bench.json`,
+//! the table (`bench.txt`), `.hgrm` files and a percentile plot per load.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow};
+use rollo_model::simulation::Scenario;
+use rollo_runtime::config::{Deployment, RunConfig};
+use rollo_runtime::histogram::{Latency, Percentiles};
+use rollo_runtime::results::ServiceResult;
+use rollo_runtime::scenario::ScenarioConfig;
+use serde::Serialize;
+
+use crate::reference::SOCKET_STAGES;
+use crate::up::{DEFAULT_DEPLOYMENT, UpOptions, launch};
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    /// Seconds per run of the main comparison (probe, set, sockets; idle and loaded).
+    pub duration: f64,
+    /// Seconds per run of the plan comparison and the rate sweep.
+    pub compare_duration: f64,
+    /// Scenario.
+    pub scenario: String,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Skip the plan comparison and the rate sweep.
+    pub main_only: bool,
+}
+
+/// The pinning and priority plans compared (as deployment overrides of `deploy/sim.toml`).
+pub const PLANS: [(&str, &[&str]); 3] = [
+    ("chain-on-core-1-fifo", &[]),
+    (
+        "spread-fifo",
+        &[
+            "processes.allocator.core=0",
+            "processes.terrain-map.core=0",
+            "processes.estimator.core=0",
+        ],
+    ),
+    (
+        "chain-on-core-1-no-rt",
+        &[
+            "processes.plant.priority=0",
+            "processes.estimator.priority=0",
+            "processes.controller.priority=0",
+            "processes.allocator.priority=0",
+            "processes.terrain-map.priority=0",
+            "processes.plant.lock_memory=false",
+            "processes.estimator.lock_memory=false",
+            "processes.controller.lock_memory=false",
+            "processes.allocator.lock_memory=false",
+            "processes.terrain-map.lock_memory=false",
+        ],
+    ),
+];
+
+/// The rates of the sweep (Hz).
+pub const RATES: [u64; 4] = [1000, 2000, 5000, 10000];
+
+/// One measured configuration.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    /// What ran.
+    pub what: String,
+    /// idle or loaded.
+    pub load: String,
+    /// Rate (Hz).
+    pub rate_hz: u64,
+    /// Wake-up lateness (µs).
+    pub wake: Percentiles,
+    /// Cycle time (µs), the set and the sockets.
+    pub cycle: Option<Percentiles>,
+    /// Terrain in cycle (µs), the set.
+    pub terrain_query: Option<Percentiles>,
+    /// End to end (µs).
+    pub end_to_end: Option<Percentiles>,
+    /// Deadline misses (count).
+    pub deadline_misses: u64,
+    /// Cycles (count).
+    pub cycles: u64,
+    /// CPU time per process (% of one core).
+    pub cpu_percent: Vec<(String, f64)>,
+}
+
+impl Row {
+    fn cpu_total(&self) -> f64 {
+        self.cpu_percent.iter().map(|c| c.1).sum()
+    }
+}
+
+struct Hogs(Vec<Child>);
+
+impl Hogs {
+    fn start() -> Result<Self> {
+        let exe = std::env::current_exe()?;
+        let cores = core_affinity_count();
+        let mut v = Vec::new();
+        for c in 0..cores {
+            v.push(
+                Command::new(&exe)
+                    .args(["hog", "--core", &c.to_string()])
+                    .stdin(Stdio::null())
+                    .stdout(Stdio::null())
+                    .spawn()
+                    .context("starting a CPU hog")?,
+            );
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        Ok(Self(v))
+    }
+}
+
+impl Drop for Hogs {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn core_affinity_count() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get())
+}
+
+/// A progress bar on stderr over the whole benchmark.
+struct Progress {
+    total_s: f64,
+    done_s: f64,
+}
+
+impl Progress {
+    fn run<T>(
+        &mut self,
+        label: &str,
+        seconds: f64,
+        f: impl FnOnce() -> Result<T> + Send,
+    ) -> Result<T>
+    where
+        T: Send,
+    {
+        let start = Instant::now();
+        let (done, total) = (self.done_s, self.total_s);
+        let stop = std::sync::atomic::AtomicBool::new(false);
+        let r = std::thread::scope(|s| {
+            s.spawn(|| {
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    let el = start.elapsed().as_secs_f64().min(seconds);
+                    let frac = ((done + el) / total).min(1.0);
+                    let width = 30;
+                    let filled = (frac * width as f64) as usize;
+                    eprint!(
+                        "\r[{}{}] {:>3.0}%  {label:<40}",
+                        "#".repeat(filled),
+                        ".".repeat(width - filled),
+                        frac * 100.0
+                    );
+                    let _ = std::io::stderr().flush();
+                    std::thread::sleep(Duration::from_millis(500));
+                }
+            });
+            let r = f();
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            r
+        });
+        self.done_s += seconds;
+        r
+    }
+}
+
+fn run_config(
+    dep: &Deployment,
+    scenario: &str,
+    duration: f64,
+    out: &Path,
+) -> Result<(RunConfig, PathBuf)> {
+    let preset =
+        Scenario::by_name(scenario).ok_or_else(|| anyhow!("unknown scenario `{scenario}`"))?;
+    let sc = ScenarioConfig::from_scenario(&preset)
+        .with_overrides(None, &[format!("duration={duration:?}")])?;
+    std::fs::create_dir_all(out)?;
+    let out = out.canonicalize()?;
+    let run = RunConfig {
+        prefix: format!("rollobench{}", std::process::id()),
+        out_dir: out.clone(),
+        lockstep: false,
+        duration_s: duration,
+        scenario_name: scenario.into(),
+        deployment: dep.clone(),
+        scenario: sc,
+    };
+    let path = out.join("run.toml");
+    run.save(&path)?;
+    Ok((run, path))
+}
+
+fn probe_row(dep: &Deployment, o: &BenchOptions, load: &str, out: &Path, rate: u64) -> Result<Row> {
+    let (run, path) = run_config(dep, &o.scenario, o.duration, out)?;
+    let children = vec![(
+        "probe".to_string(),
+        vec![
+            "reference-probe".into(),
+            "--run".into(),
+            path.display().to_string(),
+        ],
+    )];
+    let (r, s) = launch(out, &children, run.duration_s, Some("probe"));
+    r?;
+    s?;
+    let p = ServiceResult::read(out, "probe")?;
+    let wake = p.latency("wake");
+    wake.write_hgrm(&out.join("wake.hgrm"))?;
+    Ok(Row {
+        what: "bare timer probe".into(),
+        load: load.into(),
+        rate_hz: rate,
+        wake: wake.summary(),
+        cycle: None,
+        terrain_query: None,
+        end_to_end: None,
+        deadline_misses: p.counters.get("deadline_misses").copied().unwrap_or(0),
+        cycles: p.counters.get("cycles").copied().unwrap_or(0),
+        cpu_percent: vec![(
+            "probe".into(),
+            100.0 * p.cpu_time_us as f64 / p.wall_time_us.max(1) as f64,
+        )],
+    })
+}
+
+fn socket_row(
+    dep: &Deployment,
+    o: &BenchOptions,
+    load: &str,
+    out: &Path,
+    rate: u64,
+) -> Result<Row> {
+    let (run, path) = run_config(dep, &o.scenario, o.duration, out)?;
+    let dir = crate::reference::socket_dir(out);
+    std::fs::create_dir_all(&dir)?;
+    let children: Vec<(String, Vec<String>)> = SOCKET_STAGES
+        .iter()
+        .rev() // receivers first
+        .map(|s| {
+            (
+                format!("uds-{s}"),
+                vec![
+                    "reference-stage".into(),
+                    s.to_string(),
+                    "--run".into(),
+                    path.display().to_string(),
+                    "--dir".into(),
+                    dir.display().to_string(),
+                ],
+            )
+        })
+        .collect();
+    let (r, s) = launch(out, &children, run.duration_s, None);
+    r?;
+    s?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let res: Vec<ServiceResult> = SOCKET_STAGES
+        .iter()
+        .map(|s| ServiceResult::read(out, &format!("uds-{s}")))
+        .collect::<Result<_>>()?;
+    let ctl = &res[2];
+    let alloc = &res[3];
+    let (wake, cycle, e2e) = (
+        ctl.latency("wake"),
+        ctl.latency("cycle"),
+        alloc.latency("end_to_end"),
+    );
+    wake.write_hgrm(&out.join("wake.hgrm"))?;
+    cycle.write_hgrm(&out.join("cycle.hgrm"))?;
+    e2e.write_hgrm(&out.join("end_to_end.hgrm"))?;
+    Ok(Row {
+        what: "socket pipeline".into(),
+        load: load.into(),
+        rate_hz: rate,
+        wake: wake.summary(),
+        cycle: Some(cycle.summary()),
+        terrain_query: None,
+        end_to_end: Some(e2e.summary()),
+        deadline_misses: ctl.counters.get("deadline_misses").copied().unwrap_or(0),
+        cycles: ctl.counters.get("cycles").copied().unwrap_or(0),
+        cpu_percent: res
+            .iter()
+            .map(|r| {
+                (
+                    r.name.clone(),
+                    100.0 * r.cpu_time_us as f64 / r.wall_time_us.max(1) as f64,
+                )
+            })
+            .collect(),
+    })
+}
+
+fn set_row(
+    what: &str,
+    set: &[String],
+    o: &BenchOptions,
+    load: &str,
+    out: &Path,
+    duration: f64,
+    rate: u64,
+) -> Result<(Row, [Latency; 4])> {
+    let mut opts = UpOptions::new(&o.scenario);
+    opts.duration = Some(duration);
+    opts.out = Some(out.to_path_buf());
+    opts.quiet = true;
+    opts.set = set.to_vec();
+    let r = crate::up::up(&opts)?;
+    let read = |f: &str| -> Latency {
+        let ctl = ServiceResult::read(out, "controller").unwrap_or_default();
+        let alloc = ServiceResult::read(out, "allocator").unwrap_or_default();
+        match f {
+            "end_to_end" => alloc.latency("end_to_end"),
+            other => ctl.latency(other),
+        }
+    };
+    let hists = [
+        read("wake"),
+        read("cycle"),
+        read("terrain_query"),
+        read("end_to_end"),
+    ];
+    Ok((
+        Row {
+            what: what.into(),
+            load: load.into(),
+            rate_hz: rate,
+            wake: r.latency_us.wake,
+            cycle: Some(r.latency_us.cycle),
+            terrain_query: Some(r.latency_us.terrain_query),
+            end_to_end: Some(r.latency_us.end_to_end),
+            deadline_misses: r.deadline_misses,
+            cycles: r.cycles,
+            cpu_percent: r
+                .processes
+                .iter()
+                .map(|p| (p.name.clone(), p.cpu_percent_of_one_core))
+                .collect(),
+        },
+        hists,
+    ))
+}
+
+fn rate_overrides(rate: u64) -> Vec<String> {
+    let period = 1_000_000 / rate;
+    vec![
+        format!("period_us={period}"),
+        format!("controller.phase_us={}", period / 4),
+        format!(
+            "controller.terrain_deadline_us={}",
+            (period * 3 / 10).max(20)
+        ),
+    ]
+}
+
+/// Runs the benchmark.
+pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
+    rollo_runtime::lifecycle::install_signal_handlers();
+    std::fs::create_dir_all(&o.out)?;
+    let dep = Deployment::parse(DEFAULT_DEPLOYMENT, "deploy/sim.toml (built in)")?;
+    let rate = 1_000_000 / dep.period_us;
+    let compare_runs = if o.main_only {
+        0.0
+    } else {
+        (2 * (PLANS.len() - 1) + RATES.len()) as f64
+    };
+    let mut progress = Progress {
+        total_s: 6.0 * o.duration + compare_runs * o.compare_duration,
+        done_s: 0.0,
+    };
+    let mut rows = Vec::new();
+    let mut curves: Vec<(String, Vec<(String, Latency)>)> = Vec::new();
+    for load in ["idle", "loaded"] {
+        let _hogs = if load == "loaded" {
+            Some(Hogs::start()?)
+        } else {
+            None
+        };
+        let base = o.out.join(load);
+        let probe = progress.run(&format!("{load}: bare timer probe"), o.duration, || {
+            probe_row(&dep, o, load, &base.join("probe"), rate)
+        })?;
+        let (set, h) = progress.run(&format!("{load}: the set (iceoryx2)"), o.duration, || {
+            set_row(
+                "rollo set (iceoryx2)",
+                &[],
+                o,
+                load,
+                &base.join("set"),
+                o.duration,
+                rate,
+            )
+        })?;
+        let sock = progress.run(&format!("{load}: socket pipeline"), o.duration, || {
+            socket_row(&dep, o, load, &base.join("sockets"), rate)
+        })?;
+        let [wake, cycle, terrain, e2e] = h;
+        let probe_wake = ServiceResult::read(&base.join("probe"), "probe")?.latency("wake");
+        let sock_ctl = ServiceResult::read(&base.join("sockets"), "uds-controller")?;
+        let sock_alloc = ServiceResult::read(&base.join("sockets"), "uds-allocator")?;
+        curves.push((
+            load.into(),
+            vec![
+                ("probe wake-up".into(), probe_wake),
+                ("set wake-up".into(), wake),
+                ("set cycle".into(), cycle),
+                ("set terrain in cycle".into(), terrain),
+                ("set end to end".into(), e2e),
+                ("sockets cycle".into(), sock_ctl.latency("cycle")),
+                (
+                    "sockets end to end".into(),
+                    sock_alloc.latency("end_to_end"),
+                ),
+            ],
+        ));
+        rows.extend([probe, set, sock]);
+    }
+    if !o.main_only {
+        for (name, set) in PLANS.iter().skip(1) {
+            for load in ["idle", "loaded"] {
+                let _hogs = if load == "loaded" {
+                    Some(Hogs::start()?)
+                } else {
+                    None
+                };
+                let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+                let out = o.out.join("plans").join(format!("{name}-{load}"));
+                let (row, _) =
+                    progress.run(&format!("plan {name}, {load}"), o.compare_duration, || {
+                        set_row(
+                            &format!("plan {name}"),
+                            &set,
+                            o,
+                            load,
+                            &out,
+                            o.compare_duration,
+                            rate,
+                        )
+                    })?;
+                rows.push(row);
+            }
+        }
+        for r in RATES {
+            let out = o.out.join("rates").join(format!("{r}hz"));
+            let (row, _) =
+                progress.run(&format!("rate {r} Hz, idle"), o.compare_duration, || {
+                    set_row(
+                        &format!("rate sweep {r} Hz"),
+                        &rate_overrides(r),
+                        o,
+                        "idle",
+                        &out,
+                        o.compare_duration,
+                        r,
+                    )
+                })?;
+            rows.push(row);
+        }
+    }
+    eprintln!();
+    for (load, series) in &curves {
+        let refs: Vec<(&str, &Latency)> = series.iter().map(|(n, l)| (n.as_str(), l)).collect();
+        crate::plot::latency_percentiles(
+            &o.out.join(format!("percentiles-{load}.svg")),
+            &format!("rollo bench, {load}, {rate} Hz"),
+            &refs,
+            dep.period_us as f64,
+        )?;
+    }
+    let table = format_table(&rows, dep.period_us);
+    print!("{table}");
+    std::fs::write(o.out.join("bench.txt"), &table)?;
+    std::fs::write(
+        o.out.join("bench.json"),
+        serde_json::to_string_pretty(&rows)? + "\n",
+    )?;
+    println!(
+        "wrote {}/{{bench.txt, bench.json, percentiles-idle.svg, percentiles-loaded.svg, */*.hgrm}}",
+        o.out.display()
+    );
+    Ok(rows)
+}
+
+/// The table, the ratios and the verdicts, as printed.
+pub fn format_table(rows: &[Row], period_us: u64) -> String {
+    let mut s = String::new();
+    let p = |x: &Option<Percentiles>, f: fn(&Percentiles) -> f64| {
+        x.as_ref()
+            .map_or("-".to_string(), |v| format!("{:.1}", f(v)))
+    };
+    s += &format!(
+        "{:<34} {:<6} {:>6} | {:>8} {:>8} {:>9} | {:>7} {:>8} {:>9} | {:>8} {:>8} {:>9} | {:>7} {:>7}\n",
+        "run",
+        "load",
+        "Hz",
+        "wake p50",
+        "p99",
+        "p99.9",
+        "cyc p50",
+        "p99",
+        "p99.99",
+        "e2e p50",
+        "p99",
+        "p99.9",
+        "misses",
+        "cpu %"
+    );
+    for r in rows {
+        s += &format!(
+            "{:<34} {:<6} {:>6} | {:>8.1} {:>8.1} {:>9.1} | {:>7} {:>8} {:>9} | {:>8} {:>8} {:>9} | {:>7} {:>7.2}\n",
+            r.what,
+            r.load,
+            r.rate_hz,
+            r.wake.p50_us,
+            r.wake.p99_us,
+            r.wake.p999_us,
+            p(&r.cycle, |v| v.p50_us),
+            p(&r.cycle, |v| v.p99_us),
+            p(&r.cycle, |v| v.p9999_us),
+            p(&r.end_to_end, |v| v.p50_us),
+            p(&r.end_to_end, |v| v.p99_us),
+            p(&r.end_to_end, |v| v.p999_us),
+            r.deadline_misses,
+            r.cpu_total()
+        );
+    }
+    s += "\nratios (same run):\n";
+    for load in ["idle", "loaded"] {
+        let find = |w: &str| {
+            rows.iter()
+                .find(|r| r.load == load && r.what == w && r.rate_hz == 1_000_000 / period_us)
+        };
+        if let (Some(pr), Some(set), Some(so)) = (
+            find("bare timer probe"),
+            find("rollo set (iceoryx2)"),
+            find("socket pipeline"),
+        ) {
+            s += &format!(
+                "  {load}: set wake p99.9 / probe wake p99.9 = {:.2} (target ≤ 1.2); set misses {} vs probe misses {}\n",
+                set.wake.p999_us / pr.wake.p999_us.max(1e-9),
+                set.deadline_misses,
+                pr.deadline_misses
+            );
+            if let (Some(a), Some(b)) = (&set.end_to_end, &so.end_to_end) {
+                s += &format!(
+                    "  {load}: end-to-end p99 sockets / iceoryx2 = {:.2} (> 1: iceoryx2 ahead); p50 {:.2}\n",
+                    b.p99_us / a.p99_us.max(1e-9),
+                    b.p50_us / a.p50_us.max(1e-9)
+                );
+            }
+            if let (Some(a), Some(b)) = (&set.cycle, &so.cycle) {
+                s += &format!(
+                    "  {load}: cycle p99 sockets / iceoryx2 = {:.2}\n",
+                    b.p99_us / a.p99_us.max(1e-9)
+                );
+            }
+            s += &format!(
+                "  {load}: the whole set used {:.2} % of one core\n",
+                set.cpu_total()
+            );
+        }
+    }
+    let sustained: Vec<u64> = rows
+        .iter()
+        .filter(|r| r.what.starts_with("rate sweep") && r.deadline_misses == 0)
+        .map(|r| r.rate_hz)
+        .collect();
+    if rows.iter().any(|r| r.what.starts_with("rate sweep")) {
+        s += &match sustained.iter().max() {
+            Some(r) => format!("  highest rate with no deadline miss: {r} Hz\n"),
+            None => {
+                let fewest = rows
+                    .iter()
+                    .filter(|r| r.what.starts_with("rate sweep"))
+                    .min_by(|a, b| {
+                        let fa = a.deadline_misses as f64 / a.cycles.max(1) as f64;
+                        let fb = b.deadline_misses as f64 / b.cycles.max(1) as f64;
+                        fa.total_cmp(&fb)
+                    })
+                    .map(|r| {
+                        format!(
+                            "{} Hz ({} of {} cycles)",
+                            r.rate_hz, r.deadline_misses, r.cycles
+                        )
+                    })
+                    .unwrap_or_default();
+                format!(
+                    "  no rate ran without a deadline miss (the bare probe misses too); fewest misses: {fewest}\n"
+                )
+            }
+        };
+    }
+    s
+}
+
+/// The plans and their key overrides, for the README.
+pub fn plan_names() -> Vec<&'static str> {
+    PLANS.iter().map(|p| p.0).collect()
+}

@@ -1,0 +1,60 @@
+//! `rollo bench` end to end on a short run: the table, the files and the
+//! plots exist and hold what they claim (no timing is asserted: these
+//! machines are shared).
+
+use std::process::Command;
+
+#[test]
+fn bench_writes_its_table_histograms_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench");
+    let o = Command::new(env!("CARGO_BIN_EXE_rollo-under-test"))
+        .args([
+            "bench",
+            "--duration",
+            "2",
+            "--main-only",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout);
+    for needle in [
+        "bare timer probe",
+        "rollo set (iceoryx2)",
+        "socket pipeline",
+        "set wake p99.9 / probe wake p99.9",
+        "sockets / iceoryx2",
+        "% of one core",
+    ] {
+        assert!(table.contains(needle), "table lacks `{needle}`:\n{table}");
+    }
+    let rows: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 6, "probe, set, sockets × idle, loaded");
+    for r in rows {
+        assert!(
+            r["wake"]["count"].as_u64().unwrap() > 1000,
+            "{}: wake-ups recorded",
+            r["what"]
+        );
+        assert!(r["cycles"].as_u64().unwrap() > 1000);
+    }
+    for f in [
+        "percentiles-idle.svg",
+        "percentiles-loaded.svg",
+        "idle/probe/wake.hgrm",
+        "idle/set/cycle.hgrm",
+        "loaded/sockets/end_to_end.hgrm",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains('%') && stderr.contains('#'),
+        "a progress bar on stderr"
+    );
+}
