@@ -280,7 +280,16 @@ pub fn latency_percentiles(
         })
         .draw()
         .map_err(&e)?;
-    let colours = [RED, BLUE, GREEN, MAGENTA, BLACK, CYAN];
+    let colours = [
+        RED,
+        BLUE,
+        GREEN,
+        MAGENTA,
+        BLACK,
+        CYAN,
+        RGBColor(255, 140, 0),
+        RGBColor(128, 0, 128),
+    ];
     for (i, (name, c)) in curves.iter().enumerate() {
         let col = colours[i % colours.len()];
         chart
