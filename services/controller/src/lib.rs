@@ -30,7 +30,9 @@ use rollo_interfaces::{
     TerrainQuery, WrenchRequest, coordinates, estimate_flags, process_name, rotor_flags,
     terrain_status, topics, wrench_flags,
 };
-use rollo_model::control::{AngularVelocityReference, Law, LawInput, TrajectoryReference};
+use rollo_model::control::{
+    AngularVelocityReference, ControlOutput, Law, LawInput, TrajectoryReference,
+};
 use rollo_model::dynamics::{Body, Coordinates};
 use rollo_model::geometry::ContactGeometry;
 use rollo_model::terrain::Jet;
@@ -275,49 +277,17 @@ impl Controller<'_> {
             self.counts.holds_too_concave += 1;
             return self.hold(ports, Some(&e));
         };
-        let q = UnitQuaternion::new_normalize(Quaternion::new(
-            e.orientation[0],
-            e.orientation[1],
-            e.orientation[2],
-            e.orientation[3],
-        ));
+        let out = evaluate_on_estimate(&self.law, &self.body, &geom, &e, &self.integral);
         let omega = Vector3::from(e.omega);
-        let out = self.law.evaluate(
-            &self.body,
-            &LawInput {
-                t: e.sample_time_s,
-                geom: &geom,
-                q: &q,
-                omega: &omega,
-                psi: e.psi,
-                integral: &self.integral,
-            },
-        );
-        let gt = out.g.transpose();
         self.seq += 1;
-        let publish = now_ns();
+        let flags = if fallback {
+            wrench_flags::TERRAIN_FALLBACK
+        } else {
+            0
+        };
         ports
             .wrench
-            .send_copy(WrenchRequest {
-                header: Header::new(self.seq, publish, e.header.origin_ns),
-                sample_time_s: e.sample_time_s,
-                estimate_sequence: e.header.sequence,
-                coordinates: match out.coords {
-                    Coordinates::AngularVelocity => coordinates::ANGULAR_VELOCITY,
-                    Coordinates::ContactPoint => coordinates::CONTACT_POINT,
-                },
-                flags: if fallback {
-                    wrench_flags::TERRAIN_FALLBACK
-                } else {
-                    0
-                },
-                generalized_force: out.generalized_force.into(),
-                g_transpose: [0, 1, 2].map(|i| [0, 1, 2, 3, 4, 5].map(|j| gt[(i, j)])),
-                orientation: e.orientation,
-                error: out.error.into(),
-                contact_force_without_rotors: out.contact_force_without_rotors.into(),
-                contact_normal: out.normal.into(),
-            })
+            .send_copy(wrench_request(&out, &e, self.seq, now_ns(), flags))
             .context("publishing wrench")?;
         ports.wrench_notify.notify().context("notifying wrench")?;
         self.last_publish_ns = now_ns();
@@ -380,6 +350,61 @@ impl Controller<'_> {
             })
             .context("publishing diagnostics")?;
         Ok(())
+    }
+}
+
+/// The law on an estimate: orientation and ω from `e`, the terrain from `geom`.
+pub fn evaluate_on_estimate(
+    law: &Law,
+    body: &Body,
+    geom: &ContactGeometry,
+    e: &StateEstimate,
+    integral: &Vector3<f64>,
+) -> ControlOutput {
+    let q = UnitQuaternion::new_normalize(Quaternion::new(
+        e.orientation[0],
+        e.orientation[1],
+        e.orientation[2],
+        e.orientation[3],
+    ));
+    let omega = Vector3::from(e.omega);
+    law.evaluate(
+        body,
+        &LawInput {
+            t: e.sample_time_s,
+            geom,
+            q: &q,
+            omega: &omega,
+            psi: e.psi,
+            integral,
+        },
+    )
+}
+
+/// The wrench request for the law's output `out` on estimate `e`.
+pub fn wrench_request(
+    out: &ControlOutput,
+    e: &StateEstimate,
+    sequence: u64,
+    publish_ns: u64,
+    flags: u32,
+) -> WrenchRequest {
+    let gt = out.g.transpose();
+    WrenchRequest {
+        header: Header::new(sequence, publish_ns, e.header.origin_ns),
+        sample_time_s: e.sample_time_s,
+        estimate_sequence: e.header.sequence,
+        coordinates: match out.coords {
+            Coordinates::AngularVelocity => coordinates::ANGULAR_VELOCITY,
+            Coordinates::ContactPoint => coordinates::CONTACT_POINT,
+        },
+        flags,
+        generalized_force: out.generalized_force.into(),
+        g_transpose: [0, 1, 2].map(|i| [0, 1, 2, 3, 4, 5].map(|j| gt[(i, j)])),
+        orientation: e.orientation,
+        error: out.error.into(),
+        contact_force_without_rotors: out.contact_force_without_rotors.into(),
+        contact_normal: out.normal.into(),
     }
 }
 

@@ -15,11 +15,10 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3, Vector6};
+use nalgebra::{Vector2, Vector3, Vector6};
 use rollo_interfaces::{
     Header, ImuSample, PositionFix, RotorCommand, StateEstimate, WrenchRequest,
 };
-use rollo_model::control::LawInput;
 use rollo_model::geometry::ContactGeometry;
 use rollo_model::plant::Plant;
 use rollo_model::terrain::Terrain;
@@ -213,35 +212,16 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
                         scenario.body.radius,
                         scenario.concavity_margin,
                     ) {
-                        let q = UnitQuaternion::new_normalize(Quaternion::new(
-                            e.orientation[0],
-                            e.orientation[1],
-                            e.orientation[2],
-                            e.orientation[3],
-                        ));
-                        let omega = Vector3::from(e.omega);
-                        let o = scenario.law.evaluate(
+                        let o = rollo_controller::evaluate_on_estimate(
+                            &scenario.law,
                             &scenario.body,
-                            &LawInput {
-                                t: e.sample_time_s,
-                                geom: &geom,
-                                q: &q,
-                                omega: &omega,
-                                psi: e.psi,
-                                integral: &integral,
-                            },
+                            &geom,
+                            &e,
+                            &integral,
                         );
                         integral += o.integral_rate * cfg.period_s();
-                        let gt = o.g.transpose();
                         seq += 1;
-                        let w = WrenchRequest {
-                            header: Header::new(seq, now_ns(), e.header.origin_ns),
-                            sample_time_s: e.sample_time_s,
-                            generalized_force: o.generalized_force.into(),
-                            g_transpose: [0, 1, 2].map(|i| [0, 1, 2, 3, 4, 5].map(|j| gt[(i, j)])),
-                            orientation: e.orientation,
-                            ..WrenchRequest::default()
-                        };
+                        let w = rollo_controller::wrench_request(&o, &e, seq, now_ns(), 0);
                         encode(WRENCH, &w, &mut out);
                         send(&sock, dir, "allocator", &out);
                     }

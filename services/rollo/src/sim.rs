@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use rollo_model::control::Law;
-use rollo_model::simulation::{ClosedLoop, ControlMode, Sample, Scenario, Summary};
+use rollo_model::simulation::{ClosedLoop, ControlMode, Sample, Scenario, Summary, tracked_norm};
 use serde::Serialize;
 
 use crate::plot;
@@ -89,13 +89,7 @@ pub fn run(
     let tracked = scenario.law.tracked_axes();
     let summary = Summary::of(&samples, settle_fraction, tracked).context("no samples")?;
     let at = samples.iter().find(|s| (s.t - 1.5).abs() < 1e-9);
-    let tracked_norm = |e: &nalgebra::Vector3<f64>| {
-        (0..3)
-            .filter(|&i| tracked[i])
-            .map(|i| e[i] * e[i])
-            .sum::<f64>()
-            .sqrt()
-    };
+    let tracked_norm = |e: &nalgebra::Vector3<f64>| tracked_norm(e, tracked);
     let report = SimReport {
         scenario: scenario.name.clone(),
         control: match mode {

@@ -10,7 +10,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
-use rollo_model::simulation::{Scenario, Summary};
+use rollo_model::simulation::{Scenario, Summary, tracked_norm};
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::{Deployment, PROCESSES, RunConfig};
 use rollo_runtime::histogram::{Latency, Percentiles};
@@ -501,13 +501,7 @@ fn make_report(
     let samples = rollo_runtime::record::read_csv(&out.join("trajectory.csv"))?;
     let tracked = scenario.law.tracked_axes();
     let summary = Summary::of(&samples, run.scenario.settle_fraction, tracked);
-    let tracked_norm = |e: &nalgebra::Vector3<f64>| {
-        (0..3)
-            .filter(|&i| tracked[i])
-            .map(|i| e[i] * e[i])
-            .sum::<f64>()
-            .sqrt()
-    };
+    let tracked_norm = |e: &nalgebra::Vector3<f64>| tracked_norm(e, tracked);
     if !samples.is_empty() {
         plot::terrain_with_path(&out.join("terrain.svg"), scenario, &samples)?;
         plot::errors(&out.join("errors.svg"), scenario, &samples)?;

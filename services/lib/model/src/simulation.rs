@@ -547,6 +547,15 @@ impl ClosedLoop {
     }
 }
 
+/// The norm of `e` over the `tracked` axes (see [`Law::tracked_axes`]).
+pub fn tracked_norm(e: &Vector3<f64>, tracked: [bool; 3]) -> f64 {
+    (0..3)
+        .filter(|&i| tracked[i])
+        .map(|i| e[i] * e[i])
+        .sum::<f64>()
+        .sqrt()
+}
+
 fn positive(v: f64) -> bool {
     v.is_finite() && v > 0.0
 }
@@ -654,13 +663,7 @@ impl Summary {
     pub fn of(samples: &[Sample], settle_fraction: f64, tracked: [bool; 3]) -> Option<Self> {
         let first = samples.first()?;
         let last = samples.last()?;
-        let norm = |s: &Sample| {
-            (0..3)
-                .filter(|&i| tracked[i])
-                .map(|i| s.error[i] * s.error[i])
-                .sum::<f64>()
-                .sqrt()
-        };
+        let norm = |s: &Sample| tracked_norm(&s.error, tracked);
         let e0 = norm(first);
         let band = settle_fraction * e0;
         let mut settle_index = Some(samples.len() - 1);
