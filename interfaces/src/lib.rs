@@ -164,6 +164,32 @@ pub mod estimate_flags {
 
 /// The estimator's state estimate: the contract between any estimator and the
 /// controller.
+///
+/// **The contract.** Any program in any language iceoryx2 binds can be the
+/// estimator: it publishes this message (type name `rollo.StateEstimate.v1`)
+/// on `{prefix}/state/estimate` (a pub-sub service with history 1, buffer 16,
+/// up to 4 publishers, 8 subscribers, 16 nodes, safe overflow) and, after
+/// each sample, notifies the event service of the same name. It reads
+/// `{prefix}/sensors/imu` (woken by that service's event) and
+/// `{prefix}/sensors/position`. `estimators/python/rollo_estimator.py` is a
+/// complete example.
+///
+/// - **Rate and latency**: one estimate per IMU sample (the control rate,
+///   1 kHz by default), published before the controller's phase (250 µs after
+///   the sample by default); `header.origin_ns` copies the IMU sample's.
+/// - **Validity**: `flags` must have [`estimate_flags::ALL_VALID`]; values
+///   must be finite and `orientation` of unit norm (within 1e-6).
+/// - **Staleness**, counted in cycles: an estimate older than
+///   `controller.stale_estimate_cycles` (20 by default: 20 ms at 1 kHz, where
+///   PX4 waits 1 s = 1000 cycles) is stale. A stale, invalid or missing
+///   estimate makes the controller **hold**: it publishes a wrench request
+///   with τ = 0 and flag `HOLD` (the allocator then gives the safe output),
+///   counts why, and resumes on the first good estimate (one cycle).
+/// - **Identity**: `estimator_id` names the estimator. The controller
+///   listens to one estimator at a time; another's estimates are rejected and
+///   counted (`conflicting_estimates`) while the current one is fresh, and
+///   take over once it has been silent for the staleness bound (a hot swap;
+///   the gap is reported in cycles as `last_gap_cycles`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("rollo.StateEstimate.v1")]
 #[repr(C)]

@@ -62,6 +62,11 @@ struct Counts {
     deadline_misses: u64,
     skipped_cycles: u64,
     repeated_estimates: u64,
+    estimator_switches: u64,
+    conflicting_estimates: u64,
+    last_gap_cycles: u64,
+    max_gap_cycles: u64,
+    max_recovery_cycles: u64,
 }
 
 struct Ports {
@@ -88,6 +93,11 @@ struct Controller<'a> {
     last_estimate_seq: u64,
     /// The newest rotor command said the request was not fully produced.
     saturated: bool,
+    /// The estimator the controller listens to, and when its last estimate arrived (ns).
+    locked_estimator: Option<u32>,
+    last_locked_ns: u64,
+    /// The cycle at which a new estimator took over, until control resumes.
+    switched_at_cycle: Option<u64>,
     /// When the last wrench request was published (ns).
     last_publish_ns: u64,
     seq: u64,
@@ -234,6 +244,39 @@ impl Controller<'_> {
         Ok(())
     }
 
+    /// Whether to take estimate `e` arriving at `now`: the controller listens
+    /// to one estimator at a time. Another estimator's estimates are rejected
+    /// and counted while the current one is fresh (two estimators publishing
+    /// at once are reported, never mixed); once the current one has been
+    /// silent for the staleness bound, the first estimate of another takes
+    /// over, and the gap is recorded in cycles.
+    fn accept(&mut self, e: &StateEstimate, now: u64) -> bool {
+        let stale_ns = self.cfg.deployment.controller.stale_estimate_cycles * self.cfg.period_ns();
+        match self.locked_estimator {
+            Some(id) if id == e.estimator_id && e.header.sequence <= self.last_estimate_seq => {
+                self.counts.repeated_estimates += 1;
+                return false;
+            }
+            Some(id) if id == e.estimator_id => {}
+            Some(_) if now.saturating_sub(self.last_locked_ns) <= stale_ns => {
+                self.counts.conflicting_estimates += 1;
+                return false;
+            }
+            Some(_) => {
+                let gap = now.saturating_sub(self.last_locked_ns) / self.cfg.period_ns();
+                self.counts.estimator_switches += 1;
+                self.counts.last_gap_cycles = gap;
+                self.counts.max_gap_cycles = self.counts.max_gap_cycles.max(gap);
+                self.switched_at_cycle = Some(self.counts.cycles);
+            }
+            None => {}
+        }
+        self.locked_estimator = Some(e.estimator_id);
+        self.last_estimate_seq = e.header.sequence;
+        self.last_locked_ns = now;
+        true
+    }
+
     /// One control cycle on estimate `e` (None: no estimate yet).
     fn cycle(
         &mut self,
@@ -291,6 +334,10 @@ impl Controller<'_> {
             .context("publishing wrench")?;
         ports.wrench_notify.notify().context("notifying wrench")?;
         self.last_publish_ns = now_ns();
+        if let Some(c0) = self.switched_at_cycle.take() {
+            let recovery = self.counts.cycles - c0;
+            self.counts.max_recovery_cycles = self.counts.max_recovery_cycles.max(recovery);
+        }
         // Off the critical path from here. No wind-up: the integral is frozen
         // while the allocator reports the rotors saturated.
         if !self.saturated {
@@ -442,6 +489,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         pending: None,
         last_estimate_seq: 0,
         saturated: false,
+        locked_estimator: None,
+        last_locked_ns: 0,
+        switched_at_cycle: None,
         last_publish_ns: 0,
         seq: 0,
         query_seq: 0,
@@ -459,12 +509,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             wait_event(&est_listener, Duration::from_millis(100));
             while let Some(s) = est_sub.receive().context("receiving estimate")? {
                 let e = *s;
-                if e.header.sequence <= ctl.last_estimate_seq {
-                    ctl.counts.repeated_estimates += 1;
+                let woke = now_ns();
+                if !ctl.accept(&e, woke) {
                     continue;
                 }
-                ctl.last_estimate_seq = e.header.sequence;
-                let woke = now_ns();
                 ctl.cycle(&ports, Some(e), woke, true)?;
                 ctl.cycle.record_ns(ctl.last_publish_ns - woke);
                 if ctl.counts.cycles.is_multiple_of(diag_every) {
@@ -481,8 +529,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             ctl.counts.deadline_misses += tick.skipped;
             let mut fresh = false;
             while let Some(s) = est_sub.receive().context("receiving estimate")? {
-                latest = Some(*s);
-                fresh = true;
+                let e = *s;
+                if ctl.accept(&e, tick.woke_ns) {
+                    latest = Some(e);
+                    fresh = true;
+                }
             }
             if !fresh && latest.is_some() {
                 ctl.counts.repeated_estimates += 1;
@@ -515,6 +566,15 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         ("terrain_predicted_hits", c.terrain_predicted_hits),
         ("terrain_exact_queries", c.terrain_exact_queries),
         ("repeated_estimates", c.repeated_estimates),
+        ("estimator_switches", c.estimator_switches),
+        ("conflicting_estimates", c.conflicting_estimates),
+        ("last_gap_cycles", c.last_gap_cycles),
+        ("max_gap_cycles", c.max_gap_cycles),
+        ("max_recovery_cycles", c.max_recovery_cycles),
+        (
+            "active_estimator_id",
+            u64::from(ctl.locked_estimator.unwrap_or(0)),
+        ),
         ("period_ns", cfg.period_ns()),
     ] {
         r.count(k, v);

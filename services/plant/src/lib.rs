@@ -289,7 +289,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     ));
                     break 'outer;
                 }
-                wait_event(&rotor_listener, Duration::from_millis(100));
+                if !wait_event(&rotor_listener, Duration::from_millis(100)) {
+                    // Nothing yet: a consumer may have joined late; give it
+                    // the current sample and wake it.
+                    rollo_runtime::ipc::deliver_history(&fix_pub);
+                    rollo_runtime::ipc::deliver_history(&imu_pub);
+                    imu_notify.notify().context("notifying the IMU event")?;
+                }
             };
             let last = p.step >= steps;
             p.apply_and_step(cmd)?;

@@ -192,6 +192,14 @@ impl SetNode {
     }
 }
 
+/// Delivers the publisher's history to subscribers that connected since its
+/// last send (iceoryx2 connects them on the publisher's next operation): a
+/// late joiner — an estimator started after the plant's last sample — gets it.
+pub fn deliver_history<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(p: &Pub<T>) {
+    use iceoryx2::port::update_connections::UpdateConnections;
+    let _ = p.update_connections();
+}
+
 /// Blocks on `listener` until an event or `timeout`; returns whether an
 /// event arrived. Interrupted waits (signals) return `false`.
 pub fn wait_event(listener: &Listener<Svc>, timeout: Duration) -> bool {

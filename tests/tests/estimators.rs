@@ -1,0 +1,201 @@
+//! The estimator as a plug-in: a Python replacement on iceoryx2 from PyPI,
+//! a hot swap while the set runs, and two estimators at once. Each set runs
+//! under its own prefix; the estimators are started by the test, outside the
+//! launcher (`rollo up --without estimator`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
+
+fn prefix(test: &str) -> String {
+    format!("e{}{test}", std::process::id())
+}
+
+fn start_set(args: &[&str], out: &Path) -> Child {
+    Command::new(ROLLO)
+        .args([
+            "up",
+            "--without",
+            "estimator",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn wait_for(path: &Path) {
+    let t0 = Instant::now();
+    while !path.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "{} never appeared",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(50));
+}
+
+/// A copy of the run file with another estimator identity.
+fn run_file_with_id(run: &Path, id: u32, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(run).unwrap();
+    assert!(text.contains("estimator_id = 1"));
+    let p = dir.join(format!("run-{id}.toml"));
+    std::fs::write(
+        &p,
+        text.replace("estimator_id = 1", &format!("estimator_id = {id}")),
+    )
+    .unwrap();
+    p
+}
+
+fn rust_estimator(run: &Path) -> Child {
+    Command::new(ROLLO)
+        .args(["service", "estimator", "--run", run.to_str().unwrap()])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+fn finish(set: Child) -> String {
+    let o = set.wait_with_output().unwrap();
+    let text = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "rollo up failed:\n{text}");
+    text
+}
+
+fn stop(mut c: Child) {
+    // SAFETY-free: ask politely with SIGTERM through `kill`, then reap.
+    let _ = Command::new("kill")
+        .args(["-TERM", &c.id().to_string()])
+        .status();
+    let _ = c.wait();
+}
+
+fn counters(out: &Path) -> serde_json::Value {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
+            .unwrap();
+    v["counters"].clone()
+}
+
+/// `rollo up --without estimator` plus the Python estimator runs the set
+/// (lockstep: every step waits for the Python estimate): the controller
+/// listened to estimator 2 only and the sphere tracks the circle.
+#[test]
+fn a_python_estimator_takes_the_estimators_place() {
+    let probe = Command::new("python3")
+        .args(["-c", "import iceoryx2"])
+        .output()
+        .expect("python3");
+    assert!(
+        probe.status.success(),
+        "the Python package iceoryx2 is needed (.ci/run installs it): {}",
+        String::from_utf8_lossy(&probe.stderr)
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("py");
+    let p = prefix("py");
+    let set = start_set(&["--lockstep", "--duration", "3", "--prefix", &p], &out);
+    wait_for(&out.join("run.toml"));
+    let script =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../estimators/python/rollo_estimator.py");
+    let py = Command::new("python3")
+        .arg(&script)
+        .arg(out.join("run.toml"))
+        .args(["--id", "2"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    finish(set);
+    stop(py);
+    let c = counters(&out);
+    assert_eq!(c["active_estimator_id"], 2);
+    assert_eq!(c["conflicting_estimates"], 0);
+    assert!(
+        c["cycles"].as_u64().unwrap() >= 3000,
+        "every step ran: {}",
+        c["cycles"]
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let after = report["tracking"]["max_error_after_settle"]
+        .as_f64()
+        .unwrap();
+    assert!(
+        after < 0.2,
+        "tracking with the Python estimator: max error after settling {after} m"
+    );
+}
+
+/// Stopping the running estimator and starting another while the set runs:
+/// the controller holds through the gap, reports it in cycles, and resumes
+/// on the first estimate of the new one.
+#[test]
+fn hot_swap_of_the_estimator_while_the_set_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("swap");
+    let p = prefix("swap");
+    let set = start_set(&["--duration", "5", "--prefix", &p], &out);
+    wait_for(&out.join("run.toml"));
+    let first = rust_estimator(&out.join("run.toml"));
+    std::thread::sleep(Duration::from_millis(1800));
+    let mut first = first;
+    first.kill().unwrap(); // kill -9: no goodbye
+    first.wait().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let second = rust_estimator(&run_file_with_id(&out.join("run.toml"), 7, dir.path()));
+    finish(set);
+    stop(second);
+    let c = counters(&out);
+    assert_eq!(c["estimator_switches"], 1, "{c}");
+    assert_eq!(c["active_estimator_id"], 7);
+    let gap = c["last_gap_cycles"].as_u64().unwrap();
+    assert!(
+        (400..3000).contains(&gap),
+        "gap of {gap} cycles for a ~500 ms swap"
+    );
+    assert!(
+        c["holds_stale_estimate"].as_u64().unwrap() > 300,
+        "held through the gap: {c}"
+    );
+    let recovery = c["max_recovery_cycles"].as_u64().unwrap();
+    assert!(
+        recovery <= 2,
+        "resumed {recovery} cycles after the new estimate"
+    );
+}
+
+/// Two estimators publishing at once are detected and reported, not mixed:
+/// the controller listens to the first and counts the other's estimates.
+#[test]
+fn two_estimators_at_once_are_reported_not_mixed() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("two");
+    let p = prefix("two");
+    let set = start_set(&["--duration", "3", "--prefix", &p], &out);
+    wait_for(&out.join("run.toml"));
+    let a = rust_estimator(&out.join("run.toml"));
+    std::thread::sleep(Duration::from_millis(300));
+    let b = rust_estimator(&run_file_with_id(&out.join("run.toml"), 3, dir.path()));
+    finish(set);
+    stop(a);
+    stop(b);
+    let c = counters(&out);
+    assert_eq!(c["estimator_switches"], 0, "{c}");
+    assert_eq!(c["active_estimator_id"], 1);
+    assert!(c["conflicting_estimates"].as_u64().unwrap() > 1000, "{c}");
+}
