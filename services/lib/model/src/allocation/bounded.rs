@@ -193,9 +193,18 @@ fn active_set(
         }
         let g = h * u - c;
         // p = −H⁻¹(g + Kᵀλ), K p = 0  ⇒  (K H⁻¹ Kᵀ) λ = −K H⁻¹ g.
-        let s = k * h_inv * k.transpose();
+        let mut s = k * h_inv * k.transpose();
         let rhs = -(k * (h_inv * g));
-        let lambda = pseudo_solve(&s, &rhs);
+        // The rows of K are independent (by construction), so its leading
+        // nk×nk block is positive definite: pad the rest with the identity
+        // and use Cholesky; the SVD only if rounding says otherwise.
+        for j in nk..N {
+            s[(j, j)] = 1.0;
+        }
+        let lambda = match s.cholesky() {
+            Some(c) => c.solve(&rhs),
+            None => pseudo_solve(&s, &rhs),
+        };
         let mut p = -(h_inv * (g + k.transpose() * lambda));
         // Project onto the null space of the working rows (orthonormal
         // basis): the step keeps them exactly, whatever the solve's rounding.
@@ -269,9 +278,16 @@ fn bounded_least_squares(
                 bf.set_column(i, &Vector3::zeros());
             }
         }
-        let mut p = match bf.pseudo_inverse(1e-12 * scale) {
-            Ok(pinv) => pinv * r,
-            Err(_) => Vector6::zeros(),
+        // Minimum-norm step: Bfᵀ(Bf Bfᵀ)⁻¹ r when the free thrusts span all
+        // three directions (Cholesky), the SVD pseudo-inverse when they do not.
+        let bbt = bf * bf.transpose();
+        let full_rank = bbt.determinant() > 1e-10 * scale.powi(6);
+        let mut p = match (full_rank, bbt.cholesky()) {
+            (true, Some(c)) => bf.transpose() * c.solve(&r),
+            _ => match bf.pseudo_inverse(1e-12 * scale) {
+                Ok(pinv) => pinv * r,
+                Err(_) => Vector6::zeros(),
+            },
         };
         for i in 0..N {
             if fixed & (1 << i) != 0 {
