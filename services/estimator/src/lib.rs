@@ -74,6 +74,34 @@ pub struct Output {
     pub var_rot: f64,
 }
 
+impl Output {
+    /// The contract's message for this estimate of IMU sample `imu`.
+    pub fn message(
+        &self,
+        imu: &ImuSample,
+        sequence: u64,
+        publish_ns: u64,
+        estimator_id: u32,
+        omega_variance: f64,
+    ) -> StateEstimate {
+        StateEstimate {
+            header: Header::new(sequence, publish_ns, imu.header.origin_ns),
+            sample_time_s: imu.sample_time_s,
+            contact: self.contact.into(),
+            centre: self.centre.into(),
+            orientation: [self.q.w, self.q.i, self.q.j, self.q.k],
+            omega: self.omega.into(),
+            contact_velocity: self.contact_velocity.into(),
+            psi: self.psi,
+            position_variance: [self.var_pos, self.var_pos, self.var_rot],
+            orientation_variance: [self.var_rot; 3],
+            omega_variance: [omega_variance; 3],
+            flags: estimate_flags::ALL_VALID,
+            estimator_id,
+        }
+    }
+}
+
 impl Complementary {
     /// An estimator on `terrain` for a sphere of `radius` (m).
     pub fn new(terrain: AnalyticTerrain, radius: f64, margin: f64, gyro_noise: f64) -> Self {
@@ -303,21 +331,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             seq += 1;
             let now = now_ns();
             est_pub
-                .send_copy(StateEstimate {
-                    header: Header::new(seq, now, imu.header.origin_ns),
-                    sample_time_s: imu.sample_time_s,
-                    contact: out.contact.into(),
-                    centre: out.centre.into(),
-                    orientation: [out.q.w, out.q.i, out.q.j, out.q.k],
-                    omega: out.omega.into(),
-                    contact_velocity: out.contact_velocity.into(),
-                    psi: out.psi,
-                    position_variance: [out.var_pos, out.var_pos, out.var_rot],
-                    orientation_variance: [out.var_rot; 3],
-                    omega_variance: [cfg.deployment.estimator.assumed_gyro_noise_std.powi(2); 3],
-                    flags: estimate_flags::ALL_VALID,
-                    estimator_id: id,
-                })
+                .send_copy(out.message(
+                    &imu,
+                    seq,
+                    now,
+                    id,
+                    cfg.deployment.estimator.assumed_gyro_noise_std.powi(2),
+                ))
                 .context("publishing estimate")?;
             est_notify.notify().context("notifying estimate")?;
             compute.record_ns(now_ns() - t0);

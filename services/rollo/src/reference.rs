@@ -165,18 +165,13 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
                             continue;
                         };
                         seq += 1;
-                        let e = StateEstimate {
-                            header: Header::new(seq, now_ns(), imu.header.origin_ns),
-                            sample_time_s: imu.sample_time_s,
-                            contact: o.contact.into(),
-                            centre: o.centre.into(),
-                            orientation: [o.q.w, o.q.i, o.q.j, o.q.k],
-                            omega: o.omega.into(),
-                            contact_velocity: o.contact_velocity.into(),
-                            psi: o.psi,
-                            flags: rollo_interfaces::estimate_flags::ALL_VALID,
-                            ..StateEstimate::default()
-                        };
+                        let e = o.message(
+                            &imu,
+                            seq,
+                            now_ns(),
+                            cfg.deployment.estimator.estimator_id,
+                            0.0,
+                        );
                         encode(ESTIMATE, &e, &mut out);
                         send(&sock, dir, "controller", &out);
                     }
