@@ -187,9 +187,11 @@ pub mod estimate_flags {
 ///   counts why, and resumes on the first good estimate (one cycle).
 /// - **Identity**: `estimator_id` names the estimator. The controller
 ///   listens to one estimator at a time; another's estimates are rejected and
-///   counted (`conflicting_estimates`) while the current one is fresh, and
-///   take over once it has been silent for the staleness bound (a hot swap;
-///   the gap is reported in cycles as `last_gap_cycles`).
+///   counted (`conflicting_estimates`) while the current one is fresh; once it
+///   has been silent for the staleness bound and another has published that
+///   many estimates in a row, the other takes over (a hot swap; the gap is
+///   reported in cycles as `last_gap_cycles`, the recovery — at most
+///   `stale_estimate_cycles` + 1 — as `max_recovery_cycles`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("rollo.StateEstimate.v1")]
 #[repr(C)]

@@ -143,7 +143,7 @@ fn a_python_estimator_takes_the_estimators_place() {
 
 /// Stopping the running estimator and starting another while the set runs:
 /// the controller holds through the gap, reports it in cycles, and resumes
-/// on the first estimate of the new one.
+/// within the staleness bound (20 cycles) + 1 of the new one's first estimate.
 #[test]
 fn hot_swap_of_the_estimator_while_the_set_runs() {
     let dir = tempfile::tempdir().unwrap();
@@ -174,7 +174,7 @@ fn hot_swap_of_the_estimator_while_the_set_runs() {
     );
     let recovery = c["max_recovery_cycles"].as_u64().unwrap();
     assert!(
-        recovery <= 2,
+        (1..=21).contains(&recovery),
         "resumed {recovery} cycles after the new estimate"
     );
 }

@@ -96,8 +96,11 @@ struct Controller<'a> {
     /// The estimator the controller listens to, and when its last estimate arrived (ns).
     locked_estimator: Option<u32>,
     last_locked_ns: u64,
-    /// The cycle at which a new estimator took over, until control resumes.
+    /// The cycle of the new estimator's first estimate, until control resumes.
     switched_at_cycle: Option<u64>,
+    /// Estimates in a row from another estimator, and the cycle of the first.
+    foreign_run: u64,
+    first_foreign_cycle: Option<u64>,
     /// When the last wrench request was published (ns).
     last_publish_ns: u64,
     seq: u64,
@@ -247,27 +250,42 @@ impl Controller<'_> {
     /// Whether to take estimate `e` arriving at `now`: the controller listens
     /// to one estimator at a time. Another estimator's estimates are rejected
     /// and counted while the current one is fresh (two estimators publishing
-    /// at once are reported, never mixed); once the current one has been
-    /// silent for the staleness bound, the first estimate of another takes
-    /// over, and the gap is recorded in cycles.
+    /// at once are reported, never mixed). Another takes over only when the
+    /// current one has been silent for the staleness bound *and* the other
+    /// has published that many estimates in a row since — so a stall that
+    /// delays both, then delivers them out of turn, never flips the
+    /// controller. The gap is recorded in cycles, and the recovery from the
+    /// new estimator's first estimate to resumed control (bounded by
+    /// `stale_estimate_cycles` + 1).
     fn accept(&mut self, e: &StateEstimate, now: u64) -> bool {
-        let stale_ns = self.cfg.deployment.controller.stale_estimate_cycles * self.cfg.period_ns();
+        let cc = &self.cfg.deployment.controller;
+        let stale_ns = cc.stale_estimate_cycles * self.cfg.period_ns();
         match self.locked_estimator {
-            Some(id) if id == e.estimator_id && e.header.sequence <= self.last_estimate_seq => {
-                self.counts.repeated_estimates += 1;
-                return false;
-            }
-            Some(id) if id == e.estimator_id => {}
-            Some(_) if now.saturating_sub(self.last_locked_ns) <= stale_ns => {
-                self.counts.conflicting_estimates += 1;
-                return false;
+            Some(id) if id == e.estimator_id => {
+                self.foreign_run = 0;
+                self.first_foreign_cycle = None;
+                if e.header.sequence <= self.last_estimate_seq {
+                    self.counts.repeated_estimates += 1;
+                    return false;
+                }
             }
             Some(_) => {
+                self.foreign_run += 1;
+                self.first_foreign_cycle.get_or_insert(self.counts.cycles);
+                let silent = now.saturating_sub(self.last_locked_ns) > stale_ns;
+                if !silent {
+                    self.counts.conflicting_estimates += 1;
+                    return false;
+                }
+                if self.foreign_run < cc.stale_estimate_cycles {
+                    return false;
+                }
                 let gap = now.saturating_sub(self.last_locked_ns) / self.cfg.period_ns();
                 self.counts.estimator_switches += 1;
                 self.counts.last_gap_cycles = gap;
                 self.counts.max_gap_cycles = self.counts.max_gap_cycles.max(gap);
-                self.switched_at_cycle = Some(self.counts.cycles);
+                self.switched_at_cycle = self.first_foreign_cycle.take();
+                self.foreign_run = 0;
             }
             None => {}
         }
@@ -492,6 +510,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         locked_estimator: None,
         last_locked_ns: 0,
         switched_at_cycle: None,
+        foreign_run: 0,
+        first_foreign_cycle: None,
         last_publish_ns: 0,
         seq: 0,
         query_seq: 0,
