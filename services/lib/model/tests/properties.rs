@@ -390,33 +390,34 @@ fn initial_error_rate(scn: &Scenario) -> Vector3<f64> {
     }
 }
 
-/// The largest deviation of the error from its analytic closed loop over the
-/// run, per axis, relative to the initial error size max(|e(0)|, |ė(0)|).
-fn closed_loop_deviation_axes(scn: &Scenario, mode: ControlMode) -> (Vector3<f64>, usize) {
+/// The error's deviation from its analytic closed loop at every sample of
+/// the run, relative to the initial error size max(|e(0)|, |ė(0)|).
+fn relative_deviations(scn: &Scenario, mode: ControlMode) -> Vec<Vector3<f64>> {
     let mut sim = ClosedLoop::new(scn, mode).unwrap();
     let mut samples = Vec::new();
     sim.run(scn.duration, 0.01, |s| samples.push(*s)).unwrap();
     let first = samples[0];
     let e_dot0 = initial_error_rate(scn);
     let size = first.error.norm().max(e_dot0.norm());
-    let worst = samples.iter().fold(Vector3::zeros(), |w: Vector3<f64>, s| {
-        w.sup(&(s.error - analytic_error(&scn.law, &first, e_dot0, s.t)).abs())
-    });
-    (worst / size, samples.len())
+    samples
+        .iter()
+        .map(|s| (s.error - analytic_error(&scn.law, &first, e_dot0, s.t)) / size)
+        .collect()
 }
 
-fn closed_loop_deviation(scn: &Scenario, mode: ControlMode) -> (f64, usize) {
-    let mut sim = ClosedLoop::new(scn, mode).unwrap();
-    let mut samples = Vec::new();
-    sim.run(scn.duration, 0.01, |s| samples.push(*s)).unwrap();
-    let first = samples[0];
-    let e_dot0 = initial_error_rate(scn);
-    let size = first.error.norm().max(e_dot0.norm());
-    let worst = samples
+/// The largest relative deviation per axis, and the number of samples.
+fn closed_loop_deviation_axes(scn: &Scenario, mode: ControlMode) -> (Vector3<f64>, usize) {
+    let d = relative_deviations(scn, mode);
+    let worst = d
         .iter()
-        .map(|s| (s.error - analytic_error(&scn.law, &first, e_dot0, s.t)).norm())
-        .fold(0.0, f64::max);
-    (worst / size, samples.len())
+        .fold(Vector3::zeros(), |w: Vector3<f64>, e| w.sup(&e.abs()));
+    (worst, d.len())
+}
+
+/// The largest relative deviation (norm over the axes), and the number of samples.
+fn closed_loop_deviation(scn: &Scenario, mode: ControlMode) -> (f64, usize) {
+    let d = relative_deviations(scn, mode);
+    (d.iter().map(|e| e.norm()).fold(0.0, f64::max), d.len())
 }
 
 fn closed_loop_cases() -> Vec<Scenario> {
