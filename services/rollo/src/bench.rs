@@ -609,8 +609,3 @@ pub fn format_table(rows: &[Row], period_us: u64) -> String {
     }
     s
 }
-
-/// The plans and their key overrides, for the README.
-pub fn plan_names() -> Vec<&'static str> {
-    PLANS.iter().map(|p| p.0).collect()
-}

@@ -657,8 +657,3 @@ pub fn write_run_file(
     run.save(&path)?;
     Ok(path)
 }
-
-/// The path of a process's log in a run folder.
-pub fn log_path(out: &Path, name: &str) -> PathBuf {
-    out.join(format!("{name}.log"))
-}
