@@ -6,6 +6,15 @@ use std::process::{Command, Output};
 
 const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
 
+/// The real-time test takes this exclusively, the lockstep tests share it:
+/// a real-time run measures timing, and on two cores five other sets of
+/// five processes would be what it measured.
+static CORES: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+fn shared() -> std::sync::RwLockReadGuard<'static, ()> {
+    CORES.read().unwrap_or_else(|e| e.into_inner())
+}
+
 fn rollo(args: &[&str]) -> Output {
     Command::new(ROLLO).args(args).output().expect("run rollo")
 }
@@ -67,6 +76,7 @@ fn shm_entries(prefix: &str) -> Vec<String> {
 }
 
 fn lockstep_matches_sim(scenario: &str) {
+    let _cores = shared();
     let dir = tempfile::tempdir().unwrap();
     let set_out = dir.path().join("set");
     let sim_out = dir.path().join("sim");
@@ -126,6 +136,7 @@ fn lockstep_reproduces_the_single_process_simulation_angular_velocity() {
 /// start: the trajectories agree to 1e-9 m as well.
 #[test]
 fn lockstep_with_bounded_rotors_reproduces_the_simulation() {
+    let _cores = shared();
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("set"), dir.path().join("sim"));
     let p = prefix("bounded");
@@ -172,6 +183,7 @@ fn lockstep_with_bounded_rotors_reproduces_the_simulation() {
 /// fixes; the closed loop then stays within 1e-5 m of the simulation.
 #[test]
 fn lockstep_with_sparse_fixes_stays_close_to_the_simulation() {
+    let _cores = shared();
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("set"), dir.path().join("sim"));
     let p = prefix("sparse");
@@ -203,6 +215,7 @@ fn lockstep_with_sparse_fixes_stays_close_to_the_simulation() {
 /// with every field, nothing left in /dev/shm.
 #[test]
 fn real_time_run_reports_everything_and_leaves_nothing() {
+    let _cores = CORES.write().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rt");
     let p = prefix("rt");
@@ -245,9 +258,19 @@ fn real_time_run_reports_everything_and_leaves_nothing() {
             "{h}.hgrm"
         );
     }
-    for k in ["rms_error", "max_error_after_settle"] {
-        assert!(report["tracking"][k].is_number(), "tracking.{k}");
-    }
+    // The loop converges in real time, late wake-ups and all: the
+    // single-process run at 1 kHz ends the 2 s at 0.9 % of |e(0)|; a set
+    // whose messages went astray would not get below a tenth.
+    let tracking = &report["tracking"];
+    let e0 = tracking["initial_error"].as_f64().unwrap();
+    let e_end = tracking["final_error"].as_f64().unwrap();
+    assert!(tracking["rms_error"].as_f64().unwrap() < e0, "{tracking}");
+    assert!(e_end < 0.1 * e0, "final |e| {e_end} of |e(0)| {e0}");
+    assert_eq!(
+        tracking["settle_time_s"].is_null(),
+        tracking["max_error_after_settle"].is_null(),
+        "{tracking}"
+    );
     let procs = report["processes"].as_array().unwrap();
     assert_eq!(procs.len(), 5);
     let mut pids: Vec<u64> = procs.iter().map(|p| p["pid"].as_u64().unwrap()).collect();
@@ -278,6 +301,7 @@ fn real_time_run_reports_everything_and_leaves_nothing() {
 /// a single message of the other would break.
 #[test]
 fn two_sets_under_different_prefixes_do_not_meet() {
+    let _cores = shared();
     let dir = tempfile::tempdir().unwrap();
     let runs = [
         ("paper-trajectory", prefix("sideA")),

@@ -100,8 +100,11 @@ pub struct Tracking {
     pub tracked_axes: [bool; 3],
     /// RMS of |e| over the run.
     pub rms_error: f64,
-    /// max |e| after the settle time (2 % band).
-    pub max_error_after_settle: f64,
+    /// |e| at the start.
+    pub initial_error: f64,
+    /// max |e| after the settle time (2 % band); `None` when |e| never
+    /// stayed inside the band (a run too short, or too disturbed, to settle).
+    pub max_error_after_settle: Option<f64>,
     /// Settle time (s).
     pub settle_time_s: Option<f64>,
     /// |e| at the end.
@@ -539,7 +542,10 @@ fn make_report(
         },
         tracking: Tracking {
             rms_error: summary.map_or(f64::NAN, |s| s.rms_error),
-            max_error_after_settle: summary.map_or(f64::NAN, |s| s.max_error_after_settle),
+            initial_error: summary.map_or(f64::NAN, |s| s.initial_error),
+            max_error_after_settle: summary
+                .filter(|s| s.settle_time.is_some())
+                .map(|s| s.max_error_after_settle),
             settle_time_s: summary.and_then(|s| s.settle_time),
             final_error: summary.map_or(f64::NAN, |s| s.final_error),
             error_at_1_5_s: samples
@@ -587,9 +593,11 @@ pub fn print_report(r: &Report) {
     row("end to end", &r.latency_us.end_to_end);
     println!("  deadline misses: {}", r.deadline_misses);
     println!(
-        "  tracking: rms |e| {:.4e}, max |e| after settling {:.4e}, final {:.3e}, min normal force {:.3} N",
+        "  tracking: rms |e| {:.4e}, max |e| after settling {}, final {:.3e}, min normal force {:.3} N",
         r.tracking.rms_error,
-        r.tracking.max_error_after_settle,
+        r.tracking
+            .max_error_after_settle
+            .map_or("(never settled)".to_string(), |e| format!("{e:.4e}")),
         r.tracking.final_error,
         r.tracking.min_normal_force_n
     );
