@@ -9,6 +9,11 @@ use std::time::{Duration, Instant};
 
 const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
 
+/// The real-time tests take this exclusively (they count cycles, and three
+/// sets on two cores would make them count the contention), the lockstep
+/// test shares it.
+static CORES: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
 fn prefix(test: &str) -> String {
     format!("e{}{test}", std::process::id())
 }
@@ -96,6 +101,7 @@ fn counters(out: &Path) -> serde_json::Value {
 /// listened to estimator 2 only and the sphere tracks the circle.
 #[test]
 fn a_python_estimator_takes_the_estimators_place() {
+    let _cores = CORES.read().unwrap_or_else(|e| e.into_inner());
     let probe = Command::new("python3")
         .args(["-c", "import iceoryx2"])
         .output()
@@ -146,6 +152,7 @@ fn a_python_estimator_takes_the_estimators_place() {
 /// within the staleness bound (20 cycles) + 1 of the new one's first estimate.
 #[test]
 fn hot_swap_of_the_estimator_while_the_set_runs() {
+    let _cores = CORES.write().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("swap");
     let p = prefix("swap");
@@ -183,6 +190,7 @@ fn hot_swap_of_the_estimator_while_the_set_runs() {
 /// the controller listens to the first and counts the other's estimates.
 #[test]
 fn two_estimators_at_once_are_reported_not_mixed() {
+    let _cores = CORES.write().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("two");
     let p = prefix("two");
