@@ -13,7 +13,9 @@
 //!   taken as it is, so with noiseless sensors the estimate is the true state
 //!   at every fix, to rounding.
 //!
-//! A full error-state filter comes with its own issue.
+//! The error-state Kalman filter, the default, is in [`eskf`].
+
+pub mod eskf;
 
 use std::time::Duration;
 

@@ -25,8 +25,7 @@ use nalgebra::{UnitQuaternion, Vector3, Vector6};
 use rollo_interfaces::{Header, ImuSample, PositionFix, RotorCommand, TrueState, topics};
 use rollo_model::allocation::RotorGeometry;
 use rollo_model::control::Law;
-use rollo_model::dynamics::Coordinates;
-use rollo_model::plant::Plant;
+use rollo_model::plant::{ImuReading, Plant};
 use rollo_model::simulation::{Sample, sample_of};
 use rollo_model::terrain::AnalyticTerrain;
 use rollo_runtime::clock::{FixedRate, now_ns};
@@ -84,22 +83,17 @@ impl PlantProcess<'_> {
         done: bool,
     ) -> Result<()> {
         let s = self.plant.state;
-        let (geom, terms) = self.plant.evaluate(&s)?;
         let t = self.plant.t;
         let origin = now_ns();
         self.last_origin_ns = origin;
-        let rot = s.q.to_rotation_matrix();
         // Specific force: the acceleration under the generalized force in force now.
-        let omega_dot = self
-            .plant
-            .angular_acceleration(&geom, &terms, &self.tau_omega, t)?;
-        let red = self
-            .plant
-            .body
-            .reduced(&geom, &terms, Coordinates::AngularVelocity, &s.omega);
-        let accel: Vector3<f64> = red.velocity_rate(&omega_dot).fixed_rows::<3>(0).into();
-        let specific = rot.inverse() * (accel - Vector3::new(0.0, 0.0, -self.plant.body.gravity));
-        let gyro = rot.inverse() * s.omega;
+        let ImuReading {
+            gyro,
+            specific_force: specific,
+            accel,
+            geometry: geom,
+            terms,
+        } = self.plant.ideal_imu(&self.tau_omega)?;
         let pc = &self.cfg.deployment.plant;
         let gyro_m =
             Vector3::from_fn(|i, _| gyro[i] + pc.gyro_bias[i] + self.sensors.gyro.sample());

@@ -98,6 +98,21 @@ pub struct StageInput {
 
 type Packed = SVector<f64, 13>;
 
+/// An ideal IMU's reading at the centre (see [`Plant::ideal_imu`]).
+#[derive(Debug, Clone, Copy)]
+pub struct ImuReading {
+    /// Angular velocity (rad/s, body).
+    pub gyro: Vector3<f64>,
+    /// Specific force Rᵀ(a_P − g⃗) (m/s², body).
+    pub specific_force: Vector3<f64>,
+    /// Acceleration of the centre a_P (m/s², inertial).
+    pub accel: Vector3<f64>,
+    /// The contact geometry of the state.
+    pub geometry: ContactGeometry,
+    /// The Newton–Euler terms of the state.
+    pub terms: Terms,
+}
+
 /// The plant: body, terrain, state and integration step.
 #[derive(Debug, Clone)]
 pub struct Plant<T> {
@@ -143,6 +158,26 @@ impl<T: Terrain> Plant<T> {
         )?;
         let terms = self.body.terms(&geom, &s.q, &s.omega);
         Ok((geom, terms))
+    }
+
+    /// What an ideal IMU at the centre reads now under generalized force τ
+    /// (angular-velocity coordinates, held), with the quantities it came from.
+    pub fn ideal_imu(&self, tau: &Vector3<f64>) -> Result<ImuReading, PlantError> {
+        let s = self.state;
+        let (geometry, terms) = self.evaluate(&s)?;
+        let omega_dot = self.angular_acceleration(&geometry, &terms, tau, self.t)?;
+        let red = self
+            .body
+            .reduced(&geometry, &terms, Coordinates::AngularVelocity, &s.omega);
+        let accel: Vector3<f64> = red.velocity_rate(&omega_dot).fixed_rows::<3>(0).into();
+        let inv = s.q.inverse();
+        Ok(ImuReading {
+            gyro: inv * s.omega,
+            specific_force: inv * (accel - Vector3::new(0.0, 0.0, -self.body.gravity)),
+            accel,
+            geometry,
+            terms,
+        })
     }
 
     /// ω̇ (rad/s², inertial) at a state under generalized force τ (eq 14).

@@ -1,0 +1,800 @@
+//! The error-state Kalman filter of the rolling sphere.
+//!
+//! **Nominal state**: contact point c = (x_C, y_C) on the terrain, orientation
+//! q (body → inertial), gyro bias b_g and accelerometer bias b_a (body), and
+//! the spin ψ. The centre, ω and the contact velocity follow from these and
+//! the bias-corrected gyro through the rolling constraint: there is no free
+//! velocity state, because a sphere that rolls has none.
+//!
+//! **Error state** (11): δc (2, m), δθ (3, rad, body: q = q̂ ⊗ Exp(δθ)),
+//! δb_g (3, rad/s), δb_a (3, m/s²).
+//!
+//! **Propagation**, per IMU sample k, with ω_b = g − b̂_g:
+//! - q̂ ← q̂ ⊗ Exp(½(ω_b,k−1 + ω_b,k) Δt);
+//! - ĉ by Heun's method on the rolling constraint ċ = G(c) ω, G(c) =
+//!   −R S₃⁺ [n]×, with the terrain's jets (from the terrain-map server or the
+//!   scenario's terrain);
+//! - P ← F P Fᵀ + L Σ Lᵀ with F_θθ = Exp(−ω_b Δt), F_θb = −Δt I,
+//!   F_cθ = −Δt G R̂ [ω_b]×, F_cb = −Δt G R̂, and the gyro noise entering
+//!   both δθ and δc (L), the biases as random walks. The dependence of G on c
+//!   (a curvature term of order Δt·|ω|·R·κ) is left out of F only.
+//!
+//! **Accelerometer** (samples without a pose fix): the specific force is
+//! f = Rᵀ(a_P − g⃗) + b_a with the centre's acceleration from the rolling
+//! constraint, a_P = ω̇ × R n + ω × R ṅ, ṅ = N ċ, and ω̇ = R̂ (ω_b,k − ω_b,k−1)/Δt.
+//! H_θ = [R̂ᵀ(a_P − g⃗)]×, H_ba = I; the measurement noise adds the gyro noise
+//! that the difference carries into ω̇ × R n. As the sphere rolls, b_a turns
+//! with the body while gravity stays put, which makes b_a and the tilt
+//! separable.
+//!
+//! **Pose fix**: the centre is mapped to the contact point under it (Newton
+//! on c + R n_xy(c) = p_xy), with covariance σ² (J⁻¹J⁻ᵀ), J the top of S₃;
+//! the orientation as δθ = Log(q̂⁻¹ ⊗ q_fix), covariance σ² I. A fix with σ = 0
+//! is taken as exact.
+//!
+//! Every update is gated on the normalized innovation squared (χ² at
+//! 99.9 %): an outlier is rejected and counted; after
+//! [`REINIT_AFTER_REJECTED_FIXES`] fixes rejected in a row the filter
+//! restarts from the fix (it was the filter that was wrong). Updates use the
+//! Joseph form and the ESKF reset Jacobian.
+
+use anyhow::{Context, Result, bail};
+use nalgebra::{
+    Matrix2, Matrix3, Matrix3x2, SMatrix, SVector, UnitQuaternion, Vector2, Vector3,
+};
+use rollo_interfaces::{ImuSample, PositionFix};
+use rollo_model::geometry::ContactGeometry;
+use rollo_model::terrain::{AnalyticTerrain, Jet, Terrain};
+
+/// Dimension of the error state.
+pub const N: usize = 11;
+type Mat = SMatrix<f64, N, N>;
+type Vec11 = SVector<f64, N>;
+
+const IC: usize = 0;
+const ITH: usize = 2;
+const IBG: usize = 5;
+const IBA: usize = 8;
+
+/// χ²(3) at 99.9 %.
+const GATE_3: f64 = 16.27;
+/// χ²(2) at 99.9 %.
+const GATE_2: f64 = 13.82;
+/// χ²(5) at 99.9 %.
+const GATE_5: f64 = 20.52;
+
+/// The smallest fix noise the covariance update assumes (m, rad): an exact
+/// fix (σ = 0) is taken as it is, but with R = 0 the innovation covariance
+/// would be singular, since the gyro noise drives the contact and the
+/// orientation errors through one 3-dimensional input.
+const FIX_STD_FLOOR: f64 = 1e-6;
+
+/// Fixes rejected in a row after which the filter restarts from the fix.
+pub const REINIT_AFTER_REJECTED_FIXES: u32 = 5;
+
+/// Where the filter gets terrain jets from.
+pub trait JetSource {
+    /// The jet at (x, y) (m, inertial).
+    fn jet_at(&mut self, x: f64, y: f64) -> Result<Jet>;
+}
+
+impl JetSource for AnalyticTerrain {
+    fn jet_at(&mut self, x: f64, y: f64) -> Result<Jet> {
+        Ok(self.jet(x, y)?)
+    }
+}
+
+/// The filter's noise model and body.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EskfParams {
+    /// Sphere radius (m).
+    pub radius: f64,
+    /// Concavity margin of the geometry (dimensionless).
+    pub margin: f64,
+    /// Gravity (m/s², along −z).
+    pub gravity: f64,
+    /// Gyro white noise per sample (rad/s).
+    pub gyro_noise_std: f64,
+    /// Gyro bias random walk (rad/s/√s).
+    pub gyro_bias_walk: f64,
+    /// Accelerometer white noise per sample (m/s²).
+    pub accel_noise_std: f64,
+    /// Accelerometer bias random walk (m/s²/√s).
+    pub accel_bias_walk: f64,
+    /// Prior std of the gyro bias (rad/s).
+    pub initial_gyro_bias_std: f64,
+    /// Prior std of the accelerometer bias (m/s²).
+    pub initial_accel_bias_std: f64,
+    /// Fuse the accelerometer.
+    pub use_accelerometer: bool,
+}
+
+/// Counters of what the filter did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EskfCounts {
+    /// Pose fixes fused.
+    pub fixes_fused: u64,
+    /// Pose fixes rejected by the gate.
+    pub fixes_rejected: u64,
+    /// Accelerometer samples fused.
+    pub accel_fused: u64,
+    /// Accelerometer samples rejected by the gate.
+    pub accel_rejected: u64,
+    /// Restarts from a fix after repeated rejections.
+    pub reinitialisations: u64,
+}
+
+/// One estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EskfOutput {
+    /// Contact point (m, inertial).
+    pub contact: Vector3<f64>,
+    /// Centre (m, inertial).
+    pub centre: Vector3<f64>,
+    /// Orientation, body → inertial.
+    pub q: UnitQuaternion<f64>,
+    /// ω (rad/s, inertial), bias corrected.
+    pub omega: Vector3<f64>,
+    /// Contact velocity (m/s, inertial).
+    pub contact_velocity: Vector2<f64>,
+    /// ψ (rad).
+    pub psi: f64,
+    /// Variance of ψ (rad²).
+    pub psi_variance: f64,
+    /// Covariance of [x_C, y_C, θ_x, θ_y, θ_z] (m², m·rad, rad²), the
+    /// orientation error about the inertial axes.
+    pub covariance: SMatrix<f64, 5, 5>,
+    /// Variance of ω per inertial axis ((rad/s)²).
+    pub omega_variance: Vector3<f64>,
+    /// Gyro bias (rad/s, body) and its variances.
+    pub gyro_bias: Vector3<f64>,
+    /// Variances of the gyro bias ((rad/s)²).
+    pub gyro_bias_variance: Vector3<f64>,
+    /// Accelerometer bias (m/s², body).
+    pub accel_bias: Vector3<f64>,
+    /// Variances of the accelerometer bias ((m/s²)²).
+    pub accel_bias_variance: Vector3<f64>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Nominal {
+    t: f64,
+    c: Vector2<f64>,
+    q: UnitQuaternion<f64>,
+    bg: Vector3<f64>,
+    ba: Vector3<f64>,
+    psi: f64,
+    psi_var: f64,
+    /// The raw gyro of the last sample (rad/s, body).
+    gyro: Vector3<f64>,
+}
+
+/// The filter, free of IPC: feed it IMU samples and the fixes of their instants.
+#[derive(Debug, Clone)]
+pub struct Eskf<S> {
+    source: S,
+    params: EskfParams,
+    state: Option<Nominal>,
+    p: Mat,
+    rejected_in_a_row: u32,
+    counts: EskfCounts,
+}
+
+impl<S: JetSource> Eskf<S> {
+    /// A filter taking its jets from `source`.
+    pub fn new(source: S, params: EskfParams) -> Self {
+        Self {
+            source,
+            params,
+            state: None,
+            p: Mat::zeros(),
+            rejected_in_a_row: 0,
+            counts: EskfCounts::default(),
+        }
+    }
+
+    /// What the filter did so far.
+    pub fn counts(&self) -> EskfCounts {
+        self.counts
+    }
+
+    /// The jet source (to prefetch from it).
+    pub fn source_mut(&mut self) -> &mut S {
+        &mut self.source
+    }
+
+    fn geometry(&mut self, c: &Vector2<f64>) -> Result<ContactGeometry> {
+        let jet = self.source.jet_at(c.x, c.y)?;
+        Ok(ContactGeometry::new(
+            c.x,
+            c.y,
+            &jet,
+            self.params.radius,
+            self.params.margin,
+        )?)
+    }
+
+    /// The contact point under a centre at `p` (m) and J, the top 2×2 of S₃ there.
+    pub fn contact_under(&mut self, p: &Vector3<f64>) -> Result<(Vector2<f64>, Matrix2<f64>)> {
+        let r = self.params.radius;
+        let mut c = Vector2::new(p.x, p.y);
+        for _ in 0..20 {
+            let g = self.geometry(&c)?;
+            let f = Vector2::new(c.x + r * g.n.x - p.x, c.y + r * g.n.y - p.y);
+            let step = top(&g.s3)
+                .lu()
+                .solve(&f)
+                .context("contact projection: singular S₃")?;
+            c -= step;
+            if step.norm() < 1e-14 * (1.0 + c.norm()) {
+                break;
+            }
+        }
+        let g = self.geometry(&c)?;
+        Ok((c, top(&g.s3)))
+    }
+
+    fn initialise(&mut self, t: f64, gyro: Vector3<f64>, fix: &PositionFix) -> Result<()> {
+        let (c, j) = self.contact_under(&Vector3::from(fix.position))?;
+        let q = quaternion(&fix.orientation);
+        let (bg, ba) = match self.state {
+            // A restart keeps the biases: they were not what failed.
+            Some(s) => (s.bg, s.ba),
+            None => (Vector3::zeros(), Vector3::zeros()),
+        };
+        self.state = Some(Nominal {
+            t,
+            c,
+            q,
+            bg,
+            ba,
+            psi: self.state.map_or(0.0, |s| s.psi),
+            psi_var: self.state.map_or(0.0, |s| s.psi_var),
+            gyro,
+        });
+        let mut p = Mat::zeros();
+        let jinv = j.try_inverse().context("singular S₃ at the first fix")?;
+        let pc = fix.position_std_m.powi(2) * jinv * jinv.transpose();
+        p.fixed_view_mut::<2, 2>(IC, IC).copy_from(&pc);
+        let th = fix.orientation_std_rad.powi(2);
+        let bg_var = self.params.initial_gyro_bias_std.powi(2);
+        let ba_var = self.params.initial_accel_bias_std.powi(2);
+        for i in 0..3 {
+            p[(ITH + i, ITH + i)] = th;
+            p[(IBG + i, IBG + i)] = bg_var;
+            p[(IBA + i, IBA + i)] = ba_var;
+        }
+        self.p = p;
+        self.rejected_in_a_row = 0;
+        Ok(())
+    }
+
+    /// Processes one IMU sample with the pose fix of the same instant, if any.
+    /// `None` until the first fix with an orientation arrives.
+    pub fn update(
+        &mut self,
+        imu: &ImuSample,
+        fix: Option<&PositionFix>,
+    ) -> Result<Option<EskfOutput>> {
+        let gyro = Vector3::from(imu.gyro);
+        let t = imu.sample_time_s;
+        let Some(prev) = self.state else {
+            match fix {
+                Some(f) if f.has_orientation == 1 => self.initialise(t, gyro, f)?,
+                _ => return Ok(None),
+            }
+            return self.output(&gyro).map(Some);
+        };
+        let dt = t - prev.t;
+        if !(dt > 0.0) {
+            bail!("IMU sample time {t} s does not advance past {} s", prev.t);
+        }
+        let geometry0 = self.geometry(&prev.c)?;
+        let (mut x, geometry1) = self.propagate(&prev, &geometry0, gyro, dt)?;
+        match fix {
+            Some(f) => {
+                self.state = Some(x);
+                self.fuse_fix(f, t, gyro)?;
+            }
+            None => {
+                if self.params.use_accelerometer {
+                    self.fuse_accel(&mut x, &prev, &geometry1, imu, dt);
+                }
+                self.state = Some(x);
+            }
+        }
+        self.output(&gyro).map(Some)
+    }
+
+    /// The mean by Heun's method on the rolling constraint, and the covariance.
+    fn propagate(
+        &mut self,
+        prev: &Nominal,
+        g0: &ContactGeometry,
+        gyro: Vector3<f64>,
+        dt: f64,
+    ) -> Result<(Nominal, ContactGeometry)> {
+        let wb0 = prev.gyro - prev.bg;
+        let wb1 = gyro - prev.bg;
+        let wb_mid = 0.5 * (wb0 + wb1);
+        // Trapezoid plus the two-sample coning term (1/12)(ω₀ × ω₁)Δt².
+        let coning = wb0.cross(&wb1) * (dt * dt / 12.0);
+        let q1 = prev.q * UnitQuaternion::from_scaled_axis(wb_mid * dt + coning);
+        let w0 = prev.q * wb0;
+        let w1 = q1 * wb1;
+        let v0 = g0.contact_velocity(&w0);
+        let pred = prev.c + v0 * dt;
+        let v1 = self.geometry(&pred)?.contact_velocity(&w1);
+        let c1 = prev.c + 0.5 * (v0 + v1) * dt;
+        let g1 = self.geometry(&c1)?;
+        let psi = prev.psi + 0.5 * (g0.n.dot(&w0) + g1.n.dot(&w1)) * dt;
+
+        let gmap = velocity_map(g0);
+        let r0 = prev.q.to_rotation_matrix().into_inner();
+        let mut f = Mat::identity();
+        f.fixed_view_mut::<3, 3>(ITH, ITH).copy_from(
+            &UnitQuaternion::from_scaled_axis(-wb_mid * dt)
+                .to_rotation_matrix()
+                .into_inner(),
+        );
+        f.fixed_view_mut::<3, 3>(ITH, IBG)
+            .copy_from(&(-dt * Matrix3::identity()));
+        f.fixed_view_mut::<2, 3>(IC, ITH)
+            .copy_from(&(-dt * gmap * r0 * wb_mid.cross_matrix()));
+        f.fixed_view_mut::<2, 3>(IC, IBG)
+            .copy_from(&(-dt * gmap * r0));
+        // Gyro noise moves both the orientation and, through ω, the contact.
+        let sg2 = self.params.gyro_noise_std.powi(2);
+        let mut l = SMatrix::<f64, N, 3>::zeros();
+        l.fixed_view_mut::<2, 3>(IC, 0)
+            .copy_from(&(-dt * gmap * r0));
+        l.fixed_view_mut::<3, 3>(ITH, 0)
+            .copy_from(&(-dt * Matrix3::identity()));
+        let mut q = sg2 * l * l.transpose();
+        let wg = self.params.gyro_bias_walk.powi(2) * dt;
+        let wa = self.params.accel_bias_walk.powi(2) * dt;
+        for i in 0..3 {
+            q[(IBG + i, IBG + i)] += wg;
+            q[(IBA + i, IBA + i)] += wa;
+        }
+        self.p = f * self.p * f.transpose() + q;
+        symmetrize(&mut self.p);
+        let psi_var = prev.psi_var + sg2 * dt * dt;
+        Ok((
+            Nominal {
+                t: prev.t + dt,
+                c: c1,
+                q: q1,
+                bg: prev.bg,
+                ba: prev.ba,
+                psi,
+                psi_var,
+                gyro,
+            },
+            g1,
+        ))
+    }
+
+    fn fuse_accel(
+        &mut self,
+        x: &mut Nominal,
+        prev: &Nominal,
+        g1: &ContactGeometry,
+        imu: &ImuSample,
+        dt: f64,
+    ) {
+        let r = self.params.radius;
+        let rot = x.q.to_rotation_matrix().into_inner();
+        let wb1 = x.gyro - x.bg;
+        let wb0 = prev.gyro - x.bg;
+        let w1 = rot * wb1;
+        let wdot = rot * (wb1 - wb0) / dt;
+        let ndot = g1.n_jac * g1.contact_velocity(&w1);
+        let a = wdot.cross(&(r * g1.n)) + w1.cross(&(r * ndot));
+        let u = rot.transpose() * (a - Vector3::new(0.0, 0.0, -self.params.gravity));
+        let predicted = u + x.ba;
+        let innovation = Vector3::from(imu.accel) - predicted;
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, ITH).copy_from(&u.cross_matrix());
+        h.fixed_view_mut::<3, 3>(0, IBA)
+            .copy_from(&Matrix3::identity());
+        // The gyro noise the difference carries into ω̇ × R n.
+        let diff = r * std::f64::consts::SQRT_2 * self.params.gyro_noise_std / dt;
+        let var = self.params.accel_noise_std.powi(2) + diff * diff;
+        let rm = Matrix3::identity() * var;
+        match self.kalman(&h, &innovation, &rm, GATE_3) {
+            Some(dx) => {
+                inject(x, &dx);
+                self.counts.accel_fused += 1;
+            }
+            None => self.counts.accel_rejected += 1,
+        }
+    }
+
+    fn fuse_fix(&mut self, fix: &PositionFix, t: f64, gyro: Vector3<f64>) -> Result<()> {
+        let Some(mut x) = self.state else {
+            return Ok(());
+        };
+        let (zc, j) = self.contact_under(&Vector3::from(fix.position))?;
+        let jinv = j.try_inverse().context("singular S₃ under the fix")?;
+        let rc = fix.position_std_m.max(FIX_STD_FLOOR).powi(2) * jinv * jinv.transpose();
+        let dc = zc - x.c;
+        let accepted = if fix.has_orientation == 1 {
+            let dth = (x.q.inverse() * quaternion(&fix.orientation)).scaled_axis();
+            let mut h = SMatrix::<f64, 5, N>::zeros();
+            h.fixed_view_mut::<2, 2>(0, IC)
+                .copy_from(&Matrix2::identity());
+            h.fixed_view_mut::<3, 3>(2, ITH)
+                .copy_from(&Matrix3::identity());
+            let mut rm = SMatrix::<f64, 5, 5>::zeros();
+            rm.fixed_view_mut::<2, 2>(0, 0).copy_from(&rc);
+            let th = fix.orientation_std_rad.max(FIX_STD_FLOOR).powi(2);
+            for i in 2..5 {
+                rm[(i, i)] = th;
+            }
+            let z = SVector::<f64, 5>::new(dc.x, dc.y, dth.x, dth.y, dth.z);
+            self.kalman(&h, &z, &rm, GATE_5)
+        } else {
+            let mut h = SMatrix::<f64, 2, N>::zeros();
+            h.fixed_view_mut::<2, 2>(0, IC)
+                .copy_from(&Matrix2::identity());
+            self.kalman(&h, &dc, &rc, GATE_2)
+        };
+        match accepted {
+            Some(dx) => {
+                inject(&mut x, &dx);
+                // An exact measurement is taken as it is: H x⁺ = z holds in
+                // exact arithmetic, and S can be ill-conditioned when the
+                // contact and orientation errors are both bias-driven.
+                if fix.position_std_m == 0.0 {
+                    x.c = zc;
+                }
+                if fix.has_orientation == 1 && fix.orientation_std_rad == 0.0 {
+                    x.q = quaternion(&fix.orientation);
+                }
+                self.state = Some(x);
+                self.counts.fixes_fused += 1;
+                self.rejected_in_a_row = 0;
+            }
+            None => {
+                self.counts.fixes_rejected += 1;
+                self.rejected_in_a_row += 1;
+                if self.rejected_in_a_row >= REINIT_AFTER_REJECTED_FIXES
+                    && fix.has_orientation == 1
+                {
+                    self.counts.reinitialisations += 1;
+                    self.initialise(t, gyro, fix)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The gated Kalman update of P; returns the error-state correction, or
+    /// `None` when the innovation fails the gate (P untouched).
+    fn kalman<const M: usize>(
+        &mut self,
+        h: &SMatrix<f64, M, N>,
+        z: &SVector<f64, M>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+    ) -> Option<Vec11> {
+        let pht = self.p * h.transpose();
+        let s = h * pht + r;
+        let s_inv = s.try_inverse()?;
+        let nis = (z.transpose() * s_inv * z)[(0, 0)];
+        if !nis.is_finite() || nis > gate {
+            return None;
+        }
+        let k = pht * s_inv;
+        let dx = k * z;
+        let ikh = Mat::identity() - k * h;
+        self.p = ikh * self.p * ikh.transpose() + k * r * k.transpose();
+        // The reset: δθ⁺ = (I − ½[δθ]×) δθ after injecting δθ.
+        let mut g = Mat::identity();
+        let th = Vector3::new(dx[ITH], dx[ITH + 1], dx[ITH + 2]);
+        g.fixed_view_mut::<3, 3>(ITH, ITH)
+            .copy_from(&(Matrix3::identity() - 0.5 * th.cross_matrix()));
+        self.p = g * self.p * g.transpose();
+        symmetrize(&mut self.p);
+        Some(dx)
+    }
+
+    fn output(&mut self, gyro: &Vector3<f64>) -> Result<EskfOutput> {
+        let x = self.state.context("no state")?;
+        let g = self.geometry(&x.c)?;
+        let rot = x.q.to_rotation_matrix().into_inner();
+        let omega = x.q * (gyro - x.bg);
+        let mut t = SMatrix::<f64, 5, N>::zeros();
+        t.fixed_view_mut::<2, 2>(0, IC)
+            .copy_from(&Matrix2::identity());
+        t.fixed_view_mut::<3, 3>(2, ITH).copy_from(&rot);
+        let covariance = t * self.p * t.transpose();
+        let pbb = self.p.fixed_view::<3, 3>(IBG, IBG).into_owned();
+        let omega_cov =
+            rot * (pbb + Matrix3::identity() * self.params.gyro_noise_std.powi(2)) * rot.transpose();
+        let diag = |i: usize| Vector3::new(self.p[(i, i)], self.p[(i + 1, i + 1)], self.p[(i + 2, i + 2)]);
+        Ok(EskfOutput {
+            contact: g.contact,
+            centre: g.centre(),
+            q: x.q,
+            omega,
+            contact_velocity: g.contact_velocity(&omega),
+            psi: x.psi,
+            psi_variance: x.psi_var,
+            covariance,
+            omega_variance: omega_cov.diagonal(),
+            gyro_bias: x.bg,
+            gyro_bias_variance: diag(IBG),
+            accel_bias: x.ba,
+            accel_bias_variance: diag(IBA),
+        })
+    }
+}
+
+/// G with ċ = G ω: G = −R S₃⁺ [n]× (2×3), from the geometry's own map.
+fn velocity_map(g: &ContactGeometry) -> nalgebra::Matrix2x3<f64> {
+    let mut m = nalgebra::Matrix2x3::zeros();
+    for i in 0..3 {
+        m.set_column(i, &g.contact_velocity(&Vector3::ith(i, 1.0)));
+    }
+    m
+}
+
+fn top(s3: &Matrix3x2<f64>) -> Matrix2<f64> {
+    Matrix2::new(s3[(0, 0)], s3[(0, 1)], s3[(1, 0)], s3[(1, 1)])
+}
+
+fn inject(x: &mut Nominal, dx: &Vec11) {
+    x.c += Vector2::new(dx[IC], dx[IC + 1]);
+    x.q *= UnitQuaternion::from_scaled_axis(Vector3::new(dx[ITH], dx[ITH + 1], dx[ITH + 2]));
+    x.bg += Vector3::new(dx[IBG], dx[IBG + 1], dx[IBG + 2]);
+    x.ba += Vector3::new(dx[IBA], dx[IBA + 1], dx[IBA + 2]);
+}
+
+fn symmetrize(p: &mut Mat) {
+    *p = 0.5 * (*p + p.transpose());
+}
+
+fn quaternion(q: &[f64; 4]) -> UnitQuaternion<f64> {
+    UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Complementary;
+    use rollo_interfaces::Header;
+    use rollo_model::dynamics::Body;
+    use rollo_model::plant::{Plant, PlantState};
+
+    /// SplitMix64 + Box–Muller: reproducible Gaussian noise.
+    struct Noise(u64);
+    impl Noise {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn gauss(&mut self, std: f64) -> f64 {
+            let u = self.uniform().max(1e-300);
+            std * (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * self.uniform()).cos()
+        }
+        fn vec(&mut self, std: f64) -> Vector3<f64> {
+            Vector3::new(self.gauss(std), self.gauss(std), self.gauss(std))
+        }
+    }
+
+    /// Sensor figures of one run.
+    #[derive(Clone, Copy)]
+    struct Sensors {
+        gyro_std: f64,
+        gyro_bias: Vector3<f64>,
+        accel_std: f64,
+        accel_bias: Vector3<f64>,
+        fix_every: u64,
+        fix_pos_std: f64,
+        fix_rot_std: f64,
+    }
+
+    const MEMS: Sensors = Sensors {
+        gyro_std: 5.5e-3,
+        gyro_bias: Vector3::new(0.004, -0.003, 0.005),
+        accel_std: 0.038,
+        accel_bias: Vector3::new(0.05, -0.04, 0.06),
+        fix_every: 20,
+        fix_pos_std: 0.01,
+        fix_rot_std: 0.01,
+    };
+
+    fn hills() -> AnalyticTerrain {
+        AnalyticTerrain::SinusoidalHills {
+            amplitude: 0.08,
+            wavelength_x: 2.0,
+            wavelength_y: 2.5,
+            phase_x: 0.3,
+            phase_y: -0.2,
+        }
+    }
+
+    /// The filter assumes the MEMS figures whatever the sensors are.
+    fn params() -> EskfParams {
+        EskfParams {
+            radius: 0.25,
+            margin: 0.05,
+            gravity: Body::paper_default().gravity,
+            gyro_noise_std: MEMS.gyro_std,
+            gyro_bias_walk: 2e-5,
+            accel_noise_std: MEMS.accel_std,
+            accel_bias_walk: 1e-4,
+            initial_gyro_bias_std: 0.01,
+            initial_accel_bias_std: 0.1,
+            use_accelerometer: true,
+        }
+    }
+
+    /// Per-sample errors of the filter against the truth.
+    #[derive(Default)]
+    struct Errors {
+        pos: Vec<f64>,
+        rot: Vec<f64>,
+        vel: Vec<f64>,
+        nees: Vec<f64>,
+        complementary_pos: Vec<f64>,
+        complementary_rot: Vec<f64>,
+        last: Option<EskfOutput>,
+        counts: EskfCounts,
+    }
+
+    fn rms(v: &[f64]) -> f64 {
+        (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+    }
+
+    /// Rolls the sphere on the hills under a varying torque for `seconds`,
+    /// feeding the filter (and the complementary baseline) the sensors.
+    fn run(s: Sensors, seconds: f64) -> Errors {
+        let terrain = hills();
+        let state = PlantState {
+            contact: Vector2::new(0.1, -0.2),
+            q: UnitQuaternion::from_euler_angles(0.2, -0.1, 0.4),
+            omega: Vector3::new(0.5, 1.5, 0.2),
+            psi: 0.0,
+        };
+        let mut plant = Plant::new(Body::paper_default(), terrain.clone(), state, 1e-4);
+        let mut filter = Eskf::new(terrain.clone(), params());
+        let mut baseline = Complementary::new(terrain, 0.25, 0.05, s.gyro_std.max(1e-4));
+        let mut noise = Noise(7);
+        let mut e = Errors::default();
+        let dt = 1e-3;
+        let steps = (seconds / dt).round() as u64;
+        for k in 0..steps {
+            let t = k as f64 * dt;
+            let tau = Vector3::new(
+                0.4 * (0.9 * t).sin(),
+                0.4 * (0.6 * t).cos(),
+                0.05 * (0.3 * t).sin(),
+            );
+            let truth = plant.ideal_imu(&tau).unwrap();
+            let header = Header::new(k + 1, k, k);
+            let imu = ImuSample {
+                header,
+                sample_time_s: t,
+                gyro: (truth.gyro + s.gyro_bias + noise.vec(s.gyro_std)).into(),
+                accel: (truth.specific_force + s.accel_bias + noise.vec(s.accel_std)).into(),
+            };
+            let q_true = plant.state.q;
+            let fix = k.is_multiple_of(s.fix_every).then(|| {
+                let q = UnitQuaternion::from_scaled_axis(noise.vec(s.fix_rot_std)) * q_true;
+                PositionFix {
+                    header,
+                    sample_time_s: t,
+                    position: (truth.geometry.centre() + noise.vec(s.fix_pos_std)).into(),
+                    orientation: [q.w, q.i, q.j, q.k],
+                    position_std_m: s.fix_pos_std,
+                    orientation_std_rad: s.fix_rot_std,
+                    has_orientation: 1,
+                    reserved: 0,
+                }
+            });
+            let o = filter.update(&imu, fix.as_ref()).unwrap().unwrap();
+            let b = baseline.update(&imu, fix.as_ref()).unwrap().unwrap();
+            let c_true = truth.geometry.contact;
+            let dc = (o.contact - c_true).xy();
+            // Orientation error about the inertial axes: q = Exp(δθ_i) q̂.
+            let dth = (q_true * o.q.inverse()).scaled_axis();
+            let err = SVector::<f64, 5>::new(dc.x, dc.y, dth.x, dth.y, dth.z);
+            if let Some(inv) = o.covariance.try_inverse() {
+                e.nees.push((err.transpose() * inv * err)[(0, 0)]);
+            }
+            e.pos.push((o.centre - truth.geometry.centre()).norm());
+            e.rot.push(dth.norm());
+            let v_true = truth.geometry.contact_velocity(&plant.state.omega);
+            e.vel.push((o.contact_velocity - v_true).norm());
+            e.complementary_pos
+                .push((b.centre - truth.geometry.centre()).norm());
+            e.complementary_rot
+                .push((q_true * b.q.inverse()).scaled_axis().norm());
+            e.last = Some(o);
+            e.counts = filter.counts();
+            plant.advance_held(dt, &tau).unwrap();
+        }
+        e
+    }
+
+    #[test]
+    fn ideal_sensors_and_exact_fixes_give_the_true_state() {
+        let ideal = Sensors {
+            gyro_std: 0.0,
+            gyro_bias: Vector3::zeros(),
+            accel_std: 0.0,
+            accel_bias: Vector3::zeros(),
+            fix_every: 1,
+            fix_pos_std: 0.0,
+            fix_rot_std: 0.0,
+        };
+        let e = run(ideal, 1.0);
+        assert_eq!(e.counts.fixes_rejected, 0, "{:?}", e.counts);
+        let max = |v: &[f64]| v.iter().fold(0.0f64, |a, &b| a.max(b));
+        let (pos, rot, vel) = (max(&e.pos), max(&e.rot), max(&e.vel));
+        assert!(
+            pos < 1e-12 && rot < 1e-12,
+            "fix every sample: centre {pos:e} m, orientation {rot:e} rad"
+        );
+        // The bias state takes up the O(Δt⁴) mismatch of the gyro
+        // integration against the plant's RK4 and nothing more: a
+        // thousandth of its prior σ (0.01 rad/s), and ω follows.
+        let bias = e.last.unwrap().gyro_bias.norm();
+        assert!(bias < 1e-5, "learnt a bias of {bias:e} rad/s from ideal sensors");
+        assert!(vel < 1e-4 * 0.25 * 2.0, "contact velocity {vel:e} m/s");
+        let sparse = run(
+            Sensors {
+                fix_every: 20,
+                ..ideal
+            },
+            1.0,
+        );
+        let worst = sparse.pos.iter().fold(0.0f64, |a, &b| a.max(b));
+        assert!(worst < 1e-4 && worst > 0.0, "fix every 20: {worst:e}");
+    }
+
+    /// With the default MEMS sensors the filter's errors are those its
+    /// covariance claims (mean NEES of the 5 pose errors near 5), it learns
+    /// both biases, and it beats the complementary baseline and the fixes.
+    #[test]
+    fn with_mems_noise_the_filter_is_consistent_and_learns_the_biases() {
+        let e = run(MEMS, 20.0);
+        let skip = 2000;
+        let nees = &e.nees[skip..];
+        let mean_nees = nees.iter().sum::<f64>() / nees.len() as f64;
+        let (pos, rot, vel) = (rms(&e.pos[skip..]), rms(&e.rot[skip..]), rms(&e.vel[skip..]));
+        let (cpos, crot) = (
+            rms(&e.complementary_pos[skip..]),
+            rms(&e.complementary_rot[skip..]),
+        );
+        eprintln!(
+            "ESKF rms: centre {pos:.4e} m, orientation {rot:.4e} rad, contact velocity {vel:.4e} m/s, mean NEES {mean_nees:.2}; complementary: {cpos:.4e} m, {crot:.4e} rad"
+        );
+        assert!(
+            (2.5..=10.0).contains(&mean_nees),
+            "mean NEES {mean_nees} of 5 dof"
+        );
+        let o = e.last.unwrap();
+        for i in 0..3 {
+            let err = (o.gyro_bias[i] - MEMS.gyro_bias[i]).abs();
+            let sd = o.gyro_bias_variance[i].sqrt();
+            assert!(err < 4.0 * sd, "gyro bias axis {i}: error {err:e}, σ {sd:e}");
+            assert!(sd < 0.3 * 0.01, "gyro bias axis {i} not learnt: σ {sd:e}");
+            // The accelerometer bias turns with the rolling body while
+            // gravity stays put: that is what makes it observable.
+            let err = (o.accel_bias[i] - MEMS.accel_bias[i]).abs();
+            let sd = o.accel_bias_variance[i].sqrt();
+            assert!(err < 4.0 * sd, "accel bias axis {i}: error {err:e}, σ {sd:e}");
+            assert!(sd < 0.3 * 0.1, "accel bias axis {i} not learnt: σ {sd:e}");
+        }
+        assert!(pos < cpos && rot < crot, "ESKF no better than the baseline");
+        assert!(pos < MEMS.fix_pos_std, "centre rms {pos} above the fix noise");
+        assert!(rot < MEMS.fix_rot_std, "orientation rms {rot} above the fix noise");
+    }
+}
