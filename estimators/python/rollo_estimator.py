@@ -3,7 +3,7 @@
 
 It speaks the estimator contract of `interfaces/src/lib.rs` and nothing else:
 it subscribes to `{prefix}/sensors/imu` (woken by its event service) and
-`{prefix}/sensors/position`, and publishes `rollo.StateEstimate.v1` on
+`{prefix}/sensors/position`, and publishes `rollo.StateEstimate.v2` on
 `{prefix}/state/estimate`, notifying that service's event (which wakes a
 lockstep controller). The estimate: orientation from the gyro between pose
 fixes and from each fix; ω = R(q)·gyro; the contact point under the fixed
@@ -66,7 +66,7 @@ class PositionFix(ctypes.Structure):
 
 
 class StateEstimate(ctypes.Structure):
-    """rollo.StateEstimate.v1: the estimator contract (see interfaces/src/lib.rs)."""
+    """rollo.StateEstimate.v2: the estimator contract (see interfaces/src/lib.rs)."""
 
     _fields_ = [
         ("header", Header),
@@ -80,13 +80,16 @@ class StateEstimate(ctypes.Structure):
         ("position_variance", _f64s(3)),
         ("orientation_variance", _f64s(3)),
         ("omega_variance", _f64s(3)),
+        ("covariance", _f64s(25)),
+        ("gyro_bias", _f64s(3)),
+        ("accel_bias", _f64s(3)),
         ("flags", ctypes.c_uint32),
         ("estimator_id", ctypes.c_uint32),
     ]
 
     @staticmethod
     def type_name():
-        return "rollo.StateEstimate.v1"
+        return "rollo.StateEstimate.v2"
 
 
 ALL_VALID = 1 | 2 | 4

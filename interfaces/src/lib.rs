@@ -166,13 +166,15 @@ pub mod estimate_flags {
 /// controller.
 ///
 /// **The contract.** Any program in any language iceoryx2 binds can be the
-/// estimator: it publishes this message (type name `rollo.StateEstimate.v1`)
+/// estimator: it publishes this message (type name `rollo.StateEstimate.v2`)
 /// on `{prefix}/state/estimate` (a pub-sub service with history 1, buffer 16,
 /// up to 4 publishers, 8 subscribers, 16 nodes, safe overflow) and, after
 /// each sample, notifies the event service of the same name. It reads
 /// `{prefix}/sensors/imu` (woken by that service's event) and
-/// `{prefix}/sensors/position`. `estimators/python/rollo_estimator.py` is a
-/// complete example.
+/// `{prefix}/sensors/position`, and may ask `{prefix}/terrain/jet` for the
+/// terrain's jets (rollo's own filter does; the Python example evaluates the
+/// terrain itself). `estimators/python/rollo_estimator.py` is a complete
+/// example.
 ///
 /// - **Rate and latency**: one estimate per IMU sample (the control rate,
 ///   1 kHz by default), published before the controller's phase (250 µs after
@@ -193,7 +195,7 @@ pub mod estimate_flags {
 ///   reported in cycles as `last_gap_cycles`, the recovery — at most
 ///   `stale_estimate_cycles` + 1 — as `max_recovery_cycles`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.StateEstimate.v1")]
+#[type_name("rollo.StateEstimate.v2")]
 #[repr(C)]
 pub struct StateEstimate {
     /// Common header; `origin_ns` is the IMU sample's.
@@ -218,6 +220,15 @@ pub struct StateEstimate {
     pub orientation_variance: [f64; 3],
     /// Variance of ω per inertial axis ((rad/s)²).
     pub omega_variance: [f64; 3],
+    /// Full covariance of [x_C (m), y_C (m), θ_x, θ_y, θ_z (rad)], row-major
+    /// 5×5: the contact point and the orientation error about the inertial
+    /// axes (q_true = Exp(θ) ⊗ q). An estimator without cross terms puts its
+    /// variances on the diagonal; all zero means not given.
+    pub covariance: [f64; 25],
+    /// Estimated gyro bias (rad/s, body); zero if the estimator has none.
+    pub gyro_bias: [f64; 3],
+    /// Estimated accelerometer bias (m/s², body); zero if none.
+    pub accel_bias: [f64; 3],
     /// [`estimate_flags`] bits.
     pub flags: u32,
     /// Identity of the estimator that published this (chosen by the estimator).

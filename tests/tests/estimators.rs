@@ -207,3 +207,76 @@ fn two_estimators_at_once_are_reported_not_mixed() {
     assert_eq!(c["active_estimator_id"], 1);
     assert!(c["conflicting_estimates"].as_u64().unwrap() > 1000, "{c}");
 }
+
+fn lockstep_report(scenario: &str, ideal: bool, dir: &Path) -> serde_json::Value {
+    let _cores = CORES.read().unwrap_or_else(|e| e.into_inner());
+    let tag = if ideal { "ideal" } else { "mems" };
+    let out = dir.join(format!("{scenario}-{tag}"));
+    let p = prefix(&format!("{}{tag}", scenario.replace('-', "")));
+    let mut args = vec![
+        "up",
+        "--lockstep",
+        "--scenario",
+        scenario,
+        "--prefix",
+        &p,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    if ideal {
+        args.push("--ideal-sensors");
+    }
+    let o = Command::new(ROLLO).args(&args).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
+}
+
+/// The Kalman filter in the loop, on the default MEMS sensors (both paper
+/// scenarios, lockstep so the noise is the same on every machine): its pose
+/// errors against the truth are below the fixes' own (1 cm, 0.01 rad), and
+/// the steady tracking error exceeds the noiseless run's by less than the
+/// estimate's error in the tracked quantity — the loop tracks the estimate,
+/// so the truth can be off by at most that much more.
+#[test]
+fn the_kalman_filter_in_the_loop_tracks_as_the_noiseless_run_plus_its_error() {
+    let dir = tempfile::tempdir().unwrap();
+    for (scenario, tracked_error) in [
+        ("paper-angular-velocity", "omega_rms_radps"),
+        ("paper-trajectory", "centre_rms_m"),
+    ] {
+        let ideal = lockstep_report(scenario, true, dir.path());
+        let mems = lockstep_report(scenario, false, dir.path());
+        let est = &mems["estimation"];
+        let centre = est["centre_rms_m"].as_f64().unwrap();
+        let orientation = est["orientation_rms_rad"].as_f64().unwrap();
+        assert!(centre < 0.01, "{scenario}: centre rms {centre} m");
+        assert!(
+            orientation < 0.01,
+            "{scenario}: orientation rms {orientation} rad"
+        );
+        let steady = |r: &serde_json::Value| {
+            r["tracking"]["rms_error_after_settle"]
+                .as_f64()
+                .unwrap_or_else(|| panic!("{scenario}: never settled: {}", r["tracking"]))
+        };
+        let (e_ideal, e_mems) = (steady(&ideal), steady(&mems));
+        let bound = e_ideal + est[tracked_error].as_f64().unwrap();
+        assert!(
+            e_mems <= bound,
+            "{scenario}: steady tracking rms {e_mems} with noise, {e_ideal} without, bound {bound}"
+        );
+        let counters = |name: &str| {
+            mems["processes"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|p| p["name"] == name)
+                .unwrap()["counters"]
+                .clone()
+        };
+        let c = counters("estimator");
+        assert_eq!(c["update_failures"], 0, "{c}");
+        assert!(c["terrain_exact_queries"].as_u64().unwrap() > 0, "{c}");
+        assert!(c["accel_fused"].as_u64().unwrap() > 0, "{c}");
+    }
+}

@@ -54,6 +54,17 @@ fn max_position_difference(a: &Path, b: &Path) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The arguments that make a lockstep set comparable with `rollo sim`:
+/// ideal sensors, and the complementary estimator, which takes an exact fix
+/// as it is. (The Kalman filter's gyro-bias state takes up the O(Δt⁴)
+/// mismatch of its gyro integration against the plant's RK4, ~1e-6 m over
+/// 2 s: right for a filter, not bit-for-bit.)
+const COMPARABLE: [&str; 3] = [
+    "--ideal-sensors",
+    "--set",
+    "estimator.filter=\"complementary\"",
+];
+
 fn shm_entries(prefix: &str) -> Vec<String> {
     let mut out = Vec::new();
     for dir in ["/dev/shm", "/tmp/iceoryx2"] {
@@ -84,6 +95,9 @@ fn lockstep_matches_sim(scenario: &str) {
     ok(&rollo(&[
         "up",
         "--lockstep",
+        COMPARABLE[0],
+        COMPARABLE[1],
+        COMPARABLE[2],
         "--scenario",
         scenario,
         "--prefix",
@@ -117,9 +131,9 @@ fn lockstep_matches_sim(scenario: &str) {
     );
 }
 
-/// (a) Lockstep with noiseless sensors reproduces `rollo sim --control-rate
-/// 1000`: the same trajectory to 1e-9 m (with a pose fix every step, so the
-/// estimate is the true state to rounding).
+/// (a) Lockstep with ideal sensors reproduces `rollo sim --control-rate
+/// 1000`: the same trajectory to 1e-9 m (with a pose fix every step and the
+/// complementary estimator, so the estimate is the true state to rounding).
 #[test]
 fn lockstep_reproduces_the_single_process_simulation_trajectory() {
     lockstep_matches_sim("paper-trajectory");
@@ -143,6 +157,9 @@ fn lockstep_with_bounded_rotors_reproduces_the_simulation() {
     ok(&rollo(&[
         "up",
         "--lockstep",
+        COMPARABLE[0],
+        COMPARABLE[1],
+        COMPARABLE[2],
         "--duration",
         "2",
         "--prefix",
@@ -190,6 +207,9 @@ fn lockstep_with_sparse_fixes_stays_close_to_the_simulation() {
     ok(&rollo(&[
         "up",
         "--lockstep",
+        COMPARABLE[0],
+        COMPARABLE[1],
+        COMPARABLE[2],
         "--duration",
         "3",
         "--prefix",
@@ -316,6 +336,9 @@ fn two_sets_under_different_prefixes_do_not_meet() {
                 .args([
                     "up",
                     "--lockstep",
+                    COMPARABLE[0],
+                    COMPARABLE[1],
+                    COMPARABLE[2],
                     "--duration",
                     "2",
                     "--scenario",

@@ -39,9 +39,7 @@
 //! Joseph form and the ESKF reset Jacobian.
 
 use anyhow::{Context, Result, bail};
-use nalgebra::{
-    Matrix2, Matrix3, Matrix3x2, SMatrix, SVector, UnitQuaternion, Vector2, Vector3,
-};
+use nalgebra::{Matrix2, Matrix3, Matrix3x2, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 use rollo_interfaces::{ImuSample, PositionFix};
 use rollo_model::geometry::ContactGeometry;
 use rollo_model::terrain::{AnalyticTerrain, Jet, Terrain};
@@ -214,10 +212,16 @@ impl<S: JetSource> Eskf<S> {
         )?)
     }
 
-    /// The contact point under a centre at `p` (m) and J, the top 2×2 of S₃ there.
-    pub fn contact_under(&mut self, p: &Vector3<f64>) -> Result<(Vector2<f64>, Matrix2<f64>)> {
+    /// The contact point under a centre at `p` (m) and J, the top 2×2 of S₃
+    /// there; Newton from `start` (a point near the answer keeps the served
+    /// jets' Taylor expansions in range).
+    pub fn contact_under(
+        &mut self,
+        p: &Vector3<f64>,
+        start: Vector2<f64>,
+    ) -> Result<(Vector2<f64>, Matrix2<f64>)> {
         let r = self.params.radius;
-        let mut c = Vector2::new(p.x, p.y);
+        let mut c = start;
         for _ in 0..20 {
             let g = self.geometry(&c)?;
             let f = Vector2::new(c.x + r * g.n.x - p.x, c.y + r * g.n.y - p.y);
@@ -235,7 +239,9 @@ impl<S: JetSource> Eskf<S> {
     }
 
     fn initialise(&mut self, t: f64, gyro: Vector3<f64>, fix: &PositionFix) -> Result<()> {
-        let (c, j) = self.contact_under(&Vector3::from(fix.position))?;
+        let p = Vector3::from(fix.position);
+        let start = self.state.map_or(p.xy(), |s| s.c);
+        let (c, j) = self.contact_under(&p, start)?;
         let q = quaternion(&fix.orientation);
         let (bg, ba) = match self.state {
             // A restart keeps the biases: they were not what failed.
@@ -286,7 +292,7 @@ impl<S: JetSource> Eskf<S> {
             return self.output(&gyro).map(Some);
         };
         let dt = t - prev.t;
-        if !(dt > 0.0) {
+        if dt.is_nan() || dt <= 0.0 {
             bail!("IMU sample time {t} s does not advance past {} s", prev.t);
         }
         let geometry0 = self.geometry(&prev.c)?;
@@ -395,7 +401,8 @@ impl<S: JetSource> Eskf<S> {
         let predicted = u + x.ba;
         let innovation = Vector3::from(imu.accel) - predicted;
         let mut h = SMatrix::<f64, 3, N>::zeros();
-        h.fixed_view_mut::<3, 3>(0, ITH).copy_from(&u.cross_matrix());
+        h.fixed_view_mut::<3, 3>(0, ITH)
+            .copy_from(&u.cross_matrix());
         h.fixed_view_mut::<3, 3>(0, IBA)
             .copy_from(&Matrix3::identity());
         // The gyro noise the difference carries into ω̇ × R n.
@@ -415,7 +422,7 @@ impl<S: JetSource> Eskf<S> {
         let Some(mut x) = self.state else {
             return Ok(());
         };
-        let (zc, j) = self.contact_under(&Vector3::from(fix.position))?;
+        let (zc, j) = self.contact_under(&Vector3::from(fix.position), x.c)?;
         let jinv = j.try_inverse().context("singular S₃ under the fix")?;
         let rc = fix.position_std_m.max(FIX_STD_FLOOR).powi(2) * jinv * jinv.transpose();
         let dc = zc - x.c;
@@ -459,8 +466,7 @@ impl<S: JetSource> Eskf<S> {
             None => {
                 self.counts.fixes_rejected += 1;
                 self.rejected_in_a_row += 1;
-                if self.rejected_in_a_row >= REINIT_AFTER_REJECTED_FIXES
-                    && fix.has_orientation == 1
+                if self.rejected_in_a_row >= REINIT_AFTER_REJECTED_FIXES && fix.has_orientation == 1
                 {
                     self.counts.reinitialisations += 1;
                     self.initialise(t, gyro, fix)?;
@@ -511,9 +517,16 @@ impl<S: JetSource> Eskf<S> {
         t.fixed_view_mut::<3, 3>(2, ITH).copy_from(&rot);
         let covariance = t * self.p * t.transpose();
         let pbb = self.p.fixed_view::<3, 3>(IBG, IBG).into_owned();
-        let omega_cov =
-            rot * (pbb + Matrix3::identity() * self.params.gyro_noise_std.powi(2)) * rot.transpose();
-        let diag = |i: usize| Vector3::new(self.p[(i, i)], self.p[(i + 1, i + 1)], self.p[(i + 2, i + 2)]);
+        let omega_cov = rot
+            * (pbb + Matrix3::identity() * self.params.gyro_noise_std.powi(2))
+            * rot.transpose();
+        let diag = |i: usize| {
+            Vector3::new(
+                self.p[(i, i)],
+                self.p[(i + 1, i + 1)],
+                self.p[(i + 2, i + 2)],
+            )
+        };
         Ok(EskfOutput {
             contact: g.contact,
             centre: g.centre(),
@@ -746,7 +759,10 @@ mod tests {
         // integration against the plant's RK4 and nothing more: a
         // thousandth of its prior σ (0.01 rad/s), and ω follows.
         let bias = e.last.unwrap().gyro_bias.norm();
-        assert!(bias < 1e-5, "learnt a bias of {bias:e} rad/s from ideal sensors");
+        assert!(
+            bias < 1e-5,
+            "learnt a bias of {bias:e} rad/s from ideal sensors"
+        );
         assert!(vel < 1e-4 * 0.25 * 2.0, "contact velocity {vel:e} m/s");
         let sparse = run(
             Sensors {
@@ -768,7 +784,11 @@ mod tests {
         let skip = 2000;
         let nees = &e.nees[skip..];
         let mean_nees = nees.iter().sum::<f64>() / nees.len() as f64;
-        let (pos, rot, vel) = (rms(&e.pos[skip..]), rms(&e.rot[skip..]), rms(&e.vel[skip..]));
+        let (pos, rot, vel) = (
+            rms(&e.pos[skip..]),
+            rms(&e.rot[skip..]),
+            rms(&e.vel[skip..]),
+        );
         let (cpos, crot) = (
             rms(&e.complementary_pos[skip..]),
             rms(&e.complementary_rot[skip..]),
@@ -784,17 +804,29 @@ mod tests {
         for i in 0..3 {
             let err = (o.gyro_bias[i] - MEMS.gyro_bias[i]).abs();
             let sd = o.gyro_bias_variance[i].sqrt();
-            assert!(err < 4.0 * sd, "gyro bias axis {i}: error {err:e}, σ {sd:e}");
+            assert!(
+                err < 4.0 * sd,
+                "gyro bias axis {i}: error {err:e}, σ {sd:e}"
+            );
             assert!(sd < 0.3 * 0.01, "gyro bias axis {i} not learnt: σ {sd:e}");
             // The accelerometer bias turns with the rolling body while
             // gravity stays put: that is what makes it observable.
             let err = (o.accel_bias[i] - MEMS.accel_bias[i]).abs();
             let sd = o.accel_bias_variance[i].sqrt();
-            assert!(err < 4.0 * sd, "accel bias axis {i}: error {err:e}, σ {sd:e}");
+            assert!(
+                err < 4.0 * sd,
+                "accel bias axis {i}: error {err:e}, σ {sd:e}"
+            );
             assert!(sd < 0.3 * 0.1, "accel bias axis {i} not learnt: σ {sd:e}");
         }
         assert!(pos < cpos && rot < crot, "ESKF no better than the baseline");
-        assert!(pos < MEMS.fix_pos_std, "centre rms {pos} above the fix noise");
-        assert!(rot < MEMS.fix_rot_std, "orientation rms {rot} above the fix noise");
+        assert!(
+            pos < MEMS.fix_pos_std,
+            "centre rms {pos} above the fix noise"
+        );
+        assert!(
+            rot < MEMS.fix_rot_std,
+            "orientation rms {rot} above the fix noise"
+        );
     }
 }

@@ -16,21 +16,29 @@
 //! The error-state Kalman filter, the default, is in [`eskf`].
 
 pub mod eskf;
+pub mod served;
 
 use std::time::Duration;
 
-use anyhow::{Context, Result};
-use nalgebra::{Matrix2, UnitQuaternion, Vector2, Vector3};
-use rollo_interfaces::{Header, ImuSample, PositionFix, StateEstimate, estimate_flags, topics};
+use anyhow::{Context, Result, anyhow};
+use eskf::{Eskf, EskfOutput, EskfParams};
+use nalgebra::{Matrix2, SMatrix, UnitQuaternion, Vector2, Vector3};
+use rollo_interfaces::{
+    Header, ImuSample, PositionFix, StateEstimate, TerrainAnswer, TerrainQuery, estimate_flags,
+    topics,
+};
 use rollo_model::geometry::ContactGeometry;
 use rollo_model::terrain::{AnalyticTerrain, Terrain};
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::config::{EstimatorFilter, EstimatorTerrain};
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::{SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
 use rollo_runtime::validate;
+use served::{Jets, ServedTerrain};
 
 /// The estimate between samples.
 #[derive(Debug, Clone, Copy)]
@@ -74,9 +82,37 @@ pub struct Output {
     pub var_pos: f64,
     /// Orientation variance (rad²).
     pub var_rot: f64,
+    /// ω variance per axis ((rad/s)²): the assumed gyro noise.
+    pub omega_variance: f64,
 }
 
-impl Output {
+impl From<Output> for EskfOutput {
+    /// The complementary estimate in the filter's terms: its scalar
+    /// variances on the covariance's diagonal, no biases.
+    fn from(o: Output) -> Self {
+        let mut covariance = SMatrix::<f64, 5, 5>::zeros();
+        for i in 0..5 {
+            covariance[(i, i)] = if i < 2 { o.var_pos } else { o.var_rot };
+        }
+        EskfOutput {
+            contact: o.contact,
+            centre: o.centre,
+            q: o.q,
+            omega: o.omega,
+            contact_velocity: o.contact_velocity,
+            psi: o.psi,
+            psi_variance: o.var_rot,
+            covariance,
+            omega_variance: Vector3::repeat(o.omega_variance),
+            gyro_bias: Vector3::zeros(),
+            gyro_bias_variance: Vector3::zeros(),
+            accel_bias: Vector3::zeros(),
+            accel_bias_variance: Vector3::zeros(),
+        }
+    }
+}
+
+impl EskfOutput {
     /// The contract's message for this estimate of IMU sample `imu`.
     pub fn message(
         &self,
@@ -84,8 +120,8 @@ impl Output {
         sequence: u64,
         publish_ns: u64,
         estimator_id: u32,
-        omega_variance: f64,
     ) -> StateEstimate {
+        let c = &self.covariance;
         StateEstimate {
             header: Header::new(sequence, publish_ns, imu.header.origin_ns),
             sample_time_s: imu.sample_time_s,
@@ -95,9 +131,12 @@ impl Output {
             omega: self.omega.into(),
             contact_velocity: self.contact_velocity.into(),
             psi: self.psi,
-            position_variance: [self.var_pos, self.var_pos, self.var_rot],
-            orientation_variance: [self.var_rot; 3],
-            omega_variance: [omega_variance; 3],
+            position_variance: [c[(0, 0)], c[(1, 1)], self.psi_variance],
+            orientation_variance: [c[(2, 2)], c[(3, 3)], c[(4, 4)]],
+            omega_variance: self.omega_variance.into(),
+            covariance: std::array::from_fn(|k| c[(k / 5, k % 5)]),
+            gyro_bias: self.gyro_bias.into(),
+            accel_bias: self.accel_bias.into(),
             flags: estimate_flags::ALL_VALID,
             estimator_id,
         }
@@ -229,6 +268,7 @@ impl Complementary {
             psi: est.psi,
             var_pos: est.var_pos,
             var_rot: est.var_rot,
+            omega_variance: self.gyro_noise * self.gyro_noise,
         }))
     }
 }
@@ -253,6 +293,38 @@ fn quaternion(q: &[f64; 4]) -> UnitQuaternion<f64> {
     UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
 }
 
+/// The filter the process runs.
+enum Filter {
+    Eskf(Box<Eskf<Jets>>),
+    Complementary(Complementary),
+}
+
+impl Filter {
+    fn update(&mut self, imu: &ImuSample, fix: Option<&PositionFix>) -> Result<Option<EskfOutput>> {
+        Ok(match self {
+            Filter::Eskf(f) => f.update(imu, fix)?,
+            Filter::Complementary(f) => f.update(imu, fix)?.map(EskfOutput::from),
+        })
+    }
+}
+
+/// The filter's parameters from the deployment and the scenario.
+pub fn eskf_params(cfg: &RunConfig, body: &rollo_model::dynamics::Body, margin: f64) -> EskfParams {
+    let e = &cfg.deployment.estimator;
+    EskfParams {
+        radius: body.radius,
+        margin,
+        gravity: body.gravity,
+        gyro_noise_std: e.assumed_gyro_noise_std,
+        gyro_bias_walk: e.assumed_gyro_bias_walk,
+        accel_noise_std: e.assumed_accel_noise_std,
+        accel_bias_walk: e.assumed_accel_bias_walk,
+        initial_gyro_bias_std: e.initial_gyro_bias_std,
+        initial_accel_bias_std: e.initial_accel_bias_std,
+        use_accelerometer: e.use_accelerometer,
+    }
+}
+
 /// Runs the estimator process until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
@@ -264,22 +336,56 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let imu_listener = node.listener(topics::IMU)?;
     let est_pub = node.publisher::<StateEstimate>(topics::ESTIMATE)?;
     let est_notify = node.notifier(topics::ESTIMATE)?;
-    let mut filter = Complementary::new(
-        scenario.terrain.clone(),
-        scenario.body.radius,
-        scenario.concavity_margin,
-        cfg.deployment.estimator.assumed_gyro_noise_std,
-    );
-    let id = cfg.deployment.estimator.estimator_id;
+    let ec = &cfg.deployment.estimator;
+    let mut filter = match ec.filter {
+        EstimatorFilter::Complementary => Filter::Complementary(Complementary::new(
+            scenario.terrain.clone(),
+            scenario.body.radius,
+            scenario.concavity_margin,
+            ec.assumed_gyro_noise_std,
+        )),
+        EstimatorFilter::Eskf => {
+            let jets = match ec.terrain {
+                EstimatorTerrain::Local => Jets::Local(scenario.terrain.clone()),
+                EstimatorTerrain::Server => {
+                    let service =
+                        node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
+                    let client = service
+                        .client_builder()
+                        .create()
+                        .map_err(|e| anyhow!("creating terrain client: {e:?}"))?;
+                    Jets::Served(Box::new(ServedTerrain::new(
+                        client,
+                        node.notifier(topics::TERRAIN_REQUEST_EVENT)?,
+                        node.listener(topics::TERRAIN_ANSWER_EVENT)?,
+                        scenario.body.radius,
+                        ec.max_taylor_distance_m,
+                        ec.terrain_deadline_us,
+                        cfg.lockstep,
+                    )))
+                }
+            };
+            Filter::Eskf(Box::new(Eskf::new(
+                jets,
+                eskf_params(cfg, &scenario.body, scenario.concavity_margin),
+            )))
+        }
+    };
+    let id = ec.estimator_id;
+    let period = cfg.period_s();
     let _epoch = ready_and_wait_for_start("estimator")?;
     let mut seq = 0u64;
     let mut rejected = 0u64;
     let mut stale = 0u64;
     let mut waiting = 0u64;
+    let mut failures = 0u64;
+    let mut last_failure: Option<String> = None;
     let mut last_imu_seq = 0u64;
     let mut fixes: Vec<PositionFix> = Vec::with_capacity(8);
     let mut compute = Latency::new();
-    let mut failure = None;
+    // The estimates at the plant's record times (every 10 ms), for the report.
+    let record_every = (0.01 / period).round().max(1.0);
+    let mut rows: Vec<PoseRow> = Vec::with_capacity(cfg.steps() as usize / 10 + 2);
     while !terminating() {
         if !wait_event(&imu_listener, Duration::from_millis(100)) {
             // timeouts and signals: look again (samples may also be there without an event)
@@ -326,26 +432,35 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     continue;
                 }
                 Err(e) => {
-                    failure = Some(format!("{e:#}"));
-                    break;
+                    // No estimate for this sample: the controller's staleness
+                    // bound decides what happens if this persists.
+                    failures += 1;
+                    last_failure = Some(format!("t = {} s: {e:#}", imu.sample_time_s));
+                    continue;
                 }
             };
             seq += 1;
-            let now = now_ns();
             est_pub
-                .send_copy(out.message(
-                    &imu,
-                    seq,
-                    now,
-                    id,
-                    cfg.deployment.estimator.assumed_gyro_noise_std.powi(2),
-                ))
+                .send_copy(out.message(&imu, seq, now_ns(), id))
                 .context("publishing estimate")?;
             est_notify.notify().context("notifying estimate")?;
             compute.record_ns(now_ns() - t0);
-        }
-        if failure.is_some() {
-            break;
+            let k = (imu.sample_time_s / period).round();
+            if k % record_every == 0.0 && rows.len() < rows.capacity() {
+                rows.push(PoseRow {
+                    t: imu.sample_time_s,
+                    centre: out.centre.into(),
+                    q: [out.q.w, out.q.i, out.q.j, out.q.k],
+                    omega: out.omega.into(),
+                    contact_velocity: out.contact_velocity.into(),
+                });
+            }
+            if let Filter::Eskf(f) = &mut filter
+                && let Jets::Served(s) = f.source_mut()
+            {
+                let next = out.contact.xy() + out.contact_velocity * period;
+                s.prefetch(next)?;
+            }
         }
     }
     let mut r = ServiceResult::new("estimator", realtime);
@@ -353,14 +468,26 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.count("rejected_inputs", rejected);
     r.count("stale_inputs", stale);
     r.count("samples_before_first_fix", waiting);
+    r.count("update_failures", failures);
     r.histogram("update_compute", &compute);
-    if let Some(f) = &failure {
-        r.notes.push(f.clone());
+    if let Filter::Eskf(f) = &mut filter {
+        let c = f.counts();
+        r.count("fixes_fused", c.fixes_fused);
+        r.count("fixes_rejected", c.fixes_rejected);
+        r.count("accel_fused", c.accel_fused);
+        r.count("accel_rejected", c.accel_rejected);
+        r.count("reinitialisations", c.reinitialisations);
+        if let Jets::Served(s) = f.source_mut() {
+            r.count("terrain_taylor_hits", s.taylor_hits);
+            r.count("terrain_exact_queries", s.exact_queries);
+            r.histogram("terrain_turnaround", &s.turnaround);
+        }
     }
+    if let Some(f) = &last_failure {
+        r.notes.push(format!("last update failure: {f}"));
+    }
+    rollo_runtime::record::write_poses(&cfg.out_dir.join("estimates.csv"), &rows)?;
     r.write(&cfg.out_dir, started)?;
-    if let Some(f) = failure {
-        anyhow::bail!(f);
-    }
     Ok(())
 }
 

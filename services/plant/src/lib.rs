@@ -33,6 +33,7 @@ use rollo_runtime::config::RunConfig;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::{Notify, Pub, SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
 use rollo_runtime::validate;
 
@@ -66,6 +67,7 @@ struct PlantProcess<'a> {
     unallocated: Vector3<f64>,
     last_origin_ns: u64,
     samples: Vec<Sample>,
+    truth: Vec<PoseRow>,
     rejected: u64,
     late: u64,
     stalled: u64,
@@ -190,6 +192,13 @@ impl PlantProcess<'_> {
                 &self.tau_omega,
                 &self.unallocated,
             )?);
+            self.truth.push(PoseRow {
+                t: self.plant.t,
+                centre: geom.centre().into(),
+                q: [s.q.w, s.q.i, s.q.j, s.q.k],
+                omega: s.omega.into(),
+                contact_velocity: geom.contact_velocity(&s.omega).into(),
+            });
         }
         if self.step < self.cfg.steps() {
             let t0 = now_ns();
@@ -248,6 +257,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         tau_omega: Vector3::zeros(),
         unallocated: Vector3::zeros(),
         last_origin_ns: 0,
+        truth: Vec::with_capacity(cfg.steps() as usize / 10 + 2),
         samples: Vec::with_capacity((cfg.duration_s / 0.01) as usize + 2),
         rejected: 0,
         late: 0,
@@ -342,6 +352,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     let out = &cfg.out_dir;
     rollo_runtime::record::write_csv(&out.join("trajectory.csv"), &p.samples)?;
+    rollo_runtime::record::write_poses(&out.join("truth.csv"), &p.truth)?;
     let mut r = ServiceResult::new("plant", realtime);
     r.count("steps", p.step);
     r.count("rejected_rotor_commands", p.rejected);

@@ -140,7 +140,20 @@ pub struct UpArgs {
     /// Override a deployment key, e.g. `--set controller.phase_us=300` (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Noiseless, unbiased sensors and exact pose fixes (before any `--set`).
+    #[arg(long)]
+    pub ideal_sensors: bool,
 }
+
+/// The `--set` overrides that make the plant's sensors ideal.
+pub const IDEAL_SENSORS: [&str; 6] = [
+    "plant.gyro_noise_std=0.0",
+    "plant.gyro_bias=[0.0, 0.0, 0.0]",
+    "plant.accel_noise_std=0.0",
+    "plant.accel_bias=[0.0, 0.0, 0.0]",
+    "plant.fix_position_std=0.0",
+    "plant.fix_orientation_std=0.0",
+];
 
 /// Arguments of `rollo service`.
 #[derive(Debug, Args)]
@@ -210,7 +223,15 @@ pub fn run(cli: Cli) -> Result<()> {
                 prefix: a.prefix,
                 params: a.params,
                 params_file: a.params_file,
-                set: a.set,
+                set: if a.ideal_sensors {
+                    IDEAL_SENSORS
+                        .iter()
+                        .map(|s| s.to_string())
+                        .chain(a.set)
+                        .collect()
+                } else {
+                    a.set
+                },
                 quiet: false,
             })?;
             Ok(())

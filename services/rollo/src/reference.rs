@@ -144,11 +144,9 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
         }
         "estimator" => {
             sock.set_read_timeout(Some(Duration::from_millis(100)))?;
-            let mut filter = rollo_estimator::Complementary::new(
+            let mut filter = rollo_estimator::eskf::Eskf::new(
                 scenario.terrain.clone(),
-                scenario.body.radius,
-                scenario.concavity_margin,
-                cfg.deployment.estimator.assumed_gyro_noise_std,
+                rollo_estimator::eskf_params(cfg, &scenario.body, scenario.concavity_margin),
             );
             let mut last_fix: Option<PositionFix> = None;
             let mut seq = 0;
@@ -165,13 +163,8 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
                             continue;
                         };
                         seq += 1;
-                        let e = o.message(
-                            &imu,
-                            seq,
-                            now_ns(),
-                            cfg.deployment.estimator.estimator_id,
-                            0.0,
-                        );
+                        let e =
+                            o.message(&imu, seq, now_ns(), cfg.deployment.estimator.estimator_id);
                         encode(ESTIMATE, &e, &mut out);
                         send(&sock, dir, "controller", &out);
                     }

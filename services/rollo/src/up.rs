@@ -15,6 +15,7 @@ use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::{Deployment, PROCESSES, RunConfig};
 use rollo_runtime::histogram::{Latency, Percentiles};
 use rollo_runtime::lifecycle::terminating;
+use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
 use rollo_runtime::scenario::ScenarioConfig;
 use serde::Serialize;
@@ -107,12 +108,74 @@ pub struct Tracking {
     pub max_error_after_settle: Option<f64>,
     /// Settle time (s).
     pub settle_time_s: Option<f64>,
+    /// RMS of |e| from the settle time on: the steady tracking error.
+    pub rms_error_after_settle: Option<f64>,
     /// |e| at the end.
     pub final_error: f64,
     /// |e| at 1.5 s.
     pub error_at_1_5_s: Option<f64>,
     /// min λ·n (N).
     pub min_normal_force_n: f64,
+}
+
+/// Estimation errors against the truth (RMS and max over the rows matched).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Estimation {
+    /// Rows matched by sample time.
+    pub rows: usize,
+    /// Centre position error |p̂ − p| (m), RMS.
+    pub centre_rms_m: f64,
+    /// Centre position error (m), max.
+    pub centre_max_m: f64,
+    /// Contact-point velocity error (m/s), RMS.
+    pub contact_velocity_rms_mps: f64,
+    /// Contact-point velocity error (m/s), max.
+    pub contact_velocity_max_mps: f64,
+    /// Orientation error angle (rad), RMS.
+    pub orientation_rms_rad: f64,
+    /// Orientation error angle (rad), max.
+    pub orientation_max_rad: f64,
+    /// ω error (rad/s), RMS.
+    pub omega_rms_radps: f64,
+}
+
+/// Compares the estimates with the truth row by row (same sample times).
+pub fn estimation_errors(truth: &[PoseRow], estimates: &[PoseRow]) -> Option<Estimation> {
+    use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
+    let q = |r: &PoseRow| {
+        UnitQuaternion::from_quaternion(Quaternion::new(r.q[0], r.q[1], r.q[2], r.q[3]))
+    };
+    let mut errs: Vec<[f64; 4]> = Vec::with_capacity(estimates.len());
+    let mut i = 0;
+    for e in estimates {
+        while i < truth.len() && truth[i].t < e.t - 1e-9 {
+            i += 1;
+        }
+        let Some(t) = truth.get(i).filter(|t| (t.t - e.t).abs() <= 1e-9) else {
+            continue;
+        };
+        errs.push([
+            (Vector3::from(e.centre) - Vector3::from(t.centre)).norm(),
+            (Vector2::from(e.contact_velocity) - Vector2::from(t.contact_velocity)).norm(),
+            (q(t) * q(e).inverse()).scaled_axis().norm(),
+            (Vector3::from(e.omega) - Vector3::from(t.omega)).norm(),
+        ]);
+    }
+    if errs.is_empty() {
+        return None;
+    }
+    let rms = |k: usize| (errs.iter().map(|e| e[k] * e[k]).sum::<f64>() / errs.len() as f64).sqrt();
+    let max = |k: usize| errs.iter().map(|e| e[k]).fold(0.0, f64::max);
+    Some(Estimation {
+        rows: errs.len(),
+        centre_rms_m: rms(0),
+        centre_max_m: max(0),
+        contact_velocity_rms_mps: rms(1),
+        contact_velocity_max_mps: max(1),
+        orientation_rms_rad: rms(2),
+        orientation_max_rad: max(2),
+        omega_rms_radps: rms(3),
+    })
 }
 
 /// The latency histograms of the report (µs).
@@ -151,6 +214,10 @@ pub struct Report {
     pub latency_us: Latencies,
     /// Tracking from the true state.
     pub tracking: Tracking,
+    /// The estimate against the plant's true state at the 10 ms record
+    /// times; `None` when the estimator wrote no `estimates.csv` (another
+    /// program in its place).
+    pub estimation: Option<Estimation>,
     /// The processes.
     pub processes: Vec<ProcessReport>,
     /// Processes left out (`--without`).
@@ -547,6 +614,14 @@ fn make_report(
                 .filter(|s| s.settle_time.is_some())
                 .map(|s| s.max_error_after_settle),
             settle_time_s: summary.and_then(|s| s.settle_time),
+            rms_error_after_settle: summary.and_then(|s| s.settle_time).map(|ts| {
+                let after: Vec<f64> = samples
+                    .iter()
+                    .filter(|s| s.t >= ts - 1e-9)
+                    .map(|s| tracked_norm(&s.error))
+                    .collect();
+                (after.iter().map(|e| e * e).sum::<f64>() / after.len().max(1) as f64).sqrt()
+            }),
             final_error: summary.map_or(f64::NAN, |s| s.final_error),
             error_at_1_5_s: samples
                 .iter()
@@ -554,6 +629,13 @@ fn make_report(
                 .map(|s| tracked_norm(&s.error)),
             tracked_axes: tracked,
             min_normal_force_n: summary.map_or(f64::NAN, |s| s.min_normal_force),
+        },
+        estimation: match (
+            rollo_runtime::record::read_poses(&out.join("truth.csv")),
+            rollo_runtime::record::read_poses(&out.join("estimates.csv")),
+        ) {
+            (Ok(t), Ok(e)) => estimation_errors(&t, &e),
+            _ => None,
         },
         processes,
         without: without.to_vec(),
@@ -592,6 +674,18 @@ pub fn print_report(r: &Report) {
     row("terrain turnaround", &r.latency_us.terrain_turnaround);
     row("end to end", &r.latency_us.end_to_end);
     println!("  deadline misses: {}", r.deadline_misses);
+    if let Some(e) = &r.estimation {
+        println!(
+            "  estimation (rms / max): centre {:.2e} / {:.2e} m, contact velocity {:.2e} / {:.2e} m/s, orientation {:.2e} / {:.2e} rad, ω rms {:.2e} rad/s",
+            e.centre_rms_m,
+            e.centre_max_m,
+            e.contact_velocity_rms_mps,
+            e.contact_velocity_max_mps,
+            e.orientation_rms_rad,
+            e.orientation_max_rad,
+            e.omega_rms_radps
+        );
+    }
     println!(
         "  tracking: rms |e| {:.4e}, max |e| after settling {}, final {:.3e}, min normal force {:.3} N",
         r.tracking.rms_error,
@@ -622,7 +716,7 @@ pub fn print_report(r: &Report) {
     }
     println!("  iceoryx2 files left: {}", r.leftover_iceoryx2_files);
     println!(
-        "  wrote {}/{{report.json, *.hgrm, latency.svg, trajectory.csv, terrain.svg, errors.svg}}",
+        "  wrote {}/{{report.json, *.hgrm, latency.svg, trajectory.csv, truth.csv, estimates.csv, terrain.svg, errors.svg}}",
         r.out_dir.display()
     );
 }

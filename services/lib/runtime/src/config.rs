@@ -56,36 +56,100 @@ pub struct PlantConfig {
 }
 
 impl Default for PlantConfig {
+    /// The default sensors are a BMI088-class MEMS IMU sampled at 1 kHz and
+    /// a visual-inertial pose at 50 Hz:
+    /// - gyro: noise density 0.014 °/s/√Hz over a 500 Hz band → 5.5e-3 rad/s
+    ///   per sample; residual turn-on bias ≈ 0.2–0.3 °/s;
+    /// - accelerometer: 175 µg/√Hz over 500 Hz → 0.038 m/s² per sample;
+    ///   residual bias ≈ 5 mg;
+    /// - pose fix: 1 cm per axis, 0.01 rad (0.6°) per axis.
+    ///
+    /// `rollo up --ideal-sensors` sets all noise and biases to zero.
     fn default() -> Self {
         Self {
             substeps: 10,
-            gyro_noise_std: 0.0,
-            gyro_bias: [0.0; 3],
-            accel_noise_std: 0.0,
-            accel_bias: [0.0; 3],
+            gyro_noise_std: 5.5e-3,
+            gyro_bias: [0.004, -0.003, 0.005],
+            accel_noise_std: 0.038,
+            accel_bias: [0.05, -0.04, 0.06],
             fix_rate_hz: 50.0,
-            fix_position_std: 0.0,
-            fix_orientation_std: 0.0,
+            fix_position_std: 0.01,
+            fix_orientation_std: 0.01,
             seed: 1,
         }
     }
 }
 
-/// Estimator settings.
+/// Which filter the estimator process runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EstimatorFilter {
+    /// The error-state Kalman filter (gyro and accelerometer biases, rolling
+    /// constraint, pose fixes, covariance).
+    Eskf,
+    /// Gyro dead reckoning on the rolling constraint with scalar blends of
+    /// the fixes: the baseline the filter is measured against.
+    Complementary,
+}
+
+/// Where the estimator takes the terrain's jets from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EstimatorTerrain {
+    /// The terrain-map server (prefetched at the predicted next contact
+    /// point, Taylor-expanded nearby; exact queries in lockstep).
+    Server,
+    /// The scenario's terrain, evaluated in-process.
+    Local,
+}
+
+/// Estimator settings. The `assumed_*` figures are the filter's noise model;
+/// their defaults match the plant's default sensors.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EstimatorConfig {
     /// Identity published in every estimate.
     pub estimator_id: u32,
-    /// Gyro noise density assumed for the blend gains (rad/s per sample).
+    /// The filter.
+    pub filter: EstimatorFilter,
+    /// Where the terrain jets come from.
+    pub terrain: EstimatorTerrain,
+    /// Gyro white noise assumed, per sample (rad/s).
     pub assumed_gyro_noise_std: f64,
+    /// Gyro bias random walk assumed (rad/s/√s).
+    pub assumed_gyro_bias_walk: f64,
+    /// Accelerometer white noise assumed, per sample (m/s²).
+    pub assumed_accel_noise_std: f64,
+    /// Accelerometer bias random walk assumed (m/s²/√s).
+    pub assumed_accel_bias_walk: f64,
+    /// Prior standard deviation of the gyro bias (rad/s).
+    pub initial_gyro_bias_std: f64,
+    /// Prior standard deviation of the accelerometer bias (m/s²).
+    pub initial_accel_bias_std: f64,
+    /// Fuse the accelerometer (between pose fixes).
+    pub use_accelerometer: bool,
+    /// Largest distance from a served jet at which its Taylor expansion is
+    /// used (m); farther points are queried and waited for.
+    pub max_taylor_distance_m: f64,
+    /// How long to wait for a terrain answer in real time (µs).
+    pub terrain_deadline_us: u64,
 }
 
 impl Default for EstimatorConfig {
     fn default() -> Self {
         Self {
             estimator_id: 1,
-            assumed_gyro_noise_std: 1e-4,
+            filter: EstimatorFilter::Eskf,
+            terrain: EstimatorTerrain::Server,
+            assumed_gyro_noise_std: 5.5e-3,
+            assumed_gyro_bias_walk: 2e-5,
+            assumed_accel_noise_std: 0.038,
+            assumed_accel_bias_walk: 1e-4,
+            initial_gyro_bias_std: 0.01,
+            initial_accel_bias_std: 0.1,
+            use_accelerometer: true,
+            max_taylor_distance_m: 0.01,
+            terrain_deadline_us: 400,
         }
     }
 }
@@ -277,6 +341,30 @@ impl Deployment {
             (
                 "estimator.assumed_gyro_noise_std",
                 self.estimator.assumed_gyro_noise_std,
+            ),
+            (
+                "estimator.assumed_gyro_bias_walk",
+                self.estimator.assumed_gyro_bias_walk,
+            ),
+            (
+                "estimator.assumed_accel_noise_std",
+                self.estimator.assumed_accel_noise_std,
+            ),
+            (
+                "estimator.assumed_accel_bias_walk",
+                self.estimator.assumed_accel_bias_walk,
+            ),
+            (
+                "estimator.initial_gyro_bias_std",
+                self.estimator.initial_gyro_bias_std,
+            ),
+            (
+                "estimator.initial_accel_bias_std",
+                self.estimator.initial_accel_bias_std,
+            ),
+            (
+                "estimator.max_taylor_distance_m",
+                self.estimator.max_taylor_distance_m,
             ),
             (
                 "controller.max_taylor_distance_m",

@@ -130,3 +130,79 @@ pub fn read_csv(path: &Path) -> Result<Vec<Sample>> {
     }
     Ok(out)
 }
+
+/// One row of `truth.csv` (the plant) or `estimates.csv` (the estimator):
+/// the pose and rates at a sample time, for comparing the two.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PoseRow {
+    /// Sample time (s).
+    pub t: f64,
+    /// Centre r_P (m, inertial).
+    pub centre: [f64; 3],
+    /// Orientation [w, x, y, z], body → inertial.
+    pub q: [f64; 4],
+    /// ω (rad/s, inertial).
+    pub omega: [f64; 3],
+    /// Contact-point velocity [ẋ_C, ẏ_C] (m/s, inertial).
+    pub contact_velocity: [f64; 2],
+}
+
+/// The columns of a pose file.
+pub const POSE_COLUMNS: [&str; 13] = [
+    "t", "p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z", "w_x", "w_y", "w_z", "v_x", "v_y",
+];
+
+/// Writes pose rows as CSV.
+pub fn write_poses(path: &Path, rows: &[PoseRow]) -> Result<()> {
+    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(f);
+    writeln!(w, "{}", POSE_COLUMNS.join(","))?;
+    for r in rows {
+        let v: Vec<String> = std::iter::once(r.t)
+            .chain(r.centre)
+            .chain(r.q)
+            .chain(r.omega)
+            .chain(r.contact_velocity)
+            .map(|x| format!("{x:e}"))
+            .collect();
+        writeln!(w, "{}", v.join(","))?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Reads a file written by [`write_poses`]; errors name the file and line.
+pub fn read_poses(path: &Path) -> Result<Vec<PoseRow>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, h)) if h == POSE_COLUMNS.join(",") => {}
+        _ => anyhow::bail!("{}: line 1: not a pose file header", path.display()),
+    }
+    lines
+        .map(|(i, line)| {
+            let v: Vec<f64> = line
+                .split(',')
+                .map(str::parse)
+                .collect::<Result<_, _>>()
+                .map_err(|e| anyhow::anyhow!("{}: line {}: {e}", path.display(), i + 1))?;
+            if v.len() != POSE_COLUMNS.len() {
+                anyhow::bail!(
+                    "{}: line {}: {} values, expected {}",
+                    path.display(),
+                    i + 1,
+                    v.len(),
+                    POSE_COLUMNS.len()
+                );
+            }
+            Ok(PoseRow {
+                t: v[0],
+                centre: [v[1], v[2], v[3]],
+                q: [v[4], v[5], v[6], v[7]],
+                omega: [v[8], v[9], v[10]],
+                contact_velocity: [v[11], v[12]],
+            })
+        })
+        .collect()
+}
