@@ -91,6 +91,8 @@ pub struct EskfParams {
     pub margin: f64,
     /// Gravity (m/s², along −z).
     pub gravity: f64,
+    /// The IMU's sample period (s): the per-sample noise figures refer to it.
+    pub sample_period: f64,
     /// Gyro white noise per sample (rad/s).
     pub gyro_noise_std: f64,
     /// Gyro bias random walk (rad/s/√s).
@@ -350,7 +352,9 @@ impl<S: JetSource> Eskf<S> {
         f.fixed_view_mut::<2, 3>(IC, IBG)
             .copy_from(&(-dt * gmap * r0));
         // Gyro noise moves both the orientation and, through ω, the contact.
-        let sg2 = self.params.gyro_noise_std.powi(2);
+        // Per-sample white noise over dt: angle variance σ² Δt_s dt (σ² dt²
+        // for one sample; a gap of missed samples counts as many).
+        let sg2 = self.params.gyro_noise_std.powi(2) * self.params.sample_period / dt;
         let mut l = SMatrix::<f64, N, 3>::zeros();
         l.fixed_view_mut::<2, 3>(IC, 0)
             .copy_from(&(-dt * gmap * r0));
@@ -637,6 +641,7 @@ mod tests {
         EskfParams {
             radius: 0.25,
             margin: 0.05,
+            sample_period: 1e-3,
             gravity: Body::paper_default().gravity,
             gyro_noise_std: MEMS.gyro_std,
             gyro_bias_walk: 2e-5,

@@ -314,6 +314,7 @@ pub fn eskf_params(cfg: &RunConfig, body: &rollo_model::dynamics::Body, margin: 
     EskfParams {
         radius: body.radius,
         margin,
+        sample_period: cfg.period_s(),
         gravity: body.gravity,
         gyro_noise_std: e.assumed_gyro_noise_std,
         gyro_bias_walk: e.assumed_gyro_bias_walk,
@@ -390,23 +391,25 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         if !wait_event(&imu_listener, Duration::from_millis(100)) {
             // timeouts and signals: look again (samples may also be there without an event)
         }
-        while let Some(f) = fix_sub.receive().context("receiving position fix")? {
-            let f = *f;
-            let ok = validate::finite(&f.position)
-                && (f.has_orientation == 0 || validate::unit_quaternion(&f.orientation))
-                && f.position_std_m.is_finite()
-                && f.orientation_std_rad.is_finite();
-            if !ok {
-                rejected += 1;
-                continue;
-            }
-            if fixes.len() == fixes.capacity() {
-                fixes.remove(0);
-            }
-            fixes.push(f);
-        }
         while let Some(s) = imu_sub.receive().context("receiving IMU sample")? {
             let imu = *s;
+            // The fix of a sample is published before it: drain the fixes
+            // per sample, or a burst would outrun them.
+            while let Some(f) = fix_sub.receive().context("receiving position fix")? {
+                let f = *f;
+                let ok = validate::finite(&f.position)
+                    && (f.has_orientation == 0 || validate::unit_quaternion(&f.orientation))
+                    && f.position_std_m.is_finite()
+                    && f.orientation_std_rad.is_finite();
+                if !ok {
+                    rejected += 1;
+                    continue;
+                }
+                if fixes.len() == fixes.capacity() {
+                    fixes.remove(0);
+                }
+                fixes.push(f);
+            }
             let t0 = now_ns();
             if !(validate::finite(&imu.gyro)
                 && validate::finite(&imu.accel)

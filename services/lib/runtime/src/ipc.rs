@@ -76,6 +76,20 @@ impl std::fmt::Debug for SetNode {
 const MAX_PUBLISHERS: usize = 4;
 const MAX_SUBSCRIBERS: usize = 8;
 const MAX_NODES: usize = 16;
+/// Samples a subscriber keeps: the newest matters on the control topics, but
+/// every sample does on the sensor topics, where a stalled estimator must
+/// find the samples of the stall when it runs again (256 ms at 1 kHz), as
+/// an IMU driver's FIFO would keep them.
+const CONTROL_BUFFER: usize = 16;
+const SENSOR_BUFFER: usize = 256;
+
+fn buffer_for(topic: &str) -> usize {
+    if topic == rollo_interfaces::topics::IMU || topic == rollo_interfaces::topics::POSITION {
+        SENSOR_BUFFER
+    } else {
+        CONTROL_BUFFER
+    }
+}
 
 impl SetNode {
     /// A node named `name` under `prefix`.
@@ -107,7 +121,7 @@ impl SetNode {
             .service_builder(&self.name(topic)?)
             .publish_subscribe::<T>()
             .history_size(1)
-            .subscriber_max_buffer_size(16)
+            .subscriber_max_buffer_size(buffer_for(topic))
             .max_publishers(MAX_PUBLISHERS)
             .max_subscribers(MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
