@@ -180,6 +180,7 @@ fn hot_swap_of_the_estimator_while_the_set_runs() {
         "held through the gap: {c}"
     );
     let recovery = c["max_recovery_cycles"].as_u64().unwrap();
+    eprintln!("hot swap: gap {gap} cycles, recovery {recovery} cycles");
     assert!(
         (1..=21).contains(&recovery),
         "resumed {recovery} cycles after the new estimate"

@@ -148,7 +148,7 @@ impl Default for EstimatorConfig {
             initial_gyro_bias_std: 0.01,
             initial_accel_bias_std: 0.1,
             use_accelerometer: true,
-            max_taylor_distance_m: 0.01,
+            max_taylor_distance_m: 0.03,
             terrain_deadline_us: 400,
         }
     }
