@@ -260,6 +260,8 @@ pub mod terrain_status {
     pub const TOO_CONCAVE: u32 = 2;
     /// The query was not valid (non-finite).
     pub const INVALID_QUERY: u32 = 3;
+    /// A measured map has too few points there: no data (jet zero).
+    pub const NO_DATA: u32 = 4;
 }
 
 /// The answer to a [`TerrainQuery`].

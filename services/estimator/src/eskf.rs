@@ -583,24 +583,15 @@ mod tests {
     use crate::Complementary;
     use rollo_interfaces::Header;
     use rollo_model::dynamics::Body;
+    use rollo_model::noise::Gaussian;
     use rollo_model::plant::{Plant, PlantState};
 
-    /// SplitMix64 + Box–Muller: reproducible Gaussian noise.
-    struct Noise(u64);
+    /// Reproducible Gaussian noise, one draw of a given std at a time.
+    struct Noise(Gaussian);
     impl Noise {
-        fn uniform(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        }
-        fn gauss(&mut self, std: f64) -> f64 {
-            let u = self.uniform().max(1e-300);
-            std * (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * self.uniform()).cos()
-        }
         fn vec(&mut self, std: f64) -> Vector3<f64> {
-            Vector3::new(self.gauss(std), self.gauss(std), self.gauss(std))
+            let g = &mut self.0;
+            Vector3::new(g.sample(), g.sample(), g.sample()) * std
         }
     }
 
@@ -683,7 +674,7 @@ mod tests {
         let mut plant = Plant::new(Body::paper_default(), terrain.clone(), state, 1e-4);
         let mut filter = Eskf::new(terrain.clone(), params());
         let mut baseline = Complementary::new(terrain, 0.25, 0.05, s.gyro_std.max(1e-4));
-        let mut noise = Noise(7);
+        let mut noise = Noise(Gaussian::new(7, 1.0));
         let mut e = Errors::default();
         let dt = 1e-3;
         let steps = (seconds / dt).round() as u64;

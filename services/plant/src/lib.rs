@@ -37,9 +37,7 @@ use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
 use rollo_runtime::validate;
 
-mod noise;
-
-use noise::Gaussian;
+use rollo_model::noise::Gaussian;
 
 /// How long lockstep waits for a rotor command before declaring the chain dead.
 const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(10);

@@ -8,6 +8,7 @@ pub mod bench;
 pub mod plot;
 pub mod reference;
 pub mod sim;
+pub mod terrain;
 pub mod up;
 
 use std::path::PathBuf;
@@ -37,6 +38,12 @@ pub enum Command {
     Up(UpArgs),
     /// Run one process of the set (what `rollo up` starts).
     Service(ServiceArgs),
+    /// Point clouds and fitted maps: sample, fit, query, check.
+    Terrain {
+        /// What to do.
+        #[command(subcommand)]
+        command: terrain::TerrainCommand,
+    },
     /// The latency benchmark: the set against a bare timer probe and a
     /// Unix-socket pipeline, idle and loaded; pinning plans; a rate sweep.
     Bench(BenchArgs),
@@ -143,6 +150,10 @@ pub struct UpArgs {
     /// Noiseless, unbiased sensors and exact pose fixes (before any `--set`).
     #[arg(long)]
     pub ideal_sensors: bool,
+    /// Serve this fitted map (`rollo terrain fit`) instead of the analytic
+    /// terrain; the plant keeps the analytic one as the true world.
+    #[arg(long, value_name = "FILE.rmap")]
+    pub terrain_map: Option<PathBuf>,
 }
 
 /// The `--set` overrides that make the plant's sensors ideal.
@@ -212,6 +223,7 @@ pub fn main_entry() -> ExitCode {
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Some(Command::Sim(args)) => run_sim(&args),
+        Some(Command::Terrain { command }) => terrain::run(&command),
         Some(Command::Up(a)) => {
             up::up(&up::UpOptions {
                 scenario: a.scenario,
@@ -223,14 +235,21 @@ pub fn run(cli: Cli) -> Result<()> {
                 prefix: a.prefix,
                 params: a.params,
                 params_file: a.params_file,
-                set: if a.ideal_sensors {
-                    IDEAL_SENSORS
-                        .iter()
-                        .map(|s| s.to_string())
-                        .chain(a.set)
-                        .collect()
-                } else {
-                    a.set
+                set: {
+                    let mut set: Vec<String> = Vec::new();
+                    if a.ideal_sensors {
+                        set.extend(IDEAL_SENSORS.iter().map(|s| s.to_string()));
+                    }
+                    if let Some(m) = &a.terrain_map {
+                        let m = std::path::absolute(m)?;
+                        set.push("terrain_map.source=\"map\"".into());
+                        set.push(format!(
+                            "terrain_map.map_file={:?}",
+                            m.display().to_string()
+                        ));
+                    }
+                    set.extend(a.set);
+                    set
                 },
                 quiet: false,
             })?;

@@ -4,16 +4,21 @@
 //! event and notifies the answer event after each batch, so a waiting client
 //! blocks instead of polling.
 //!
-//! Analytic terrains here; fitted point-cloud maps come with their own issue.
+//! It serves the scenario's analytic terrain or, with `terrain_map.source =
+//! "map"`, a map fitted to a point cloud (`rollo terrain fit`), whose answers
+//! carry the fit's height uncertainty and say `NO_DATA` where the cloud had
+//! too few points.
 
 use std::time::Duration;
 
 use anyhow::{Context, Result};
+use rollo_cloud::spline::SplineMap;
 use rollo_interfaces::{Header, TerrainAnswer, TerrainQuery, terrain_status, topics};
 use rollo_model::geometry::{ContactGeometry, GeometryError};
-use rollo_model::terrain::{Terrain, TerrainError};
+use rollo_model::terrain::{AnalyticTerrain, Jet, Terrain, TerrainError};
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::config::TerrainMapSource;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::{SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
@@ -35,6 +40,7 @@ pub fn answer<T: Terrain>(terrain: &T, q: &TerrainQuery, margin: f64, seq: u64) 
     match terrain.jet(q.x, q.y) {
         Ok(jet) => {
             a.jet = jet.to_array();
+            a.height_std_m = terrain.height_std(q.x, q.y);
             match ContactGeometry::new(q.x, q.y, &jet, q.radius, margin) {
                 Ok(g) => a.max_curvature = g.max_curvature,
                 Err(GeometryError::TooConcave { curvature, .. }) => {
@@ -46,14 +52,55 @@ pub fn answer<T: Terrain>(terrain: &T, q: &TerrainQuery, margin: f64, seq: u64) 
         }
         Err(TerrainError::OutsideDomain { .. }) => a.status = terrain_status::OUTSIDE_MAP,
         Err(TerrainError::NonFinite { .. }) => a.status = terrain_status::INVALID_QUERY,
+        Err(TerrainError::NoData { .. }) => a.status = terrain_status::NO_DATA,
     }
     a
+}
+
+/// The terrain served: analytic or fitted.
+pub enum Served {
+    /// The scenario's analytic terrain.
+    Analytic(AnalyticTerrain),
+    /// A fitted map.
+    Map(Box<SplineMap>),
+}
+
+impl Terrain for Served {
+    fn jet(&self, x: f64, y: f64) -> Result<Jet, TerrainError> {
+        match self {
+            Served::Analytic(t) => t.jet(x, y),
+            Served::Map(m) => m.jet(x, y),
+        }
+    }
+
+    fn height_std(&self, x: f64, y: f64) -> f64 {
+        match self {
+            Served::Analytic(t) => t.height_std(x, y),
+            Served::Map(m) => m.height_std(x, y),
+        }
+    }
+}
+
+/// The terrain the deployment asks for; a map that cannot be read is an
+/// error naming the file and the byte.
+pub fn served(cfg: &RunConfig, analytic: &AnalyticTerrain) -> Result<Served> {
+    let tm = &cfg.deployment.terrain_map;
+    Ok(match (tm.source, &tm.map_file) {
+        (TerrainMapSource::Analytic, _) => Served::Analytic(analytic.clone()),
+        (TerrainMapSource::Map, Some(path)) => Served::Map(Box::new(
+            SplineMap::load(path).context("key `terrain_map.map_file`")?,
+        )),
+        (TerrainMapSource::Map, None) => {
+            anyhow::bail!("key `terrain_map.map_file`: needed when `terrain_map.source = \"map\"`")
+        }
+    })
 }
 
 /// Runs the server until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
     let scenario = cfg.scenario()?;
+    let terrain = served(cfg, &scenario.terrain)?;
     let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("terrain-map"));
     let node = SetNode::new(&cfg.prefix, "terrain-map")?;
     let service = node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
@@ -73,12 +120,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         while let Some(req) = server.receive().context("receiving terrain query")? {
             let t0 = now_ns();
             seq += 1;
-            let mut a = answer(
-                &scenario.terrain,
-                req.payload(),
-                scenario.concavity_margin,
-                seq,
-            );
+            let mut a = answer(&terrain, req.payload(), scenario.concavity_margin, seq);
             if a.status == terrain_status::INVALID_QUERY {
                 invalid += 1;
             }
@@ -101,7 +143,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rollo_model::terrain::{AnalyticTerrain, Bounded, Domain};
+    use rollo_model::terrain::{Bounded, Domain};
 
     fn q(x: f64, y: f64) -> TerrainQuery {
         TerrainQuery {

@@ -145,17 +145,41 @@ pub enum TerrainError {
         /// y of the query.
         y: f64,
     },
+    /// A measured map has too few points near (x, y) to say anything there.
+    #[error(
+        "no data at ({x:.4}, {y:.4}) m: {points} points support the surface there, {needed} needed"
+    )]
+    NoData {
+        /// x of the query (m).
+        x: f64,
+        /// y of the query (m).
+        y: f64,
+        /// Points in the support of the surface at the query.
+        points: u32,
+        /// Points needed.
+        needed: u32,
+    },
 }
 
 /// A height field with exact derivatives to third order.
 pub trait Terrain {
     /// The jet at (x, y) in m, or why there is none. Never NaN on `Ok`.
     fn jet(&self, x: f64, y: f64) -> Result<Jet, TerrainError>;
+
+    /// One standard deviation of the height at (x, y) (m): 0 for an exact
+    /// (analytic) terrain, the fit's uncertainty for a measured one.
+    fn height_std(&self, _x: f64, _y: f64) -> f64 {
+        0.0
+    }
 }
 
 impl<T: Terrain + ?Sized> Terrain for &T {
     fn jet(&self, x: f64, y: f64) -> Result<Jet, TerrainError> {
         (**self).jet(x, y)
+    }
+
+    fn height_std(&self, x: f64, y: f64) -> f64 {
+        (**self).height_std(x, y)
     }
 }
 

@@ -248,6 +248,36 @@ impl RotorConfig {
     }
 }
 
+/// What the terrain-map server serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TerrainMapSource {
+    /// The scenario's analytic terrain.
+    Analytic,
+    /// A map fitted to a point cloud (`rollo terrain fit`), from `map_file`.
+    Map,
+}
+
+/// Terrain-map server settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TerrainMapConfig {
+    /// What to serve.
+    pub source: TerrainMapSource,
+    /// The fitted map (`.rmap`) when `source = "map"`; relative paths are
+    /// taken from the working directory of `rollo up`.
+    pub map_file: Option<PathBuf>,
+}
+
+impl Default for TerrainMapConfig {
+    fn default() -> Self {
+        Self {
+            source: TerrainMapSource::Analytic,
+            map_file: None,
+        }
+    }
+}
+
 /// The deployment: everything about the set except the scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -264,6 +294,8 @@ pub struct Deployment {
     pub controller: ControllerConfig,
     /// Allocator settings.
     pub allocator: AllocatorConfig,
+    /// Terrain-map server settings.
+    pub terrain_map: TerrainMapConfig,
     /// The robot's rotors; when absent, the scenario's (MODEL.md's default).
     pub rotors: Option<RotorConfig>,
 }
@@ -277,6 +309,7 @@ impl Default for Deployment {
             estimator: EstimatorConfig::default(),
             controller: ControllerConfig::default(),
             allocator: AllocatorConfig::default(),
+            terrain_map: TerrainMapConfig::default(),
             rotors: None,
         }
     }
@@ -382,6 +415,9 @@ impl Deployment {
         }
         if let Some(r) = &self.rotors {
             r.geometry()?;
+        }
+        if self.terrain_map.source == TerrainMapSource::Map && self.terrain_map.map_file.is_none() {
+            bail!("key `terrain_map.map_file`: needed when `terrain_map.source = \"map\"`");
         }
         if self.controller.phase_us >= self.period_us {
             bail!(

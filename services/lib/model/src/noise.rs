@@ -1,5 +1,6 @@
-//! Deterministic Gaussian sensor noise (SplitMix64 + Box–Muller): the same
-//! seed gives the same noise on every machine, and zero std gives exact zeros.
+//! Deterministic Gaussian noise (SplitMix64 + Box–Muller) for the simulated
+//! sensors and sampled clouds: the same seed gives the same noise on every
+//! machine, and zero std gives exact zeros.
 
 /// A Gaussian source with a fixed standard deviation.
 pub struct Gaussian {
@@ -26,7 +27,8 @@ impl Gaussian {
         z ^ (z >> 31)
     }
 
-    fn uniform(&mut self) -> f64 {
+    /// A uniform draw in (0, 1) from the same stream.
+    pub fn uniform(&mut self) -> f64 {
         ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
     }
 

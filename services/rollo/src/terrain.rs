@@ -1,0 +1,344 @@
+//! `rollo terrain`: sample a cloud from an analytic terrain, fit a map to a
+//! cloud, query a map, check a map against an analytic terrain.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Subcommand};
+use rollo_cloud::read::{CloudFormat, read_cloud, write_cloud};
+use rollo_cloud::spline::{FitOptions, SplineMap, fit};
+use rollo_cloud::{CheckReport, SampleOptions, check, sample};
+use rollo_model::simulation::{ControlMode, Scenario};
+use rollo_model::terrain::{AnalyticTerrain, Terrain};
+use rollo_runtime::scenario::ScenarioConfig;
+
+/// `rollo terrain` subcommands.
+#[derive(Debug, Subcommand)]
+pub enum TerrainCommand {
+    /// Write a cloud sampled from a scenario's analytic terrain.
+    Sample(SampleArgs),
+    /// Fit a map to a cloud (PLY, PCD, XYZ/CSV) and save it (.rmap).
+    Fit(FitArgs),
+    /// Print the jet of a map at a point.
+    Query {
+        /// The map (.rmap).
+        map: PathBuf,
+        /// x (m).
+        #[arg(allow_negative_numbers = true)]
+        x: f64,
+        /// y (m).
+        #[arg(allow_negative_numbers = true)]
+        y: f64,
+    },
+    /// Compare a map with a scenario's analytic terrain on held-out points.
+    Check(CheckArgs),
+}
+
+/// The terrain of a scenario, with parameter overrides.
+#[derive(Debug, Args)]
+pub struct TerrainSource {
+    /// Scenario whose terrain to use (paper-angular-velocity: the crater,
+    /// paper-trajectory: the bowl).
+    #[arg(long, default_value = "paper-trajectory")]
+    pub scenario: String,
+    /// Override a scenario parameter, e.g. `--param terrain.kind=\"plane\"`.
+    #[arg(long = "param", value_name = "KEY=VALUE")]
+    pub params: Vec<String>,
+}
+
+/// Arguments of `rollo terrain sample`.
+#[derive(Debug, Args)]
+pub struct SampleArgs {
+    /// The terrain.
+    #[command(flatten)]
+    pub source: TerrainSource,
+    /// Mean point spacing (m).
+    #[arg(long, default_value_t = 0.05)]
+    pub spacing: f64,
+    /// x_min,x_max,y_min,y_max (m); default the scenario's path, 1 m around.
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    pub extent: Option<Vec<f64>>,
+    /// Height noise, one standard deviation (m).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// Number of holes (no points), at random places.
+    #[arg(long, default_value_t = 0)]
+    pub holes: usize,
+    /// Hole radius (m).
+    #[arg(long, default_value_t = 0.3)]
+    pub hole_radius: f64,
+    /// Fraction of points made outliers.
+    #[arg(long, default_value_t = 0.0)]
+    pub outliers: f64,
+    /// Height offset of an outlier (m).
+    #[arg(long, default_value_t = 0.5)]
+    pub outlier_offset: f64,
+    /// Fraction of points written twice.
+    #[arg(long, default_value_t = 0.0)]
+    pub duplicates: f64,
+    /// Seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// ply, ply-binary, pcd, pcd-binary or xyz.
+    #[arg(long, default_value = "ply-binary")]
+    pub format: String,
+    /// The cloud file.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Arguments of `rollo terrain fit`.
+#[derive(Debug, Args)]
+pub struct FitArgs {
+    /// The cloud.
+    pub cloud: PathBuf,
+    /// The map file to write (.rmap).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Knot spacing (m); default twice the mean point spacing.
+    #[arg(long)]
+    pub knot_spacing: Option<f64>,
+    /// Relative smoothing λ; default chosen from the noise (discrepancy principle).
+    #[arg(long)]
+    pub smoothing: Option<f64>,
+    /// Points needed around a query for it to have data.
+    #[arg(long, default_value_t = 6)]
+    pub min_points: u32,
+    /// x_min,x_max,y_min,y_max (m); default the cloud's bounding box.
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    pub extent: Option<Vec<f64>>,
+}
+
+/// Arguments of `rollo terrain check`.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// The map (.rmap).
+    pub map: PathBuf,
+    /// The analytic terrain to compare with.
+    #[command(flatten)]
+    pub source: TerrainSource,
+    /// Held-out points.
+    #[arg(long, default_value_t = 20_000)]
+    pub points: usize,
+    /// Margin left out along the map's edges (m).
+    #[arg(long, default_value_t = 0.3)]
+    pub inset: f64,
+    /// Seed of the held-out points.
+    #[arg(long, default_value_t = 9)]
+    pub seed: u64,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn scenario(src: &TerrainSource) -> Result<Scenario> {
+    let Some(preset) = Scenario::by_name(&src.scenario) else {
+        bail!(
+            "--scenario `{}` is not known; choose one of {}",
+            src.scenario,
+            Scenario::NAMES.join(", ")
+        );
+    };
+    ScenarioConfig::from_scenario(&preset)
+        .with_overrides(None, &src.params)?
+        .build(&src.scenario)
+}
+
+/// The scenario's contact path (a 1 kHz single-process run), 1 m around,
+/// rounded out to 0.5 m.
+pub fn default_extent(s: &Scenario) -> Result<[f64; 4]> {
+    let mut cl = rollo_model::simulation::ClosedLoop::new(
+        s,
+        ControlMode::ZeroOrderHold { rate_hz: 1000.0 },
+    )?;
+    let mut e = [
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    cl.run(s.duration, 0.01, |p| {
+        e[0] = e[0].min(p.contact.x);
+        e[1] = e[1].max(p.contact.x);
+        e[2] = e[2].min(p.contact.y);
+        e[3] = e[3].max(p.contact.y);
+    })?;
+    let down = |v: f64| ((v - 1.0) * 2.0).floor() / 2.0;
+    let up = |v: f64| ((v + 1.0) * 2.0).ceil() / 2.0;
+    Ok([down(e[0]), up(e[1]), down(e[2]), up(e[3])])
+}
+
+fn extent_arg(v: &Option<Vec<f64>>) -> Result<Option<[f64; 4]>> {
+    match v.as_deref() {
+        None => Ok(None),
+        Some([a, b, c, d]) if a < b && c < d => Ok(Some([*a, *b, *c, *d])),
+        Some(other) => {
+            bail!("--extent wants x_min,x_max,y_min,y_max with min < max, got {other:?}")
+        }
+    }
+}
+
+/// Runs a `rollo terrain` subcommand.
+pub fn run(cmd: &TerrainCommand) -> Result<()> {
+    match cmd {
+        TerrainCommand::Sample(a) => run_sample(a),
+        TerrainCommand::Fit(a) => run_fit(a),
+        TerrainCommand::Query { map, x, y } => run_query(map, *x, *y),
+        TerrainCommand::Check(a) => run_check(a),
+    }
+}
+
+fn run_sample(a: &SampleArgs) -> Result<()> {
+    let s = scenario(&a.source)?;
+    let format = CloudFormat::from_name(&a.format).with_context(|| {
+        format!(
+            "--format `{}`: choose ply, ply-binary, pcd, pcd-binary or xyz",
+            a.format
+        )
+    })?;
+    if !(a.spacing.is_finite() && a.spacing > 0.0) {
+        bail!(
+            "--spacing must be a positive number of metres, got {}",
+            a.spacing
+        );
+    }
+    let extent = match extent_arg(&a.extent)? {
+        Some(e) => e,
+        None => default_extent(&s)?,
+    };
+    let mut rng = rollo_model::noise::Gaussian::new(a.seed ^ 0x401E, 1.0);
+    let holes = (0..a.holes)
+        .map(|_| {
+            [
+                extent[0] + rng.uniform() * (extent[1] - extent[0]),
+                extent[2] + rng.uniform() * (extent[3] - extent[2]),
+                a.hole_radius,
+            ]
+        })
+        .collect();
+    let opts = SampleOptions {
+        spacing: a.spacing,
+        extent,
+        noise_std: a.noise,
+        holes,
+        outlier_fraction: a.outliers,
+        outlier_offset: a.outlier_offset,
+        duplicate_fraction: a.duplicates,
+        seed: a.seed,
+    };
+    let pts = sample(&s.terrain, &opts)?;
+    write_cloud(&a.out, &pts, format).with_context(|| format!("writing {}", a.out.display()))?;
+    println!(
+        "rollo terrain sample: {} points of {}'s terrain over [{}, {}] × [{}, {}] m, spacing {} m, noise {} m → {}",
+        pts.len(),
+        a.source.scenario,
+        extent[0],
+        extent[1],
+        extent[2],
+        extent[3],
+        a.spacing,
+        a.noise,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn run_fit(a: &FitArgs) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let cloud = read_cloud(&a.cloud)?;
+    let t_read = t0.elapsed().as_secs_f64();
+    let opts = FitOptions {
+        knot_spacing: a.knot_spacing,
+        smoothing: a.smoothing,
+        min_points: a.min_points,
+        extent: extent_arg(&a.extent)?,
+    };
+    let (map, r) =
+        fit(&cloud.points, &opts).with_context(|| format!("fitting {}", a.cloud.display()))?;
+    let t_fit = t0.elapsed().as_secs_f64() - t_read;
+    map.save(&a.out)?;
+    println!(
+        "rollo terrain fit: {} points ({} non-finite dropped, {} outside, {} outliers) from {}",
+        r.points,
+        cloud.non_finite,
+        r.outside,
+        r.outliers,
+        a.cloud.display()
+    );
+    println!(
+        "  grid {} × {} cells at {} m ({} with data), smoothing λ {:.3e}, noise σ̂ {:.3e} m, residual rms {:.3e} m",
+        r.cells[0],
+        r.cells[1],
+        r.knot_spacing,
+        r.cells_with_data,
+        r.smoothing,
+        r.noise_std,
+        r.residual_rms
+    );
+    println!(
+        "  read {t_read:.2} s, fit {t_fit:.2} s ({} factorizations) → {}",
+        r.factorizations,
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn run_query(path: &Path, x: f64, y: f64) -> Result<()> {
+    let map = SplineMap::load(path)?;
+    let j = map.jet(x, y)?;
+    println!("h {:.9} m  σ_h {:.3e} m", j.h, map.height_std(x, y));
+    println!("h_x {:.9}  h_y {:.9}", j.hx, j.hy);
+    println!(
+        "h_xx {:.9}  h_xy {:.9}  h_yy {:.9}  (1/m)",
+        j.hxx, j.hxy, j.hyy
+    );
+    println!(
+        "h_xxx {:.9}  h_xxy {:.9}  h_xyy {:.9}  h_yyy {:.9}  (1/m²)",
+        j.hxxx, j.hxxy, j.hxyy, j.hyyy
+    );
+    Ok(())
+}
+
+/// The check of a map against an analytic terrain (what `rollo terrain check` prints).
+pub fn check_map(map: &SplineMap, truth: &AnalyticTerrain, a: &CheckArgs) -> Result<CheckReport> {
+    Ok(check(map, truth, map.extent(), a.inset, a.points, a.seed)?)
+}
+
+fn run_check(a: &CheckArgs) -> Result<()> {
+    let map = SplineMap::load(&a.map)?;
+    let s = scenario(&a.source)?;
+    let r = check_map(&map, &s.terrain, a)?;
+    if a.json {
+        let row = |e: &rollo_cloud::ErrorStats| serde_json::json!({"max": e.max, "rms": e.rms});
+        println!(
+            "{}",
+            serde_json::json!({
+                "points": r.points, "no_data": r.no_data,
+                "height_m": row(&r.height), "gradient": row(&r.gradient),
+                "hessian_per_m": row(&r.hessian), "third_per_m2": row(&r.third),
+                "mean_height_std_m": r.mean_height_std,
+                "knot_spacing_m": map.h, "smoothing": map.smoothing, "noise_std_m": map.noise_std,
+            })
+        );
+        return Ok(());
+    }
+    println!(
+        "rollo terrain check: {} against {}'s terrain, {} held-out points ({} without data), {} m in from the edges",
+        a.map.display(),
+        a.source.scenario,
+        r.points,
+        r.no_data,
+        a.inset
+    );
+    println!("  quantity                     max          rms");
+    for (name, e) in [
+        ("height (m)", &r.height),
+        ("gradient", &r.gradient),
+        ("Hessian (1/m)", &r.hessian),
+        ("third derivatives (1/m²)", &r.third),
+    ] {
+        println!("  {name:<24} {:>10.3e}   {:>10.3e}", e.max, e.rms);
+    }
+    println!("  the map's own σ_h, mean: {:.3e} m", r.mean_height_std);
+    Ok(())
+}
