@@ -710,8 +710,9 @@ mod tests {
             let o = filter.update(&imu, fix.as_ref()).unwrap().unwrap();
             let b = baseline.update(&imu, fix.as_ref()).unwrap().unwrap();
             let c_true = truth.geometry.contact;
-            let dc = (o.contact - c_true).xy();
-            // Orientation error about the inertial axes: q = Exp(δθ_i) q̂.
+            // The error state's convention, truth ⊖ estimate: c = ĉ + δc and,
+            // about the inertial axes, q = Exp(δθ_i) q̂.
+            let dc = (c_true - o.contact).xy();
             let dth = (q_true * o.q.inverse()).scaled_axis();
             let err = SVector::<f64, 5>::new(dc.x, dc.y, dth.x, dth.y, dth.z);
             if let Some(inv) = o.covariance.try_inverse() {
