@@ -413,10 +413,19 @@ pub fn launch(
             let left = deadline.saturating_duration_since(Instant::now());
             match ready_rx.recv_timeout(left) {
                 Ok((_, Ok(_))) => ready += 1,
-                Ok((name, Err(e))) => bail!(
-                    "{name} failed to start: {e} (see {}/{name}.log)",
-                    out.display()
-                ),
+                Ok((name, Err(e))) => {
+                    // Give its output a moment to reach the log, then quote why.
+                    std::thread::sleep(Duration::from_millis(300));
+                    let log = out.join(format!("{name}.log"));
+                    let why = std::fs::read_to_string(&log).unwrap_or_default();
+                    let why: Vec<&str> = why.lines().filter(|l| l.contains("error")).collect();
+                    bail!(
+                        "{name} failed to start: {e}{}{} (see {})",
+                        if why.is_empty() { "" } else { ": " },
+                        why.join("; "),
+                        log.display()
+                    )
+                }
                 Err(_) => bail!("processes not ready within 20 s"),
             }
         }

@@ -25,12 +25,12 @@ pub struct Cloud {
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
     /// The file could not be opened or read.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (in the message, not chained: it would print twice).
+        cause: std::io::Error,
     },
     /// A text line is malformed.
     #[error("{path}: line {line}: {message}")]
@@ -63,9 +63,9 @@ pub enum ReadError {
 /// Reads a cloud, the format chosen by the extension (`.ply`, `.pcd`,
 /// `.xyz`/`.csv`/`.txt`).
 pub fn read_cloud(path: &Path) -> Result<Cloud, ReadError> {
-    let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
+    let bytes = std::fs::read(path).map_err(|cause| ReadError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     })?;
     let ext = path
         .extension()

@@ -14,9 +14,11 @@
 //! banded Cholesky factorization. Points are used where they are, never
 //! binned.
 //!
-//! **Robustness.** A pilot fit gives residuals; points beyond
-//! max(5 σ̂, 5 mm), σ̂ = 1.4826 · median |r|, are outliers and dropped, then
-//! the final fit is made. Duplicates just add weight.
+//! **Robustness.** Pilot fits give residuals; points beyond max(5 σ̂, 5 mm),
+//! σ̂ = 1.4826 · median |r|, are outliers and dropped, and the pilot is made
+//! again without them (re-admitting the points an outlier had pulled it
+//! towards) until the set is stable; then the final fit is made. Duplicates
+//! just add weight.
 //!
 //! **Smoothing.** λ is chosen by the discrepancy principle: the noise is
 //! estimated from the least-smoothed fit, σ̂² = RSS/(N − p), and λ raised
@@ -589,24 +591,33 @@ pub fn fit(points: &[[f64; 3]], opts: &FitOptions) -> Result<(SplineMap, FitRepo
         wbar: wbar.max(1e-12),
         factorizations: 0,
     };
-    // Pilot fit, then drop the outliers.
-    let pilot = solver.solve(&nrm, opts.smoothing.unwrap_or(LAMBDA_PILOT))?;
+    // Pilot fits: drop the points beyond max(5σ̂, 5 mm) of the fit made
+    // without the points dropped so far, re-admitting those that an outlier
+    // had pulled the previous fit towards; until nothing changes (≤ 4 rounds).
     let residual = |c: &[f64], p: &[f64; 3]| {
         let (_, w) = grid.weights(p[0], p[1]);
         p[2] - w.iter().map(|&(i, v)| c[i] * v).sum::<f64>()
     };
-    let mut abs: Vec<f64> = inside.iter().map(|p| residual(&pilot, p).abs()).collect();
-    let mid = abs.len() / 2;
-    let scale = 1.4826 * *abs.select_nth_unstable_by(mid, f64::total_cmp).1;
-    let limit = (5.0 * scale).max(0.005);
+    let pilot_lambda = opts.smoothing.unwrap_or(LAMBDA_PILOT);
     let mut outliers = 0;
-    for (k, p) in keep.iter_mut().zip(&inside) {
-        if residual(&pilot, p).abs() > limit {
-            *k = false;
-            outliers += 1;
+    for _ in 0..4 {
+        let pilot = solver.solve(&nrm, pilot_lambda)?;
+        let r: Vec<f64> = inside.iter().map(|p| residual(&pilot, p).abs()).collect();
+        let mut kept: Vec<f64> = r
+            .iter()
+            .zip(&keep)
+            .filter(|(_, k)| **k)
+            .map(|(r, _)| *r)
+            .collect();
+        let mid = kept.len() / 2;
+        let scale = 1.4826 * *kept.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let limit = (5.0 * scale).max(0.005);
+        let next: Vec<bool> = r.iter().map(|&r| r <= limit).collect();
+        if next == keep {
+            break;
         }
-    }
-    if outliers > 0 {
+        keep = next;
+        outliers = keep.iter().filter(|k| !**k).count();
         nrm = assemble(&grid, &inside, &keep);
     }
     let used = nrm.n;
@@ -696,12 +707,12 @@ const VERSION: u32 = 1;
 #[derive(Debug, thiserror::Error)]
 pub enum MapFileError {
     /// I/O.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
+        /// The cause (in the message, not chained: it would print twice).
+        cause: std::io::Error,
     },
     /// The content is wrong at a byte.
     #[error("{path}: byte {offset}: {message}")]
@@ -739,17 +750,17 @@ impl SplineMap {
         for r in &self.residual_ss {
             b.extend(r.to_le_bytes());
         }
-        std::fs::write(path, b).map_err(|source| MapFileError::Io {
+        std::fs::write(path, b).map_err(|cause| MapFileError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })
     }
 
     /// Reads a map written by [`SplineMap::save`]; errors name the byte.
     pub fn load(path: &Path) -> Result<Self, MapFileError> {
-        let b = std::fs::read(path).map_err(|source| MapFileError::Io {
+        let b = std::fs::read(path).map_err(|cause| MapFileError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         let bad = |offset: usize, message: String| MapFileError::Bad {
             path: path.to_path_buf(),
