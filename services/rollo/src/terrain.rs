@@ -276,8 +276,9 @@ fn run_fit(a: &FitArgs) -> Result<()> {
         r.residual_rms
     );
     println!(
-        "  read {t_read:.2} s, fit {t_fit:.2} s ({} factorizations) → {}",
+        "  read {t_read:.2} s, fit {t_fit:.2} s ({} factorizations), peak RSS {:.1} MiB → {}",
         r.factorizations,
+        rollo_runtime::rt::peak_rss_bytes() as f64 / (1024.0 * 1024.0),
         a.out.display()
     );
     Ok(())

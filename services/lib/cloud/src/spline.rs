@@ -276,59 +276,88 @@ impl Terrain for SplineMap {
     }
 }
 
-/// A symmetric banded matrix, upper band stored by rows: `a[i * w + d]` is
-/// A(i, i + d), d ≤ bandwidth.
-struct Band {
+/// A symmetric matrix on the coefficient grid whose entries couple only
+/// coefficients at most 3 apart in x and y (a cubic B-spline's normal
+/// matrix, and the second-difference penalty): 25 upper-triangle slots per
+/// row, offsets (dx, dy) with dy = 0, dx = 0..=3, or dy = 1..=3, dx = −3..=3.
+struct Stencil {
     n: usize,
-    bw: usize,
-    a: Vec<f64>,
+    stride: usize,
+    v: Vec<f64>,
 }
 
-impl Band {
-    fn new(n: usize, bw: usize) -> Self {
+const SLOTS: usize = 25;
+
+impl Stencil {
+    fn new(n: usize, stride: usize) -> Self {
         Self {
             n,
-            bw,
-            a: vec![0.0; n * (bw + 1)],
+            stride,
+            v: vec![0.0; n * SLOTS],
+        }
+    }
+
+    /// The slot of j relative to i (j ≥ i, within 3 in x and y).
+    #[inline]
+    fn slot(&self, i: usize, j: usize) -> usize {
+        let d = j - i;
+        let (dy, r) = ((d + 3) / self.stride, (d + 3) % self.stride);
+        if dy == 0 { d } else { 4 + (dy - 1) * 7 + r }
+    }
+
+    /// The offset j − i of a slot.
+    fn offset(&self, s: usize) -> usize {
+        if s < 4 {
+            s
+        } else {
+            let dy = (s - 4) / 7 + 1;
+            dy * self.stride + (s - 4) % 7 - 3
         }
     }
 
     #[inline]
     fn add(&mut self, i: usize, j: usize, v: f64) {
         let (i, j) = if i <= j { (i, j) } else { (j, i) };
-        self.a[i * (self.bw + 1) + (j - i)] += v;
+        let s = self.slot(i, j);
+        self.v[i * SLOTS + s] += v;
     }
 
     fn diag(&self, i: usize) -> f64 {
-        self.a[i * (self.bw + 1)]
+        self.v[i * SLOTS]
     }
 
     /// y = A x.
     fn mul(&self, x: &[f64]) -> Vec<f64> {
-        let w = self.bw + 1;
+        let offsets: Vec<usize> = (0..SLOTS).map(|s| self.offset(s)).collect();
         let mut y = vec![0.0; self.n];
         for i in 0..self.n {
-            let row = &self.a[i * w..(i + 1) * w];
-            let top = (self.n - i).min(w);
+            let row = &self.v[i * SLOTS..(i + 1) * SLOTS];
             y[i] += row[0] * x[i];
-            for d in 1..top {
-                y[i] += row[d] * x[i + d];
-                y[i + d] += row[d] * x[i];
+            for (s, &d) in offsets.iter().enumerate().skip(1) {
+                if i + d < self.n && row[s] != 0.0 {
+                    y[i] += row[s] * x[i + d];
+                    y[i + d] += row[s] * x[i];
+                }
             }
         }
         y
     }
 
     /// Solves (self + lambda · pen) c = b by banded Cholesky (right-looking,
-    /// rows contiguous). `None` if not positive definite.
-    fn solve_with(&self, pen: &Band, lambda: f64, b: &[f64]) -> Option<Vec<f64>> {
-        let (n, w) = (self.n, self.bw + 1);
-        let mut u: Vec<f64> = self
-            .a
-            .iter()
-            .zip(&pen.a)
-            .map(|(a, p)| a + lambda * p)
-            .collect();
+    /// rows contiguous, half-bandwidth 3 · stride + 3). `None` if not
+    /// positive definite.
+    fn solve_with(&self, pen: &Stencil, lambda: f64, b: &[f64]) -> Option<Vec<f64>> {
+        let n = self.n;
+        let w = 3 * self.stride + 4;
+        let mut u = vec![0.0; n * w];
+        for i in 0..n {
+            for s in 0..SLOTS {
+                let d = self.offset(s);
+                if i + d < n {
+                    u[i * w + d] = self.v[i * SLOTS + s] + lambda * pen.v[i * SLOTS + s];
+                }
+            }
+        }
         for k in 0..n {
             let pivot = u[k * w];
             if pivot.is_nan() || pivot <= 0.0 || !pivot.is_finite() {
@@ -413,7 +442,7 @@ impl Grid {
 
 /// Normal equations of the data: G = BᵀB, b = Bᵀz, zᵀz.
 struct Normal {
-    g: Band,
+    g: Stencil,
     b: Vec<f64>,
     zz: f64,
     n: usize,
@@ -421,8 +450,7 @@ struct Normal {
 
 fn assemble(grid: &Grid, points: &[[f64; 3]], keep: &[bool]) -> Normal {
     let n = grid.coefficients();
-    let bw = 3 * grid.stride() + 3;
-    let mut g = Band::new(n, bw);
+    let mut g = Stencil::new(n, grid.stride());
     let mut b = vec![0.0; n];
     let mut zz = 0.0;
     let mut used = 0;
@@ -434,9 +462,8 @@ fn assemble(grid: &Grid, points: &[[f64; 3]], keep: &[bool]) -> Normal {
         let (_, w) = grid.weights(p[0], p[1]);
         for (a, &(ia, wa)) in w.iter().enumerate() {
             b[ia] += wa * p[2];
-            let row = ia * (bw + 1);
             for &(ib, wb) in &w[a..] {
-                g.a[row + (ib - ia)] += wa * wb;
+                g.add(ia, ib, wa * wb);
             }
         }
         zz += p[2] * p[2];
@@ -445,11 +472,11 @@ fn assemble(grid: &Grid, points: &[[f64; 3]], keep: &[bool]) -> Normal {
 }
 
 /// The second-difference penalty DᵀD (xx, 2·xy, yy) on the coefficients.
-fn penalty(grid: &Grid) -> Band {
+fn penalty(grid: &Grid) -> Stencil {
     let (sx, sy) = (grid.nx + 3, grid.ny + 3);
-    let mut p = Band::new(sx * sy, 3 * sx + 3);
+    let mut p = Stencil::new(sx * sy, sx);
     let idx = |i: usize, j: usize| j * sx + i;
-    let add_row = |p: &mut Band, row: &[(usize, f64)], scale: f64| {
+    let add_row = |p: &mut Stencil, row: &[(usize, f64)], scale: f64| {
         for &(a, va) in row {
             for &(b, vb) in row {
                 if a <= b {
@@ -508,7 +535,7 @@ fn rss(nrm: &Normal, c: &[f64]) -> f64 {
 }
 
 struct Solver {
-    pen: Band,
+    pen: Stencil,
     wbar: f64,
     factorizations: usize,
 }
@@ -524,11 +551,7 @@ impl Solver {
 
 /// Fits a map to `points` (m).
 pub fn fit(points: &[[f64; 3]], opts: &FitOptions) -> Result<(SplineMap, FitReport), FitError> {
-    let finite: Vec<[f64; 3]> = points
-        .iter()
-        .copied()
-        .filter(|p| p.iter().all(|v| v.is_finite()))
-        .collect();
+    let finite = |p: &&[f64; 3]| p.iter().all(|v| v.is_finite());
     let [x_min, x_max, y_min, y_max] = match opts.extent {
         Some(e) => e,
         None => {
@@ -538,7 +561,7 @@ pub fn fit(points: &[[f64; 3]], opts: &FitOptions) -> Result<(SplineMap, FitRepo
                 f64::INFINITY,
                 f64::NEG_INFINITY,
             ];
-            for p in &finite {
+            for p in points.iter().filter(finite) {
                 e[0] = e[0].min(p[0]);
                 e[1] = e[1].max(p[0]);
                 e[2] = e[2].min(p[1]);
@@ -547,10 +570,12 @@ pub fn fit(points: &[[f64; 3]], opts: &FitOptions) -> Result<(SplineMap, FitRepo
             e
         }
     };
-    let inside: Vec<[f64; 3]> = finite
+    let n_finite = points.iter().filter(finite).count();
+    let inside: Vec<[f64; 3]> = points
         .iter()
-        .copied()
+        .filter(finite)
         .filter(|p| p[0] >= x_min && p[0] <= x_max && p[1] >= y_min && p[1] <= y_max)
+        .copied()
         .collect();
     if inside.len() < 16 {
         return Err(FitError::TooFewPoints(inside.len()));
@@ -573,8 +598,9 @@ pub fn fit(points: &[[f64; 3]], opts: &FitOptions) -> Result<(SplineMap, FitRepo
         x0: x_min,
         y0: y_min,
         h,
-        nx: ((wx / h).ceil() as usize).max(1),
-        ny: ((wy / h).ceil() as usize).max(1),
+        // At least 4 cells a side, so the 25 slots of a row are distinct.
+        nx: ((wx / h).ceil() as usize).max(4),
+        ny: ((wy / h).ceil() as usize).max(4),
     };
     if grid.coefficients() > 4_000_000 {
         return Err(FitError::Setting(format!(
@@ -645,7 +671,7 @@ pub fn fit(points: &[[f64; 3]], opts: &FitOptions) -> Result<(SplineMap, FitRepo
                 let target = used as f64 * noise * noise;
                 let (mut lo, mut hi) = (LAMBDA_MIN.ln(), LAMBDA_MAX.ln());
                 let mut best = (LAMBDA_MIN, c0);
-                for _ in 0..10 {
+                for _ in 0..7 {
                     let mid = 0.5 * (lo + hi);
                     let c = solver.solve(&nrm, mid.exp())?;
                     if rss(&nrm, &c) <= target {
@@ -672,7 +698,7 @@ pub fn fit(points: &[[f64; 3]], opts: &FitOptions) -> Result<(SplineMap, FitRepo
     }
     let report = FitReport {
         points: points.len(),
-        outside: finite.len() - inside.len(),
+        outside: n_finite - inside.len(),
         outliers,
         knot_spacing: h,
         cells: [grid.nx, grid.ny],

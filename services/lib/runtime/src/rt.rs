@@ -79,6 +79,17 @@ pub fn apply(plan: &RealtimePlan) -> RealtimeReport {
 
 /// CPU time this process has used so far (user + system, µs).
 pub fn process_cpu_time_us() -> u64 {
+    let ru = rusage();
+    let us = |t: libc::timeval| t.tv_sec as u64 * 1_000_000 + t.tv_usec as u64;
+    us(ru.ru_utime) + us(ru.ru_stime)
+}
+
+/// The peak resident set size of this process so far (bytes).
+pub fn peak_rss_bytes() -> u64 {
+    rusage().ru_maxrss.max(0) as u64 * 1024
+}
+
+fn rusage() -> libc::rusage {
     let mut ru: libc::rusage = libc::rusage {
         ru_utime: libc::timeval {
             tv_sec: 0,
@@ -108,6 +119,5 @@ pub fn process_cpu_time_us() -> u64 {
     unsafe {
         libc::getrusage(libc::RUSAGE_SELF, &mut ru);
     }
-    let us = |t: libc::timeval| t.tv_sec as u64 * 1_000_000 + t.tv_usec as u64;
-    us(ru.ru_utime) + us(ru.ru_stime)
+    ru
 }
