@@ -55,7 +55,8 @@ pub struct SampleArgs {
     /// Mean point spacing (m).
     #[arg(long, default_value_t = 0.05)]
     pub spacing: f64,
-    /// x_min,x_max,y_min,y_max (m); default the scenario's path, 1 m around.
+    /// x_min,x_max,y_min,y_max (m), as `--extent=-2,2,-2.5,2`; default the
+    /// scenario's path, 1 m around.
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     pub extent: Option<Vec<f64>>,
     /// Height noise, one standard deviation (m).
@@ -104,7 +105,8 @@ pub struct FitArgs {
     /// Points needed around a query for it to have data.
     #[arg(long, default_value_t = 6)]
     pub min_points: u32,
-    /// x_min,x_max,y_min,y_max (m); default the cloud's bounding box.
+    /// x_min,x_max,y_min,y_max (m), as `--extent=-2,2,-2.5,2`; default the
+    /// cloud's bounding box.
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     pub extent: Option<Vec<f64>>,
 }
@@ -276,7 +278,7 @@ fn run_fit(a: &FitArgs) -> Result<()> {
         r.residual_rms
     );
     println!(
-        "  read {t_read:.2} s, fit {t_fit:.2} s ({} factorizations), peak RSS {:.1} MiB → {}",
+        "  read {t_read:.3} s, fit {t_fit:.2} s ({} factorizations), peak RSS {:.1} MiB → {}",
         r.factorizations,
         rollo_runtime::rt::peak_rss_bytes() as f64 / (1024.0 * 1024.0),
         a.out.display()
