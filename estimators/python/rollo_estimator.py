@@ -213,7 +213,7 @@ def main():
             node.service_builder(iox2.ServiceName.new(f"{prefix}/{topic}"))
             .publish_subscribe(t)
             .history_size(1)
-            .subscriber_max_buffer_size(16)
+            .subscriber_max_buffer_size(256)
             .max_publishers(4)
             .max_subscribers(8)
             .max_nodes(16)

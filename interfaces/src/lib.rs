@@ -20,19 +20,21 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
-/// The header every message starts with.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.Header.v1")]
-#[repr(C)]
-pub struct Header {
-    /// Publisher's sequence number, +1 per message (count).
-    pub sequence: u64,
-    /// When this message was published (ns, CLOCK_MONOTONIC).
-    pub publish_ns: u64,
-    /// When the sensor sample this message derives from was taken (ns,
-    /// CLOCK_MONOTONIC); travels unchanged from the IMU sample to the rotor
-    /// command, so end-to-end latency is measurable at the end of the chain.
-    pub origin_ns: u64,
+pub mod schema;
+
+message! {
+    /// The header every message starts with.
+    #[type_name("rollo.Header.v1")]
+    pub struct Header {
+        /// Publisher's sequence number, +1 per message (count).
+        pub sequence: u64,
+        /// When this message was published (ns, CLOCK_MONOTONIC).
+        pub publish_ns: u64,
+        /// When the sensor sample this message derives from was taken (ns,
+        /// CLOCK_MONOTONIC); travels unchanged from the IMU sample to the rotor
+        /// command, so end-to-end latency is measurable at the end of the chain.
+        pub origin_ns: u64,
+    }
 }
 
 impl Header {
@@ -68,6 +70,9 @@ pub mod topics {
     pub const TERRAIN_REQUEST_EVENT: &str = "terrain/jet/request";
     /// Event: a terrain answer was sent (wakes a waiting controller).
     pub const TERRAIN_ANSWER_EVENT: &str = "terrain/jet/answer";
+    /// [`crate::TerrainAnswer`]s as the terrain-map server sends them (for
+    /// recordings: request–response traffic is not observable otherwise).
+    pub const TERRAIN_ANSWERS: &str = "terrain/answers";
     /// [`crate::Diagnostics`], 10 Hz, every process.
     pub const DIAGNOSTICS: &str = "diagnostics";
 }
@@ -77,77 +82,77 @@ pub fn service_name(prefix: &str, topic: &str) -> String {
     format!("{prefix}/{topic}")
 }
 
-/// An IMU sample: gyro and accelerometer, body frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.ImuSample.v1")]
-#[repr(C)]
-pub struct ImuSample {
-    /// Common header; `origin_ns` is the sample time.
-    pub header: Header,
-    /// Scenario time of the sample (s): the plant's simulated clock, or the
-    /// driver's time since the set started.
-    pub sample_time_s: f64,
-    /// Angular velocity (rad/s, body frame), with the configured bias and noise.
-    pub gyro: [f64; 3],
-    /// Specific force a − g (m/s², body frame), with the configured bias and noise.
-    pub accel: [f64; 3],
+message! {
+    /// An IMU sample: gyro and accelerometer, body frame.
+    #[type_name("rollo.ImuSample.v1")]
+    pub struct ImuSample {
+        /// Common header; `origin_ns` is the sample time.
+        pub header: Header,
+        /// Scenario time of the sample (s): the plant's simulated clock, or the
+        /// driver's time since the set started.
+        pub sample_time_s: f64,
+        /// Angular velocity (rad/s, body frame), with the configured bias and noise.
+        pub gyro: [f64; 3],
+        /// Specific force a − g (m/s², body frame), with the configured bias and noise.
+        pub accel: [f64; 3],
+    }
 }
 
-/// A pose fix of the sphere's centre from an external positioning system
-/// (motion capture, or the plant in simulation).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.PositionFix.v1")]
-#[repr(C)]
-pub struct PositionFix {
-    /// Common header; `origin_ns` is the fix time.
-    pub header: Header,
-    /// Scenario time of the fix (s).
-    pub sample_time_s: f64,
-    /// Centre of the sphere r_P (m, inertial).
-    pub position: [f64; 3],
-    /// Orientation [w, x, y, z], body to inertial; valid when `has_orientation` is 1.
-    pub orientation: [f64; 4],
-    /// Standard deviation of each position component (m).
-    pub position_std_m: f64,
-    /// Standard deviation of the orientation, per axis (rad).
-    pub orientation_std_rad: f64,
-    /// 1 when `orientation` is valid, 0 when the fix is position only.
-    pub has_orientation: u32,
-    /// Padding (zero).
-    pub reserved: u32,
+message! {
+    /// A pose fix of the sphere's centre from an external positioning system
+    /// (motion capture, or the plant in simulation).
+    #[type_name("rollo.PositionFix.v1")]
+    pub struct PositionFix {
+        /// Common header; `origin_ns` is the fix time.
+        pub header: Header,
+        /// Scenario time of the fix (s).
+        pub sample_time_s: f64,
+        /// Centre of the sphere r_P (m, inertial).
+        pub position: [f64; 3],
+        /// Orientation [w, x, y, z], body to inertial; valid when `has_orientation` is 1.
+        pub orientation: [f64; 4],
+        /// Standard deviation of each position component (m).
+        pub position_std_m: f64,
+        /// Standard deviation of the orientation, per axis (rad).
+        pub orientation_std_rad: f64,
+        /// 1 when `orientation` is valid, 0 when the fix is position only.
+        pub has_orientation: u32,
+        /// Padding (zero).
+        pub reserved: u32,
+    }
 }
 
-/// The plant's true state (simulation only).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.TrueState.v1")]
-#[repr(C)]
-pub struct TrueState {
-    /// Common header.
-    pub header: Header,
-    /// Scenario time (s).
-    pub sample_time_s: f64,
-    /// Plant step index (count).
-    pub step: u64,
-    /// Contact point r_C (m, inertial).
-    pub contact: [f64; 3],
-    /// Centre r_P (m, inertial).
-    pub centre: [f64; 3],
-    /// Orientation [w, x, y, z], body to inertial.
-    pub orientation: [f64; 4],
-    /// Angular velocity ω (rad/s, inertial).
-    pub omega: [f64; 3],
-    /// Contact-point velocity [ẋ_C, ẏ_C] (m/s, inertial).
-    pub contact_velocity: [f64; 2],
-    /// Spin about the normal ψ (rad).
-    pub psi: f64,
-    /// Normal contact force λ·n (N).
-    pub normal_force: f64,
-    /// Tangential contact force |λ_t| (N).
-    pub tangential_force: f64,
-    /// 1 on the plant's last sample of a lockstep run, else 0.
-    pub done: u32,
-    /// Padding (zero).
-    pub reserved: u32,
+message! {
+    /// The plant's true state (simulation only).
+    #[type_name("rollo.TrueState.v1")]
+    pub struct TrueState {
+        /// Common header.
+        pub header: Header,
+        /// Scenario time (s).
+        pub sample_time_s: f64,
+        /// Plant step index (count).
+        pub step: u64,
+        /// Contact point r_C (m, inertial).
+        pub contact: [f64; 3],
+        /// Centre r_P (m, inertial).
+        pub centre: [f64; 3],
+        /// Orientation [w, x, y, z], body to inertial.
+        pub orientation: [f64; 4],
+        /// Angular velocity ω (rad/s, inertial).
+        pub omega: [f64; 3],
+        /// Contact-point velocity [ẋ_C, ẏ_C] (m/s, inertial).
+        pub contact_velocity: [f64; 2],
+        /// Spin about the normal ψ (rad).
+        pub psi: f64,
+        /// Normal contact force λ·n (N).
+        pub normal_force: f64,
+        /// Tangential contact force |λ_t| (N).
+        pub tangential_force: f64,
+        /// 1 on the plant's last sample of a lockstep run, else 0.
+        pub done: u32,
+        /// Padding (zero).
+        pub reserved: u32,
+    }
 }
 
 /// Validity flags of a [`StateEstimate`].
@@ -162,92 +167,92 @@ pub mod estimate_flags {
     pub const ALL_VALID: u32 = POSITION_VALID | ORIENTATION_VALID | OMEGA_VALID;
 }
 
-/// The estimator's state estimate: the contract between any estimator and the
-/// controller.
-///
-/// **The contract.** Any program in any language iceoryx2 binds can be the
-/// estimator: it publishes this message (type name `rollo.StateEstimate.v2`)
-/// on `{prefix}/state/estimate` (a pub-sub service with history 1, buffer 16,
-/// up to 4 publishers, 8 subscribers, 16 nodes, safe overflow) and, after
-/// each sample, notifies the event service of the same name. It reads
-/// `{prefix}/sensors/imu` (woken by that service's event) and
-/// `{prefix}/sensors/position`, and may ask `{prefix}/terrain/jet` for the
-/// terrain's jets (rollo's own filter does; the Python example evaluates the
-/// terrain itself). `estimators/python/rollo_estimator.py` is a complete
-/// example.
-///
-/// - **Rate and latency**: one estimate per IMU sample (the control rate,
-///   1 kHz by default), published before the controller's phase (250 µs after
-///   the sample by default); `header.origin_ns` copies the IMU sample's.
-/// - **Validity**: `flags` must have [`estimate_flags::ALL_VALID`]; values
-///   must be finite and `orientation` of unit norm (within 1e-6).
-/// - **Staleness**, counted in cycles: an estimate older than
-///   `controller.stale_estimate_cycles` (20 by default: 20 ms at 1 kHz, where
-///   PX4 waits 1 s = 1000 cycles) is stale. A stale, invalid or missing
-///   estimate makes the controller **hold**: it publishes a wrench request
-///   with τ = 0 and flag `HOLD` (the allocator then gives the safe output),
-///   counts why, and resumes on the first good estimate (one cycle).
-/// - **Identity**: `estimator_id` names the estimator. The controller
-///   listens to one estimator at a time; another's estimates are rejected and
-///   counted (`conflicting_estimates`) while the current one is fresh; once it
-///   has been silent for the staleness bound and another has published that
-///   many estimates in a row, the other takes over (a hot swap; the gap is
-///   reported in cycles as `last_gap_cycles`, the recovery — at most
-///   `stale_estimate_cycles` + 1 — as `max_recovery_cycles`).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.StateEstimate.v2")]
-#[repr(C)]
-pub struct StateEstimate {
-    /// Common header; `origin_ns` is the IMU sample's.
-    pub header: Header,
-    /// Scenario time the estimate is valid at (s).
-    pub sample_time_s: f64,
-    /// Contact point r_C (m, inertial).
-    pub contact: [f64; 3],
-    /// Centre r_P (m, inertial).
-    pub centre: [f64; 3],
-    /// Orientation [w, x, y, z], body to inertial (unit norm).
-    pub orientation: [f64; 4],
-    /// Angular velocity ω (rad/s, inertial).
-    pub omega: [f64; 3],
-    /// Contact-point velocity [ẋ_C, ẏ_C] (m/s, inertial).
-    pub contact_velocity: [f64; 2],
-    /// Spin about the normal ψ (rad).
-    pub psi: f64,
-    /// Variance of the contact point x, y (m²) and of ψ (rad²).
-    pub position_variance: [f64; 3],
-    /// Variance of the orientation error about inertial x, y, z (rad²).
-    pub orientation_variance: [f64; 3],
-    /// Variance of ω per inertial axis ((rad/s)²).
-    pub omega_variance: [f64; 3],
-    /// Full covariance of [x_C (m), y_C (m), θ_x, θ_y, θ_z (rad)], row-major
-    /// 5×5: the contact point and the orientation error about the inertial
-    /// axes (q_true = Exp(θ) ⊗ q). An estimator without cross terms puts its
-    /// variances on the diagonal; all zero means not given.
-    pub covariance: [f64; 25],
-    /// Estimated gyro bias (rad/s, body); zero if the estimator has none.
-    pub gyro_bias: [f64; 3],
-    /// Estimated accelerometer bias (m/s², body); zero if none.
-    pub accel_bias: [f64; 3],
-    /// [`estimate_flags`] bits.
-    pub flags: u32,
-    /// Identity of the estimator that published this (chosen by the estimator).
-    pub estimator_id: u32,
+message! {
+    /// The estimator's state estimate: the contract between any estimator and the
+    /// controller.
+    ///
+    /// **The contract.** Any program in any language iceoryx2 binds can be the
+    /// estimator: it publishes this message (type name `rollo.StateEstimate.v2`)
+    /// on `{prefix}/state/estimate` (a pub-sub service with history 1, buffer 16,
+    /// up to 4 publishers, 8 subscribers, 16 nodes, safe overflow) and, after
+    /// each sample, notifies the event service of the same name. It reads
+    /// `{prefix}/sensors/imu` (woken by that service's event) and
+    /// `{prefix}/sensors/position`, and may ask `{prefix}/terrain/jet` for the
+    /// terrain's jets (rollo's own filter does; the Python example evaluates the
+    /// terrain itself). `estimators/python/rollo_estimator.py` is a complete
+    /// example.
+    ///
+    /// - **Rate and latency**: one estimate per IMU sample (the control rate,
+    ///   1 kHz by default), published before the controller's phase (250 µs after
+    ///   the sample by default); `header.origin_ns` copies the IMU sample's.
+    /// - **Validity**: `flags` must have [`estimate_flags::ALL_VALID`]; values
+    ///   must be finite and `orientation` of unit norm (within 1e-6).
+    /// - **Staleness**, counted in cycles: an estimate older than
+    ///   `controller.stale_estimate_cycles` (20 by default: 20 ms at 1 kHz, where
+    ///   PX4 waits 1 s = 1000 cycles) is stale. A stale, invalid or missing
+    ///   estimate makes the controller **hold**: it publishes a wrench request
+    ///   with τ = 0 and flag `HOLD` (the allocator then gives the safe output),
+    ///   counts why, and resumes on the first good estimate (one cycle).
+    /// - **Identity**: `estimator_id` names the estimator. The controller
+    ///   listens to one estimator at a time; another's estimates are rejected and
+    ///   counted (`conflicting_estimates`) while the current one is fresh; once it
+    ///   has been silent for the staleness bound and another has published that
+    ///   many estimates in a row, the other takes over (a hot swap; the gap is
+    ///   reported in cycles as `last_gap_cycles`, the recovery — at most
+    ///   `stale_estimate_cycles` + 1 — as `max_recovery_cycles`).
+    #[type_name("rollo.StateEstimate.v2")]
+    pub struct StateEstimate {
+        /// Common header; `origin_ns` is the IMU sample's.
+        pub header: Header,
+        /// Scenario time the estimate is valid at (s).
+        pub sample_time_s: f64,
+        /// Contact point r_C (m, inertial).
+        pub contact: [f64; 3],
+        /// Centre r_P (m, inertial).
+        pub centre: [f64; 3],
+        /// Orientation [w, x, y, z], body to inertial (unit norm).
+        pub orientation: [f64; 4],
+        /// Angular velocity ω (rad/s, inertial).
+        pub omega: [f64; 3],
+        /// Contact-point velocity [ẋ_C, ẏ_C] (m/s, inertial).
+        pub contact_velocity: [f64; 2],
+        /// Spin about the normal ψ (rad).
+        pub psi: f64,
+        /// Variance of the contact point x, y (m²) and of ψ (rad²).
+        pub position_variance: [f64; 3],
+        /// Variance of the orientation error about inertial x, y, z (rad²).
+        pub orientation_variance: [f64; 3],
+        /// Variance of ω per inertial axis ((rad/s)²).
+        pub omega_variance: [f64; 3],
+        /// Full covariance of [x_C (m), y_C (m), θ_x, θ_y, θ_z (rad)], row-major
+        /// 5×5: the contact point and the orientation error about the inertial
+        /// axes (q_true = Exp(θ) ⊗ q). An estimator without cross terms puts its
+        /// variances on the diagonal; all zero means not given.
+        pub covariance: [f64; 25],
+        /// Estimated gyro bias (rad/s, body); zero if the estimator has none.
+        pub gyro_bias: [f64; 3],
+        /// Estimated accelerometer bias (m/s², body); zero if none.
+        pub accel_bias: [f64; 3],
+        /// [`estimate_flags`] bits.
+        pub flags: u32,
+        /// Identity of the estimator that published this (chosen by the estimator).
+        pub estimator_id: u32,
+    }
 }
 
-/// A terrain jet query: the jet at a point.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.TerrainQuery.v1")]
-#[repr(C)]
-pub struct TerrainQuery {
-    /// Common header.
-    pub header: Header,
-    /// Query x (m, inertial).
-    pub x: f64,
-    /// Query y (m, inertial).
-    pub y: f64,
-    /// Sphere radius for the concavity check (m).
-    pub radius: f64,
+message! {
+    /// A terrain jet query: the jet at a point.
+    #[type_name("rollo.TerrainQuery.v1")]
+    pub struct TerrainQuery {
+        /// Common header.
+        pub header: Header,
+        /// Query x (m, inertial).
+        pub x: f64,
+        /// Query y (m, inertial).
+        pub y: f64,
+        /// Sphere radius for the concavity check (m).
+        pub radius: f64,
+    }
 }
 
 /// Status codes of a [`TerrainAnswer`].
@@ -264,52 +269,52 @@ pub mod terrain_status {
     pub const NO_DATA: u32 = 4;
 }
 
-/// The answer to a [`TerrainQuery`].
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.TerrainAnswer.v1")]
-#[repr(C)]
-pub struct TerrainAnswer {
-    /// Common header; `origin_ns` copies the query's.
-    pub header: Header,
-    /// The query's sequence number (count).
-    pub query_sequence: u64,
-    /// Query x (m, inertial).
-    pub x: f64,
-    /// Query y (m, inertial).
-    pub y: f64,
-    /// The jet: h (m), h_x, h_y, h_xx, h_xy, h_yy (1/m), h_xxx, h_xxy, h_xyy, h_yyy (1/m²).
-    pub jet: [f64; 10],
-    /// Uncertainty of h (m, one standard deviation; 0 for analytic terrains).
-    pub height_std_m: f64,
-    /// Largest principal curvature at the point (1/m, positive concave up).
-    pub max_curvature: f64,
-    /// [`terrain_status`] code.
-    pub status: u32,
-    /// Padding (zero).
-    pub reserved: u32,
+message! {
+    /// The answer to a [`TerrainQuery`].
+    #[type_name("rollo.TerrainAnswer.v1")]
+    pub struct TerrainAnswer {
+        /// Common header; `origin_ns` copies the query's.
+        pub header: Header,
+        /// The query's sequence number (count).
+        pub query_sequence: u64,
+        /// Query x (m, inertial).
+        pub x: f64,
+        /// Query y (m, inertial).
+        pub y: f64,
+        /// The jet: h (m), h_x, h_y, h_xx, h_xy, h_yy (1/m), h_xxx, h_xxy, h_xyy, h_yyy (1/m²).
+        pub jet: [f64; 10],
+        /// Uncertainty of h (m, one standard deviation; 0 for analytic terrains).
+        pub height_std_m: f64,
+        /// Largest principal curvature at the point (1/m, positive concave up).
+        pub max_curvature: f64,
+        /// [`terrain_status`] code.
+        pub status: u32,
+        /// Padding (zero).
+        pub reserved: u32,
+    }
 }
 
-/// The reference the controller tracks at one cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.ControlReference.v1")]
-#[repr(C)]
-pub struct ControlReference {
-    /// Common header.
-    pub header: Header,
-    /// Scenario time (s).
-    pub sample_time_s: f64,
-    /// 0: angular velocity (value = ω_d in rad/s, rate = ω̇_d in rad/s²,
-    /// inertial); 1: contact point (value = θ_d = [x, y, ψ] in m, m, rad;
-    /// rate = θ̇_d; acceleration = θ̈_d).
-    pub mode: u32,
-    /// Padding (zero).
-    pub reserved: u32,
-    /// ω_d or θ_d.
-    pub value: [f64; 3],
-    /// ω̇_d or θ̇_d.
-    pub rate: [f64; 3],
-    /// 0 or θ̈_d.
-    pub acceleration: [f64; 3],
+message! {
+    /// The reference the controller tracks at one cycle.
+    #[type_name("rollo.ControlReference.v1")]
+    pub struct ControlReference {
+        /// Common header.
+        pub header: Header,
+        /// Scenario time (s).
+        pub sample_time_s: f64,
+        /// 0: angular velocity (value = ω_d in rad/s, rate = ω̇_d in rad/s²,
+        /// inertial); 1: contact point (value = θ_d = [x, y, ψ] in m, m, rad;
+        /// rate = θ̇_d; acceleration = θ̈_d).
+        pub mode: u32,
+        /// Padding (zero).
+        pub reserved: u32,
+        /// ω_d or θ_d.
+        pub value: [f64; 3],
+        /// ω̇_d or θ̇_d.
+        pub rate: [f64; 3],
+        /// 0 or θ̈_d.
+        pub acceleration: [f64; 3],
+    }
 }
 
 /// Coordinates of a [`WrenchRequest`].
@@ -328,35 +333,35 @@ pub mod wrench_flags {
     pub const TERRAIN_FALLBACK: u32 = 2;
 }
 
-/// The controller's request: the generalized force τ = Gᵀ g_p with Gᵀ.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.WrenchRequest.v1")]
-#[repr(C)]
-pub struct WrenchRequest {
-    /// Common header; `origin_ns` is the estimate's.
-    pub header: Header,
-    /// Scenario time of the estimate used (s).
-    pub sample_time_s: f64,
-    /// The estimate's sequence number (count).
-    pub estimate_sequence: u64,
-    /// [`coordinates`] code.
-    pub coordinates: u32,
-    /// [`wrench_flags`] bits.
-    pub flags: u32,
-    /// τ (N·m for ω coordinates; N, N, N·m for θ_t).
-    pub generalized_force: [f64; 3],
-    /// Gᵀ, row-major 3×6 (G = B or B_t): any g_p = [f; m] (N, N·m about the
-    /// centre, inertial) with Gᵀ g_p = τ gives the requested motion.
-    pub g_transpose: [[f64; 6]; 3],
-    /// The orientation the controller used [w, x, y, z], body to inertial.
-    pub orientation: [f64; 4],
-    /// Tracking error: ω_d − ω (rad/s) or θ_d − θ_t (m, m, rad).
-    pub error: [f64; 3],
-    /// The contact force the requested motion implies without rotors,
-    /// λ₀ = m r̈_P − w − f_d (N, inertial); the rotors' force f_p makes it λ₀ − f_p.
-    pub contact_force_without_rotors: [f64; 3],
-    /// Unit normal of the terrain at the contact (inertial).
-    pub contact_normal: [f64; 3],
+message! {
+    /// The controller's request: the generalized force τ = Gᵀ g_p with Gᵀ.
+    #[type_name("rollo.WrenchRequest.v1")]
+    pub struct WrenchRequest {
+        /// Common header; `origin_ns` is the estimate's.
+        pub header: Header,
+        /// Scenario time of the estimate used (s).
+        pub sample_time_s: f64,
+        /// The estimate's sequence number (count).
+        pub estimate_sequence: u64,
+        /// [`coordinates`] code.
+        pub coordinates: u32,
+        /// [`wrench_flags`] bits.
+        pub flags: u32,
+        /// τ (N·m for ω coordinates; N, N, N·m for θ_t).
+        pub generalized_force: [f64; 3],
+        /// Gᵀ, row-major 3×6 (G = B or B_t): any g_p = [f; m] (N, N·m about the
+        /// centre, inertial) with Gᵀ g_p = τ gives the requested motion.
+        pub g_transpose: [[f64; 6]; 3],
+        /// The orientation the controller used [w, x, y, z], body to inertial.
+        pub orientation: [f64; 4],
+        /// Tracking error: ω_d − ω (rad/s) or θ_d − θ_t (m, m, rad).
+        pub error: [f64; 3],
+        /// The contact force the requested motion implies without rotors,
+        /// λ₀ = m r̈_P − w − f_d (N, inertial); the rotors' force f_p makes it λ₀ − f_p.
+        pub contact_force_without_rotors: [f64; 3],
+        /// Unit normal of the terrain at the contact (inertial).
+        pub contact_normal: [f64; 3],
+    }
 }
 
 /// Flags of a [`RotorCommand`].
@@ -373,57 +378,57 @@ pub mod rotor_flags {
     pub const ITERATION_CAP: u32 = 16;
 }
 
-/// Rotor thrust commands (the driver contract of the actuators).
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.RotorCommand.v1")]
-#[repr(C)]
-pub struct RotorCommand {
-    /// Common header; `origin_ns` is the wrench request's.
-    pub header: Header,
-    /// Scenario time of the estimate behind it (s).
-    pub sample_time_s: f64,
-    /// The wrench request's sequence number (count).
-    pub wrench_sequence: u64,
-    /// Thrust of each rotor (N, along its axis).
-    pub thrust: [f64; 6],
-    /// τ − Gᵀ A f, the part of the request not produced (same units as τ).
-    pub unallocated: [f64; 3],
-    /// Predicted normal contact force λ·n with these thrusts (N; NaN if unknown).
-    pub predicted_normal_force: f64,
-    /// Predicted tangential contact force |λ_t| (N; NaN if unknown).
-    pub predicted_tangential_force: f64,
-    /// [`rotor_flags`] bits.
-    pub flags: u32,
-    /// Bit i set: rotor i at its lower thrust bound.
-    pub at_lower: u32,
-    /// Bit i set: rotor i at its upper thrust bound.
-    pub at_upper: u32,
-    /// Allocator iterations used (count).
-    pub iterations: u32,
+message! {
+    /// Rotor thrust commands (the driver contract of the actuators).
+    #[type_name("rollo.RotorCommand.v1")]
+    pub struct RotorCommand {
+        /// Common header; `origin_ns` is the wrench request's.
+        pub header: Header,
+        /// Scenario time of the estimate behind it (s).
+        pub sample_time_s: f64,
+        /// The wrench request's sequence number (count).
+        pub wrench_sequence: u64,
+        /// Thrust of each rotor (N, along its axis).
+        pub thrust: [f64; 6],
+        /// τ − Gᵀ A f, the part of the request not produced (same units as τ).
+        pub unallocated: [f64; 3],
+        /// Predicted normal contact force λ·n with these thrusts (N; NaN if unknown).
+        pub predicted_normal_force: f64,
+        /// Predicted tangential contact force |λ_t| (N; NaN if unknown).
+        pub predicted_tangential_force: f64,
+        /// [`rotor_flags`] bits.
+        pub flags: u32,
+        /// Bit i set: rotor i at its lower thrust bound.
+        pub at_lower: u32,
+        /// Bit i set: rotor i at its upper thrust bound.
+        pub at_upper: u32,
+        /// Allocator iterations used (count).
+        pub iterations: u32,
+    }
 }
 
-/// Per-process health and counters, 10 Hz.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("rollo.Diagnostics.v1")]
-#[repr(C)]
-pub struct Diagnostics {
-    /// Common header.
-    pub header: Header,
-    /// Process name, UTF-8, zero padded.
-    pub process: [u8; 16],
-    /// Cycles or messages handled (count).
-    pub handled: u64,
-    /// Inputs rejected as non-finite, out of range or malformed (count).
-    pub rejected: u64,
-    /// Inputs rejected as stale or out of sequence (count).
-    pub stale: u64,
-    /// Deadline misses (count).
-    pub deadline_misses: u64,
-    /// Fallbacks taken (terrain Taylor fallback, safe output) (count).
-    pub fallbacks: u64,
-    /// Latency percentiles p50, p99, p99.9, p99.99, max of the process's main
-    /// histogram (µs): cycle time for the controller, end-to-end for the allocator.
-    pub latency_us: [f64; 5],
+message! {
+    /// Per-process health and counters, 10 Hz.
+    #[type_name("rollo.Diagnostics.v1")]
+    pub struct Diagnostics {
+        /// Common header.
+        pub header: Header,
+        /// Process name, UTF-8, zero padded.
+        pub process: [u8; 16],
+        /// Cycles or messages handled (count).
+        pub handled: u64,
+        /// Inputs rejected as non-finite, out of range or malformed (count).
+        pub rejected: u64,
+        /// Inputs rejected as stale or out of sequence (count).
+        pub stale: u64,
+        /// Deadline misses (count).
+        pub deadline_misses: u64,
+        /// Fallbacks taken (terrain Taylor fallback, safe output) (count).
+        pub fallbacks: u64,
+        /// Latency percentiles p50, p99, p99.9, p99.99, max of the process's main
+        /// histogram (µs): cycle time for the controller, end-to-end for the allocator.
+        pub latency_us: [f64; 5],
+    }
 }
 
 /// Writes `name` into a zero-padded 16-byte field (truncated).

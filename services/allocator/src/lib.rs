@@ -238,7 +238,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             let s = end_to_end.summary();
             diag_pub
                 .send_copy(Diagnostics {
-                    header: Header::new(commands, now_ns(), 0),
+                    header: Header::new(commands / 100, now_ns(), 0),
                     process: process_name("allocator"),
                     handled: commands,
                     rejected,

@@ -104,6 +104,10 @@ struct Controller<'a> {
     /// When the last wrench request was published (ns).
     last_publish_ns: u64,
     seq: u64,
+    /// Diagnostics published (their own sequence, +1 per message).
+    diagnostics_seq: u64,
+    /// References published (their own sequence: holds publish none).
+    reference_seq: u64,
     query_seq: u64,
     counts: Counts,
     wake: Latency,
@@ -371,8 +375,9 @@ impl Controller<'_> {
 
     fn publish_reference(&mut self, ports: &Ports, e: &StateEstimate) -> Result<()> {
         let t = e.sample_time_s;
+        self.reference_seq += 1;
         let mut r = ControlReference {
-            header: Header::new(self.seq, now_ns(), e.header.origin_ns),
+            header: Header::new(self.reference_seq, now_ns(), e.header.origin_ns),
             sample_time_s: t,
             ..ControlReference::default()
         };
@@ -398,13 +403,14 @@ impl Controller<'_> {
         Ok(())
     }
 
-    fn diagnostics(&self, ports: &Ports) -> Result<()> {
+    fn diagnostics(&mut self, ports: &Ports) -> Result<()> {
         let s = self.cycle.summary();
+        self.diagnostics_seq += 1;
         let c = &self.counts;
         ports
             .diagnostics
             .send_copy(Diagnostics {
-                header: Header::new(c.cycles, now_ns(), 0),
+                header: Header::new(self.diagnostics_seq, now_ns(), 0),
                 process: process_name("controller"),
                 handled: c.cycles,
                 rejected: c.holds_invalid_estimate,
@@ -514,6 +520,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         first_foreign_cycle: None,
         last_publish_ns: 0,
         seq: 0,
+        diagnostics_seq: 0,
+        reference_seq: 0,
         query_seq: 0,
         counts: Counts::default(),
         wake: Latency::new(),

@@ -59,6 +59,7 @@ struct PlantProcess<'a> {
     sample_every: Option<u64>,
     step: u64,
     seq: u64,
+    fix_seq: u64,
     /// The thrusts in force (N) and their generalized force (ω coordinates).
     thrusts: Vector6<f64>,
     tau_omega: Vector3<f64>,
@@ -109,8 +110,11 @@ impl PlantProcess<'_> {
                 self.sensors.fix_rot.sample()
             }));
             let q_fix = dq * s.q;
+            self.fix_seq += 1;
             fix.send_copy(PositionFix {
-                header,
+                // Its own sequence, +1 per fix (as every publisher's); the
+                // time of the sample it belongs to is the shared origin.
+                header: Header::new(self.fix_seq, origin, origin),
                 sample_time_s: t,
                 position: pos.into(),
                 orientation: qv(&q_fix),
@@ -251,6 +255,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         sample_every,
         step: 0,
         seq: 0,
+        fix_seq: 0,
         thrusts: Vector6::zeros(),
         tau_omega: Vector3::zeros(),
         unallocated: Vector3::zeros(),

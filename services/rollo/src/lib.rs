@@ -5,8 +5,11 @@
 //! `rollo` with no arguments runs both paper scenarios into a fresh folder.
 
 pub mod bench;
+pub mod inspect;
 pub mod plot;
+pub mod recording;
 pub mod reference;
+pub mod replay_check;
 pub mod sim;
 pub mod terrain;
 pub mod up;
@@ -38,6 +41,74 @@ pub enum Command {
     Up(UpArgs),
     /// Run one process of the set (what `rollo up` starts).
     Service(ServiceArgs),
+    /// Record a running set's services to an MCAP file (until Ctrl-C or --duration).
+    Record {
+        /// The set's prefix.
+        #[arg(long)]
+        prefix: Option<String>,
+        /// The run file of the set (prefix, plan and run file kept in the recording).
+        #[arg(long)]
+        run: Option<PathBuf>,
+        /// The MCAP file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+    },
+    /// Republish a recording's services on a prefix, or check a controller against it.
+    Replay {
+        /// The MCAP file.
+        file: PathBuf,
+        /// The prefix to publish on; default a fresh one.
+        #[arg(long)]
+        prefix: Option<String>,
+        /// Only these services (topics, e.g. state/estimate), comma separated.
+        #[arg(long, value_delimiter = ',')]
+        services: Vec<String>,
+        /// recorded (the recorded pace) or fast (as fast as possible).
+        #[arg(long, default_value = "recorded")]
+        pace: String,
+        /// Feed a fresh controller the recorded estimates, rotor commands
+        /// and terrain answers (a lockstep recording) and compare its wrench
+        /// requests with the recorded ones, bit for bit.
+        #[arg(long)]
+        check_controller: bool,
+        /// Print the recording's channels and counts and exit.
+        #[arg(long)]
+        info: bool,
+    },
+    /// The services of a running set, live: ports, rates, ages, latencies.
+    Top {
+        /// The set's prefix.
+        #[arg(long)]
+        prefix: String,
+        /// Refresh interval (s).
+        #[arg(long, default_value_t = 1.0)]
+        interval: f64,
+        /// Frames to show (0: until Ctrl-C); 1 prints one frame plainly.
+        #[arg(long, default_value_t = 0)]
+        frames: u64,
+    },
+    /// Print a service's samples as they come.
+    Echo {
+        /// The service (topic), e.g. state/estimate.
+        service: String,
+        /// The set's prefix.
+        #[arg(long)]
+        prefix: String,
+        /// Samples to print (0: until Ctrl-C).
+        #[arg(long, default_value_t = 0)]
+        count: u64,
+    },
+    /// Write the trajectory, error and latency pictures of a recording.
+    Plot {
+        /// The MCAP file.
+        file: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Point clouds and fitted maps: sample, fit, query, check.
     Terrain {
         /// What to do.
@@ -150,6 +221,9 @@ pub struct UpArgs {
     /// Noiseless, unbiased sensors and exact pose fixes (before any `--set`).
     #[arg(long)]
     pub ideal_sensors: bool,
+    /// Record every service of the set to this MCAP file.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
     /// Serve this fitted map (`rollo terrain fit`) instead of the analytic
     /// terrain; the plant keeps the analytic one as the true world.
     #[arg(long, value_name = "FILE.rmap")]
@@ -207,6 +281,13 @@ pub struct SimArgs {
     pub actuators: Option<String>,
 }
 
+/// A fresh folder under the system's temporary directory.
+fn tempfile_dir() -> Result<PathBuf> {
+    let d = std::env::temp_dir().join(format!("rollo-replay-{}", std::process::id()));
+    std::fs::create_dir_all(&d)?;
+    Ok(d)
+}
+
 /// Entry point: parse arguments, run, map errors to an exit code.
 pub fn main_entry() -> ExitCode {
     let cli = Cli::parse();
@@ -224,6 +305,110 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Some(Command::Sim(args)) => run_sim(&args),
         Some(Command::Terrain { command }) => terrain::run(&command),
+        Some(Command::Record {
+            prefix,
+            run,
+            out,
+            duration,
+        }) => {
+            let run_cfg = run
+                .as_deref()
+                .map(rollo_runtime::config::RunConfig::load)
+                .transpose()?;
+            let prefix = match (prefix, &run_cfg) {
+                (Some(p), _) => p,
+                (None, Some(r)) => r.prefix.clone(),
+                (None, None) => bail!("--prefix or --run is needed"),
+            };
+            rollo_runtime::lifecycle::install_signal_handlers();
+            let (n, missed) = recording::record(&recording::RecorderOptions {
+                prefix,
+                file: out.clone(),
+                duration_s: duration,
+                run_toml: run.as_deref().map(std::fs::read_to_string).transpose()?,
+                results_dir: run_cfg.as_ref().map(|r| r.out_dir.clone()),
+                plan: run_cfg
+                    .as_ref()
+                    .map(|r| r.deployment.plan("recorder"))
+                    .unwrap_or_default(),
+            })?;
+            eprintln!(
+                "rollo record: {n} messages, {missed} missed → {}",
+                out.display()
+            );
+            Ok(())
+        }
+        Some(Command::Replay {
+            file,
+            prefix,
+            services,
+            pace,
+            check_controller,
+            info,
+        }) => {
+            if info {
+                print!("{}", recording::summary(&file)?);
+                return Ok(());
+            }
+            let prefix = prefix.unwrap_or_else(up::unique_prefix);
+            rollo_runtime::lifecycle::install_signal_handlers();
+            if check_controller {
+                let dir = tempfile_dir()?;
+                let r = replay_check::check_controller(&file, &prefix, &dir)?;
+                println!(
+                    "rollo replay --check-controller: {} wrench requests recorded, {} replayed, {} identical (all but header.publish_ns); terrain answered {} from the recording, {} unknown",
+                    r.recorded, r.replayed, r.identical, r.terrain_answered, r.terrain_unknown
+                );
+                let _ = rollo_runtime::ipc::cleanup_dead_nodes(&prefix);
+                for f in rollo_runtime::ipc::leftover_files(&prefix) {
+                    let _ = std::fs::remove_file(f);
+                }
+                if r.identical != r.recorded || r.replayed != r.recorded {
+                    bail!(
+                        "the controller differs from the recording (first at wrench request {:?})",
+                        r.first_difference
+                    );
+                }
+                return Ok(());
+            }
+            let recorded_pace = match pace.as_str() {
+                "recorded" => true,
+                "fast" => false,
+                other => bail!("--pace `{other}`: recorded or fast"),
+            };
+            let n = recording::replay(&recording::ReplayOptions {
+                file: file.clone(),
+                prefix: prefix.clone(),
+                services,
+                recorded_pace,
+            })?;
+            println!("rollo replay: {n} messages on prefix {prefix}");
+            Ok(())
+        }
+        Some(Command::Top {
+            prefix,
+            interval,
+            frames,
+        }) => {
+            rollo_runtime::lifecycle::install_signal_handlers();
+            if !(interval.is_finite() && interval > 0.0) {
+                bail!("--interval must be a positive number of seconds");
+            }
+            inspect::top(
+                &prefix,
+                std::time::Duration::from_secs_f64(interval),
+                frames,
+            )
+        }
+        Some(Command::Echo {
+            service,
+            prefix,
+            count,
+        }) => {
+            rollo_runtime::lifecycle::install_signal_handlers();
+            inspect::echo(&prefix, &service, count)
+        }
+        Some(Command::Plot { file, out }) => inspect::plot(&file, &out),
         Some(Command::Up(a)) => {
             up::up(&up::UpOptions {
                 scenario: a.scenario,
@@ -251,6 +436,7 @@ pub fn run(cli: Cli) -> Result<()> {
                     set.extend(a.set);
                     set
                 },
+                record: a.record.map(std::path::absolute).transpose()?,
                 quiet: false,
             })?;
             Ok(())

@@ -48,6 +48,8 @@ pub struct UpOptions {
     pub params_file: Option<PathBuf>,
     /// Deployment overrides `key=value` (TOML), applied after the file.
     pub set: Vec<String>,
+    /// Record every service to this MCAP file.
+    pub record: Option<PathBuf>,
     /// Print less.
     pub quiet: bool,
 }
@@ -61,6 +63,7 @@ impl UpOptions {
             lockstep: false,
             config: None,
             without: vec![],
+            record: None,
             out: None,
             prefix: None,
             params: vec![],
@@ -116,6 +119,17 @@ pub struct Tracking {
     pub error_at_1_5_s: Option<f64>,
     /// min λ·n (N).
     pub min_normal_force_n: f64,
+}
+
+/// What the recorder wrote.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingReport {
+    /// The MCAP file.
+    pub file: String,
+    /// Messages written.
+    pub messages: u64,
+    /// Messages missed (gaps in a publisher's sequence numbers).
+    pub missed: u64,
 }
 
 /// Estimation errors against the truth (RMS and max over the rows matched).
@@ -218,6 +232,8 @@ pub struct Report {
     /// times; `None` when the estimator wrote no `estimates.csv` (another
     /// program in its place).
     pub estimation: Option<Estimation>,
+    /// The recording, when `--record` was given: file, messages, missed.
+    pub recording: Option<RecordingReport>,
     /// The processes.
     pub processes: Vec<ProcessReport>,
     /// Processes left out (`--without`).
@@ -236,7 +252,8 @@ struct Running {
     stdin: Option<ChildStdin>,
 }
 
-fn unique_prefix() -> String {
+/// A prefix no other run uses.
+pub fn unique_prefix() -> String {
     let n = now_ns() % 1_000_000_000;
     format!("rollo{}x{n}", std::process::id())
 }
@@ -324,12 +341,12 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     run.save(&run_path)?;
     let stale = rollo_runtime::ipc::cleanup_dead_nodes(&prefix).unwrap_or(0);
 
-    let names: Vec<&str> = PROCESSES
+    let mut names: Vec<&str> = PROCESSES
         .iter()
         .copied()
         .filter(|n| !opts.without.iter().any(|w| w == n))
         .collect();
-    let children: Vec<(String, Vec<String>)> = names
+    let mut children: Vec<(String, Vec<String>)> = names
         .iter()
         .map(|n| {
             let args = vec![
@@ -341,6 +358,23 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
             (n.to_string(), args)
         })
         .collect();
+    if let Some(file) = &opts.record {
+        // First, so it is subscribed before anything is published.
+        children.insert(
+            0,
+            (
+                "recorder".into(),
+                vec![
+                    "record".into(),
+                    "--run".into(),
+                    run_path.display().to_string(),
+                    "--out".into(),
+                    file.display().to_string(),
+                ],
+            ),
+        );
+        names.push("recorder");
+    }
     let done_when = (opts.lockstep && names.contains(&"plant")).then_some("plant");
     let (result, stop_result) = launch(&out, &children, scenario.duration, done_when);
     let cleaned = rollo_runtime::ipc::cleanup_dead_nodes(&prefix).unwrap_or(0) + stale;
@@ -646,6 +680,11 @@ fn make_report(
             (Ok(t), Ok(e)) => estimation_errors(&t, &e),
             _ => None,
         },
+        recording: get("recorder").map(|r| RecordingReport {
+            file: r.notes.first().cloned().unwrap_or_default(),
+            messages: r.counters.get("messages").copied().unwrap_or(0),
+            missed: r.counters.get("missed").copied().unwrap_or(0),
+        }),
         processes,
         without: without.to_vec(),
         leftover_iceoryx2_files: leftovers,
@@ -683,6 +722,12 @@ pub fn print_report(r: &Report) {
     row("terrain turnaround", &r.latency_us.terrain_turnaround);
     row("end to end", &r.latency_us.end_to_end);
     println!("  deadline misses: {}", r.deadline_misses);
+    if let Some(rec) = &r.recording {
+        println!(
+            "  recording: {} messages, {} missed → {}",
+            rec.messages, rec.missed, rec.file
+        );
+    }
     if let Some(e) = &r.estimation {
         println!(
             "  estimation (rms / max): centre {:.2e} / {:.2e} m, contact velocity {:.2e} / {:.2e} m/s, orientation {:.2e} / {:.2e} rad, ω rms {:.2e} rad/s",

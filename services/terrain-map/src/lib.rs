@@ -110,6 +110,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         .map_err(|e| anyhow::anyhow!("creating terrain server: {e:?}"))?;
     let requests = node.listener(topics::TERRAIN_REQUEST_EVENT)?;
     let answered = node.notifier(topics::TERRAIN_ANSWER_EVENT)?;
+    let log = node.publisher::<TerrainAnswer>(topics::TERRAIN_ANSWERS)?;
     let _epoch = ready_and_wait_for_start("terrain-map")?;
     let mut seq = 0u64;
     let mut invalid = 0u64;
@@ -126,6 +127,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             }
             a.header.publish_ns = now_ns();
             req.send_copy(a).context("sending terrain answer")?;
+            log.send_copy(a).context("logging terrain answer")?;
             compute.record_ns(now_ns() - t0);
             any = true;
         }

@@ -339,9 +339,9 @@ impl Deployment {
             );
         }
         for name in self.processes.keys() {
-            if !PROCESSES.contains(&name.as_str()) {
+            if !PROCESSES.contains(&name.as_str()) && name != "recorder" {
                 bail!(
-                    "key `processes.{name}`: no such process (known: {})",
+                    "key `processes.{name}`: no such process (known: {}, recorder)",
                     PROCESSES.join(", ")
                 );
             }

@@ -80,8 +80,12 @@ const MAX_NODES: usize = 16;
 /// every sample does on the sensor topics, where a stalled estimator must
 /// find the samples of the stall when it runs again (256 ms at 1 kHz), as
 /// an IMU driver's FIFO would keep them.
+/// Every service admits subscribers of up to [`RECORDER_BUFFER`] samples
+/// (a recorder's), and the set's own take what their topic needs.
 const CONTROL_BUFFER: usize = 16;
 const SENSOR_BUFFER: usize = 256;
+/// A recorder's buffer: 256 samples, 256 ms at 1 kHz between its looks.
+pub const RECORDER_BUFFER: usize = 256;
 
 fn buffer_for(topic: &str) -> usize {
     if topic == rollo_interfaces::topics::IMU || topic == rollo_interfaces::topics::POSITION {
@@ -121,7 +125,7 @@ impl SetNode {
             .service_builder(&self.name(topic)?)
             .publish_subscribe::<T>()
             .history_size(1)
-            .subscriber_max_buffer_size(buffer_for(topic))
+            .subscriber_max_buffer_size(RECORDER_BUFFER)
             .max_publishers(MAX_PUBLISHERS)
             .max_subscribers(MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
@@ -141,6 +145,16 @@ impl SetNode {
             .map_err(|e| anyhow!("creating publisher on `{topic}`: {e:?}"))
     }
 
+    /// Publishers and subscribers connected to the service of `topic` now.
+    pub fn port_counts<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<(usize, usize)> {
+        let s = self.pubsub::<T>(topic)?;
+        let d = s.dynamic_config();
+        Ok((d.number_of_publishers(), d.number_of_subscribers()))
+    }
+
     /// A subscriber of `T` on `topic`.
     pub fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         &self,
@@ -148,6 +162,19 @@ impl SetNode {
     ) -> Result<Subscriber<Svc, T, ()>> {
         self.pubsub::<T>(topic)?
             .subscriber_builder()
+            .buffer_size(buffer_for(topic))
+            .create()
+            .map_err(|e| anyhow!("creating subscriber on `{topic}`: {e:?}"))
+    }
+
+    /// A subscriber of `T` on `topic` keeping [`RECORDER_BUFFER`] samples.
+    pub fn recording_subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+    ) -> Result<Subscriber<Svc, T, ()>> {
+        self.pubsub::<T>(topic)?
+            .subscriber_builder()
+            .buffer_size(RECORDER_BUFFER)
             .create()
             .map_err(|e| anyhow!("creating subscriber on `{topic}`: {e:?}"))
     }

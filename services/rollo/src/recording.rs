@@ -1,0 +1,452 @@
+//! Recordings of the set's traffic as MCAP (`rollo record`, `rollo up
+//! --record`), their replay (`rollo replay`), and what can be read out of
+//! them.
+//!
+//! **File.** One channel per pub-sub service (`{prefix}/{topic}`), its
+//! schema the OMG IDL generated from the message's definition
+//! ([`rollo_interfaces::schema`]), messages CDR-encoded — the struct's own
+//! bytes behind a 4-byte header, so every f64 round-trips exactly. Log and
+//! publish times are the messages' `header.publish_ns` (CLOCK_MONOTONIC).
+//! Metadata `rollo.run` holds the run file; `rollo.recorder` what was
+//! received and missed per channel. Terrain answers, request–response on
+//! the wire, are recorded from the server's `terrain/answers` log.
+//!
+//! **Recorder.** Low priority (SCHED_OTHER, nice 10) on the deployment's
+//! `processes.recorder` core (core 0, off the chain, by default). It wakes
+//! every 5 ms on an absolute deadline and takes what the services hold;
+//! a gap in a publisher's sequence numbers is counted as missed, never
+//! waited for — the chain does not know it is being recorded.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, Result, anyhow, bail};
+use iceoryx2::prelude::ZeroCopySend;
+use mcap::records::{MessageHeader, Metadata};
+use rollo_interfaces::schema::{Message, from_cdr, header_of, idl, schema_name, to_cdr};
+use rollo_interfaces::{
+    ControlReference, Diagnostics, ImuSample, PositionFix, RotorCommand, StateEstimate,
+    TerrainAnswer, TrueState, WrenchRequest, service_name, topics,
+};
+use rollo_runtime::clock::{FixedRate, now_ns};
+use rollo_runtime::ipc::{SetNode, Sub};
+use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::results::ServiceResult;
+
+type McapWriter = mcap::Writer<BufWriter<File>>;
+
+/// The topics a recording holds, in the order of its channels.
+pub const RECORDED: [&str; 9] = [
+    topics::IMU,
+    topics::POSITION,
+    topics::TRUTH,
+    topics::ESTIMATE,
+    topics::REFERENCE,
+    topics::WRENCH,
+    topics::ROTORS,
+    topics::DIAGNOSTICS,
+    topics::TERRAIN_ANSWERS,
+];
+
+/// Calls `$m!(Type)` with the message type of topic `$topic`, or runs
+/// `$otherwise` for an unknown topic.
+macro_rules! with_type {
+    ($topic:expr, $m:ident, $otherwise:expr) => {
+        match $topic {
+            t if t == topics::IMU => $m!(ImuSample),
+            t if t == topics::POSITION => $m!(PositionFix),
+            t if t == topics::TRUTH => $m!(TrueState),
+            t if t == topics::ESTIMATE => $m!(StateEstimate),
+            t if t == topics::REFERENCE => $m!(ControlReference),
+            t if t == topics::WRENCH => $m!(WrenchRequest),
+            t if t == topics::ROTORS => $m!(RotorCommand),
+            t if t == topics::DIAGNOSTICS => $m!(Diagnostics),
+            t if t == topics::TERRAIN_ANSWERS => $m!(TerrainAnswer),
+            _ => $otherwise,
+        }
+    };
+}
+pub(crate) use with_type;
+
+/// One recorded service.
+trait Tap {
+    fn drain(&mut self, w: &mut McapWriter) -> Result<()>;
+    fn topic(&self) -> &'static str;
+    fn received(&self) -> u64;
+    fn missed(&self) -> u64;
+}
+
+struct TypedTap<T: Message + ZeroCopySend + std::fmt::Debug> {
+    topic: &'static str,
+    sub: Sub<T>,
+    channel: u16,
+    last: HashMap<iceoryx2::identifiers::UniquePublisherId, u64>,
+    received: u64,
+    missed: u64,
+    seq: u32,
+}
+
+impl<T: Message + ZeroCopySend + std::fmt::Debug> Tap for TypedTap<T> {
+    fn drain(&mut self, w: &mut McapWriter) -> Result<()> {
+        while let Some(s) = self
+            .sub
+            .receive()
+            .with_context(|| format!("receiving {}", self.topic))?
+        {
+            let publisher = s.header().publisher_id();
+            let m = *s;
+            drop(s);
+            let data = to_cdr(&m).context("a message not laid out as CDR")?;
+            let h = header_of(&data).context("a message without a header")?;
+            if let Some(&prev) = self.last.get(&publisher)
+                && h.sequence > prev + 1
+            {
+                self.missed += h.sequence - prev - 1;
+            }
+            self.last.insert(publisher, h.sequence);
+            self.received += 1;
+            self.seq = self.seq.wrapping_add(1);
+            w.write_to_known_channel(
+                &MessageHeader {
+                    channel_id: self.channel,
+                    sequence: self.seq,
+                    log_time: h.publish_ns,
+                    publish_time: h.publish_ns,
+                },
+                &data,
+            )
+            .map_err(|e| anyhow!("writing the recording: {e}"))?;
+        }
+        Ok(())
+    }
+    fn topic(&self) -> &'static str {
+        self.topic
+    }
+    fn received(&self) -> u64 {
+        self.received
+    }
+    fn missed(&self) -> u64 {
+        self.missed
+    }
+}
+
+fn tap<T: Message + ZeroCopySend + std::fmt::Debug>(
+    node: &SetNode,
+    w: &mut McapWriter,
+    topic: &'static str,
+) -> Result<Box<dyn Tap>> {
+    let schema = w
+        .add_schema(&schema_name::<T>(), "omgidl", idl::<T>().as_bytes())
+        .map_err(|e| anyhow!("adding a schema: {e}"))?;
+    let meta = BTreeMap::from([("iceoryx2_type".to_string(), T::TYPE_NAME.to_string())]);
+    let channel = w
+        .add_channel(schema, &service_name(&node.prefix, topic), "cdr", &meta)
+        .map_err(|e| anyhow!("adding a channel: {e}"))?;
+    Ok(Box::new(TypedTap::<T> {
+        topic,
+        sub: node.recording_subscriber::<T>(topic)?,
+        channel,
+        last: HashMap::new(),
+        received: 0,
+        missed: 0,
+        seq: 0,
+    }))
+}
+
+/// What the recorder is to do.
+#[derive(Debug, Clone)]
+pub struct RecorderOptions {
+    /// The set's prefix.
+    pub prefix: String,
+    /// The MCAP file.
+    pub file: PathBuf,
+    /// Stop after this long (s); default until SIGTERM/SIGINT.
+    pub duration_s: Option<f64>,
+    /// The run file's text, kept in the recording.
+    pub run_toml: Option<String>,
+    /// Where to write `recorder.json` (the launcher's run folder).
+    pub results_dir: Option<PathBuf>,
+    /// Pinning and priority.
+    pub plan: rollo_runtime::rt::RealtimePlan,
+}
+
+/// Records the set under `o.prefix` into `o.file` until terminated (or
+/// `duration_s`); returns (messages, missed).
+pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
+    let started = now_ns();
+    let realtime = rollo_runtime::rt::apply(&o.plan);
+    // Below the chain even when it runs without real-time priority.
+    // SAFETY: setpriority on this process only.
+    #[allow(unsafe_code)]
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, 0, 10);
+    }
+    let file = File::create(&o.file).with_context(|| format!("creating {}", o.file.display()))?;
+    let mut w = mcap::Writer::new(BufWriter::new(file))
+        .map_err(|e| anyhow!("{}: {e}", o.file.display()))?;
+    let node = SetNode::new(&o.prefix, "recorder")?;
+    let mut taps: Vec<Box<dyn Tap>> = Vec::new();
+    for topic in RECORDED {
+        macro_rules! add {
+            ($t:ty) => {
+                taps.push(tap::<$t>(&node, &mut w, topic)?)
+            };
+        }
+        with_type!(topic, add, unreachable!("RECORDED topics have types"));
+    }
+    let mut run_meta = BTreeMap::from([("prefix".to_string(), o.prefix.clone())]);
+    if let Some(t) = &o.run_toml {
+        run_meta.insert("run.toml".into(), t.clone());
+    }
+    w.write_metadata(&Metadata {
+        name: "rollo.run".into(),
+        metadata: run_meta,
+    })
+    .map_err(|e| anyhow!("writing metadata: {e}"))?;
+    let epoch = ready_and_wait_for_start("recorder")?;
+    let end = o.duration_s.map(|d| epoch.max(now_ns()) + (d * 1e9) as u64);
+    let mut clock = FixedRate::new(epoch.max(now_ns()), 5_000_000, 0, 0);
+    while !terminating() && end.is_none_or(|e| now_ns() < e) {
+        if clock.wait().is_none() {
+            break;
+        }
+        for t in &mut taps {
+            t.drain(&mut w)?;
+        }
+    }
+    std::thread::sleep(Duration::from_millis(10));
+    for t in &mut taps {
+        t.drain(&mut w)?;
+    }
+    let mut meta = BTreeMap::new();
+    for t in &taps {
+        meta.insert(format!("{}.received", t.topic()), t.received().to_string());
+        meta.insert(format!("{}.missed", t.topic()), t.missed().to_string());
+    }
+    let messages: u64 = taps.iter().map(|t| t.received()).sum();
+    let missed: u64 = taps.iter().map(|t| t.missed()).sum();
+    meta.insert("messages".into(), messages.to_string());
+    meta.insert("missed".into(), missed.to_string());
+    w.write_metadata(&Metadata {
+        name: "rollo.recorder".into(),
+        metadata: meta,
+    })
+    .map_err(|e| anyhow!("writing metadata: {e}"))?;
+    w.finish()
+        .map_err(|e| anyhow!("finishing the recording: {e}"))?;
+    drop(w);
+    if let Some(dir) = &o.results_dir {
+        let mut r = ServiceResult::new("recorder", realtime);
+        r.count("messages", messages);
+        r.count("missed", missed);
+        for t in &taps {
+            r.count(
+                &format!("{}.missed", t.topic().replace('/', "_")),
+                t.missed(),
+            );
+        }
+        r.notes.push(o.file.display().to_string());
+        r.write(dir, started)?;
+    }
+    Ok((messages, missed))
+}
+
+/// One message read back from a recording.
+#[derive(Debug, Clone)]
+pub struct Recorded {
+    /// The topic (the service name without the prefix).
+    pub topic: String,
+    /// Log time (ns).
+    pub log_time: u64,
+    /// CDR bytes.
+    pub data: Vec<u8>,
+}
+
+/// A recording read into memory.
+#[derive(Debug, Clone, Default)]
+pub struct Recording {
+    /// The recorded set's prefix.
+    pub prefix: String,
+    /// Messages in log-time order.
+    pub messages: Vec<Recorded>,
+    /// Metadata records by name.
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+}
+
+impl Recording {
+    /// Reads `path`; errors name the file.
+    pub fn read(path: &Path) -> Result<Self> {
+        let buf = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        let mut r = Recording::default();
+        for rec in
+            mcap::read::LinearReader::new(&buf).map_err(|e| anyhow!("{}: {e}", path.display()))?
+        {
+            if let mcap::records::Record::Metadata(m) =
+                rec.map_err(|e| anyhow!("{}: {e}", path.display()))?
+            {
+                r.metadata.insert(m.name, m.metadata);
+            }
+        }
+        r.prefix = r
+            .metadata
+            .get("rollo.run")
+            .and_then(|m| m.get("prefix"))
+            .cloned()
+            .unwrap_or_default();
+        let strip = format!("{}/", r.prefix);
+        for m in mcap::MessageStream::new(&buf).map_err(|e| anyhow!("{}: {e}", path.display()))? {
+            let m = m.map_err(|e| anyhow!("{}: {e}", path.display()))?;
+            let topic = m
+                .channel
+                .topic
+                .strip_prefix(&strip)
+                .unwrap_or(&m.channel.topic)
+                .to_string();
+            r.messages.push(Recorded {
+                topic,
+                log_time: m.log_time,
+                data: m.data.into_owned(),
+            });
+        }
+        r.messages.sort_by_key(|m| m.log_time);
+        Ok(r)
+    }
+
+    /// The messages of `topic` decoded as `T`.
+    pub fn decoded<T: Message>(&self, topic: &str) -> Vec<T> {
+        self.messages
+            .iter()
+            .filter(|m| m.topic == topic)
+            .filter_map(|m| from_cdr::<T>(&m.data))
+            .collect()
+    }
+
+    /// The recorded run file.
+    pub fn run_toml(&self) -> Option<&str> {
+        self.metadata
+            .get("rollo.run")
+            .and_then(|m| m.get("run.toml"))
+            .map(String::as_str)
+    }
+}
+
+/// Publishes one recorded message (CDR bytes) on its service.
+type Republish = Box<dyn FnMut(&[u8]) -> Result<()>>;
+
+/// `rollo replay`'s options.
+#[derive(Debug, Clone)]
+pub struct ReplayOptions {
+    /// The recording.
+    pub file: PathBuf,
+    /// The prefix to publish on.
+    pub prefix: String,
+    /// Topics to republish (default all but truth).
+    pub services: Vec<String>,
+    /// Keep the recorded pace (else as fast as possible).
+    pub recorded_pace: bool,
+}
+
+/// Republishes a recording's services on a prefix; returns messages sent.
+pub fn replay(o: &ReplayOptions) -> Result<u64> {
+    let rec = Recording::read(&o.file)?;
+    let node = SetNode::new(&o.prefix, "replay")?;
+    let chosen: Vec<&str> = if o.services.is_empty() {
+        RECORDED.to_vec()
+    } else {
+        for s in &o.services {
+            if !RECORDED.contains(&s.as_str()) {
+                bail!(
+                    "--services: `{s}` is not recorded (known: {})",
+                    RECORDED.join(", ")
+                );
+            }
+        }
+        RECORDED
+            .iter()
+            .copied()
+            .filter(|t| o.services.iter().any(|s| s == t))
+            .collect()
+    };
+    let mut pubs: HashMap<&str, Republish> = HashMap::new();
+    for &topic in &chosen {
+        macro_rules! publisher {
+            ($t:ty) => {{
+                let p = node.publisher::<$t>(topic)?;
+                let n = node.notifier(topic)?;
+                let f: Republish = Box::new(move |d: &[u8]| {
+                    let m: $t = from_cdr(d).context("a recorded message of another layout")?;
+                    p.send_copy(m).context("publishing")?;
+                    n.notify().context("notifying")?;
+                    Ok(())
+                });
+                pubs.insert(topic, f);
+            }};
+        }
+        with_type!(topic, publisher, ());
+    }
+    let t0 = now_ns();
+    let first = rec.messages.first().map_or(0, |m| m.log_time);
+    let mut sent = 0;
+    for m in &rec.messages {
+        if terminating() {
+            break;
+        }
+        let Some(p) = pubs.get_mut(m.topic.as_str()) else {
+            continue;
+        };
+        if o.recorded_pace {
+            let due = t0 + (m.log_time - first);
+            let now = now_ns();
+            if due > now {
+                std::thread::sleep(Duration::from_nanos(due - now));
+            }
+        }
+        p(&m.data)?;
+        sent += 1;
+    }
+    Ok(sent)
+}
+
+/// Prints a recording's channels and counts (a look inside without tools).
+pub fn summary(path: &Path) -> Result<String> {
+    let rec = Recording::read(path)?;
+    let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
+    for m in &rec.messages {
+        *counts.entry(m.topic.as_str()).or_default() += 1;
+    }
+    let mut s = format!("{}: prefix {}\n", path.display(), rec.prefix);
+    for (t, n) in counts {
+        s.push_str(&format!("  {t:<22} {n:>8} messages\n"));
+    }
+    if let Some(m) = rec.metadata.get("rollo.recorder") {
+        s.push_str(&format!(
+            "  recorder: {} messages, {} missed\n",
+            m.get("messages").map_or("?", String::as_str),
+            m.get("missed").map_or("?", String::as_str)
+        ));
+    }
+    Ok(s)
+}
+
+/// Writes a run file for a controller fed from a recording: the recorded
+/// run under `prefix`, lockstep, results in `dir`.
+pub fn replay_run_file(rec: &Recording, prefix: &str, dir: &Path) -> Result<PathBuf> {
+    let text = rec.run_toml().context("the recording holds no run file")?;
+    let mut run: rollo_runtime::config::RunConfig =
+        toml::from_str(text).context("the recorded run file")?;
+    run.prefix = prefix.to_string();
+    run.out_dir = dir.to_path_buf();
+    let path = dir.join("run.toml");
+    run.save(&path)?;
+    Ok(path)
+}
+
+/// Writes `s` to stdout and flushes (for `rollo top`'s frames).
+pub fn print_flush(s: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = out.write_all(s.as_bytes());
+    let _ = out.flush();
+}

@@ -1,0 +1,153 @@
+//! System tests of recording, replay and looking inside: `rollo up
+//! --record`, the MCAP file read back by the `mcap` library, the bit-for-bit
+//! controller replay, `rollo plot`, `rollo top` and `rollo echo`.
+
+use std::collections::BTreeMap;
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
+
+fn rollo(args: &[&str]) -> Output {
+    Command::new(ROLLO).args(args).output().expect("run rollo")
+}
+
+fn ok(o: &Output) -> String {
+    assert!(
+        o.status.success(),
+        "rollo failed: {}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn prefix(test: &str) -> String {
+    format!("r{}{test}", std::process::id())
+}
+
+/// A lockstep recording opens with the `mcap` library: an OMG IDL schema
+/// and a CDR channel per service, every message there (none missed), the
+/// counts the recorder reports; replaying its estimates, rotor commands and
+/// terrain answers into a fresh controller reproduces every recorded wrench
+/// request bit for bit; and `rollo plot` draws it.
+#[test]
+fn a_recording_opens_replays_bit_for_bit_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("run.mcap");
+    let out = dir.path().join("up");
+    let p = prefix("rec");
+    ok(&rollo(&[
+        "up",
+        "--lockstep",
+        "--duration",
+        "3",
+        "--prefix",
+        &p,
+        "--record",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["recording"]["missed"], 0, "{}", report["recording"]);
+
+    let buf = std::fs::read(&file).unwrap();
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    let mut schemas = BTreeMap::new();
+    for m in mcap::MessageStream::new(&buf).unwrap() {
+        let m = m.unwrap();
+        assert_eq!(m.channel.message_encoding, "cdr");
+        let s = m.channel.schema.as_ref().expect("a schema");
+        assert_eq!(s.encoding, "omgidl");
+        schemas.insert(s.name.clone(), String::from_utf8(s.data.to_vec()).unwrap());
+        *counts.entry(m.channel.topic.clone()).or_default() += 1;
+    }
+    assert_eq!(counts.len(), 9, "{counts:?}");
+    assert_eq!(schemas.len(), 9, "{:?}", schemas.keys());
+    assert!(schemas["rollo::StateEstimate"].contains("double covariance[25];"));
+    let steps = 3001;
+    for topic in [
+        "sensors/imu",
+        "state/estimate",
+        "control/wrench",
+        "actuators/rotors",
+    ] {
+        assert_eq!(counts[&format!("{p}/{topic}")], steps, "{topic}");
+    }
+    let total: u64 = counts.values().sum();
+    assert_eq!(report["recording"]["messages"], total);
+
+    let check = ok(&rollo(&[
+        "replay",
+        file.to_str().unwrap(),
+        "--check-controller",
+        "--prefix",
+        &prefix("chk"),
+    ]));
+    assert!(
+        check.contains(&format!(
+            "{steps} wrench requests recorded, {steps} replayed, {steps} identical"
+        )),
+        "{check}"
+    );
+
+    let pics = dir.path().join("plot");
+    ok(&rollo(&[
+        "plot",
+        file.to_str().unwrap(),
+        "--out",
+        pics.to_str().unwrap(),
+    ]));
+    for f in ["terrain.svg", "errors.svg", "latency.svg", "trajectory.csv"] {
+        assert!(pics.join(f).is_file(), "{f}");
+    }
+}
+
+/// `rollo top` shows a running set's services with their publishers and
+/// rates; `rollo echo` prints its estimates as they come.
+#[test]
+fn top_and_echo_look_inside_a_running_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = prefix("top");
+    let set = Command::new(ROLLO)
+        .args(["up", "--duration", "6", "--prefix", &p, "--out"])
+        .arg(dir.path().join("up"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(2500));
+    let top = ok(&rollo(&["top", "--prefix", &p, "--frames", "1"]));
+    let echo = ok(&rollo(&[
+        "echo",
+        "state/estimate",
+        "--prefix",
+        &p,
+        "--count",
+        "3",
+    ]));
+    let o = set.wait_with_output().unwrap();
+    assert!(o.status.success());
+    let imu = top
+        .lines()
+        .find(|l| l.trim_start().starts_with("sensors/imu"))
+        .unwrap_or_else(|| panic!("{top}"));
+    let cols: Vec<f64> = imu
+        .split_whitespace()
+        .skip(1)
+        .take(3)
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(cols[0] >= 1.0, "an IMU publisher: {imu}");
+    assert!(cols[2] > 500.0, "about 1 kHz: {imu}");
+    assert!(top.contains("controller"), "{top}");
+    assert_eq!(
+        echo.lines()
+            .filter(|l| l.starts_with("StateEstimate"))
+            .count(),
+        3,
+        "{echo}"
+    );
+}
