@@ -3,24 +3,11 @@
 //! controller replay, `rollo plot`, `rollo top` and `rollo echo`.
 
 use std::collections::BTreeMap;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
 
-const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
-
-fn rollo(args: &[&str]) -> Output {
-    Command::new(ROLLO).args(args).output().expect("run rollo")
-}
-
-fn ok(o: &Output) -> String {
-    assert!(
-        o.status.success(),
-        "rollo failed: {}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
+mod common;
+use common::{ROLLO, ok, rollo};
 
 fn prefix(test: &str) -> String {
     format!("r{}{test}", std::process::id())

@@ -3,23 +3,9 @@
 //! maps.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
-
-fn rollo(args: &[&str]) -> Output {
-    Command::new(ROLLO).args(args).output().expect("run rollo")
-}
-
-fn ok(o: &Output) -> String {
-    assert!(
-        o.status.success(),
-        "rollo failed: {}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
+mod common;
+use common::{ok, rollo};
 
 fn rows(path: &Path) -> Vec<Vec<f64>> {
     std::fs::read_to_string(path)

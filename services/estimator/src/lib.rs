@@ -63,55 +63,6 @@ pub struct Complementary {
     state: Option<Estimate>,
 }
 
-/// What one update produced.
-#[derive(Debug, Clone, Copy)]
-pub struct Output {
-    /// Contact point (m, inertial).
-    pub contact: Vector3<f64>,
-    /// Centre (m, inertial).
-    pub centre: Vector3<f64>,
-    /// Orientation.
-    pub q: UnitQuaternion<f64>,
-    /// ω (rad/s, inertial).
-    pub omega: Vector3<f64>,
-    /// Contact velocity (m/s).
-    pub contact_velocity: Vector2<f64>,
-    /// ψ (rad).
-    pub psi: f64,
-    /// Variances: position (m²), orientation (rad²).
-    pub var_pos: f64,
-    /// Orientation variance (rad²).
-    pub var_rot: f64,
-    /// ω variance per axis ((rad/s)²): the assumed gyro noise.
-    pub omega_variance: f64,
-}
-
-impl From<Output> for EskfOutput {
-    /// The complementary estimate in the filter's terms: its scalar
-    /// variances on the covariance's diagonal, no biases.
-    fn from(o: Output) -> Self {
-        let mut covariance = SMatrix::<f64, 5, 5>::zeros();
-        for i in 0..5 {
-            covariance[(i, i)] = if i < 2 { o.var_pos } else { o.var_rot };
-        }
-        EskfOutput {
-            contact: o.contact,
-            centre: o.centre,
-            q: o.q,
-            omega: o.omega,
-            contact_velocity: o.contact_velocity,
-            psi: o.psi,
-            psi_variance: o.var_rot,
-            covariance,
-            omega_variance: Vector3::repeat(o.omega_variance),
-            gyro_bias: Vector3::zeros(),
-            gyro_bias_variance: Vector3::zeros(),
-            accel_bias: Vector3::zeros(),
-            accel_bias_variance: Vector3::zeros(),
-        }
-    }
-}
-
 impl EskfOutput {
     /// The contract's message for this estimate of IMU sample `imu`.
     pub fn message(
@@ -195,7 +146,13 @@ impl Complementary {
 
     /// Processes one IMU sample with the fix of the same instant, if any.
     /// `None` until the first fix arrives.
-    pub fn update(&mut self, imu: &ImuSample, fix: Option<&PositionFix>) -> Result<Option<Output>> {
+    /// The estimate is given in the filter's terms: the scalar variances on
+    /// the covariance's diagonal, no biases.
+    pub fn update(
+        &mut self,
+        imu: &ImuSample,
+        fix: Option<&PositionFix>,
+    ) -> Result<Option<EskfOutput>> {
         let gyro = Vector3::from(imu.gyro);
         let t = imu.sample_time_s;
         let mut est = match self.state {
@@ -259,16 +216,24 @@ impl Complementary {
         self.state = Some(est);
         let g = self.geometry(&est.contact)?;
         let omega = est.q * gyro;
-        Ok(Some(Output {
+        let mut covariance = SMatrix::<f64, 5, 5>::zeros();
+        for i in 0..5 {
+            covariance[(i, i)] = if i < 2 { est.var_pos } else { est.var_rot };
+        }
+        Ok(Some(EskfOutput {
             contact: g.contact,
             centre: g.centre(),
             q: est.q,
             omega,
             contact_velocity: g.contact_velocity(&omega),
             psi: est.psi,
-            var_pos: est.var_pos,
-            var_rot: est.var_rot,
-            omega_variance: self.gyro_noise * self.gyro_noise,
+            psi_variance: est.var_rot,
+            covariance,
+            omega_variance: Vector3::repeat(self.gyro_noise * self.gyro_noise),
+            gyro_bias: Vector3::zeros(),
+            gyro_bias_variance: Vector3::zeros(),
+            accel_bias: Vector3::zeros(),
+            accel_bias_variance: Vector3::zeros(),
         }))
     }
 }
@@ -303,7 +268,7 @@ impl Filter {
     fn update(&mut self, imu: &ImuSample, fix: Option<&PositionFix>) -> Result<Option<EskfOutput>> {
         Ok(match self {
             Filter::Eskf(f) => f.update(imu, fix)?,
-            Filter::Complementary(f) => f.update(imu, fix)?.map(EskfOutput::from),
+            Filter::Complementary(f) => f.update(imu, fix)?,
         })
     }
 }
