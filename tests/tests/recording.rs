@@ -9,6 +9,11 @@ use std::time::Duration;
 mod common;
 use common::{ROLLO, ok, rollo};
 
+/// The two tests run one after the other: a lockstep recording must miss
+/// nothing, and a real-time set beside it on two cores would starve the
+/// recorder (nice 10) of the time it needs.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn prefix(test: &str) -> String {
     format!("r{}{test}", std::process::id())
 }
@@ -20,6 +25,7 @@ fn prefix(test: &str) -> String {
 /// request bit for bit; and `rollo plot` draws it.
 #[test]
 fn a_recording_opens_replays_bit_for_bit_and_plots() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("run.mcap");
     let out = dir.path().join("up");
@@ -96,6 +102,7 @@ fn a_recording_opens_replays_bit_for_bit_and_plots() {
 /// rates; `rollo echo` prints its estimates as they come.
 #[test]
 fn top_and_echo_look_inside_a_running_set() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let p = prefix("top");
     let set = Command::new(ROLLO)
