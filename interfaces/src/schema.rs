@@ -40,6 +40,9 @@ pub unsafe trait Message: Copy + Default + 'static {
     const TYPE_NAME: &'static str;
     /// The struct's name, e.g. `ImuSample`.
     const NAME: &'static str;
+    /// Whether the struct's bytes are its CDR encoding (see
+    /// [`cdr_layout`]); `message!` refuses to compile a message where not.
+    const CDR_LAYOUT: bool;
     /// The fields, in order.
     fn fields() -> Vec<Field>;
 }
@@ -106,20 +109,32 @@ pub fn schema_name<T: Message>() -> String {
     format!("rollo::{}", T::NAME)
 }
 
-/// Whether `T`'s bytes are its CDR encoding: each field at the offset CDR
-/// gives it (aligned to its element size, at most 8), nothing between or
-/// after the fields.
+/// Whether `T`'s bytes are its CDR encoding: every field starts where the
+/// previous one ends and is aligned there (to its element size, at most 8),
+/// so there is no padding anywhere and CDR places each field where the
+/// struct has it.
 pub fn layout_is_cdr<T: Message>() -> bool {
+    T::CDR_LAYOUT
+}
+
+/// The check behind [`Message::CDR_LAYOUT`], at compile time: `fields` are
+/// (offset, size, element alignment) in declaration order, `total` the
+/// struct's size.
+pub const fn cdr_layout(fields: &[(usize, usize, usize)], total: usize) -> bool {
     let mut at: usize = 0;
-    for f in T::fields() {
-        let a = f.align.min(8);
-        at = at.div_ceil(a) * a;
-        if at != f.offset {
+    let mut k = 0;
+    while k < fields.len() {
+        let (offset, size, align) = fields[k];
+        // Already aligned where the field starts: no padding before it,
+        // so CDR (which would pad to the alignment) puts it there too.
+        let a = if align > 8 { 8 } else { align };
+        if !at.is_multiple_of(a) || at != offset {
             return false;
         }
-        at += f.size;
+        at += size;
+        k += 1;
     }
-    at == std::mem::size_of::<T>()
+    at == total
 }
 
 /// The CDR encapsulation header: plain CDR, little endian.
@@ -190,6 +205,14 @@ macro_rules! message {
         unsafe impl $crate::schema::Message for $name {
             const TYPE_NAME: &'static str = $tn;
             const NAME: &'static str = stringify!($name);
+            const CDR_LAYOUT: bool = $crate::schema::cdr_layout(
+                &[$((
+                    ::std::mem::offset_of!($name, $f),
+                    ::std::mem::size_of::<$t>(),
+                    <$t as $crate::schema::IdlType>::ALIGN,
+                )),*],
+                ::std::mem::size_of::<$name>(),
+            );
             fn fields() -> Vec<$crate::schema::Field> {
                 vec![$($crate::schema::Field {
                     name: stringify!($f),
@@ -201,6 +224,11 @@ macro_rules! message {
                 }),*]
             }
         }
+
+        const _: () = assert!(
+            <$name as $crate::schema::Message>::CDR_LAYOUT,
+            concat!(stringify!($name), " is not laid out as CDR (padding or misalignment)")
+        );
     };
 }
 
