@@ -7,7 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
+mod common;
+use common::{ROLLO, ok};
 
 /// The real-time tests take this exclusively (they count cycles, and three
 /// sets on two cores would make them count the contention), the lockstep
@@ -227,8 +228,7 @@ fn lockstep_report(scenario: &str, ideal: bool, dir: &Path) -> serde_json::Value
     if ideal {
         args.push("--ideal-sensors");
     }
-    let o = Command::new(ROLLO).args(&args).output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    ok(&Command::new(ROLLO).args(&args).output().unwrap());
     serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
 }
 

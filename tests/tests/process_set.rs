@@ -2,9 +2,10 @@
 //! launcher (`rollo up`), each under its own iceoryx2 prefix.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 
-const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
+mod common;
+use common::{ROLLO, ok, rollo};
 
 /// The real-time test takes this exclusively, the lockstep tests share it:
 /// a real-time run measures timing, and on two cores five other sets of
@@ -13,19 +14,6 @@ static CORES: std::sync::RwLock<()> = std::sync::RwLock::new(());
 
 fn shared() -> std::sync::RwLockReadGuard<'static, ()> {
     CORES.read().unwrap_or_else(|e| e.into_inner())
-}
-
-fn rollo(args: &[&str]) -> Output {
-    Command::new(ROLLO).args(args).output().expect("run rollo")
-}
-
-fn ok(o: &Output) {
-    assert!(
-        o.status.success(),
-        "rollo failed: {}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
 }
 
 /// A prefix no other test (or run) uses.
