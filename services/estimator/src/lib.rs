@@ -1,7 +1,10 @@
-//! The estimator process: a complementary estimator of the rolling sphere's
-//! state from the IMU, the rolling constraint and the pose fixes.
+//! The estimator process: it runs the error-state Kalman filter of [`eskf`]
+//! (the default, `estimator.filter = "eskf"`) or the complementary
+//! estimator below (`"complementary"`), on terrain jets from the
+//! terrain-map server ([`served`]) or the scenario's own terrain, and
+//! publishes one [`StateEstimate`] per IMU sample.
 //!
-//! Per IMU sample k (woken by the IMU event, never polling):
+//! The complementary estimator, per IMU sample k (woken by the IMU event, never polling):
 //! - orientation: q̂ ← q̂ ⊗ Exp(½(g_{k−1} + g_k) Δt) from the gyro (body frame);
 //! - contact point: Heun's method on the rolling constraint ṙ_m = S₃⁺ R ω × n
 //!   with ω = R(q̂) g at both ends, on the terrain of the run;
@@ -12,8 +15,6 @@
 //!   propagation variance since the last fix; a noiseless fix (σ = 0) is
 //!   taken as it is, so with noiseless sensors the estimate is the true state
 //!   at every fix, to rounding.
-//!
-//! The error-state Kalman filter, the default, is in [`eskf`].
 
 pub mod eskf;
 pub mod served;
