@@ -12,17 +12,17 @@
 //! **Propagation**, per IMU sample k, with ω_b = g − b̂_g:
 //! - q̂ ← q̂ ⊗ Exp(½(ω_b,k−1 + ω_b,k) Δt);
 //! - ĉ by Heun's method on the rolling constraint ċ = G(c) ω, G(c) =
-//!   −R S₃⁺ [n]×, with the terrain's jets (from the terrain-map server or the
+//!   −R S₃⁺ \[n\]×, with the terrain's jets (from the terrain-map server or the
 //!   scenario's terrain);
 //! - P ← F P Fᵀ + L Σ Lᵀ with F_θθ = Exp(−ω_b Δt), F_θb = −Δt I,
-//!   F_cθ = −Δt G R̂ [ω_b]×, F_cb = −Δt G R̂, and the gyro noise entering
+//!   F_cθ = −Δt G R̂ \[ω_b\]×, F_cb = −Δt G R̂, and the gyro noise entering
 //!   both δθ and δc (L), the biases as random walks. The dependence of G on c
 //!   (a curvature term of order Δt·|ω|·R·κ) is left out of F only.
 //!
 //! **Accelerometer** (samples without a pose fix): the specific force is
 //! f = Rᵀ(a_P − g⃗) + b_a with the centre's acceleration from the rolling
 //! constraint, a_P = ω̇ × R n + ω × R ṅ, ṅ = N ċ, and ω̇ = R̂ (ω_b,k − ω_b,k−1)/Δt.
-//! H_θ = [R̂ᵀ(a_P − g⃗)]×, H_ba = I; the measurement noise adds the gyro noise
+//! H_θ = \[R̂ᵀ(a_P − g⃗)\]×, H_ba = I; the measurement noise adds the gyro noise
 //! that the difference carries into ω̇ × R n. As the sphere rolls, b_a turns
 //! with the body while gravity stays put, which makes b_a and the tilt
 //! separable.
@@ -549,7 +549,7 @@ impl<S: JetSource> Eskf<S> {
     }
 }
 
-/// G with ċ = G ω: G = −R S₃⁺ [n]× (2×3), from the geometry's own map.
+/// G with ċ = G ω: G = −R S₃⁺ \[n\]× (2×3), from the geometry's own map.
 fn velocity_map(g: &ContactGeometry) -> nalgebra::Matrix2x3<f64> {
     let mut m = nalgebra::Matrix2x3::zeros();
     for i in 0..3 {

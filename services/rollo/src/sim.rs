@@ -190,7 +190,7 @@ pub fn print_summary(r: &SimReport, out: &Path) {
     );
 }
 
-/// A fresh output folder under the current directory: runs/<prefix>-<time>.
+/// A fresh output folder under the current directory: `runs/<prefix>-<time>`.
 pub fn fresh_out_dir(prefix: &str) -> PathBuf {
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
