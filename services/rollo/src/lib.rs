@@ -11,6 +11,7 @@ pub mod recording;
 pub mod reference;
 pub mod replay_check;
 pub mod sim;
+pub mod soak;
 pub mod terrain;
 pub mod up;
 
@@ -118,6 +119,25 @@ pub enum Command {
     /// The latency benchmark: the set against a bare timer probe and a
     /// Unix-socket pipeline, idle and loaded; pinning plans; a rate sweep.
     Bench(BenchArgs),
+    /// The set in real time for a long run (default an hour), sampling
+    /// resident memory, file descriptors and /dev/shm entries.
+    Soak {
+        /// Run length (s).
+        #[arg(long, default_value_t = 3600.0)]
+        duration: f64,
+        /// Sampling interval (s).
+        #[arg(long, default_value_t = 10.0)]
+        interval: f64,
+        /// Warm-up (s): growth is measured from the first sample after it.
+        #[arg(long, default_value_t = 30.0)]
+        warmup: f64,
+        /// Scenario.
+        #[arg(long, default_value = "paper-trajectory")]
+        scenario: String,
+        /// Output folder; default a fresh one under ./runs.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Write the run file for a set started by hand or by systemd.
     RunFile {
         /// Deployment TOML; default deploy/sim.toml (built in).
@@ -468,6 +488,23 @@ pub fn run(cli: Cli) -> Result<()> {
                 out: a.out.unwrap_or_else(|| sim::fresh_out_dir("bench")),
                 main_only: a.main_only,
             })?;
+            Ok(())
+        }
+        Some(Command::Soak {
+            duration,
+            interval,
+            warmup,
+            scenario,
+            out,
+        }) => {
+            let r = soak::soak(&soak::SoakOptions {
+                duration_s: duration,
+                interval_s: interval,
+                warmup_s: warmup,
+                scenario,
+                out: out.unwrap_or_else(|| sim::fresh_out_dir("soak")),
+            })?;
+            soak::print(&r);
             Ok(())
         }
         Some(Command::Hog { core }) => reference::run_hog(core),
