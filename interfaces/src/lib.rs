@@ -21,6 +21,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 pub mod schema;
+pub mod validate;
 
 message! {
     /// The header every message starts with.

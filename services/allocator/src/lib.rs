@@ -13,37 +13,28 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow};
 use nalgebra::{Matrix6x3, Quaternion, UnitQuaternion, Vector3, Vector6};
+use rollo_interfaces::validate::{self, Inbox, Reject};
 use rollo_interfaces::{
-    Diagnostics, Header, RotorCommand, WrenchRequest, coordinates, process_name, rotor_flags,
-    topics, wrench_flags,
+    Diagnostics, Header, RotorCommand, WrenchRequest, process_name, rotor_flags, topics,
+    wrench_flags,
 };
 use rollo_model::allocation::RotorGeometry;
 use rollo_model::allocation::bounded::{Allocator, ContactModel};
 use rollo_model::simulation::Actuation;
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
+use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
-use rollo_runtime::validate;
+use rollo_runtime::validate as checks;
 
-/// Why a request was rejected, or `None` if it is usable.
-pub fn check(w: &WrenchRequest) -> Option<&'static str> {
-    if !validate::finite(&w.generalized_force) {
-        return Some("non-finite generalized force");
-    }
-    if !w.g_transpose.iter().all(|r| validate::finite(r)) {
-        return Some("non-finite Gᵀ");
-    }
-    if w.coordinates != coordinates::ANGULAR_VELOCITY && w.coordinates != coordinates::CONTACT_POINT
-    {
-        return Some("unknown coordinates");
-    }
-    if w.flags & wrench_flags::HOLD == 0 && !validate::unit_quaternion(&w.orientation) {
-        return Some("orientation not a unit quaternion");
-    }
-    None
+/// Why request `w`, received at `now_ns`, is refused (the contract's
+/// [`validate::wrench`]), or `Ok` if it is usable.
+pub fn check(w: &WrenchRequest, now_ns: u64) -> Result<(), Reject> {
+    validate::wrench(w, now_ns)
 }
 
 /// The thrusts (N) for request `w` on `rotors`: the safe output for a hold;
@@ -76,8 +67,8 @@ pub fn allocate(
     ));
     let tau = Vector3::from(w.generalized_force);
     if let Some(a) = bounded {
-        let contact = (validate::finite(&w.contact_force_without_rotors)
-            && validate::finite(&w.contact_normal))
+        let contact = (checks::finite(&w.contact_force_without_rotors)
+            && checks::finite(&w.contact_normal))
         .then(|| ContactModel {
             force_without_rotors: Vector3::from(w.contact_force_without_rotors),
             normal: Vector3::from(w.contact_normal),
@@ -152,11 +143,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     };
     let mut iterations = Latency::new();
     let mut saturated = 0u64;
-    let _epoch = ready_and_wait_for_start("allocator")?;
+    let epoch = ready_and_wait_for_start("allocator")?;
+    let mut inject = Injector::new(&cfg.deployment.faults, topics::ROTORS, epoch);
     let mut seq = 0u64;
-    let mut last_wrench_seq = 0u64;
-    let (mut rejected, mut out_of_sequence, mut safe_outputs, mut commands) =
-        (0u64, 0u64, 0u64, 0u64);
+    let mut inbox = Inbox::default();
+    let (mut safe_outputs, mut commands) = (0u64, 0u64);
     let mut end_to_end = Latency::new();
     let mut compute = Latency::new();
     let mut last_request_ns = 0u64;
@@ -171,14 +162,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         let mut newest = None;
         while let Some(s) = wrench_sub.receive().context("receiving wrench request")? {
             let w = *s;
-            if w.header.sequence <= last_wrench_seq {
-                out_of_sequence += 1;
-                continue;
-            }
-            last_wrench_seq = w.header.sequence;
-            match check(&w) {
-                None => newest = Some(w),
-                Some(_) => rejected += 1,
+            if inbox.admit(origin(&s), w.header.sequence, check(&w, now_ns())) {
+                newest = Some(w);
             }
         }
         let now = now_ns();
@@ -224,8 +209,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         let origin = cmd.header.origin_ns;
         let wseq = cmd.wrench_sequence;
         let flags = cmd.flags;
-        rotor_pub
-            .send_copy(cmd)
+        inject
+            .send(&rotor_pub, cmd)
             .context("publishing rotor command")?;
         rotor_notify.notify().context("notifying rotor command")?;
         commands += 1;
@@ -241,8 +226,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     header: Header::new(commands / 100, now_ns(), 0),
                     process: process_name("allocator"),
                     handled: commands,
-                    rejected,
-                    stale: out_of_sequence,
+                    rejected: inbox.rejections.total(),
+                    stale: inbox.rejections.of(Reject::TooOld),
                     deadline_misses: 0,
                     fallbacks: safe_outputs,
                     latency_us: [s.p50_us, s.p99_us, s.p999_us, s.p9999_us, s.max_us],
@@ -252,8 +237,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     let mut r = ServiceResult::new("allocator", realtime);
     r.count("commands", commands);
-    r.count("rejected_requests", rejected);
-    r.count("out_of_sequence_requests", out_of_sequence);
+    r.count("rejected_requests", inbox.rejections.total());
+    for (k, v) in inbox.counters("wrench") {
+        r.count(&k, v);
+    }
+    r.count("faults_injected", inject.injected);
     r.count("safe_outputs", safe_outputs);
     r.histogram("end_to_end", &end_to_end);
     r.histogram("allocation_compute", &compute);
@@ -265,6 +253,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rollo_interfaces::coordinates;
     use rollo_model::geometry::ContactGeometry;
     use rollo_model::terrain::{AnalyticTerrain, Terrain};
 
@@ -287,7 +276,7 @@ mod tests {
     fn the_allocation_produces_the_requested_generalized_force() {
         let rotors = RotorGeometry::hexacopter_default();
         let w = request([3.0, -2.0, 0.4]);
-        assert_eq!(check(&w), None);
+        assert_eq!(check(&w, 0), Ok(()));
         let c = allocate(&rotors, None, &w);
         assert_eq!(c.flags, 0);
         assert!(
@@ -313,16 +302,16 @@ mod tests {
         let rotors = RotorGeometry::hexacopter_default();
         let mut w = request([1.0, 0.0, 0.0]);
         w.generalized_force[1] = f64::NAN;
-        assert!(check(&w).is_some());
+        assert!(check(&w, 0).is_err());
         let mut w = request([1.0, 0.0, 0.0]);
         w.g_transpose[2][4] = f64::INFINITY;
-        assert!(check(&w).is_some());
+        assert!(check(&w, 0).is_err());
         let mut w = request([1.0, 0.0, 0.0]);
         w.orientation = [0.9, 0.0, 0.0, 0.0];
-        assert!(check(&w).is_some());
+        assert!(check(&w, 0).is_err());
         let mut w = request([1.0, 0.0, 0.0]);
         w.coordinates = 7;
-        assert!(check(&w).is_some());
+        assert!(check(&w, 0).is_err());
         let mut w = request([1.0, 0.0, 0.0]);
         w.flags = wrench_flags::HOLD;
         let c = allocate(&rotors, None, &w);

@@ -25,6 +25,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow};
 use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
+use rollo_interfaces::validate::{self as contract, Inbox, Rejections, limits};
 use rollo_interfaces::{
     ControlReference, Diagnostics, Header, RotorCommand, StateEstimate, TerrainAnswer,
     TerrainQuery, WrenchRequest, coordinates, estimate_flags, process_name, rotor_flags,
@@ -38,7 +39,9 @@ use rollo_model::geometry::ContactGeometry;
 use rollo_model::terrain::Jet;
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::{RunConfig, TerrainQueryMode};
+use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
+use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{Listen, Notify, Pub, SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
@@ -114,6 +117,13 @@ struct Controller<'a> {
     cycle: Latency,
     terrain_query: Latency,
     terrain_turnaround: Latency,
+    /// Estimates admitted by the contract's checks.
+    est_inbox: Inbox,
+    /// Rotor commands (read for the saturation flag) admitted.
+    rotor_inbox: Inbox,
+    /// Terrain answers refused by the contract's checks.
+    answer_rejections: Rejections,
+    inject: Injector,
 }
 
 /// The outcome of asking for the terrain.
@@ -157,6 +167,9 @@ impl Controller<'_> {
             got = Some(*r.payload());
         }
         if let Some(a) = got {
+            if let Err(r) = contract::terrain_answer(&a) {
+                self.answer_rejections.record(r);
+            }
             self.terrain_turnaround
                 .record_ns(a.header.publish_ns.saturating_sub(*sent));
             let at = *at;
@@ -246,7 +259,9 @@ impl Controller<'_> {
         } else {
             w.orientation = [1.0, 0.0, 0.0, 0.0];
         }
-        ports.wrench.send_copy(w).context("publishing wrench")?;
+        self.inject
+            .send(&ports.wrench, w)
+            .context("publishing wrench")?;
         ports.wrench_notify.notify().context("notifying wrench")?;
         Ok(())
     }
@@ -266,12 +281,10 @@ impl Controller<'_> {
         let stale_ns = cc.stale_estimate_cycles * self.cfg.period_ns();
         match self.locked_estimator {
             Some(id) if id == e.estimator_id => {
+                // Repeats were refused per publisher before (a restarted
+                // estimator is a new publisher, numbering from 1 again).
                 self.foreign_run = 0;
                 self.first_foreign_cycle = None;
-                if e.header.sequence <= self.last_estimate_seq {
-                    self.counts.repeated_estimates += 1;
-                    return false;
-                }
             }
             Some(_) => {
                 self.foreign_run += 1;
@@ -308,8 +321,12 @@ impl Controller<'_> {
         lockstep: bool,
     ) -> Result<()> {
         self.counts.cycles += 1;
-        while let Some(r) = ports.rotors.receive().context("receiving rotor command")? {
-            self.saturated = r.flags & rotor_flags::SATURATED != 0;
+        while let Some(s) = ports.rotors.receive().context("receiving rotor command")? {
+            let r = *s;
+            let check = contract::rotor(&r, -limits::THRUST_N, limits::THRUST_N, now_ns());
+            if self.rotor_inbox.admit(origin(&s), r.header.sequence, check) {
+                self.saturated = r.flags & rotor_flags::SATURATED != 0;
+            }
         }
         let Some(e) = e else {
             self.counts.holds_no_estimate += 1;
@@ -350,9 +367,11 @@ impl Controller<'_> {
         } else {
             0
         };
-        ports
-            .wrench
-            .send_copy(wrench_request(&out, &e, self.seq, now_ns(), flags))
+        self.inject
+            .send(
+                &ports.wrench,
+                wrench_request(&out, &e, self.seq, now_ns(), flags),
+            )
             .context("publishing wrench")?;
         ports.wrench_notify.notify().context("notifying wrench")?;
         self.last_publish_ns = now_ns();
@@ -413,7 +432,10 @@ impl Controller<'_> {
                 header: Header::new(self.diagnostics_seq, now_ns(), 0),
                 process: process_name("controller"),
                 handled: c.cycles,
-                rejected: c.holds_invalid_estimate,
+                rejected: c.holds_invalid_estimate
+                    + self.est_inbox.rejections.total()
+                    + self.rotor_inbox.rejections.total()
+                    + self.answer_rejections.total(),
                 stale: c.holds_stale_estimate + c.holds_no_estimate,
                 deadline_misses: c.deadline_misses,
                 fallbacks: c.terrain_fallbacks,
@@ -528,8 +550,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         cycle: Latency::new(),
         terrain_query: Latency::new(),
         terrain_turnaround: Latency::new(),
+        est_inbox: Inbox::default(),
+        rotor_inbox: Inbox::default(),
+        answer_rejections: Rejections::default(),
+        inject: Injector::default(),
     };
     let epoch = ready_and_wait_for_start("controller")?;
+    ctl.inject = Injector::new(&cfg.deployment.faults, topics::WRENCH, epoch);
     let diag_every = (0.1 / cfg.period_s()).round().max(1.0) as u64;
     let mut latest: Option<StateEstimate> = None;
     if cfg.lockstep {
@@ -538,6 +565,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             while let Some(s) = est_sub.receive().context("receiving estimate")? {
                 let e = *s;
                 let woke = now_ns();
+                let check = contract::estimate(&e, woke);
+                if !ctl.est_inbox.admit(origin(&s), e.header.sequence, check) {
+                    continue;
+                }
                 if !ctl.accept(&e, woke) {
                     continue;
                 }
@@ -558,6 +589,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             let mut fresh = false;
             while let Some(s) = est_sub.receive().context("receiving estimate")? {
                 let e = *s;
+                let check = contract::estimate(&e, now_ns());
+                if !ctl.est_inbox.admit(origin(&s), e.header.sequence, check) {
+                    continue;
+                }
                 if ctl.accept(&e, tick.woke_ns) {
                     latest = Some(e);
                     fresh = true;
@@ -607,6 +642,19 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     ] {
         r.count(k, v);
     }
+    for (k, v) in ctl
+        .est_inbox
+        .counters("estimate")
+        .chain(ctl.rotor_inbox.counters("rotors"))
+    {
+        r.count(&k, v);
+    }
+    for (reason, v) in ctl.answer_rejections.named() {
+        if reason != "sequence_gaps" {
+            r.count(&format!("input.terrain_answer.{reason}"), v);
+        }
+    }
+    r.count("faults_injected", ctl.inject.injected);
     r.histogram("wake", &ctl.wake);
     r.histogram("cycle", &ctl.cycle);
     r.histogram("terrain_query", &ctl.terrain_query);

@@ -24,6 +24,7 @@ use std::time::Duration;
 use anyhow::{Context, Result, anyhow};
 use eskf::{Eskf, EskfOutput, EskfParams};
 use nalgebra::{Matrix2, SMatrix, UnitQuaternion, Vector2, Vector3};
+use rollo_interfaces::validate::{self as contract, Inbox};
 use rollo_interfaces::{
     Header, ImuSample, PositionFix, StateEstimate, TerrainAnswer, TerrainQuery, estimate_flags,
     topics,
@@ -33,12 +34,13 @@ use rollo_model::terrain::{AnalyticTerrain, Terrain};
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::config::{EstimatorFilter, EstimatorTerrain};
+use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
+use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
-use rollo_runtime::validate;
 use served::{Jets, ServedTerrain};
 
 /// The estimate between samples.
@@ -340,14 +342,14 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     };
     let id = ec.estimator_id;
     let period = cfg.period_s();
-    let _epoch = ready_and_wait_for_start("estimator")?;
+    let epoch = ready_and_wait_for_start("estimator")?;
+    let mut inject = Injector::new(&cfg.deployment.faults, topics::ESTIMATE, epoch);
     let mut seq = 0u64;
-    let mut rejected = 0u64;
-    let mut stale = 0u64;
+    let mut imu_inbox = Inbox::default();
+    let mut fix_inbox = Inbox::default();
     let mut waiting = 0u64;
     let mut failures = 0u64;
     let mut last_failure: Option<String> = None;
-    let mut last_imu_seq = 0u64;
     let mut fixes: Vec<PositionFix> = Vec::with_capacity(8);
     let mut compute = Latency::new();
     // The estimates at the plant's record times (every 10 ms), for the report.
@@ -362,33 +364,19 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             // The fix of a sample is published before it: drain the fixes
             // per sample, or a burst would outrun them.
             while let Some(f) = fix_sub.receive().context("receiving position fix")? {
-                let f = *f;
-                let ok = validate::finite(&f.position)
-                    && (f.has_orientation == 0 || validate::unit_quaternion(&f.orientation))
-                    && f.position_std_m.is_finite()
-                    && f.orientation_std_rad.is_finite();
-                if !ok {
-                    rejected += 1;
+                let fx = *f;
+                if !fix_inbox.admit(origin(&f), fx.header.sequence, contract::fix(&fx, now_ns())) {
                     continue;
                 }
                 if fixes.len() == fixes.capacity() {
                     fixes.remove(0);
                 }
-                fixes.push(f);
+                fixes.push(fx);
             }
             let t0 = now_ns();
-            if !(validate::finite(&imu.gyro)
-                && validate::finite(&imu.accel)
-                && imu.sample_time_s.is_finite())
-            {
-                rejected += 1;
+            if !imu_inbox.admit(origin(&s), imu.header.sequence, contract::imu(&imu, t0)) {
                 continue;
             }
-            if imu.header.sequence <= last_imu_seq {
-                stale += 1;
-                continue;
-            }
-            last_imu_seq = imu.header.sequence;
             let fix = fixes
                 .iter()
                 .rev()
@@ -409,8 +397,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 }
             };
             seq += 1;
-            est_pub
-                .send_copy(out.message(&imu, seq, now_ns(), id))
+            inject
+                .send(&est_pub, out.message(&imu, seq, now_ns(), id))
                 .context("publishing estimate")?;
             est_notify.notify().context("notifying estimate")?;
             compute.record_ns(now_ns() - t0);
@@ -434,8 +422,17 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     let mut r = ServiceResult::new("estimator", realtime);
     r.count("estimates", seq);
-    r.count("rejected_inputs", rejected);
-    r.count("stale_inputs", stale);
+    r.count(
+        "rejected_inputs",
+        imu_inbox.rejections.total() + fix_inbox.rejections.total(),
+    );
+    for (k, v) in imu_inbox
+        .counters("imu")
+        .chain(fix_inbox.counters("position"))
+    {
+        r.count(&k, v);
+    }
+    r.count("faults_injected", inject.injected);
     r.count("samples_before_first_fix", waiting);
     r.count("update_failures", failures);
     r.histogram("update_compute", &compute);

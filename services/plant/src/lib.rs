@@ -22,6 +22,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use nalgebra::{UnitQuaternion, Vector3, Vector6};
+use rollo_interfaces::validate::{self as contract, Inbox, limits};
 use rollo_interfaces::{Header, ImuSample, PositionFix, RotorCommand, TrueState, topics};
 use rollo_model::allocation::RotorGeometry;
 use rollo_model::control::Law;
@@ -30,7 +31,9 @@ use rollo_model::simulation::{Sample, sample_of};
 use rollo_model::terrain::AnalyticTerrain;
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
+use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{Notify, Pub, SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::record::PoseRow;
@@ -71,6 +74,87 @@ struct PlantProcess<'a> {
     late: u64,
     stalled: u64,
     step_time: Latency,
+    /// Rotor commands admitted by the contract's checks.
+    rotor_inbox: Inbox,
+    /// Thrust range a command must stay inside (N): the rotors' bounds, or
+    /// the contract's limit with ideal actuators.
+    thrust_range: (f64, f64),
+    /// When the last admitted rotor command arrived (ns; 0: none yet).
+    last_command_ns: u64,
+    /// Ticks stepped under the rotors' failsafe (lower bound) because the
+    /// commands went stale.
+    failsafe_ticks: u64,
+    /// Ticks stepped, on a resume, for the time the plant was down.
+    resumed_ticks: u64,
+    imu_inject: Injector,
+    fix_inject: Injector,
+}
+
+/// The state a restarted plant continues from: the launcher writes it as
+/// `plant.resume.json` in the run folder from the last true state it heard,
+/// and the plant takes (and removes) it at start.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+pub struct Resume {
+    /// Plant step of the state (count).
+    pub step: u64,
+    /// Contact point [x_C, y_C] (m, inertial).
+    pub contact: [f64; 2],
+    /// Orientation [w, x, y, z], body to inertial.
+    pub orientation: [f64; 4],
+    /// Angular velocity ω (rad/s, inertial).
+    pub omega: [f64; 3],
+    /// Spin about the normal ψ (rad).
+    pub psi: f64,
+}
+
+impl Resume {
+    /// The file in run folder `dir`.
+    pub fn path(dir: &std::path::Path) -> std::path::PathBuf {
+        dir.join("plant.resume.json")
+    }
+
+    /// The resume state of a true-state message.
+    pub fn of(t: &TrueState) -> Self {
+        Self {
+            step: t.step,
+            contact: [t.contact[0], t.contact[1]],
+            orientation: t.orientation,
+            omega: t.omega,
+            psi: t.psi,
+        }
+    }
+}
+
+impl PlantProcess<'_> {
+    /// The newest rotor command on `sub` that passes the contract's checks
+    /// (every one received is checked and counted).
+    fn receive_commands(
+        &mut self,
+        sub: &rollo_runtime::ipc::Sub<RotorCommand>,
+    ) -> Result<Option<RotorCommand>> {
+        let (lo, hi) = self.thrust_range;
+        let mut newest = None;
+        while let Some(s) = sub.receive().context("receiving rotor command")? {
+            let c = *s;
+            let check = contract::rotor(&c, lo, hi, now_ns());
+            if self.rotor_inbox.admit(origin(&s), c.header.sequence, check) {
+                self.last_command_ns = now_ns();
+                newest = Some(c);
+            }
+        }
+        Ok(newest)
+    }
+
+    /// Without a fresh command for `stale_command_cycles`, the rotors fall
+    /// to their lower bound (the ESCs' failsafe).
+    fn failsafe_if_stale(&mut self, now: u64) {
+        let stale = self.cfg.deployment.plant.stale_command_cycles * self.cfg.period_ns();
+        if self.last_command_ns > 0 && now.saturating_sub(self.last_command_ns) > stale {
+            self.thrusts = Vector6::repeat(self.rotors.thrust_min);
+            self.unallocated = Vector3::zeros();
+            self.failsafe_ticks += 1;
+        }
+    }
 }
 
 impl PlantProcess<'_> {
@@ -111,19 +195,23 @@ impl PlantProcess<'_> {
             }));
             let q_fix = dq * s.q;
             self.fix_seq += 1;
-            fix.send_copy(PositionFix {
-                // Its own sequence, +1 per fix (as every publisher's); the
-                // time of the sample it belongs to is the shared origin.
-                header: Header::new(self.fix_seq, origin, origin),
-                sample_time_s: t,
-                position: pos.into(),
-                orientation: qv(&q_fix),
-                position_std_m: pc.fix_position_std,
-                orientation_std_rad: pc.fix_orientation_std,
-                has_orientation: 1,
-                reserved: 0,
-            })
-            .context("publishing position fix")?;
+            self.fix_inject
+                .send(
+                    fix,
+                    PositionFix {
+                        // Its own sequence, +1 per fix (as every publisher's); the
+                        // time of the sample it belongs to is the shared origin.
+                        header: Header::new(self.fix_seq, origin, origin),
+                        sample_time_s: t,
+                        position: pos.into(),
+                        orientation: qv(&q_fix),
+                        position_std_m: pc.fix_position_std,
+                        orientation_std_rad: pc.fix_orientation_std,
+                        has_orientation: 1,
+                        reserved: 0,
+                    },
+                )
+                .context("publishing position fix")?;
         }
         let contact_force = self.plant.body.contact_force(
             &geom,
@@ -152,13 +240,17 @@ impl PlantProcess<'_> {
                 reserved: 0,
             })
             .context("publishing true state")?;
-        imu.send_copy(ImuSample {
-            header,
-            sample_time_s: t,
-            gyro: gyro_m.into(),
-            accel: accel_m.into(),
-        })
-        .context("publishing IMU sample")?;
+        self.imu_inject
+            .send(
+                imu,
+                ImuSample {
+                    header,
+                    sample_time_s: t,
+                    gyro: gyro_m.into(),
+                    accel: accel_m.into(),
+                },
+            )
+            .context("publishing IMU sample")?;
         notify.notify().context("notifying the IMU event")?;
         Ok(())
     }
@@ -266,8 +358,47 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         late: 0,
         stalled: 0,
         step_time: Latency::new(),
+        rotor_inbox: Inbox::default(),
+        thrust_range: match scenario.actuation {
+            rollo_model::simulation::Actuation::Bounded(_) => {
+                (scenario.rotors.thrust_min, scenario.rotors.thrust_max)
+            }
+            rollo_model::simulation::Actuation::Ideal => (-limits::THRUST_N, limits::THRUST_N),
+        },
+        last_command_ns: 0,
+        failsafe_ticks: 0,
+        resumed_ticks: 0,
+        imu_inject: Injector::default(),
+        fix_inject: Injector::default(),
+    };
+    let resume_file = Resume::path(&cfg.out_dir);
+    let resume = if !cfg.lockstep && resume_file.exists() {
+        let text = std::fs::read_to_string(&resume_file)
+            .with_context(|| format!("reading {}", resume_file.display()))?;
+        let r: Resume = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a plant state", resume_file.display()))?;
+        std::fs::remove_file(&resume_file)
+            .with_context(|| format!("removing {}", resume_file.display()))?;
+        p.plant.state = rollo_model::plant::PlantState {
+            contact: nalgebra::Vector2::from(r.contact),
+            q: UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                r.orientation[0],
+                r.orientation[1],
+                r.orientation[2],
+                r.orientation[3],
+            )),
+            omega: Vector3::from(r.omega),
+            psi: r.psi,
+        };
+        p.plant.t = r.step as f64 * cfg.period_s();
+        p.step = r.step;
+        Some(r)
+    } else {
+        None
     };
     let epoch = ready_and_wait_for_start("plant")?;
+    p.imu_inject = Injector::new(&cfg.deployment.faults, topics::IMU, epoch);
+    p.fix_inject = Injector::new(&cfg.deployment.faults, topics::POSITION, epoch);
     let steps = cfg.steps();
     let mut failure = None;
     if cfg.lockstep {
@@ -280,12 +411,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 if terminating() {
                     break 'outer;
                 }
-                let mut found = None;
-                while let Some(s) = rotor_sub.receive().context("receiving rotor command")? {
-                    if s.header.origin_ns == p.last_origin_ns {
-                        found = Some(*s);
-                    }
-                }
+                let found = p
+                    .receive_commands(&rotor_sub)?
+                    .filter(|c| c.header.origin_ns == p.last_origin_ns);
                 if found.is_some() {
                     break found;
                 }
@@ -314,7 +442,16 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         }
     } else {
         let mut clock = FixedRate::new(epoch, cfg.period_ns(), 0, 0);
-        if clock.wait().is_some() {
+        if let Some(first) = clock.wait() {
+            if resume.is_some() {
+                // The world went on while the plant was down: step that
+                // time under the rotors' failsafe, publishing nothing.
+                p.thrusts = Vector6::repeat(p.rotors.thrust_min);
+                while p.step < first.index.min(steps) {
+                    p.resumed_ticks += 1;
+                    p.apply_and_step(None)?;
+                }
+            }
             p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, false)?;
             while let Some(tick) = clock.wait() {
                 // The world does not stop when the computer stalls: ticks the
@@ -327,9 +464,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     p.apply_and_step(None)?;
                     p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, false)?;
                 }
-                let mut newest = None;
-                while let Some(s) = rotor_sub.receive().context("receiving rotor command")? {
-                    newest = Some(*s);
+                let newest = p.receive_commands(&rotor_sub)?;
+                if newest.is_none() {
+                    p.failsafe_if_stale(now_ns());
                 }
                 let cmd = match newest {
                     Some(c) if c.header.origin_ns == p.last_origin_ns => Some(c),
@@ -361,6 +498,16 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.count("rejected_rotor_commands", p.rejected);
     r.count("late_rotor_commands", p.late);
     r.count("stalled_ticks_caught_up", p.stalled);
+    r.count("failsafe_ticks", p.failsafe_ticks);
+    r.count("resumed_ticks", p.resumed_ticks);
+    r.count("resumed_at_step", resume.map_or(0, |r| r.step));
+    r.count(
+        "faults_injected",
+        p.imu_inject.injected + p.fix_inject.injected,
+    );
+    for (k, v) in p.rotor_inbox.counters("rotors") {
+        r.count(&k, v);
+    }
     r.histogram("step_compute", &p.step_time);
     if let Some(f) = &failure {
         r.notes.push(f.clone());

@@ -162,12 +162,15 @@ pub fn check_controller(file: &Path, prefix: &str, dir: &Path) -> Result<Control
     let result = (|| -> Result<()> {
         for m in &rec.messages {
             if m.topic == topics::ROTORS {
-                let r: RotorCommand = from_cdr(&m.data).context("a recorded rotor command")?;
+                let mut r: RotorCommand = from_cdr(&m.data).context("a recorded rotor command")?;
+                // Published now: a recorded stamp is from the far past to the controller.
+                r.header.publish_ns = now_ns();
                 rotor_pub
                     .send_copy(r)
                     .context("publishing a rotor command")?;
             } else if m.topic == topics::ESTIMATE {
-                let e: StateEstimate = from_cdr(&m.data).context("a recorded estimate")?;
+                let mut e: StateEstimate = from_cdr(&m.data).context("a recorded estimate")?;
+                e.header.publish_ns = now_ns();
                 est_pub.send_copy(e).context("publishing an estimate")?;
                 est_notify.notify().context("notifying")?;
                 // Lockstep: one wrench request per estimate.

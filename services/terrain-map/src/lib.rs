@@ -33,7 +33,7 @@ pub fn answer<T: Terrain>(terrain: &T, q: &TerrainQuery, margin: f64, seq: u64) 
         y: q.y,
         ..TerrainAnswer::default()
     };
-    if !(q.x.is_finite() && q.y.is_finite() && q.radius.is_finite() && q.radius > 0.0) {
+    if rollo_interfaces::validate::terrain_query(q).is_err() {
         a.status = terrain_status::INVALID_QUERY;
         return a;
     }
@@ -114,6 +114,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let _epoch = ready_and_wait_for_start("terrain-map")?;
     let mut seq = 0u64;
     let mut invalid = 0u64;
+    let mut refused = rollo_interfaces::validate::Rejections::default();
     let mut compute = Latency::new();
     while !terminating() {
         wait_event(&requests, Duration::from_millis(100));
@@ -121,6 +122,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         while let Some(req) = server.receive().context("receiving terrain query")? {
             let t0 = now_ns();
             seq += 1;
+            if let Err(why) = rollo_interfaces::validate::terrain_query(req.payload()) {
+                refused.record(why);
+            }
             let mut a = answer(&terrain, req.payload(), scenario.concavity_margin, seq);
             if a.status == terrain_status::INVALID_QUERY {
                 invalid += 1;
@@ -138,6 +142,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut r = ServiceResult::new("terrain-map", realtime);
     r.count("answers", seq);
     r.count("invalid_queries", invalid);
+    for (reason, v) in refused.named() {
+        if reason != "sequence_gaps" {
+            r.count(&format!("input.terrain_query.{reason}"), v);
+        }
+    }
     r.histogram("answer_compute", &compute);
     r.write(&cfg.out_dir, started)
 }

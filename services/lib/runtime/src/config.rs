@@ -53,6 +53,9 @@ pub struct PlantConfig {
     pub fix_orientation_std: f64,
     /// Seed of the sensor noise.
     pub seed: u64,
+    /// Rotor commands older than this many periods are stale: the rotors
+    /// fall to their lower bound (the ESCs' failsafe), real time only.
+    pub stale_command_cycles: u64,
 }
 
 impl Default for PlantConfig {
@@ -76,6 +79,7 @@ impl Default for PlantConfig {
             fix_position_std: 0.01,
             fix_orientation_std: 0.01,
             seed: 1,
+            stale_command_cycles: 20,
         }
     }
 }
@@ -216,6 +220,40 @@ impl Default for AllocatorConfig {
     }
 }
 
+/// What the launcher does when a process of the set dies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RestartPolicy {
+    /// Restart it (after `restart_delay_ms`, at most `max_restarts` times).
+    OnFailure,
+    /// Stop the set: the remaining processes are already in their safe
+    /// behaviour, the launcher stops them and reports the death.
+    Never,
+}
+
+/// The launcher's supervision of the set (real time; in lockstep a death
+/// ends the run).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisorConfig {
+    /// What to do when a process dies.
+    pub restart: RestartPolicy,
+    /// Wait before restarting (ms).
+    pub restart_delay_ms: u64,
+    /// Restarts allowed per process and run; one more death stops the set.
+    pub max_restarts: u32,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            restart: RestartPolicy::OnFailure,
+            restart_delay_ms: 20,
+            max_restarts: 5,
+        }
+    }
+}
+
 /// The robot's rotor geometry (MODEL.md's hexacopter family).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -298,6 +336,10 @@ pub struct Deployment {
     pub terrain_map: TerrainMapConfig,
     /// The robot's rotors; when absent, the scenario's (MODEL.md's default).
     pub rotors: Option<RotorConfig>,
+    /// What the launcher does when a process dies.
+    pub supervisor: SupervisorConfig,
+    /// Failure injection in the set's publishers (`[[faults]]`; none by default).
+    pub faults: Vec<crate::faults::FaultSpec>,
 }
 
 impl Default for Deployment {
@@ -311,6 +353,8 @@ impl Default for Deployment {
             allocator: AllocatorConfig::default(),
             terrain_map: TerrainMapConfig::default(),
             rotors: None,
+            supervisor: SupervisorConfig::default(),
+            faults: Vec::new(),
         }
     }
 }
@@ -408,10 +452,26 @@ impl Deployment {
                 bail!("key `{key}`: must be finite and non-negative, got {v}");
             }
         }
-        if self.controller.stale_estimate_cycles == 0 || self.allocator.stale_wrench_cycles == 0 {
-            bail!(
-                "keys `controller.stale_estimate_cycles`, `allocator.stale_wrench_cycles`: must be at least 1"
-            );
+        for (key, v) in [
+            (
+                "controller.stale_estimate_cycles",
+                self.controller.stale_estimate_cycles,
+            ),
+            (
+                "allocator.stale_wrench_cycles",
+                self.allocator.stale_wrench_cycles,
+            ),
+            (
+                "plant.stale_command_cycles",
+                self.plant.stale_command_cycles,
+            ),
+        ] {
+            if v == 0 {
+                bail!("key `{key}`: must be at least 1");
+            }
+        }
+        for (i, f) in self.faults.iter().enumerate() {
+            f.validate(i)?;
         }
         if let Some(r) = &self.rotors {
             r.geometry()?;

@@ -16,6 +16,15 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rollo_interfaces::service_name;
 
+/// A received sample of `T`.
+pub type Received<T> = iceoryx2::sample::Sample<Svc, T, ()>;
+
+/// The unique id of the publisher that sent `s` (a restarted process is a
+/// new publisher), for [`rollo_interfaces::validate::Inbox::admit`].
+pub fn origin<T: std::fmt::Debug + ZeroCopySend>(s: &Received<T>) -> u128 {
+    s.origin().value()
+}
+
 /// The iceoryx2 service flavour of the set: inter-process.
 pub type Svc = ipc::Service;
 /// A publisher of `T`.

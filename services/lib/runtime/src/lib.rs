@@ -6,6 +6,7 @@
 
 pub mod clock;
 pub mod config;
+pub mod faults;
 pub mod histogram;
 pub mod ipc;
 pub mod lifecycle;

@@ -1,0 +1,523 @@
+//! What every receiver of the set checks before it uses a message: values
+//! finite and inside the physical ranges of [`limits`], quaternions of unit
+//! norm, time stamps neither from the future nor from the far past, and
+//! each publisher's sequence numbers increasing ([`Sequences`]). A failed
+//! check names its [`Reject`] reason; receivers count them per reason
+//! ([`Rejections`]) and publish the total in their [`crate::Diagnostics`].
+//!
+//! Pure functions of the message and the receiver's clock: no IPC, so the
+//! same code is fuzzed (`fuzz/`) and unit-tested.
+//!
+//! ```
+//! use rollo_interfaces::validate::{self, Reject};
+//! use rollo_interfaces::{Header, ImuSample};
+//! let now = 10_000_000_000;
+//! let mut imu = ImuSample { header: Header::new(1, now, now), ..ImuSample::default() };
+//! assert_eq!(validate::imu(&imu, now), Ok(()));
+//! imu.gyro[0] = f64::NAN;
+//! assert_eq!(validate::imu(&imu, now), Err(Reject::NonFinite));
+//! ```
+
+use crate::{
+    Header, ImuSample, PositionFix, RotorCommand, StateEstimate, TerrainAnswer, TerrainQuery,
+    WrenchRequest, coordinates, estimate_flags, rotor_flags, terrain_status, wrench_flags,
+};
+
+/// The physical ranges of the contract. A value outside is not a
+/// measurement or a command of a spherical robot of MODEL.md's class.
+pub mod limits {
+    /// Largest angular rate a gyro reports (rad/s): ±2000 °/s, the full
+    /// scale of BMI088/ICM-42688-class parts.
+    pub const GYRO_RADPS: f64 = 34.91;
+    /// Largest specific force an accelerometer reports (m/s²): ±24 g.
+    pub const ACCEL_MPS2: f64 = 235.4;
+    /// Largest coordinate of a position (m, inertial): 100 km from the origin.
+    pub const POSITION_M: f64 = 1.0e5;
+    /// Largest angular velocity of the shell (rad/s, inertial).
+    pub const OMEGA_RADPS: f64 = 200.0;
+    /// Largest contact-point speed component (m/s).
+    pub const SPEED_MPS: f64 = 100.0;
+    /// Largest component of a generalized force (N or N·m).
+    pub const FORCE_N: f64 = 1.0e5;
+    /// Largest entry of Gᵀ (m, dimensionless).
+    pub const G_ENTRY: f64 = 1.0e3;
+    /// Largest rotor thrust magnitude with ideal (unbounded) actuators (N).
+    pub const THRUST_N: f64 = 1.0e4;
+    /// Largest scenario time (s): about 116 days.
+    pub const SAMPLE_TIME_S: f64 = 1.0e7;
+    /// Largest sphere radius of a terrain query (m).
+    pub const RADIUS_M: f64 = 100.0;
+    /// Tolerance of the unit-norm check of a quaternion.
+    pub const QUATERNION_NORM: f64 = 1.0e-6;
+    /// A time stamp later than the receiver's clock by more than this is
+    /// from the future (ns): every process reads the same CLOCK_MONOTONIC,
+    /// so anything beyond scheduling jitter is a fault.
+    pub const FUTURE_NS: u64 = 1_000_000;
+    /// A message published longer ago than this is from the far past (ns):
+    /// the history of a dead publisher, a replay, a stuck driver.
+    pub const MAX_AGE_NS: u64 = 1_000_000_000;
+}
+
+/// Why a message was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Reject {
+    /// A NaN or an infinity.
+    NonFinite,
+    /// A value outside [`limits`].
+    OutOfRange,
+    /// A quaternion off unit norm.
+    NotUnitQuaternion,
+    /// A time stamp ahead of the receiver's clock.
+    FromTheFuture,
+    /// Published longer ago than [`limits::MAX_AGE_NS`].
+    TooOld,
+    /// A sequence number not above the publisher's last.
+    Repeated,
+    /// An unknown enumeration value or flag, or an inconsistent header.
+    Malformed,
+}
+
+impl Reject {
+    /// Every reason, in the order of [`Rejections::counts`].
+    pub const ALL: [Reject; 7] = [
+        Reject::NonFinite,
+        Reject::OutOfRange,
+        Reject::NotUnitQuaternion,
+        Reject::FromTheFuture,
+        Reject::TooOld,
+        Reject::Repeated,
+        Reject::Malformed,
+    ];
+
+    /// The reason's name in counters and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Reject::NonFinite => "non_finite",
+            Reject::OutOfRange => "out_of_range",
+            Reject::NotUnitQuaternion => "not_unit_quaternion",
+            Reject::FromTheFuture => "from_the_future",
+            Reject::TooOld => "too_old",
+            Reject::Repeated => "repeated",
+            Reject::Malformed => "malformed",
+        }
+    }
+
+    fn index(self) -> usize {
+        Reject::ALL
+            .iter()
+            .position(|r| *r == self)
+            .expect("every reason is listed")
+    }
+}
+
+/// Refusals counted per reason, and sequence gaps (samples lost upstream,
+/// counted but not refused: the newer sample is still good).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Rejections {
+    /// Count per reason, in the order of [`Reject::ALL`].
+    pub counts: [u64; 7],
+    /// Samples missing between consecutive sequence numbers (count).
+    pub gaps: u64,
+}
+
+impl Rejections {
+    /// Counts one refusal.
+    pub fn record(&mut self, r: Reject) {
+        self.counts[r.index()] += 1;
+    }
+
+    /// Refusals of reason `r`.
+    pub fn of(&self, r: Reject) -> u64 {
+        self.counts[r.index()]
+    }
+
+    /// All refusals.
+    pub fn total(&self) -> u64 {
+        self.counts.iter().sum()
+    }
+
+    /// (name, count) of every reason, then `("sequence_gaps", gaps)`.
+    pub fn named(&self) -> impl Iterator<Item = (&'static str, u64)> + '_ {
+        Reject::ALL
+            .iter()
+            .map(|r| (r.name(), self.of(*r)))
+            .chain(std::iter::once(("sequence_gaps", self.gaps)))
+    }
+}
+
+/// Each publisher's last sequence number, keyed by the publisher's unique
+/// id (iceoryx2's `UniquePublisherId`): a restarted publisher is a new
+/// publisher and starts again at 1; within one publisher a number not above
+/// the last is [`Reject::Repeated`], and a jump counts the numbers skipped
+/// as gaps. Fixed size, no allocation: the least recently heard of eight
+/// publishers is forgotten for a ninth.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Sequences {
+    slots: [(u128, u64, u64); 8],
+    used: usize,
+    clock: u64,
+}
+
+impl Sequences {
+    /// Checks `sequence` from `publisher`; `Ok` with the number of samples
+    /// skipped since this publisher's last (0 when consecutive or first).
+    pub fn check(&mut self, publisher: u128, sequence: u64) -> Result<u64, Reject> {
+        if sequence == 0 {
+            return Err(Reject::Malformed);
+        }
+        self.clock += 1;
+        if let Some(s) = self.slots[..self.used]
+            .iter_mut()
+            .find(|s| s.0 == publisher)
+        {
+            if sequence <= s.1 {
+                return Err(Reject::Repeated);
+            }
+            let skipped = sequence - s.1 - 1;
+            s.1 = sequence;
+            s.2 = self.clock;
+            return Ok(skipped);
+        }
+        let slot = if self.used < self.slots.len() {
+            self.used += 1;
+            self.used - 1
+        } else {
+            (0..self.slots.len())
+                .min_by_key(|i| self.slots[*i].2)
+                .expect("eight slots")
+        };
+        self.slots[slot] = (publisher, sequence, self.clock);
+        Ok(0)
+    }
+}
+
+/// One input of a receiver: its publishers' sequences and its refusals.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Inbox {
+    /// Sequence numbers per publisher.
+    pub sequences: Sequences,
+    /// Refusals and gaps.
+    pub rejections: Rejections,
+}
+
+impl Inbox {
+    /// Whether to use a message numbered `sequence` from `publisher` whose
+    /// content check gave `check`: the sequence is checked (and recorded)
+    /// first, so a refused message still advances its publisher's number;
+    /// a refusal is counted under its reason.
+    pub fn admit(&mut self, publisher: u128, sequence: u64, check: Result<(), Reject>) -> bool {
+        let verdict = self
+            .sequences
+            .check(publisher, sequence)
+            .map(|skipped| self.rejections.gaps += skipped)
+            .and(check);
+        match verdict {
+            Ok(()) => true,
+            Err(r) => {
+                self.rejections.record(r);
+                false
+            }
+        }
+    }
+
+    /// Adds this input's counts to `counters` as `input.{name}.{reason}`.
+    pub fn counters(&self, name: &str) -> impl Iterator<Item = (String, u64)> + '_ {
+        let name = name.to_string();
+        self.rejections
+            .named()
+            .map(move |(r, n)| (format!("input.{name}.{r}"), n))
+    }
+}
+
+fn finite(v: &[f64]) -> Result<(), Reject> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(Reject::NonFinite)
+    }
+}
+
+fn within(v: &[f64], bound: f64) -> Result<(), Reject> {
+    finite(v)?;
+    if v.iter().all(|x| x.abs() <= bound) {
+        Ok(())
+    } else {
+        Err(Reject::OutOfRange)
+    }
+}
+
+fn non_negative(v: &[f64]) -> Result<(), Reject> {
+    finite(v)?;
+    if v.iter().all(|x| *x >= 0.0) {
+        Ok(())
+    } else {
+        Err(Reject::OutOfRange)
+    }
+}
+
+/// A finite quaternion of unit norm within [`limits::QUATERNION_NORM`].
+pub fn quaternion(q: &[f64; 4]) -> Result<(), Reject> {
+    finite(q)?;
+    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if (n - 1.0).abs() < limits::QUATERNION_NORM {
+        Ok(())
+    } else {
+        Err(Reject::NotUnitQuaternion)
+    }
+}
+
+/// The header's time stamps against the receiver's clock `now_ns`: neither
+/// stamp later than `now_ns` + [`limits::FUTURE_NS`], the publication not
+/// older than [`limits::MAX_AGE_NS`], the origin not after the publication.
+pub fn header(h: &Header, now_ns: u64) -> Result<(), Reject> {
+    let late = now_ns.saturating_add(limits::FUTURE_NS);
+    if h.publish_ns > late || h.origin_ns > late {
+        return Err(Reject::FromTheFuture);
+    }
+    if now_ns.saturating_sub(h.publish_ns) > limits::MAX_AGE_NS {
+        return Err(Reject::TooOld);
+    }
+    if h.origin_ns > h.publish_ns.saturating_add(limits::FUTURE_NS) {
+        return Err(Reject::Malformed);
+    }
+    Ok(())
+}
+
+fn sample_time(t: f64) -> Result<(), Reject> {
+    finite(&[t])?;
+    if (0.0..=limits::SAMPLE_TIME_S).contains(&t) {
+        Ok(())
+    } else {
+        Err(Reject::OutOfRange)
+    }
+}
+
+/// An IMU sample: finite, inside the gyro and accelerometer full scale.
+pub fn imu(m: &ImuSample, now_ns: u64) -> Result<(), Reject> {
+    finite(&m.gyro)?;
+    finite(&m.accel)?;
+    sample_time(m.sample_time_s)?;
+    within(&m.gyro, limits::GYRO_RADPS)?;
+    within(&m.accel, limits::ACCEL_MPS2)?;
+    header(&m.header, now_ns)
+}
+
+/// A pose fix: finite, inside [`limits::POSITION_M`], standard deviations
+/// non-negative, a unit quaternion when it carries an orientation.
+pub fn fix(m: &PositionFix, now_ns: u64) -> Result<(), Reject> {
+    finite(&m.position)?;
+    non_negative(&[m.position_std_m, m.orientation_std_rad])?;
+    if m.has_orientation > 1 {
+        return Err(Reject::Malformed);
+    }
+    if m.has_orientation == 1 {
+        quaternion(&m.orientation)?;
+    }
+    sample_time(m.sample_time_s)?;
+    within(&m.position, limits::POSITION_M)?;
+    header(&m.header, now_ns)
+}
+
+/// A state estimate: finite, inside the ranges, a unit quaternion, known flags.
+pub fn estimate(m: &StateEstimate, now_ns: u64) -> Result<(), Reject> {
+    finite(&m.contact)?;
+    finite(&m.centre)?;
+    finite(&m.omega)?;
+    finite(&m.contact_velocity)?;
+    finite(&[m.psi])?;
+    quaternion(&m.orientation)?;
+    sample_time(m.sample_time_s)?;
+    if m.flags & !estimate_flags::ALL_VALID != 0 {
+        return Err(Reject::Malformed);
+    }
+    within(&m.contact, limits::POSITION_M)?;
+    within(&m.centre, limits::POSITION_M)?;
+    within(&m.omega, limits::OMEGA_RADPS)?;
+    within(&m.contact_velocity, limits::SPEED_MPS)?;
+    non_negative(&m.position_variance)?;
+    non_negative(&m.orientation_variance)?;
+    non_negative(&m.omega_variance)?;
+    header(&m.header, now_ns)
+}
+
+/// A wrench request: known coordinates and flags; unless it is a hold, τ
+/// and Gᵀ finite and in range and the orientation a unit quaternion.
+pub fn wrench(m: &WrenchRequest, now_ns: u64) -> Result<(), Reject> {
+    if m.coordinates != coordinates::ANGULAR_VELOCITY && m.coordinates != coordinates::CONTACT_POINT
+    {
+        return Err(Reject::Malformed);
+    }
+    if m.flags & !(wrench_flags::HOLD | wrench_flags::TERRAIN_FALLBACK) != 0 {
+        return Err(Reject::Malformed);
+    }
+    finite(&m.generalized_force)?;
+    if m.flags & wrench_flags::HOLD == 0 {
+        for row in &m.g_transpose {
+            finite(row)?;
+        }
+        quaternion(&m.orientation)?;
+        sample_time(m.sample_time_s)?;
+        for row in &m.g_transpose {
+            within(row, limits::G_ENTRY)?;
+        }
+    }
+    within(&m.generalized_force, limits::FORCE_N)?;
+    header(&m.header, now_ns)
+}
+
+/// A rotor command: every thrust finite and inside `[lower, upper]` (N),
+/// known flags.
+pub fn rotor(m: &RotorCommand, lower: f64, upper: f64, now_ns: u64) -> Result<(), Reject> {
+    finite(&m.thrust)?;
+    let known = rotor_flags::SAFE_OUTPUT
+        | rotor_flags::SATURATED
+        | rotor_flags::NORMAL_FORCE_LOW
+        | rotor_flags::SLIP_RISK
+        | rotor_flags::ITERATION_CAP;
+    if m.flags & !known != 0 {
+        return Err(Reject::Malformed);
+    }
+    if !m.thrust.iter().all(|f| (lower..=upper).contains(f)) {
+        return Err(Reject::OutOfRange);
+    }
+    header(&m.header, now_ns)
+}
+
+/// A terrain query: a finite point inside [`limits::POSITION_M`] and a
+/// positive radius up to [`limits::RADIUS_M`]. No clock check: the server
+/// answers whatever a client asks, the answer carries its own stamps.
+pub fn terrain_query(m: &TerrainQuery) -> Result<(), Reject> {
+    finite(&[m.x, m.y, m.radius])?;
+    within(&[m.x, m.y], limits::POSITION_M)?;
+    if !(m.radius > 0.0 && m.radius <= limits::RADIUS_M) {
+        return Err(Reject::OutOfRange);
+    }
+    Ok(())
+}
+
+/// A terrain answer: a known status, and a finite jet with a non-negative
+/// σ_h when the status is OK.
+pub fn terrain_answer(m: &TerrainAnswer) -> Result<(), Reject> {
+    if m.status > terrain_status::NO_DATA {
+        return Err(Reject::Malformed);
+    }
+    if m.status == terrain_status::OK {
+        finite(&m.jet)?;
+        finite(&[m.x, m.y])?;
+        if !(m.height_std_m >= 0.0) {
+            return Err(Reject::OutOfRange);
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const NOW: u64 = 50_000_000_000;
+
+    fn good_estimate() -> StateEstimate {
+        StateEstimate {
+            header: Header::new(1, NOW - 1000, NOW - 2000),
+            orientation: [1.0, 0.0, 0.0, 0.0],
+            flags: estimate_flags::ALL_VALID,
+            sample_time_s: 1.0,
+            ..StateEstimate::default()
+        }
+    }
+
+    #[test]
+    fn each_fault_is_named() {
+        let e = good_estimate();
+        assert_eq!(estimate(&e, NOW), Ok(()));
+        let mut bad = e;
+        bad.omega[1] = f64::INFINITY;
+        assert_eq!(estimate(&bad, NOW), Err(Reject::NonFinite));
+        let mut bad = e;
+        bad.contact[0] = 2.0e5;
+        assert_eq!(estimate(&bad, NOW), Err(Reject::OutOfRange));
+        let mut bad = e;
+        bad.orientation = [1.0, 0.01, 0.0, 0.0];
+        assert_eq!(estimate(&bad, NOW), Err(Reject::NotUnitQuaternion));
+        let mut bad = e;
+        bad.header.origin_ns = NOW + 2 * limits::FUTURE_NS;
+        bad.header.publish_ns = bad.header.origin_ns;
+        assert_eq!(estimate(&bad, NOW), Err(Reject::FromTheFuture));
+        let mut bad = e;
+        bad.header.publish_ns = NOW - 2 * limits::MAX_AGE_NS;
+        bad.header.origin_ns = bad.header.publish_ns;
+        assert_eq!(estimate(&bad, NOW), Err(Reject::TooOld));
+        let mut bad = e;
+        bad.flags |= 64;
+        assert_eq!(estimate(&bad, NOW), Err(Reject::Malformed));
+    }
+
+    #[test]
+    fn a_hold_needs_no_orientation_but_a_command_does() {
+        let mut w = WrenchRequest {
+            header: Header::new(1, NOW, NOW),
+            flags: wrench_flags::HOLD,
+            ..WrenchRequest::default()
+        };
+        assert_eq!(wrench(&w, NOW), Ok(()));
+        w.flags = 0;
+        assert_eq!(wrench(&w, NOW), Err(Reject::NotUnitQuaternion));
+        w.orientation = [0.0, 0.0, 0.0, 1.0];
+        assert_eq!(wrench(&w, NOW), Ok(()));
+        w.generalized_force[2] = -2.0e5;
+        assert_eq!(wrench(&w, NOW), Err(Reject::OutOfRange));
+    }
+
+    #[test]
+    fn thrusts_outside_the_bounds_are_refused() {
+        let mut c = RotorCommand {
+            header: Header::new(1, NOW, NOW),
+            thrust: [0.0, 1.0, 2.0, 3.0, 4.0, 6.0],
+            ..RotorCommand::default()
+        };
+        assert_eq!(rotor(&c, 0.0, 6.0, NOW), Ok(()));
+        c.thrust[5] = 6.000001;
+        assert_eq!(rotor(&c, 0.0, 6.0, NOW), Err(Reject::OutOfRange));
+        c.thrust[5] = f64::NAN;
+        assert_eq!(rotor(&c, 0.0, 6.0, NOW), Err(Reject::NonFinite));
+    }
+
+    #[test]
+    fn sequences_are_per_publisher() {
+        let mut s = Sequences::default();
+        assert_eq!(s.check(7, 1), Ok(0));
+        assert_eq!(s.check(7, 2), Ok(0));
+        assert_eq!(s.check(7, 2), Err(Reject::Repeated));
+        assert_eq!(s.check(7, 1), Err(Reject::Repeated));
+        assert_eq!(s.check(7, 6), Ok(3));
+        // A restarted publisher is another publisher: it starts at 1.
+        assert_eq!(s.check(9, 1), Ok(0));
+        assert_eq!(s.check(7, 7), Ok(0));
+        assert_eq!(s.check(7, 0), Err(Reject::Malformed));
+        // Eight publishers are remembered: seven more push out 9, the least
+        // recently heard, and a ninth after them the next least recent.
+        for p in 100..107 {
+            assert_eq!(s.check(p, 5), Ok(0));
+        }
+        assert_eq!(s.check(7, 8), Ok(0));
+        assert_eq!(s.check(200, 1), Ok(0));
+        assert_eq!(s.check(9, 1), Ok(0), "forgotten, so heard as new");
+        assert_eq!(s.check(7, 8), Err(Reject::Repeated), "still remembered");
+    }
+
+    #[test]
+    fn rejections_count_per_reason() {
+        let mut r = Rejections::default();
+        r.record(Reject::TooOld);
+        r.record(Reject::TooOld);
+        r.record(Reject::NonFinite);
+        r.gaps += 4;
+        assert_eq!(r.of(Reject::TooOld), 2);
+        assert_eq!(r.total(), 3);
+        let named: Vec<_> = r.named().collect();
+        assert_eq!(named.len(), 8);
+        assert!(named.contains(&("too_old", 2)));
+        assert!(named.contains(&("sequence_gaps", 4)));
+    }
+}
