@@ -218,7 +218,7 @@ fn probe_row(dep: &Deployment, o: &BenchOptions, load: &str, out: &Path, rate: u
             path.display().to_string(),
         ],
     )];
-    let (r, s) = launch(out, &children, run.duration_s, Some("probe"));
+    let (r, s) = launch(out, &children, run.duration_s, Some("probe"), None);
     r?;
     s?;
     let p = ServiceResult::read(out, "probe")?;
@@ -268,7 +268,7 @@ fn socket_row(
             )
         })
         .collect();
-    let (r, s) = launch(out, &children, run.duration_s, None);
+    let (r, s) = launch(out, &children, run.duration_s, None, None);
     r?;
     s?;
     let _ = std::fs::remove_dir_all(&dir);

@@ -156,6 +156,21 @@ pub enum Command {
         #[arg(long, default_value_t = 3600.0)]
         duration: f64,
     },
+    /// Publish rotor commands on a set's prefix (the permission test's
+    /// intruder): opens the rotor-command service as a publisher and sends
+    /// `count` commands of `thrust` N on every rotor; fails if it may not.
+    #[command(hide = true)]
+    PublishRotors {
+        /// The set's prefix.
+        #[arg(long)]
+        prefix: String,
+        /// Commands to send.
+        #[arg(long, default_value_t = 100)]
+        count: u64,
+        /// Thrust of every rotor (N).
+        #[arg(long, default_value_t = 1.0)]
+        thrust: f64,
+    },
     /// A CPU hog on one core (the benchmark's load).
     #[command(hide = true)]
     Hog {
@@ -244,6 +259,12 @@ pub struct UpArgs {
     /// Record every service of the set to this MCAP file.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// `kill -9` a process of the set at a time after the start, e.g.
+    /// `--kill controller@2.5` (repeatable; real time): the launcher
+    /// detects the death, restarts it by the deployment's `[supervisor]`
+    /// policy, and reports detection and recovery times.
+    #[arg(long, value_name = "NAME@SECONDS")]
+    pub kill: Vec<String>,
     /// Serve this fitted map (`rollo terrain fit`) instead of the analytic
     /// terrain; the plant keeps the analytic one as the true world.
     #[arg(long, value_name = "FILE.rmap")]
@@ -458,6 +479,25 @@ pub fn run(cli: Cli) -> Result<()> {
                 },
                 record: a.record.map(std::path::absolute).transpose()?,
                 quiet: false,
+                kill: a
+                    .kill
+                    .iter()
+                    .map(|k| {
+                        let (n, t) = k.split_once('@').ok_or_else(|| {
+                            anyhow::anyhow!("--kill `{k}`: expected NAME@SECONDS")
+                        })?;
+                        let t: f64 = t.parse().map_err(|_| {
+                            anyhow::anyhow!("--kill `{k}`: `{t}` is not a time in seconds")
+                        })?;
+                        if !rollo_runtime::config::PROCESSES.contains(&n) || !(t >= 0.0) {
+                            bail!(
+                                "--kill `{k}`: expected one of {} and a time ≥ 0 s",
+                                rollo_runtime::config::PROCESSES.join(", ")
+                            );
+                        }
+                        Ok((n.to_string(), t))
+                    })
+                    .collect::<Result<_>>()?,
             })?;
             Ok(())
         }
@@ -505,6 +545,31 @@ pub fn run(cli: Cli) -> Result<()> {
                 out: out.unwrap_or_else(|| sim::fresh_out_dir("soak")),
             })?;
             soak::print(&r);
+            Ok(())
+        }
+        Some(Command::PublishRotors {
+            prefix,
+            count,
+            thrust,
+        }) => {
+            use rollo_interfaces::{Header, RotorCommand, topics};
+            use rollo_runtime::clock::now_ns;
+            let node = rollo_runtime::ipc::SetNode::new(&prefix, "intruder")?;
+            let p = node.publisher::<RotorCommand>(topics::ROTORS)?;
+            let n = node.notifier(topics::ROTORS)?;
+            for k in 1..=count {
+                let now = now_ns();
+                p.send_copy(RotorCommand {
+                    header: Header::new(k, now, now),
+                    thrust: [thrust; 6],
+                    ..RotorCommand::default()
+                })
+                .map_err(|e| anyhow::anyhow!("publishing: {e:?}"))?;
+                n.notify()
+                    .map_err(|e| anyhow::anyhow!("notifying: {e:?}"))?;
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            println!("published {count} rotor commands on {prefix}");
             Ok(())
         }
         Some(Command::Hog { core }) => reference::run_hog(core),

@@ -52,6 +52,8 @@ pub struct UpOptions {
     pub record: Option<PathBuf>,
     /// Print less.
     pub quiet: bool,
+    /// `kill -9` of process `name` at `t` s after the start (real time).
+    pub kill: Vec<(String, f64)>,
 }
 
 impl UpOptions {
@@ -70,6 +72,7 @@ impl UpOptions {
             params_file: None,
             set: vec![],
             quiet: false,
+            kill: vec![],
         }
     }
 }
@@ -242,6 +245,19 @@ pub struct Report {
     pub leftover_iceoryx2_files: usize,
     /// Dead nodes whose resources were cleaned.
     pub dead_nodes_cleaned: usize,
+    /// Processes that died while the set ran, and what followed.
+    pub faults: Vec<FaultRecord>,
+    /// Restarts (count).
+    pub restarts: usize,
+    /// Inputs refused by their receivers, `process/input/reason` → count
+    /// (non-zero only; sequence gaps are counted apart, they refuse nothing).
+    pub inputs_rejected: std::collections::BTreeMap<String, u64>,
+    /// Their sum (count).
+    pub inputs_rejected_total: u64,
+    /// Samples lost upstream (sequence gaps), `process/input` → count.
+    pub sequence_gaps: std::collections::BTreeMap<String, u64>,
+    /// Messages corrupted by `[[faults]]` injection, per process (count).
+    pub faults_injected: std::collections::BTreeMap<String, u64>,
     /// The output folder.
     pub out_dir: PathBuf,
 }
@@ -250,6 +266,8 @@ struct Running {
     name: String,
     child: Child,
     stdin: Option<ChildStdin>,
+    /// A pidfd of the child (readable once it ended), or -1.
+    pidfd: i32,
 }
 
 /// A prefix no other run uses.
@@ -376,16 +394,29 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         names.push("recorder");
     }
     let done_when = (opts.lockstep && names.contains(&"plant")).then_some("plant");
-    let (result, stop_result) = launch(&out, &children, scenario.duration, done_when);
+    let supervise = (!opts.lockstep).then(|| Supervise {
+        prefix: prefix.clone(),
+        policy: run.deployment.supervisor.clone(),
+        period_ns: run.period_ns(),
+        kills: opts.kill.clone(),
+        out: out.clone(),
+    });
+    let (result, stop_result) = launch(
+        &out,
+        &children,
+        scenario.duration,
+        done_when,
+        supervise.as_ref(),
+    );
     let cleaned = rollo_runtime::ipc::cleanup_dead_nodes(&prefix).unwrap_or(0) + stale;
     let mut leftovers = rollo_runtime::ipc::leftover_files(&prefix);
     for f in &leftovers {
         let _ = std::fs::remove_file(f);
     }
     leftovers.retain(|f| f.exists());
-    result?;
+    let faults = result?;
     stop_result?;
-    let report = make_report(
+    let mut report = make_report(
         &run,
         &scenario,
         &names,
@@ -393,6 +424,8 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         leftovers.len(),
         cleaned,
     )?;
+    report.restarts = faults.iter().filter(|f| f.restarted).count();
+    report.faults = faults;
     std::fs::write(
         out.join("report.json"),
         serde_json::to_string_pretty(&report)? + "\n",
@@ -403,43 +436,201 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     Ok(report)
 }
 
+/// What the launcher does while the set runs (real time): restart dead
+/// processes by the deployment's policy, inject `kill -9`s, watch the rotor
+/// commands to time the safe output and the resumption of control.
+#[derive(Debug, Clone)]
+pub struct Supervise {
+    /// The set's prefix.
+    pub prefix: String,
+    /// The restart policy.
+    pub policy: rollo_runtime::config::SupervisorConfig,
+    /// Control period (ns).
+    pub period_ns: u64,
+    /// `kill -9` of process `name` at `t` seconds after the start.
+    pub kills: Vec<(String, f64)>,
+    /// The run folder, where a restarted plant finds its state.
+    pub out: PathBuf,
+}
+
+/// One death of a process, and what followed.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct FaultRecord {
+    /// Process name.
+    pub process: String,
+    /// Its PID.
+    pub pid: u32,
+    /// How it ended (`signal: 9 (SIGKILL)`, `exit status: 1`, …).
+    pub status: String,
+    /// When the launcher sent SIGKILL (ns, CLOCK_MONOTONIC), if it injected the death.
+    pub killed_ns: Option<u64>,
+    /// When the launcher saw it dead (ns).
+    pub detected_ns: u64,
+    /// Detection delay (µs) after the kill; `None` for a death the launcher did not cause.
+    pub detection_us: Option<f64>,
+    /// Detection delay in control periods (count, rounded up).
+    pub detection_cycles: Option<u64>,
+    /// Dead iceoryx2 nodes whose resources were removed (count).
+    pub dead_nodes_cleaned: usize,
+    /// The first rotor command with the safe output after the death: its
+    /// delay (µs) after the death (kill, or detection if not injected).
+    pub safe_output_after_us: Option<f64>,
+    /// Rotor commands with the safe output until control resumed (count).
+    pub safe_outputs: u64,
+    /// Whether it was restarted.
+    pub restarted: bool,
+    /// The new PID.
+    pub new_pid: Option<u32>,
+    /// Death to the new process's READY (µs).
+    pub restart_us: Option<f64>,
+    /// Death to the first rotor command without the safe output published
+    /// after the restart (µs): control resumed.
+    pub control_resumed_after_us: Option<f64>,
+    /// The same in control periods (count, rounded up).
+    pub control_resumed_after_cycles: Option<u64>,
+    /// When the new process was READY (ns), internal.
+    #[serde(skip)]
+    ready_ns: Option<u64>,
+}
+
+impl FaultRecord {
+    fn origin_ns(&self) -> u64 {
+        self.killed_ns.unwrap_or(self.detected_ns)
+    }
+}
+
+fn pidfd(pid: u32) -> i32 {
+    // SAFETY: pidfd_open(2) on a PID of a child we own and have not reaped;
+    // it returns a new descriptor or -1.
+    #[allow(unsafe_code)]
+    unsafe {
+        libc::syscall(libc::SYS_pidfd_open, pid as libc::pid_t, 0) as i32
+    }
+}
+
+fn close_fd(fd: i32) {
+    if fd >= 0 {
+        // SAFETY: closing a descriptor this process opened and owns.
+        #[allow(unsafe_code)]
+        unsafe {
+            libc::close(fd);
+        }
+    }
+}
+
+/// Blocks until one of `fds` is readable (a child ended) or `timeout`;
+/// returns the indices of those readable.
+fn wait_for_exit(fds: &[i32], timeout: Duration) -> Vec<usize> {
+    let mut p: Vec<libc::pollfd> = fds
+        .iter()
+        .map(|&fd| libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        })
+        .collect();
+    let ms = timeout.as_millis().min(i32::MAX as u128) as i32;
+    // SAFETY: poll(2) on an array of pollfd we own, of the length given.
+    #[allow(unsafe_code)]
+    let n = unsafe { libc::poll(p.as_mut_ptr(), p.len() as libc::nfds_t, ms) };
+    if n <= 0 {
+        return vec![];
+    }
+    p.iter()
+        .enumerate()
+        .filter(|(_, q)| q.revents != 0)
+        .map(|(i, _)| i)
+        .collect()
+}
+
+fn write_pids(out: &Path, running: &[Running]) {
+    let text: String = running
+        .iter()
+        .map(|r| format!("{} {}\n", r.name, r.child.id()))
+        .collect();
+    let tmp = out.join("pids.tmp");
+    if std::fs::write(&tmp, text).is_ok() {
+        let _ = std::fs::rename(tmp, out.join("pids"));
+    }
+}
+
+fn spawn_child(
+    exe: &Path,
+    out: &Path,
+    name: &str,
+    args: &[String],
+    ready_tx: &mpsc::Sender<(String, Result<u32, String>)>,
+    append: bool,
+) -> Result<Running> {
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .write(true)
+        .append(append)
+        .truncate(!append)
+        .open(out.join(format!("{name}.log")))?;
+    let mut child = Command::new(exe)
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::from(log.try_clone()?))
+        .spawn()
+        .with_context(|| format!("starting {name}"))?;
+    let stdout = child.stdout.take().expect("piped");
+    let stdin = child.stdin.take();
+    let tx = ready_tx.clone();
+    let n = name.to_string();
+    std::thread::spawn(move || forward(n, stdout, log, tx));
+    let fd = pidfd(child.id());
+    Ok(Running {
+        name: name.to_string(),
+        child,
+        stdin,
+        pidfd: fd,
+    })
+}
+
 /// Starts `children` (name, arguments of this executable) with their logs in
 /// `out`, waits for all to be READY, gives them a common epoch, and lets them
 /// run for `duration_s` — or, with `done_when`, until that child exits
-/// successfully — then stops them all. Returns (run result, stop result).
+/// successfully — then stops them all. With `supervise`, a process that dies
+/// is detected at once (a pidfd per child, blocking poll), its iceoryx2
+/// resources are cleaned and it is restarted by the policy. Returns (run
+/// result with the deaths seen, stop result).
 pub fn launch(
     out: &Path,
     children: &[(String, Vec<String>)],
     duration_s: f64,
     done_when: Option<&str>,
-) -> (Result<()>, Result<()>) {
+    supervise: Option<&Supervise>,
+) -> (Result<Vec<FaultRecord>>, Result<()>) {
     let exe = match std::env::current_exe().context("locating the rollo executable") {
         Ok(e) => e,
         Err(e) => return (Err(e), Ok(())),
     };
     let mut running: Vec<Running> = Vec::new();
     let (ready_tx, ready_rx) = mpsc::channel::<(String, Result<u32, String>)>();
+    let mut faults: Vec<FaultRecord> = Vec::new();
     let result = (|| -> Result<()> {
+        // First, the launcher's own node: it watches the rotor commands (safe
+        // output, resumption) and the true state (a restarted plant's state).
+        let watch = match supervise {
+            Some(s) => {
+                let node = rollo_runtime::ipc::SetNode::new(&s.prefix, "launcher")?;
+                restrict_global_counter(&s.prefix);
+                let rotors = node.recording_subscriber::<rollo_interfaces::RotorCommand>(
+                    rollo_interfaces::topics::ROTORS,
+                )?;
+                let truth = node.recording_subscriber::<rollo_interfaces::TrueState>(
+                    rollo_interfaces::topics::TRUTH,
+                )?;
+                Some((node, rotors, truth))
+            }
+            None => None,
+        };
         for (name, args) in children {
-            let log = std::fs::File::create(out.join(format!("{name}.log")))?;
-            let mut child = Command::new(&exe)
-                .args(args)
-                .stdin(Stdio::piped())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::from(log.try_clone()?))
-                .spawn()
-                .with_context(|| format!("starting {name}"))?;
-            let stdout = child.stdout.take().expect("piped");
-            let stdin = child.stdin.take();
-            let tx = ready_tx.clone();
-            let n = name.clone();
-            std::thread::spawn(move || forward(n, stdout, log, tx));
-            running.push(Running {
-                name: name.clone(),
-                child,
-                stdin,
-            });
+            running.push(spawn_child(&exe, out, name, args, &ready_tx, false)?);
         }
+        write_pids(out, &running);
         // Wait until every process says READY.
         let deadline = Instant::now() + Duration::from_secs(20);
         let mut ready = 0;
@@ -471,35 +662,206 @@ pub fn launch(
             }
         }
         // Run: until the duration passed, or the `done_when` child finished.
-        let end = Duration::from_nanos(epoch - now_ns().min(epoch))
-            + Duration::from_secs_f64(duration_s)
-            + Duration::from_millis(200);
-        let started = Instant::now();
+        let end_ns = epoch + (duration_s * 1e9) as u64 + 200_000_000;
+        let mut kills: Vec<(String, u64)> = supervise
+            .map(|s| {
+                s.kills
+                    .iter()
+                    .map(|(n, t)| (n.clone(), epoch + (t * 1e9) as u64))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let mut pending_kills: Vec<(String, u64)> = Vec::new();
+        let mut restarts: Vec<(String, u64)> = Vec::new();
+        let mut restarted: std::collections::BTreeMap<String, u32> = Default::default();
+        let mut last_truth: Option<rollo_interfaces::TrueState> = None;
         loop {
-            std::thread::sleep(Duration::from_millis(10));
+            let now = now_ns();
+            let next_event = kills
+                .iter()
+                .map(|k| k.1)
+                .chain(restarts.iter().map(|r| r.1))
+                .chain((done_when.is_none()).then_some(end_ns))
+                .min()
+                .unwrap_or(u64::MAX);
+            let timeout = Duration::from_nanos(next_event.saturating_sub(now).min(20_000_000));
+            let fds: Vec<i32> = running.iter().map(|r| r.pidfd).collect();
+            let exited = wait_for_exit(&fds, timeout);
             if terminating() {
                 return Ok(());
             }
-            for r in running.iter_mut() {
-                if let Some(status) = r.child.try_wait()? {
-                    if done_when == Some(r.name.as_str()) && status.success() {
-                        return Ok(());
+            let now = now_ns();
+            // Observe the rotor commands and the true state.
+            if let Some((_, rotors, truth)) = &watch {
+                while let Some(t) = truth.receive().context("receiving true state")? {
+                    last_truth = Some(*t);
+                }
+                while let Some(c) = rotors.receive().context("receiving rotor command")? {
+                    let safe = c.flags & rollo_interfaces::rotor_flags::SAFE_OUTPUT != 0;
+                    let at = c.header.publish_ns;
+                    for f in faults
+                        .iter_mut()
+                        .filter(|f| f.control_resumed_after_us.is_none())
+                    {
+                        if at < f.origin_ns() {
+                            continue;
+                        }
+                        if safe {
+                            f.safe_outputs += 1;
+                            f.safe_output_after_us
+                                .get_or_insert((at - f.origin_ns()) as f64 / 1e3);
+                        } else if f.ready_ns.is_some_and(|r| at > r) {
+                            let us = (at - f.origin_ns()) as f64 / 1e3;
+                            f.control_resumed_after_us = Some(us);
+                            f.control_resumed_after_cycles =
+                                supervise.map(|s| (at - f.origin_ns()).div_ceil(s.period_ns));
+                        }
                     }
+                }
+            }
+            // Deaths.
+            for i in exited {
+                let r = &mut running[i];
+                let Some(status) = r.child.try_wait()? else {
+                    continue;
+                };
+                close_fd(r.pidfd);
+                r.pidfd = -1;
+                if done_when == Some(r.name.as_str()) && status.success() {
+                    return Ok(());
+                }
+                let Some(s) = supervise else {
                     bail!(
                         "{} exited early ({status}); see {}/{}.log",
                         r.name,
                         out.display(),
                         r.name
                     );
+                };
+                let killed_ns = pending_kills
+                    .iter()
+                    .position(|k| k.0 == r.name)
+                    .map(|k| pending_kills.remove(k).1);
+                let mut f = FaultRecord {
+                    process: r.name.clone(),
+                    pid: r.child.id(),
+                    status: status.to_string(),
+                    killed_ns,
+                    detected_ns: now,
+                    ..FaultRecord::default()
+                };
+                if let Some(k) = killed_ns {
+                    f.detection_us = Some(now.saturating_sub(k) as f64 / 1e3);
+                    f.detection_cycles = Some(now.saturating_sub(k).div_ceil(s.period_ns));
+                }
+                f.dead_nodes_cleaned = rollo_runtime::ipc::cleanup_dead_nodes(&s.prefix)?;
+                let n = restarted.entry(r.name.clone()).or_default();
+                let allowed = s.policy.restart == rollo_runtime::config::RestartPolicy::OnFailure
+                    && *n < s.policy.max_restarts;
+                let name = r.name.clone();
+                faults.push(f);
+                if !allowed {
+                    bail!(
+                        "{name} died ({status}) and the restart policy ({:?}, {} restarts of at most {}) does not restart it; the set was stopped (see {}/{name}.log)",
+                        s.policy.restart,
+                        n,
+                        s.policy.max_restarts,
+                        out.display()
+                    );
+                }
+                *n += 1;
+                restarts.push((name, now + s.policy.restart_delay_ms * 1_000_000));
+            }
+            // Restarts due.
+            let now = now_ns();
+            let (due, later): (Vec<_>, Vec<_>) = restarts.into_iter().partition(|r| r.1 <= now);
+            restarts = later;
+            for (name, _) in due {
+                let s = supervise.expect("restarts only when supervising");
+                if name == "plant"
+                    && let Some(t) = &last_truth
+                {
+                    let resume = rollo_plant::Resume::of(t);
+                    std::fs::write(
+                        rollo_plant::Resume::path(&s.out),
+                        serde_json::to_string(&resume)?,
+                    )?;
+                }
+                let args = &children
+                    .iter()
+                    .find(|c| c.0 == name)
+                    .expect("a child of the set")
+                    .1;
+                let i = running
+                    .iter()
+                    .position(|r| r.name == name)
+                    .expect("running");
+                running[i] = spawn_child(&exe, out, &name, args, &ready_tx, true)?;
+                write_pids(out, &running);
+                let deadline = Instant::now() + Duration::from_secs(20);
+                loop {
+                    match ready_rx.recv_timeout(deadline.saturating_duration_since(Instant::now()))
+                    {
+                        Ok((n, Ok(pid))) if n == name => {
+                            let ready = now_ns();
+                            if let Some(f) = faults.iter_mut().rev().find(|f| f.process == name) {
+                                f.restarted = true;
+                                f.new_pid = Some(pid);
+                                f.ready_ns = Some(ready);
+                                f.restart_us = Some((ready - f.detected_ns) as f64 / 1e3);
+                            }
+                            break;
+                        }
+                        Ok((n, Err(e))) if n == name => bail!("restarting {name}: {e}"),
+                        Ok(_) => continue,
+                        Err(_) => bail!("restarting {name}: not ready within 20 s"),
+                    }
+                }
+                let r = &mut running[i];
+                if let Some(stdin) = r.stdin.as_mut() {
+                    writeln!(stdin, "START {epoch}")
+                        .with_context(|| format!("starting {}", r.name))?;
+                    stdin.flush()?;
                 }
             }
-            if done_when.is_none() && started.elapsed() >= end {
+            // Kills due.
+            let now = now_ns();
+            let (due, later): (Vec<_>, Vec<_>) = kills.into_iter().partition(|k| k.1 <= now);
+            kills = later;
+            for (name, _) in due {
+                let Some(r) = running.iter().find(|r| r.name == name) else {
+                    bail!("--kill {name}: no such process in the set");
+                };
+                let t = now_ns();
+                // SAFETY: kill(2) on the PID of a child we own and have not reaped.
+                #[allow(unsafe_code)]
+                unsafe {
+                    libc::kill(r.child.id() as libc::pid_t, libc::SIGKILL);
+                }
+                pending_kills.push((name, t));
+            }
+            if done_when.is_none() && now_ns() >= end_ns {
                 return Ok(());
             }
         }
     })();
     let stop_result = stop_all(&mut running);
-    (result, stop_result)
+    for r in &running {
+        close_fd(r.pidfd);
+    }
+    (result.map(|()| faults), stop_result)
+}
+
+/// iceoryx2 creates its node counter (`…node.…global_mgmt`, 16 bytes)
+/// readable and writable by everyone, so that processes of different users
+/// may share a domain; the set's domain is its own user's: make it owner-only.
+fn restrict_global_counter(prefix: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    for f in rollo_runtime::ipc::leftover_files(prefix) {
+        if f.to_string_lossy().ends_with(".global_mgmt") {
+            let _ = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600));
+        }
+    }
 }
 
 fn forward(
@@ -635,6 +997,14 @@ fn make_report(
         })
         .collect();
     let _ = wall_s;
+    let (mut inputs_rejected, mut sequence_gaps, mut faults_injected) =
+        (Default::default(), Default::default(), Default::default());
+    input_counts(
+        &results,
+        &mut inputs_rejected,
+        &mut sequence_gaps,
+        &mut faults_injected,
+    );
     Ok(Report {
         scenario: run.scenario_name.clone(),
         lockstep: run.lockstep,
@@ -689,8 +1059,45 @@ fn make_report(
         without: without.to_vec(),
         leftover_iceoryx2_files: leftovers,
         dead_nodes_cleaned: cleaned,
+        faults: vec![],
+        restarts: 0,
+        inputs_rejected_total: inputs_rejected.values().sum(),
+        inputs_rejected,
+        sequence_gaps,
+        faults_injected,
         out_dir: out.clone(),
     })
+}
+
+/// The refusals, gaps and injections in the processes' counters
+/// (`input.{input}.{reason}`, `faults_injected`).
+fn input_counts(
+    results: &[ServiceResult],
+    rejected: &mut std::collections::BTreeMap<String, u64>,
+    gaps: &mut std::collections::BTreeMap<String, u64>,
+    injected: &mut std::collections::BTreeMap<String, u64>,
+) {
+    for r in results {
+        for (k, &v) in &r.counters {
+            if k == "faults_injected" && v > 0 {
+                injected.insert(r.name.clone(), v);
+            }
+            let Some(rest) = k.strip_prefix("input.") else {
+                continue;
+            };
+            let Some((input, reason)) = rest.split_once('.') else {
+                continue;
+            };
+            if v == 0 {
+                continue;
+            }
+            if reason == "sequence_gaps" {
+                gaps.insert(format!("{}/{input}", r.name), v);
+            } else {
+                rejected.insert(format!("{}/{input}/{reason}", r.name), v);
+            }
+        }
+    }
 }
 
 /// Prints the report for a person: each latency against the period.
@@ -767,6 +1174,31 @@ pub fn print_report(r: &Report) {
     }
     if !r.without.is_empty() {
         println!("  left out: {}", r.without.join(", "));
+    }
+    if r.inputs_rejected_total > 0 {
+        let list: Vec<String> = r
+            .inputs_rejected
+            .iter()
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        println!(
+            "  inputs refused: {} ({})",
+            r.inputs_rejected_total,
+            list.join(", ")
+        );
+    }
+    for f in &r.faults {
+        let us = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.0} µs", v));
+        println!(
+            "  {} (pid {}) died: {}; detected after {}, safe output after {}, restarted {}, control resumed after {}",
+            f.process,
+            f.pid,
+            f.status,
+            us(f.detection_us),
+            us(f.safe_output_after_us),
+            if f.restarted { "yes" } else { "no" },
+            us(f.control_resumed_after_us)
+        );
     }
     println!("  iceoryx2 files left: {}", r.leftover_iceoryx2_files);
     println!(

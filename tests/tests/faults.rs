@@ -1,0 +1,466 @@
+//! Faults and bad input: a process killed, data corrupted on every input,
+//! a process of another user trying to command the rotors. Real processes,
+//! spawned by the real launcher, each set under its own prefix.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{ROLLO, ok, rollo};
+use serde_json::Value;
+
+/// Real-time sets run one at a time: two at once on two cores starve each
+/// other and the timing figures below would be the machine's, not the set's.
+static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn lock() -> std::sync::MutexGuard<'static, ()> {
+    REAL_TIME.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+fn report(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).expect("report"))
+        .expect("json")
+}
+
+fn pids(dir: &Path) -> BTreeMap<String, u32> {
+    std::fs::read_to_string(dir.join("pids"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| {
+            let (n, p) = l.split_once(' ')?;
+            Some((n.to_string(), p.parse().ok()?))
+        })
+        .collect()
+}
+
+fn now_ns() -> u64 {
+    rollo_runtime::clock::now_ns()
+}
+
+/// Columns `f_1`..`f_6` of the plant's trajectory (N), every row.
+fn thrusts(dir: &Path) -> Vec<[f64; 6]> {
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).expect("trajectory");
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let cols: Vec<usize> = (1..=6)
+        .map(|k| {
+            head.iter()
+                .position(|h| *h == format!("f_{k}"))
+                .expect("thrust column")
+        })
+        .collect();
+    lines
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().expect("number")).collect();
+            [0, 1, 2, 3, 4, 5].map(|k| v[cols[k]])
+        })
+        .collect()
+}
+
+/// Nothing of `prefix` left under /dev/shm or the iceoryx2 root.
+fn assert_clean(prefix: &str) {
+    let left = rollo_runtime::ipc::leftover_files(prefix);
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+/// Every process of the set killed with SIGKILL in turn while the set runs
+/// in real time — four by the launcher's `--kill`, the estimator by this
+/// test from outside — is detected within a bounded time, its iceoryx2
+/// node cleaned, the others go to their safe behaviour, it is restarted,
+/// and control resumes.
+#[test]
+fn every_process_killed_is_detected_restarted_and_control_resumes() {
+    let _g = lock();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let prefix = format!("rollo-kill-{}", std::process::id());
+    let mut up = Command::new(ROLLO)
+        .args([
+            "up",
+            "--duration",
+            "11",
+            "--prefix",
+            &prefix,
+            "--kill",
+            "plant@2",
+            "--kill",
+            "controller@4",
+            "--kill",
+            "terrain-map@8",
+            "--kill",
+            "allocator@9.5",
+            "--out",
+        ])
+        .arg(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rollo up");
+    // The estimator, from outside, 6 s into the run (the set starts within
+    // a second or two; the pids file names every process once it is up).
+    let started = Instant::now();
+    let estimator = loop {
+        if let Some(p) = pids(dir.path()).get("estimator") {
+            break *p;
+        }
+        assert!(started.elapsed() < Duration::from_secs(30), "no pids file");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_secs(6).saturating_sub(started.elapsed()));
+    let killed_ns = now_ns();
+    let status = Command::new("kill")
+        .args(["-9", &estimator.to_string()])
+        .status()
+        .expect("kill");
+    assert!(status.success());
+    let out = up.wait_with_output().expect("rollo up");
+    ok(&out);
+    let r = report(dir.path());
+    let period_ns = r["period_us"].as_u64().unwrap() * 1000;
+    let faults = r["faults"].as_array().expect("faults");
+    let names: Vec<&str> = faults
+        .iter()
+        .map(|f| f["process"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "plant",
+            "controller",
+            "estimator",
+            "terrain-map",
+            "allocator"
+        ],
+        "{faults:#?}"
+    );
+    for f in faults {
+        let name = f["process"].as_str().unwrap();
+        assert!(f["status"].as_str().unwrap().contains("9"), "{f}");
+        // Detection: the launcher holds a pidfd of every child and blocks
+        // in poll(2) on them, so it wakes when the kernel has torn the
+        // process down. Bounded by 100 periods on this shared machine
+        // (measured 2–18 ms; the plant's locked memory takes longest).
+        let detection_ns = match f["killed_ns"].as_u64() {
+            Some(k) => f["detected_ns"].as_u64().unwrap() - k,
+            None => f["detected_ns"].as_u64().unwrap() - killed_ns,
+        };
+        assert!(
+            detection_ns <= 100 * period_ns,
+            "{name}: detected after {detection_ns} ns"
+        );
+        assert!(
+            f["dead_nodes_cleaned"].as_u64().unwrap() >= 1,
+            "{name}: its iceoryx2 node was not cleaned: {f}"
+        );
+        assert_eq!(f["restarted"], true, "{name}: {f}");
+        // Control resumed: a rotor command without the safe output after
+        // the new process was ready.
+        let resumed = f["control_resumed_after_us"].as_f64();
+        assert!(
+            resumed.is_some_and(|us| us < 2.0e6),
+            "{name}: control did not resume within 2 s: {f}"
+        );
+        // Safe behaviour while it was down: every process but the
+        // allocator leaves the chain to publish the safe output (the
+        // allocator's own death stops the rotor commands: see below).
+        if name != "allocator" {
+            assert!(
+                f["safe_outputs"].as_u64().unwrap() >= 1,
+                "{name}: no safe output while it was down: {f}"
+            );
+        }
+    }
+    // The allocator died last: the plant (the rotors' driver) saw the
+    // commands go stale and fell to the failsafe thrust.
+    let plant = r["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "plant")
+        .unwrap();
+    assert!(
+        plant["counters"]["failsafe_ticks"].as_u64().unwrap() >= 1,
+        "{plant}"
+    );
+    assert!(plant["counters"]["resumed_ticks"].as_u64().unwrap() >= 1);
+    assert_eq!(r["restarts"], 5);
+    // Nothing non-finite reached the rotors.
+    assert!(thrusts(dir.path()).iter().flatten().all(|f| f.is_finite()));
+    assert_eq!(r["leftover_iceoryx2_files"], 0);
+    assert_clean(&prefix);
+}
+
+/// With `supervisor.restart = "never"`, a death stops the set, which says
+/// who died and why, and leaves nothing behind.
+#[test]
+fn without_restarts_a_death_stops_the_set_cleanly() {
+    let _g = lock();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let prefix = format!("rollo-never-{}", std::process::id());
+    let o = rollo(&[
+        "up",
+        "--duration",
+        "4",
+        "--prefix",
+        &prefix,
+        "--set",
+        "supervisor.restart=\"never\"",
+        "--kill",
+        "allocator@1",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("allocator died") && err.contains("Never"),
+        "{err}"
+    );
+    assert_clean(&prefix);
+}
+
+/// Every kind of bad data on every input of the set, injected into the
+/// real streams by the publishers' `[[faults]]`: each receiver refuses
+/// and counts every one, the counts reach the report, and no rotor
+/// command outside the rotors' bounds or non-finite is ever applied.
+#[test]
+fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
+    let _g = lock();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let prefix = format!("rollo-bad-{}", std::process::id());
+    let kinds: &[(&str, &[&str])] = &[
+        (
+            "sensors/imu",
+            &[
+                "nan",
+                "infinity",
+                "out-of-range",
+                "future",
+                "past",
+                "repeat",
+                "gap",
+            ],
+        ),
+        (
+            "sensors/position",
+            &[
+                "nan",
+                "infinity",
+                "out-of-range",
+                "quaternion",
+                "future",
+                "past",
+                "repeat",
+                "gap",
+            ],
+        ),
+        (
+            "state/estimate",
+            &[
+                "nan",
+                "infinity",
+                "out-of-range",
+                "quaternion",
+                "future",
+                "past",
+                "repeat",
+                "gap",
+            ],
+        ),
+        (
+            "control/wrench",
+            &[
+                "nan",
+                "infinity",
+                "out-of-range",
+                "quaternion",
+                "future",
+                "past",
+                "repeat",
+                "gap",
+            ],
+        ),
+        (
+            "actuators/rotors",
+            &[
+                "nan",
+                "infinity",
+                "out-of-range",
+                "future",
+                "past",
+                "repeat",
+                "gap",
+            ],
+        ),
+    ];
+    const COUNT: u64 = 3;
+    let mut entries = Vec::new();
+    let mut t = 1.0;
+    for (topic, ks) in kinds {
+        for k in *ks {
+            entries.push(format!(
+                "{{topic=\"{topic}\",kind=\"{k}\",at_s={t:.2},count={COUNT}}}"
+            ));
+            t += 0.05;
+        }
+    }
+    let faults = format!("faults=[{}]", entries.join(","));
+    let o = rollo(&[
+        "up",
+        "--duration",
+        "5",
+        "--prefix",
+        &prefix,
+        "--param",
+        "actuators=\"bounded\"",
+        "--set",
+        &faults,
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    ok(&o);
+    let r = report(dir.path());
+    let injected: u64 = r["faults_injected"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    let tried = entries.len() as u64 * COUNT;
+    assert_eq!(injected, tried, "{}", r["faults_injected"]);
+    let rejected = |key: &str| r["inputs_rejected"][key].as_u64().unwrap_or(0);
+    let gaps = |key: &str| r["sequence_gaps"][key].as_u64().unwrap_or(0);
+    // (receiver/input, topic): every fault on the topic is seen there.
+    let receivers = [
+        ("estimator/imu", "sensors/imu"),
+        ("estimator/position", "sensors/position"),
+        ("controller/estimate", "state/estimate"),
+        ("allocator/wrench", "control/wrench"),
+        ("plant/rotors", "actuators/rotors"),
+    ];
+    let reason = |kind: &str| match kind {
+        "nan" | "infinity" => "non_finite",
+        "out-of-range" => "out_of_range",
+        "quaternion" => "not_unit_quaternion",
+        "future" => "from_the_future",
+        "past" => "too_old",
+        "repeat" => "repeated",
+        other => panic!("{other}"),
+    };
+    let mut refused_total = 0;
+    for (input, topic) in receivers {
+        let ks = kinds.iter().find(|k| k.0 == topic).unwrap().1;
+        let mut want: BTreeMap<&str, u64> = BTreeMap::new();
+        for k in ks.iter().filter(|k| **k != "gap") {
+            *want.entry(reason(k)).or_default() += COUNT;
+        }
+        // A sample the receiver's buffer overflowed before it looked is
+        // lost (a gap), not refused: refusals are exact when nothing was
+        // lost, and never more than injected.
+        let lost = gaps(input).saturating_sub(COUNT);
+        for (why, n) in want {
+            let got = rejected(&format!("{input}/{why}"));
+            refused_total += got;
+            assert!(
+                got <= n && got + lost >= n,
+                "{input}/{why}: {got} refused of {n} injected ({lost} lost); {}",
+                r["inputs_rejected"]
+            );
+        }
+        assert!(
+            gaps(input) >= COUNT,
+            "{input}: the {COUNT} skipped numbers are counted: {}",
+            r["sequence_gaps"]
+        );
+    }
+    assert!(refused_total > 0);
+    assert!(r["inputs_rejected_total"].as_u64().unwrap() >= refused_total);
+    // The refusals are in the diagnostics too (controller and allocator
+    // publish them; the report's counters come from the same counts).
+    // No thrust outside the rotors' bounds (MODEL.md's 0–6 N) was applied.
+    let applied = thrusts(dir.path());
+    assert!(applied.len() > 400);
+    for f in applied.iter().flatten() {
+        assert!(
+            f.is_finite() && (0.0..=6.0).contains(f),
+            "thrust {f} N applied"
+        );
+    }
+    assert_clean(&prefix);
+}
+
+/// The set's shared memory is its user's only: every file of its prefix
+/// under /dev/shm and the iceoryx2 root is owner-only, and a process of
+/// another user (nobody) cannot open the rotor-command service to
+/// publish, while the same program as the set's user can.
+#[test]
+fn another_user_cannot_publish_rotor_commands() {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let uid = std::fs::metadata("/proc/self").expect("/proc/self").uid();
+    if uid != 0 {
+        eprintln!("skipped: running a process as another user needs root");
+        return;
+    }
+    let _g = lock();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let prefix = format!("rollo-perm-{}", std::process::id());
+    let up = Command::new(ROLLO)
+        .args(["up", "--duration", "5", "--prefix", &prefix, "--out"])
+        .arg(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rollo up");
+    let started = Instant::now();
+    while pids(dir.path()).len() < 5 {
+        assert!(started.elapsed() < Duration::from_secs(30), "no pids file");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    // Every file of the set is its user's only.
+    let files = rollo_runtime::ipc::leftover_files(&prefix);
+    assert!(files.len() > 20, "{files:?}");
+    for f in &files {
+        let m = std::fs::metadata(f).expect("metadata");
+        assert_eq!(
+            m.permissions().mode() & 0o077,
+            0,
+            "{} is open to others: {:o}",
+            f.display(),
+            m.permissions().mode()
+        );
+        assert_eq!(m.uid(), uid, "{}", f.display());
+    }
+    // The intruder: the same binary, copied where nobody may run it.
+    let bin = tempfile::tempdir().expect("tempdir");
+    std::fs::set_permissions(bin.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let exe = bin.path().join("rollo");
+    std::fs::copy(ROLLO, &exe).expect("copy");
+    std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
+    use std::os::unix::process::CommandExt;
+    let intruder = Command::new(&exe)
+        .args(["publish-rotors", "--prefix", &prefix, "--count", "10"])
+        .uid(65534)
+        .gid(65534)
+        .current_dir(bin.path())
+        .env("HOME", bin.path())
+        .output()
+        .expect("run as nobody");
+    assert!(
+        !intruder.status.success(),
+        "nobody published rotor commands: {}",
+        String::from_utf8_lossy(&intruder.stdout)
+    );
+    // The same program as the set's user can: the refusal above is the
+    // permissions', not a broken intruder.
+    let owner = Command::new(&exe)
+        .args(["publish-rotors", "--prefix", &prefix, "--count", "1"])
+        .output()
+        .expect("run as owner");
+    ok(&owner);
+    let out = up.wait_with_output().expect("rollo up");
+    ok(&out);
+    assert_clean(&prefix);
+}
