@@ -141,6 +141,32 @@ impl Scenario {
     /// The names [`Scenario::by_name`] knows.
     pub const NAMES: [&'static str; 2] = ["paper-angular-velocity", "paper-trajectory"];
 
+    /// Whether the sphere can roll where the scenario sends it: at the
+    /// initial contact point and, for the trajectory law, at every point of
+    /// the reference path (sampled every 10 ms over the run) the terrain
+    /// must have a jet and touch the sphere at one point (1 − Rκ above the
+    /// margin). The error says where and why not.
+    pub fn check_rollable(&self) -> Result<(), String> {
+        let at = |x: f64, y: f64, what: &str| -> Result<(), String> {
+            let jet = crate::terrain::Terrain::jet(&self.terrain, x, y)
+                .map_err(|e| format!("{what}: {e}"))?;
+            ContactGeometry::new(x, y, &jet, self.body.radius, self.concavity_margin)
+                .map(|_| ())
+                .map_err(|e| format!("{what}: {e}"))
+        };
+        let c = self.initial_contact;
+        at(c.x, c.y, "the initial contact point")?;
+        if let Law::Trajectory { reference, .. } = &self.law {
+            let n = (self.duration / 0.01).ceil() as usize;
+            for k in 0..=n {
+                let t = (k as f64 * 0.01).min(self.duration);
+                let p = crate::control::TrajectoryReference::at(reference, t).theta;
+                at(p.x, p.y, &format!("the reference path at t = {t:.2} s"))?;
+            }
+        }
+        Ok(())
+    }
+
     /// The initial plant state (ψ₀ = 0).
     pub fn initial_state(&self) -> Result<PlantState, PlantError> {
         let c = self.initial_contact;

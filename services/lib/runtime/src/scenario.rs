@@ -495,7 +495,7 @@ impl ScenarioConfig {
             other => bail!("key `actuators`: `{other}` is not known; use `ideal` or `bounded`"),
         };
         let [r, p, y] = self.orientation0;
-        Ok(Scenario {
+        let scenario = Scenario {
             name: name.into(),
             body,
             terrain: build_terrain(&self.terrain)?,
@@ -508,7 +508,14 @@ impl ScenarioConfig {
             concavity_margin: self.concavity_margin,
             rotors,
             actuation,
-        })
+        };
+        scenario.check_rollable().map_err(|e| {
+            anyhow::anyhow!(
+                "keys `terrain`, `radius`, `x0`, `y0`, `reference`: the sphere (radius {} m) cannot roll there: {e}",
+                self.radius
+            )
+        })?;
+        Ok(scenario)
     }
 
     /// Applies overrides: first the TOML file `file` (if any), then each
@@ -525,9 +532,17 @@ impl ScenarioConfig {
             for (k, v) in over {
                 table.insert(k, v);
             }
-            let cfg: Self = toml::Value::Table(table.clone())
-                .try_into()
-                .map_err(|e| anyhow!("parameter file {}: {e}", path.display()))?;
+            let cfg: Self = toml::Value::Table(table.clone()).try_into().map_err(|e| {
+                // The merged table has no positions: find the line of the
+                // key the error names in the file itself.
+                let msg = e.to_string();
+                let line = msg
+                    .split('`')
+                    .nth(1)
+                    .and_then(|key| line_of_key(&text, key))
+                    .map_or(String::new(), |l| format!(", line {l}"));
+                anyhow!("parameter file {}{line}: {e}", path.display())
+            })?;
             table = toml::Table::try_from(&cfg)?;
         }
         for pair in pairs {
@@ -770,4 +785,17 @@ mod tests {
             .to_string();
         assert!(err.contains("p.toml") && err.contains("line 1"), "{err}");
     }
+}
+
+/// The 1-based line of `text` where `key` is assigned (`key = …`, also
+/// inside inline tables) or opens a table (`[key]`).
+fn line_of_key(text: &str, key: &str) -> Option<usize> {
+    text.lines()
+        .position(|l| {
+            let l = l.trim_start();
+            l.starts_with(&format!("[{key}]"))
+                || l.split([',', '{'])
+                    .any(|part| part.trim_start().split(['=', ' ']).next() == Some(key))
+        })
+        .map(|i| i + 1)
 }

@@ -1,0 +1,194 @@
+//! Bad configuration and files are refused at start, with a message that
+//! names the file, the key (or line) and the reason, and nothing is left
+//! behind.
+
+mod common;
+
+use common::rollo;
+
+/// Runs `rollo args…`, expects a refusal, and returns its message.
+fn refused(args: &[&str]) -> String {
+    let o = rollo(args);
+    assert!(
+        !o.status.success(),
+        "accepted: {args:?}\n{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn assert_names(msg: &str, parts: &[&str]) {
+    for p in parts {
+        assert!(msg.contains(p), "`{p}` not named in:\n{msg}");
+    }
+}
+
+/// A deployment file with `text`, run with `rollo up`: refused naming the
+/// file and `parts`; no iceoryx2 file of its prefix left.
+fn deployment_refused(text: &str, parts: &[&str]) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("deploy.toml");
+    std::fs::write(&file, text).expect("write");
+    let prefix = format!("rollo-cfg-{}-{}", std::process::id(), text.len());
+    let msg = refused(&[
+        "up",
+        "--duration",
+        "1",
+        "--config",
+        file.to_str().unwrap(),
+        "--prefix",
+        &prefix,
+        "--out",
+        dir.path().join("run").to_str().unwrap(),
+    ]);
+    assert_names(&msg, &[file.to_str().unwrap()]);
+    assert_names(&msg, parts);
+    assert!(rollo_runtime::ipc::leftover_files(&prefix).is_empty());
+}
+
+#[test]
+fn unknown_keys_are_refused_with_file_line_and_key() {
+    deployment_refused(
+        "period_us = 1000\n[controller]\nphse_us = 1\n",
+        &["line 3", "phse_us"],
+    );
+    deployment_refused(
+        "[supervisor]\nrestart = \"sometimes\"\n",
+        &["line 2", "sometimes"],
+    );
+}
+
+#[test]
+fn missing_values_are_refused_with_the_field() {
+    deployment_refused(
+        "[[faults]]\ntopic = \"sensors/imu\"\nkind = \"nan\"\nat_s = 1.0\n",
+        &["line 1", "missing field `count`"],
+    );
+    deployment_refused(
+        "[rotors]\narm = 0.15\ntilt_deg = 30\ntorque_coefficient = 0.016\nthrust_min = 0\n",
+        &["missing field `thrust_max`"],
+    );
+    deployment_refused(
+        "[terrain_map]\nsource = \"map\"\n",
+        &["terrain_map.map_file", "needed"],
+    );
+}
+
+#[test]
+fn out_of_range_and_mistyped_values_are_refused_with_the_key() {
+    deployment_refused("period_us = 5\n", &["period_us", "outside"]);
+    deployment_refused(
+        "[processes.controller]\npriority = 120\n",
+        &["processes.controller.priority", "0–99"],
+    );
+    deployment_refused("period_us = \"fast\"\n", &["line 1", "period_us"]);
+    deployment_refused(
+        "[allocator]\nstale_wrench_cycles = 0\n",
+        &["allocator.stale_wrench_cycles", "at least 1"],
+    );
+    deployment_refused(
+        "[plant]\nfix_rate_hz = 300\n",
+        &["plant.fix_rate_hz", "divide"],
+    );
+    deployment_refused(
+        "[[faults]]\ntopic = \"diagnostics\"\nkind = \"nan\"\nat_s = 1.0\ncount = 2\n",
+        &["faults[0].topic", "no fault injection"],
+    );
+}
+
+#[test]
+fn a_rotor_geometry_without_full_rank_is_refused() {
+    deployment_refused(
+        "[rotors]\narm = 0.15\ntilt_deg = 0\ntorque_coefficient = 0.016\nthrust_min = 0\nthrust_max = 6\n",
+        &["rotors", "rank"],
+    );
+    // The scenario's own geometry keys too.
+    let msg = refused(&[
+        "up",
+        "--lockstep",
+        "--duration",
+        "0.1",
+        "--param",
+        "rotor_tilt_deg=0",
+    ]);
+    assert_names(&msg, &["rotor_tilt_deg", "rank"]);
+}
+
+#[test]
+fn a_terrain_the_sphere_cannot_roll_on_is_refused_at_start() {
+    // The crater's curvature radius is 0.77 m at the start: a 3 m sphere
+    // touches it at more than one point.
+    let msg = refused(&[
+        "up",
+        "--lockstep",
+        "--scenario",
+        "paper-angular-velocity",
+        "--param",
+        "radius=3",
+    ]);
+    assert_names(&msg, &["radius", "cannot roll", "too concave", "1 − Rκ"]);
+    // A reference path that crosses a narrow bump, for the trajectory law.
+    let msg = refused(&[
+        "sim",
+        "--param",
+        "terrain={kind=\"gaussian-bumps\",bumps=[{x0=0.0,y0=5.0,amplitude=2.0,width=0.3}]}",
+        "--out",
+        tempfile::tempdir().unwrap().path().to_str().unwrap(),
+    ]);
+    assert_names(&msg, &["cannot roll", "reference path at t = "]);
+}
+
+#[test]
+fn a_missing_map_file_is_refused_naming_it() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let missing = dir.path().join("nowhere.rmap");
+    let prefix = format!("rollo-nomap-{}", std::process::id());
+    let msg = refused(&[
+        "up",
+        "--duration",
+        "1",
+        "--terrain-map",
+        missing.to_str().unwrap(),
+        "--prefix",
+        &prefix,
+        "--out",
+        dir.path().join("run").to_str().unwrap(),
+    ]);
+    assert_names(
+        &msg,
+        &[
+            "terrain_map.map_file",
+            missing.to_str().unwrap(),
+            "No such file",
+        ],
+    );
+    assert!(rollo_runtime::ipc::leftover_files(&prefix).is_empty());
+}
+
+#[test]
+fn bad_scenario_files_and_clouds_name_the_file_and_line() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let params = dir.path().join("params.toml");
+    std::fs::write(&params, "mass = 1.0\nmas = 2.0\n").unwrap();
+    let msg = refused(&[
+        "up",
+        "--lockstep",
+        "--params-file",
+        params.to_str().unwrap(),
+    ]);
+    assert_names(&msg, &[params.to_str().unwrap(), "line 2", "mas"]);
+    let cloud = dir.path().join("cloud.xyz");
+    std::fs::write(&cloud, "0 0 0\n1 0 0.1\n1 1 zero\n").unwrap();
+    let msg = refused(&[
+        "terrain",
+        "fit",
+        cloud.to_str().unwrap(),
+        "--out",
+        dir.path().join("m.rmap").to_str().unwrap(),
+    ]);
+    assert_names(&msg, &[cloud.to_str().unwrap(), "line 3"]);
+    let run = dir.path().join("run.toml");
+    std::fs::write(&run, "prefix = \"x\"\n").unwrap();
+    let msg = refused(&["service", "controller", "--run", run.to_str().unwrap()]);
+    assert_names(&msg, &[run.to_str().unwrap(), "missing field"]);
+}
