@@ -67,14 +67,20 @@ pub fn read_cloud(path: &Path) -> Result<Cloud, ReadError> {
         path: path.to_path_buf(),
         cause,
     })?;
+    parse_cloud(path, &bytes)
+}
+
+/// Parses the bytes of a cloud file, the format chosen by the extension of
+/// `path` (which the errors name).
+pub fn parse_cloud(path: &Path, bytes: &[u8]) -> Result<Cloud, ReadError> {
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
     match ext.as_deref() {
-        Some("ply") => parse_ply(path, &bytes),
-        Some("pcd") => parse_pcd(path, &bytes),
-        Some("xyz" | "csv" | "txt") => parse_xyz(path, &bytes),
+        Some("ply") => parse_ply(path, bytes),
+        Some("pcd") => parse_pcd(path, bytes),
+        Some("xyz" | "csv" | "txt") => parse_xyz(path, bytes),
         _ => Err(ReadError::UnknownFormat {
             path: path.to_path_buf(),
         }),

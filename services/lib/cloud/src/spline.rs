@@ -788,6 +788,11 @@ impl SplineMap {
             path: path.to_path_buf(),
             cause,
         })?;
+        Self::from_bytes(path, &b)
+    }
+
+    /// Parses the bytes of a map file (`path` is named in the errors).
+    pub fn from_bytes(path: &Path, b: &[u8]) -> Result<Self, MapFileError> {
         let bad = |offset: usize, message: String| MapFileError::Bad {
             path: path.to_path_buf(),
             offset,

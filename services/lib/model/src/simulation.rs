@@ -143,7 +143,7 @@ impl Scenario {
 
     /// Whether the sphere can roll where the scenario sends it: at the
     /// initial contact point and, for the trajectory law, at every point of
-    /// the reference path (sampled every 10 ms over the run) the terrain
+    /// the reference path (sampled every 10 ms over the run, at most 100 001 points) the terrain
     /// must have a jet and touch the sphere at one point (1 − Rκ above the
     /// margin). The error says where and why not.
     pub fn check_rollable(&self) -> Result<(), String> {
@@ -157,9 +157,11 @@ impl Scenario {
         let c = self.initial_contact;
         at(c.x, c.y, "the initial contact point")?;
         if let Law::Trajectory { reference, .. } = &self.law {
-            let n = (self.duration / 0.01).ceil() as usize;
+            // Every 10 ms, or 100 000 points over a longer run.
+            let dt = (self.duration / 1e5).max(0.01);
+            let n = (self.duration / dt).ceil() as usize;
             for k in 0..=n {
-                let t = (k as f64 * 0.01).min(self.duration);
+                let t = (k as f64 * dt).min(self.duration);
                 let p = crate::control::TrajectoryReference::at(reference, t).theta;
                 at(p.x, p.y, &format!("the reference path at t = {t:.2} s"))?;
             }
