@@ -305,6 +305,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let imu_listener = node.listener(topics::IMU)?;
     let est_pub = node.publisher::<StateEstimate>(topics::ESTIMATE)?;
     let est_notify = node.notifier(topics::ESTIMATE)?;
+    let diag_pub = node.publisher::<rollo_interfaces::Diagnostics>(topics::DIAGNOSTICS)?;
     let ec = &cfg.deployment.estimator;
     let mut filter = match ec.filter {
         EstimatorFilter::Complementary => Filter::Complementary(Complementary::new(
@@ -402,6 +403,22 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 .context("publishing estimate")?;
             est_notify.notify().context("notifying estimate")?;
             compute.record_ns(now_ns() - t0);
+            if seq.is_multiple_of(100) {
+                let s = compute.summary();
+                diag_pub
+                    .send_copy(rollo_interfaces::Diagnostics {
+                        header: Header::new(seq / 100, now_ns(), 0),
+                        process: rollo_interfaces::process_name("estimator"),
+                        handled: seq,
+                        rejected: imu_inbox.rejections.total() + fix_inbox.rejections.total(),
+                        stale: imu_inbox.rejections.of(contract::Reject::TooOld)
+                            + fix_inbox.rejections.of(contract::Reject::TooOld),
+                        deadline_misses: 0,
+                        fallbacks: failures,
+                        latency_us: [s.p50_us, s.p99_us, s.p999_us, s.p9999_us, s.max_us],
+                    })
+                    .context("publishing diagnostics")?;
+            }
             let k = (imu.sample_time_s / period).round();
             if k % record_every == 0.0 && rows.len() < rows.capacity() {
                 rows.push(PoseRow {

@@ -145,6 +145,23 @@ impl PlantProcess<'_> {
         Ok(newest)
     }
 
+    /// Counts for the `diagnostics` service (10 Hz).
+    fn diagnostics(&self, p: &Pub<rollo_interfaces::Diagnostics>) -> Result<()> {
+        let s = self.step_time.summary();
+        p.send_copy(rollo_interfaces::Diagnostics {
+            header: Header::new(self.step / 100, now_ns(), 0),
+            process: rollo_interfaces::process_name("plant"),
+            handled: self.step,
+            rejected: self.rotor_inbox.rejections.total(),
+            stale: self.late,
+            deadline_misses: self.stalled,
+            fallbacks: self.failsafe_ticks,
+            latency_us: [s.p50_us, s.p99_us, s.p999_us, s.p9999_us, s.max_us],
+        })
+        .context("publishing diagnostics")?;
+        Ok(())
+    }
+
     /// Without a fresh command for `stale_command_cycles`, the rotors fall
     /// to their lower bound (the ESCs' failsafe).
     fn failsafe_if_stale(&mut self, now: u64) {
@@ -317,6 +334,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let imu_notify = node.notifier(topics::IMU)?;
     let rotor_sub = node.subscriber::<RotorCommand>(topics::ROTORS)?;
     let rotor_listener = node.listener(topics::ROTORS)?;
+    let diag_pub = node.publisher::<rollo_interfaces::Diagnostics>(topics::DIAGNOSTICS)?;
 
     let pc = &cfg.deployment.plant;
     let rate = 1.0 / cfg.period_s();
@@ -487,6 +505,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 p.apply_and_step(cmd)?;
                 let done = p.step >= steps;
                 p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, done)?;
+                if p.step.is_multiple_of(100) {
+                    p.diagnostics(&diag_pub)?;
+                }
             }
         }
     }

@@ -69,6 +69,10 @@ pub struct SoakReport {
     pub dev_shm_max_during: usize,
     /// Entries in /dev/shm after it stopped (count).
     pub dev_shm_after: usize,
+    /// iceoryx2 files of the set's own prefix while it ran, fewest and
+    /// most sampled (count): constant when nothing leaks (/dev/shm holds
+    /// other programs' entries too).
+    pub prefix_files_during: [usize; 2],
     /// iceoryx2 files of the set's prefix left after it stopped (count).
     pub prefix_files_after: usize,
     /// The processes.
@@ -156,9 +160,11 @@ pub fn soak(opts: &SoakOptions) -> Result<SoakReport> {
         .spawn()
         .context("starting rollo up")?;
     let run_toml = run_dir.join("run.toml");
-    let mut csv = String::from("t_s,process,pid,rss_kib,rss_peak_kib,fds,dev_shm_entries\n");
+    let mut csv =
+        String::from("t_s,process,pid,rss_kib,rss_peak_kib,fds,dev_shm_entries,prefix_files\n");
     let mut procs: Vec<SoakProcess> = Vec::new();
     let mut shm_max = before;
+    let (mut prefix_min, mut prefix_max) = (usize::MAX, 0usize);
     let interval = Duration::from_secs_f64(opts.interval_s);
     let mut next = Instant::now() + interval;
     let status = loop {
@@ -170,11 +176,16 @@ pub fn soak(opts: &SoakOptions) -> Result<SoakReport> {
         let t = started.elapsed().as_secs_f64();
         let shm = dev_shm_entries();
         shm_max = shm_max.max(shm);
+        let own = rollo_runtime::ipc::leftover_files(&prefix).len();
+        prefix_min = prefix_min.min(own);
+        prefix_max = prefix_max.max(own);
         for (name, pid) in set_processes(&run_toml) {
             let (Some((rss, hwm)), Some(fds)) = (rss_kib(pid), fd_count(pid)) else {
                 continue;
             };
-            csv.push_str(&format!("{t:.1},{name},{pid},{rss},{hwm},{fds},{shm}\n"));
+            csv.push_str(&format!(
+                "{t:.1},{name},{pid},{rss},{hwm},{fds},{shm},{own}\n"
+            ));
             let p = match procs.iter_mut().find(|p| p.pid == pid) {
                 Some(p) => p,
                 None => {
@@ -216,6 +227,7 @@ pub fn soak(opts: &SoakOptions) -> Result<SoakReport> {
         dev_shm_before: before,
         dev_shm_max_during: shm_max,
         dev_shm_after: dev_shm_entries(),
+        prefix_files_during: [prefix_min.min(prefix_max), prefix_max],
         prefix_files_after: rollo_runtime::ipc::leftover_files(&prefix).len(),
         processes: procs,
         cycles: report["cycles"].as_u64().unwrap_or(0),
@@ -236,8 +248,13 @@ pub fn print(r: &SoakReport) {
         r.duration_s, r.wall_s, r.cycles, r.deadline_misses
     );
     println!(
-        "  /dev/shm entries: before {}, max during {}, after {}; prefix files left {}",
-        r.dev_shm_before, r.dev_shm_max_during, r.dev_shm_after, r.prefix_files_after
+        "  /dev/shm entries: before {}, max during {}, after {}; the set's own files during {}–{}, left {}",
+        r.dev_shm_before,
+        r.dev_shm_max_during,
+        r.dev_shm_after,
+        r.prefix_files_during[0],
+        r.prefix_files_during[1],
+        r.prefix_files_after
     );
     println!(
         "  {:<12} {:>8} {:>14} {:>10} {:>10} {:>10} {:>9} {:>7} {:>7}",

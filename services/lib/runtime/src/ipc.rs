@@ -82,7 +82,7 @@ impl std::fmt::Debug for SetNode {
 /// Limits of every pub-sub service of the set: several publishers may open
 /// a topic (so a second estimator can be detected rather than mixed), a few
 /// observers may subscribe.
-const MAX_PUBLISHERS: usize = 4;
+const MAX_PUBLISHERS: usize = 8;
 const MAX_SUBSCRIBERS: usize = 8;
 const MAX_NODES: usize = 16;
 /// Samples a subscriber keeps: the newest matters on the control topics, but
