@@ -499,6 +499,28 @@ impl FaultRecord {
     }
 }
 
+/// A rotor command published at `at` (ns), with the safe output or not,
+/// as evidence for the open faults: the first safe output after a death,
+/// and the first command without it after the restarted process was ready.
+fn attribute(faults: &mut [FaultRecord], at: u64, safe: bool, period_ns: u64) {
+    for f in faults
+        .iter_mut()
+        .filter(|f| f.control_resumed_after_us.is_none())
+    {
+        if at < f.origin_ns() {
+            continue;
+        }
+        if safe {
+            f.safe_outputs += 1;
+            f.safe_output_after_us
+                .get_or_insert((at - f.origin_ns()) as f64 / 1e3);
+        } else if f.ready_ns.is_some_and(|r| at > r) {
+            f.control_resumed_after_us = Some((at - f.origin_ns()) as f64 / 1e3);
+            f.control_resumed_after_cycles = Some((at - f.origin_ns()).div_ceil(period_ns));
+        }
+    }
+}
+
 fn pidfd(pid: u32) -> i32 {
     // SAFETY: pidfd_open(2) on a PID of a child we own and have not reaped;
     // it returns a new descriptor or -1.
@@ -675,6 +697,9 @@ pub fn launch(
         let mut restarts: Vec<(String, u64)> = Vec::new();
         let mut restarted: std::collections::BTreeMap<String, u32> = Default::default();
         let mut last_truth: Option<rollo_interfaces::TrueState> = None;
+        let mut recent: std::collections::VecDeque<(u64, bool)> =
+            std::collections::VecDeque::with_capacity(4096);
+        let period_ns = supervise.map_or(1_000_000, |s| s.period_ns);
         loop {
             let now = now_ns();
             let next_event = kills
@@ -699,24 +724,13 @@ pub fn launch(
                 while let Some(c) = rotors.receive().context("receiving rotor command")? {
                     let safe = c.flags & rollo_interfaces::rotor_flags::SAFE_OUTPUT != 0;
                     let at = c.header.publish_ns;
-                    for f in faults
-                        .iter_mut()
-                        .filter(|f| f.control_resumed_after_us.is_none())
-                    {
-                        if at < f.origin_ns() {
-                            continue;
-                        }
-                        if safe {
-                            f.safe_outputs += 1;
-                            f.safe_output_after_us
-                                .get_or_insert((at - f.origin_ns()) as f64 / 1e3);
-                        } else if f.ready_ns.is_some_and(|r| at > r) {
-                            let us = (at - f.origin_ns()) as f64 / 1e3;
-                            f.control_resumed_after_us = Some(us);
-                            f.control_resumed_after_cycles =
-                                supervise.map(|s| (at - f.origin_ns()).div_ceil(s.period_ns));
-                        }
+                    attribute(&mut faults, at, safe, period_ns);
+                    // Kept for a death detected after its first commands:
+                    // the kernel's teardown can outlast a staleness bound.
+                    if recent.len() == recent.capacity() {
+                        recent.pop_front();
                     }
+                    recent.push_back((at, safe));
                 }
             }
             // Deaths.
@@ -760,6 +774,10 @@ pub fn launch(
                     && *n < s.policy.max_restarts;
                 let name = r.name.clone();
                 faults.push(f);
+                let k = faults.len() - 1;
+                for &(at, safe) in &recent {
+                    attribute(&mut faults[k..], at, safe, period_ns);
+                }
                 if !allowed {
                     bail!(
                         "{name} died ({status}) and the restart policy ({:?}, {} restarts of at most {}) does not restart it; the set was stopped (see {}/{name}.log)",
