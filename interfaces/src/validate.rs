@@ -404,9 +404,7 @@ pub fn terrain_answer(m: &TerrainAnswer) -> Result<(), Reject> {
     if m.status == terrain_status::OK {
         finite(&m.jet)?;
         finite(&[m.x, m.y])?;
-        if !(m.height_std_m >= 0.0) {
-            return Err(Reject::OutOfRange);
-        }
+        non_negative(&[m.height_std_m])?;
     }
     Ok(())
 }

@@ -76,7 +76,7 @@ fn every_process_killed_is_detected_restarted_and_control_resumes() {
     let _g = lock();
     let dir = tempfile::tempdir().expect("tempdir");
     let prefix = format!("rollo-kill-{}", std::process::id());
-    let mut up = Command::new(ROLLO)
+    let up = Command::new(ROLLO)
         .args([
             "up",
             "--duration",

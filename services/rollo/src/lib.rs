@@ -489,7 +489,10 @@ pub fn run(cli: Cli) -> Result<()> {
                         let t: f64 = t.parse().map_err(|_| {
                             anyhow::anyhow!("--kill `{k}`: `{t}` is not a time in seconds")
                         })?;
-                        if !rollo_runtime::config::PROCESSES.contains(&n) || !(t >= 0.0) {
+                        if !rollo_runtime::config::PROCESSES.contains(&n)
+                            || !t.is_finite()
+                            || t < 0.0
+                        {
                             bail!(
                                 "--kill `{k}`: expected one of {} and a time ≥ 0 s",
                                 rollo_runtime::config::PROCESSES.join(", ")

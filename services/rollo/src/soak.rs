@@ -123,7 +123,7 @@ fn set_processes(run_toml: &Path) -> Vec<(String, u32)> {
             .split(|b| *b == 0)
             .map(|a| String::from_utf8_lossy(a).to_string())
             .collect();
-        if !args.iter().any(|a| *a == want) {
+        if !args.contains(&want) {
             continue;
         }
         let name = match args.iter().position(|a| a == "service") {

@@ -697,6 +697,19 @@ pub fn build_terrain(t: &TerrainConfig) -> Result<AnalyticTerrain> {
     })
 }
 
+/// The 1-based line of `text` where `key` is assigned (`key = …`, also
+/// inside inline tables) or opens a table (`[key]`).
+fn line_of_key(text: &str, key: &str) -> Option<usize> {
+    text.lines()
+        .position(|l| {
+            let l = l.trim_start();
+            l.starts_with(&format!("[{key}]"))
+                || l.split([',', '{'])
+                    .any(|part| part.trim_start().split(['=', ' ']).next() == Some(key))
+        })
+        .map(|i| i + 1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -785,17 +798,4 @@ mod tests {
             .to_string();
         assert!(err.contains("p.toml") && err.contains("line 1"), "{err}");
     }
-}
-
-/// The 1-based line of `text` where `key` is assigned (`key = …`, also
-/// inside inline tables) or opens a table (`[key]`).
-fn line_of_key(text: &str, key: &str) -> Option<usize> {
-    text.lines()
-        .position(|l| {
-            let l = l.trim_start();
-            l.starts_with(&format!("[{key}]"))
-                || l.split([',', '{'])
-                    .any(|part| part.trim_start().split(['=', ' ']).next() == Some(key))
-        })
-        .map(|i| i + 1)
 }
