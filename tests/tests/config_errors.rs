@@ -97,6 +97,26 @@ fn out_of_range_and_mistyped_values_are_refused_with_the_key() {
 }
 
 #[test]
+fn a_faults_file_is_checked_like_the_deployment() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("faults.toml");
+    std::fs::write(
+        &file,
+        "[[faults]]\ntopic = \"sensors/imu\"\nkind = \"nan\"\nat_s = 1.0\ncount = 0\n",
+    )
+    .unwrap();
+    let msg = refused(&["up", "--duration", "1", "--faults", file.to_str().unwrap()]);
+    assert_names(&msg, &[file.to_str().unwrap(), "faults[0].count"]);
+    std::fs::write(
+        &file,
+        "[[faults]]\ntopic = \"sensors/imu\"\nknd = \"nan\"\n",
+    )
+    .unwrap();
+    let msg = refused(&["up", "--duration", "1", "--faults", file.to_str().unwrap()]);
+    assert_names(&msg, &[file.to_str().unwrap(), "line 3", "knd"]);
+}
+
+#[test]
 fn a_rotor_geometry_without_full_rank_is_refused() {
     deployment_refused(
         "[rotors]\narm = 0.15\ntilt_deg = 0\ntorque_coefficient = 0.016\nthrust_min = 0\nthrust_max = 6\n",

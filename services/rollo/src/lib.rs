@@ -265,6 +265,10 @@ pub struct UpArgs {
     /// policy, and reports detection and recovery times.
     #[arg(long, value_name = "NAME@SECONDS")]
     pub kill: Vec<String>,
+    /// Add the `[[faults]]` of this TOML file to the deployment's (bad data
+    /// injected into the set's own streams; see deploy/faults-drill.toml).
+    #[arg(long, value_name = "FILE")]
+    pub faults: Option<PathBuf>,
     /// Serve this fitted map (`rollo terrain fit`) instead of the analytic
     /// terrain; the plant keeps the analytic one as the true world.
     #[arg(long, value_name = "FILE.rmap")]
@@ -501,6 +505,7 @@ pub fn run(cli: Cli) -> Result<()> {
                         Ok((n.to_string(), t))
                     })
                     .collect::<Result<_>>()?,
+                faults: a.faults,
             })?;
             Ok(())
         }

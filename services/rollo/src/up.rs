@@ -54,6 +54,8 @@ pub struct UpOptions {
     pub quiet: bool,
     /// `kill -9` of process `name` at `t` s after the start (real time).
     pub kill: Vec<(String, f64)>,
+    /// A TOML file of `[[faults]]` to add to the deployment's.
+    pub faults: Option<PathBuf>,
 }
 
 impl UpOptions {
@@ -73,6 +75,7 @@ impl UpOptions {
             set: vec![],
             quiet: false,
             kill: vec![],
+            faults: None,
         }
     }
 }
@@ -309,6 +312,24 @@ pub fn deployment_with(base: &Deployment, set: &[String]) -> Result<Deployment> 
     Ok(d)
 }
 
+/// The `[[faults]]` of a TOML file (nothing else in it); errors name the
+/// file, line and key.
+pub fn load_faults(path: &Path) -> Result<Vec<rollo_runtime::faults::FaultSpec>> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct File {
+        faults: Vec<rollo_runtime::faults::FaultSpec>,
+    }
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let f: File = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    for (i, spec) in f.faults.iter().enumerate() {
+        spec.validate(i)
+            .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    }
+    Ok(f.faults)
+}
+
 /// Runs the set and returns its report.
 pub fn up(opts: &UpOptions) -> Result<Report> {
     rollo_runtime::lifecycle::install_signal_handlers();
@@ -331,7 +352,10 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         Some(p) => Deployment::load(p)?,
         None => Deployment::parse(DEFAULT_DEPLOYMENT, "deploy/sim.toml (built in)")?,
     };
-    let deployment = deployment_with(&deployment, &opts.set)?;
+    let mut deployment = deployment_with(&deployment, &opts.set)?;
+    if let Some(f) = &opts.faults {
+        deployment.faults.extend(load_faults(f)?);
+    }
     let mut params = opts.params.clone();
     if let Some(d) = opts.duration {
         params.push(format!("duration={d:?}"));
