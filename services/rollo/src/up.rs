@@ -382,6 +382,8 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     let run_path = out.join("run.toml");
     run.save(&run_path)?;
     let stale = rollo_runtime::ipc::cleanup_dead_nodes(&prefix).unwrap_or(0);
+    // A plant state left by an earlier run in this folder is not this run's.
+    let _ = std::fs::remove_file(rollo_plant::Resume::path(&out));
 
     let mut names: Vec<&str> = PROCESSES
         .iter()

@@ -105,7 +105,8 @@ fn buffer_for(topic: &str) -> usize {
 }
 
 impl SetNode {
-    /// A node named `name` under `prefix`.
+    /// A node named `name` under `prefix`; the resources of dead nodes of
+    /// the prefix are removed first.
     pub fn new(prefix: &str, name: &str) -> Result<Self> {
         let config = config_for(prefix)?;
         let node = NodeBuilder::new()
@@ -114,6 +115,9 @@ impl SetNode {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .map_err(|e| anyhow!("creating iceoryx2 node `{name}` under `{prefix}`: {e:?}"))?;
+        // A process restarted by systemd (no launcher to do it) finds its
+        // dead predecessor's resources: remove them before opening ports.
+        let _ = cleanup_dead_nodes(prefix);
         Ok(Self {
             node,
             prefix: prefix.to_string(),
