@@ -420,6 +420,15 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         names.push("recorder");
     }
     let done_when = (opts.lockstep && names.contains(&"plant")).then_some("plant");
+    // In lockstep there is no supervision node: make the node counter
+    // owner-only before the processes open the domain all the same.
+    let counter = if opts.lockstep {
+        let n = rollo_runtime::ipc::SetNode::new(&prefix, "launcher")?;
+        restrict_global_counter(&prefix);
+        Some(n)
+    } else {
+        None
+    };
     let supervise = (!opts.lockstep).then(|| Supervise {
         prefix: prefix.clone(),
         policy: run.deployment.supervisor.clone(),
@@ -434,6 +443,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         done_when,
         supervise.as_ref(),
     );
+    drop(counter);
     let cleaned = rollo_runtime::ipc::cleanup_dead_nodes(&prefix).unwrap_or(0) + stale;
     let mut leftovers = rollo_runtime::ipc::leftover_files(&prefix);
     for f in &leftovers {
