@@ -6,11 +6,6 @@
 
 use std::path::{Path, PathBuf};
 
-use rollo_model::simulation::Scenario;
-use rollo_model::terrain::Terrain;
-use rollo_runtime::config::Deployment;
-use rollo_runtime::scenario::ScenarioConfig;
-
 fn inputs(target: &str) -> Vec<(PathBuf, Vec<u8>)> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz");
     let mut out = Vec::new();
@@ -42,64 +37,32 @@ fn each(target: &str, min: usize, body: impl Fn(&[u8])) {
 #[test]
 fn cloud_inputs() {
     each("cloud", 8, |data| {
-        let Some((&which, bytes)) = data.split_first() else {
-            return;
-        };
-        let name = ["f.ply", "f.pcd", "f.xyz", "f.csv"][usize::from(which) % 4];
-        if let Ok(c) = rollo_cloud::read::parse_cloud(Path::new(name), bytes) {
-            assert!(c.points.iter().flatten().all(|v| v.is_finite()));
-        }
+        let _ = rollo_cloud::read::exercise(data);
     });
     // The seeds are real clouds: each parses, the NaN point dropped.
     for (path, data) in inputs("cloud").iter().filter(|(p, _)| {
         p.file_name()
             .is_some_and(|n| n.to_string_lossy().starts_with("seed-"))
     }) {
-        let name = ["f.ply", "f.pcd", "f.xyz", "f.csv"][usize::from(data[0]) % 4];
-        let c = rollo_cloud::read::parse_cloud(Path::new(name), &data[1..])
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let c = rollo_cloud::read::exercise(data)
+            .unwrap_or_else(|| panic!("{} did not parse", path.display()));
         assert_eq!(c.points.len(), 4, "{}", path.display());
     }
 }
 
 #[test]
 fn map_inputs() {
-    each("map", 1, |data| {
-        if let Ok(m) = rollo_cloud::spline::SplineMap::from_bytes(Path::new("f.rmap"), data) {
-            let [x0, x1, y0, y1] = m.extent();
-            let _ = m.jet(0.5 * (x0 + x1), 0.5 * (y0 + y1));
-            let _ = m.jet(x1 + 1.0, y1 + 1.0);
-        }
-    });
+    each("map", 1, rollo_cloud::spline::SplineMap::exercise);
 }
 
 #[test]
 fn deployment_inputs() {
-    each("deployment", 4, |data| {
-        let Ok(text) = std::str::from_utf8(data) else {
-            return;
-        };
-        if let Ok(d) = Deployment::parse(text, "fuzz.toml") {
-            d.validate().expect("a parsed deployment validates");
-            let again = toml::to_string(&d).expect("serialises");
-            let back = Deployment::parse(&again, "round trip").expect("reparses");
-            assert_eq!(d, back);
-        }
-    });
+    each("deployment", 4, rollo_runtime::config::exercise);
 }
 
 #[test]
 fn scenario_inputs() {
-    each("scenario", 8, |data| {
-        let Ok(text) = std::str::from_utf8(data) else {
-            return;
-        };
-        let pairs: Vec<String> = text.lines().take(8).map(str::to_string).collect();
-        let base = ScenarioConfig::from_scenario(&Scenario::paper_trajectory());
-        if let Ok(cfg) = base.with_overrides(None, &pairs) {
-            let _ = cfg.build("fuzz");
-        }
-    });
+    each("scenario", 8, rollo_runtime::scenario::exercise);
 }
 
 #[test]

@@ -87,6 +87,19 @@ pub fn parse_cloud(path: &Path, bytes: &[u8]) -> Result<Cloud, ReadError> {
     }
 }
 
+/// Parses arbitrary bytes as a cloud (byte 0 picks PLY, PCD, XYZ or CSV)
+/// and panics where a reader accepts what it must not: the body of the
+/// `cloud` fuzz target (`fuzz/`) and of its regression test. An accepted
+/// cloud holds finite points only. Returns the cloud when one was read.
+#[doc(hidden)]
+pub fn exercise(data: &[u8]) -> Option<Cloud> {
+    let (&which, bytes) = data.split_first()?;
+    let name = ["f.ply", "f.pcd", "f.xyz", "f.csv"][usize::from(which) % 4];
+    let c = parse_cloud(Path::new(name), bytes).ok()?;
+    assert!(c.points.iter().flatten().all(|v| v.is_finite()));
+    Some(c)
+}
+
 /// A scalar type of PLY or PCD.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Scalar {

@@ -791,6 +791,18 @@ impl SplineMap {
         Self::from_bytes(path, &b)
     }
 
+    /// Parses arbitrary bytes as a map and asks an accepted one for jets
+    /// inside and outside: an error or a value, never a panic. The body of
+    /// the `map` fuzz target (`fuzz/`) and of its regression test.
+    #[doc(hidden)]
+    pub fn exercise(data: &[u8]) {
+        if let Ok(m) = Self::from_bytes(Path::new("f.rmap"), data) {
+            let [x0, x1, y0, y1] = m.extent();
+            let _ = m.jet(0.5 * (x0 + x1), 0.5 * (y0 + y1));
+            let _ = m.jet(x1 + 1.0, y1 + 1.0);
+        }
+    }
+
     /// Parses the bytes of a map file (`path` is named in the errors).
     pub fn from_bytes(path: &Path, b: &[u8]) -> Result<Self, MapFileError> {
         let bad = |offset: usize, message: String| MapFileError::Bad {

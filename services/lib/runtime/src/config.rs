@@ -495,6 +495,23 @@ impl Deployment {
     }
 }
 
+/// Parses arbitrary text as a deployment and panics where the parser
+/// accepts what it must not: the body of the `deployment` fuzz target
+/// (`fuzz/`) and of its regression test. An accepted deployment validates
+/// and survives a TOML round trip unchanged.
+#[doc(hidden)]
+pub fn exercise(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    if let Ok(d) = Deployment::parse(text, "fuzz.toml") {
+        d.validate().expect("a parsed deployment validates");
+        let again = toml::to_string(&d).expect("serialises");
+        let back = Deployment::parse(&again, "round trip").expect("reparses");
+        assert_eq!(d, back);
+    }
+}
+
 /// Everything one run of the set needs: written by the launcher into the run
 /// folder as `run.toml`, read by every process.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -697,6 +697,23 @@ pub fn build_terrain(t: &TerrainConfig) -> Result<AnalyticTerrain> {
     })
 }
 
+/// Applies arbitrary text as `--param` overrides (one per line, at most
+/// eight) to the paper's trajectory scenario and builds it: an error or a
+/// scenario, never a panic. The body of the `scenario` fuzz target
+/// (`fuzz/`) and of its regression test.
+#[doc(hidden)]
+pub fn exercise(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    let pairs: Vec<String> = text.lines().take(8).map(str::to_string).collect();
+    let base =
+        ScenarioConfig::from_scenario(&rollo_model::simulation::Scenario::paper_trajectory());
+    if let Ok(cfg) = base.with_overrides(None, &pairs) {
+        let _ = cfg.build("fuzz");
+    }
+}
+
 /// The 1-based line of `text` where `key` is assigned (`key = …`, also
 /// inside inline tables) or opens a table (`[key]`).
 fn line_of_key(text: &str, key: &str) -> Option<usize> {
