@@ -222,7 +222,8 @@ fn without_restarts_a_death_stops_the_set_cleanly() {
 }
 
 /// Every kind of bad data on every input of the set, injected into the
-/// real streams by the publishers' `[[faults]]`: each receiver refuses
+/// real streams by the publishers' `[[faults]]` of `deploy/faults-drill.toml`
+/// (also checked here to cover every stream): each receiver refuses
 /// and counts every one, the counts reach the report, and no rotor
 /// command outside the rotors' bounds or non-finite is ever applied.
 #[test]
@@ -230,83 +231,11 @@ fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
     let _g = lock();
     let dir = tempfile::tempdir().expect("tempdir");
     let prefix = format!("rollo-bad-{}", std::process::id());
-    let kinds: &[(&str, &[&str])] = &[
-        (
-            "sensors/imu",
-            &[
-                "nan",
-                "infinity",
-                "out-of-range",
-                "future",
-                "past",
-                "repeat",
-                "gap",
-            ],
-        ),
-        (
-            "sensors/position",
-            &[
-                "nan",
-                "infinity",
-                "out-of-range",
-                "quaternion",
-                "future",
-                "past",
-                "repeat",
-                "gap",
-            ],
-        ),
-        (
-            "state/estimate",
-            &[
-                "nan",
-                "infinity",
-                "out-of-range",
-                "quaternion",
-                "future",
-                "past",
-                "repeat",
-                "gap",
-            ],
-        ),
-        (
-            "control/wrench",
-            &[
-                "nan",
-                "infinity",
-                "out-of-range",
-                "quaternion",
-                "future",
-                "past",
-                "repeat",
-                "gap",
-            ],
-        ),
-        (
-            "actuators/rotors",
-            &[
-                "nan",
-                "infinity",
-                "out-of-range",
-                "future",
-                "past",
-                "repeat",
-                "gap",
-            ],
-        ),
-    ];
-    const COUNT: u64 = 3;
-    let mut entries = Vec::new();
-    let mut t = 1.0;
-    for (topic, ks) in kinds {
-        for k in *ks {
-            entries.push(format!(
-                "{{topic=\"{topic}\",kind=\"{k}\",at_s={t:.2},count={COUNT}}}"
-            ));
-            t += 0.05;
-        }
-    }
-    let faults = format!("faults=[{}]", entries.join(","));
+    // The drill the README offers: every kind on every stream.
+    let drill =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/faults-drill.toml");
+    let specs = rollo::up::load_faults(&drill).expect("the drill file");
+    let drill = drill.to_str().unwrap();
     let o = rollo(&[
         "up",
         "--duration",
@@ -315,8 +244,8 @@ fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
         &prefix,
         "--param",
         "actuators=\"bounded\"",
-        "--set",
-        &faults,
+        "--faults",
+        drill,
         "--out",
         dir.path().to_str().unwrap(),
     ]);
@@ -328,7 +257,7 @@ fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
         .values()
         .map(|v| v.as_u64().unwrap())
         .sum();
-    let tried = entries.len() as u64 * COUNT;
+    let tried: u64 = specs.iter().map(|f| f.count).sum();
     assert_eq!(injected, tried, "{}", r["faults_injected"]);
     let rejected = |key: &str| r["inputs_rejected"][key].as_u64().unwrap_or(0);
     let gaps = |key: &str| r["sequence_gaps"][key].as_u64().unwrap_or(0);
@@ -340,26 +269,48 @@ fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
         ("allocator/wrench", "control/wrench"),
         ("plant/rotors", "actuators/rotors"),
     ];
-    let reason = |kind: &str| match kind {
-        "nan" | "infinity" => "non_finite",
-        "out-of-range" => "out_of_range",
-        "quaternion" => "not_unit_quaternion",
-        "future" => "from_the_future",
-        "past" => "too_old",
-        "repeat" => "repeated",
-        other => panic!("{other}"),
+    use rollo_runtime::faults::FaultKind;
+    let reason = |kind: FaultKind| match kind {
+        FaultKind::Nan | FaultKind::Infinity => "non_finite",
+        FaultKind::OutOfRange => "out_of_range",
+        FaultKind::Quaternion => "not_unit_quaternion",
+        FaultKind::Future => "from_the_future",
+        FaultKind::Past => "too_old",
+        FaultKind::Repeat => "repeated",
+        FaultKind::Gap => unreachable!("a gap refuses nothing"),
     };
     let mut refused_total = 0;
     for (input, topic) in receivers {
-        let ks = kinds.iter().find(|k| k.0 == topic).unwrap().1;
+        let on_topic: Vec<_> = specs.iter().filter(|f| f.topic == topic).collect();
         let mut want: BTreeMap<&str, u64> = BTreeMap::new();
-        for k in ks.iter().filter(|k| **k != "gap") {
-            *want.entry(reason(k)).or_default() += COUNT;
+        let mut skipped = 0;
+        for f in &on_topic {
+            if f.kind == FaultKind::Gap {
+                skipped += f.count;
+            } else {
+                *want.entry(reason(f.kind)).or_default() += f.count;
+            }
+        }
+        // Every kind the topic's messages can carry is in the drill.
+        for kind in FaultKind::ALL {
+            let applies = rollo_runtime::faults::FaultSpec {
+                topic: topic.into(),
+                kind,
+                at_s: 0.0,
+                count: 1,
+            }
+            .validate(0)
+            .is_ok();
+            assert_eq!(
+                on_topic.iter().any(|f| f.kind == kind),
+                applies,
+                "{topic}: {kind:?} in the drill"
+            );
         }
         // A sample the receiver's buffer overflowed before it looked is
         // lost (a gap), not refused: refusals are exact when nothing was
         // lost, and never more than injected.
-        let lost = gaps(input).saturating_sub(COUNT);
+        let lost = gaps(input).saturating_sub(skipped);
         for (why, n) in want {
             let got = rejected(&format!("{input}/{why}"));
             refused_total += got;
@@ -370,8 +321,8 @@ fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
             );
         }
         assert!(
-            gaps(input) >= COUNT,
-            "{input}: the {COUNT} skipped numbers are counted: {}",
+            gaps(input) >= skipped,
+            "{input}: the {skipped} skipped numbers are counted: {}",
             r["sequence_gaps"]
         );
     }
