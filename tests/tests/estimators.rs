@@ -103,15 +103,9 @@ fn counters(out: &Path) -> serde_json::Value {
 #[test]
 fn a_python_estimator_takes_the_estimators_place() {
     let _cores = CORES.read().unwrap_or_else(|e| e.into_inner());
-    let probe = Command::new("python3")
-        .args(["-c", "import iceoryx2"])
-        .output()
-        .expect("python3");
-    assert!(
-        probe.status.success(),
-        "the Python package iceoryx2 is needed (.ci/run installs it): {}",
-        String::from_utf8_lossy(&probe.stderr)
-    );
+    let Some(python) = common::python::with_packages(&[("iceoryx2==0.10.0", "iceoryx2")]) else {
+        return;
+    };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("py");
     let p = prefix("py");
@@ -119,7 +113,8 @@ fn a_python_estimator_takes_the_estimators_place() {
     wait_for(&out.join("run.toml"));
     let script =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../estimators/python/rollo_estimator.py");
-    let py = Command::new("python3")
+    let py = python
+        .command()
         .arg(&script)
         .arg(out.join("run.toml"))
         .args(["--id", "2"])

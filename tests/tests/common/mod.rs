@@ -4,6 +4,8 @@
 
 use std::process::{Command, Output};
 
+pub mod python;
+
 /// The rollo binary built from this workspace.
 pub const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
 
