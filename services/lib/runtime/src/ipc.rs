@@ -42,7 +42,10 @@ pub type Pending<Q, A> = iceoryx2::pending_response::PendingResponse<Svc, Q, (),
 
 /// The set's iceoryx2 configuration for `prefix`.
 pub fn config_for(prefix: &str) -> Result<Config> {
-    let mut config = Config::global_config().clone();
+    // The built-in defaults, not `Config::global_config()`: that looks for a
+    // config file and warns on every start when there is none; the set's
+    // settings are its prefix and the port limits below.
+    let mut config = Config::default();
     let domain = format!("{}_", sanitize(prefix));
     config.global.prefix = FileName::new(domain.as_bytes())
         .map_err(|e| anyhow!("prefix `{prefix}` is not usable as a file name: {e:?}"))?;
@@ -85,24 +88,14 @@ impl std::fmt::Debug for SetNode {
 const MAX_PUBLISHERS: usize = 8;
 const MAX_SUBSCRIBERS: usize = 8;
 const MAX_NODES: usize = 16;
-/// Samples a subscriber keeps: the newest matters on the control topics, but
-/// every sample does on the sensor topics, where a stalled estimator must
-/// find the samples of the stall when it runs again (256 ms at 1 kHz), as
-/// an IMU driver's FIFO would keep them.
-/// Every service admits subscribers of up to [`RECORDER_BUFFER`] samples
-/// (a recorder's), and the set's own take what their topic needs.
-const CONTROL_BUFFER: usize = 16;
-const SENSOR_BUFFER: usize = 256;
+/// Samples a subscriber keeps: 256, 256 ms at 1 kHz. Every receiver drains
+/// its subscriber and checks every sample, so a stalled receiver finds the
+/// samples of the stall when it runs again (as an IMU driver's FIFO would
+/// keep them) and refuses or counts each one: a sample lost to an overflow
+/// could be neither. The control topics act on the newest of them.
+const SUBSCRIBER_BUFFER: usize = 256;
 /// A recorder's buffer: 256 samples, 256 ms at 1 kHz between its looks.
-pub const RECORDER_BUFFER: usize = 256;
-
-fn buffer_for(topic: &str) -> usize {
-    if topic == rollo_interfaces::topics::IMU || topic == rollo_interfaces::topics::POSITION {
-        SENSOR_BUFFER
-    } else {
-        CONTROL_BUFFER
-    }
-}
+pub const RECORDER_BUFFER: usize = SUBSCRIBER_BUFFER;
 
 impl SetNode {
     /// A node named `name` under `prefix`; the resources of dead nodes of
@@ -175,7 +168,7 @@ impl SetNode {
     ) -> Result<Subscriber<Svc, T, ()>> {
         self.pubsub::<T>(topic)?
             .subscriber_builder()
-            .buffer_size(buffer_for(topic))
+            .buffer_size(SUBSCRIBER_BUFFER)
             .create()
             .map_err(|e| anyhow!("creating subscriber on `{topic}`: {e:?}"))
     }
@@ -300,7 +293,7 @@ pub fn alive_nodes(prefix: &str) -> Result<usize> {
 pub fn leftover_files(prefix: &str) -> Vec<std::path::PathBuf> {
     let domain = format!("{}_", sanitize(prefix));
     let mut out = Vec::new();
-    let config = Config::global_config();
+    let config = Config::default();
     let root = std::path::PathBuf::from(config.global.root_path().to_string());
     for dir in [std::path::PathBuf::from("/dev/shm"), root] {
         walk(&dir, &domain, &mut out);
