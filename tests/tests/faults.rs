@@ -246,6 +246,8 @@ fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
         "actuators=\"bounded\"",
         "--faults",
         drill,
+        "--record",
+        dir.path().join("drill.mcap").to_str().unwrap(),
         "--out",
         dir.path().to_str().unwrap(),
     ]);
@@ -307,29 +309,74 @@ fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
                 "{topic}: {kind:?} in the drill"
             );
         }
-        // A sample the receiver's buffer overflowed before it looked is
-        // lost (a gap), not refused: refusals are exact when nothing was
-        // lost, and never more than injected.
-        let lost = gaps(input).saturating_sub(skipped);
+        // Every injected message reached its receiver (the buffers hold
+        // 256 samples: a loss is a failure here, never a stand-in for a
+        // refusal) and was refused under its own reason, exactly.
+        assert_eq!(
+            gaps(input),
+            skipped,
+            "{input}: only the {skipped} skipped numbers are gaps: {}",
+            r["sequence_gaps"]
+        );
         for (why, n) in want {
             let got = rejected(&format!("{input}/{why}"));
             refused_total += got;
-            assert!(
-                got <= n && got + lost >= n,
-                "{input}/{why}: {got} refused of {n} injected ({lost} lost); {}",
+            assert_eq!(
+                got, n,
+                "{input}/{why}: {got} refused of {n} injected; {}",
                 r["inputs_rejected"]
             );
         }
-        assert!(
-            gaps(input) >= skipped,
-            "{input}: the {skipped} skipped numbers are counted: {}",
-            r["sequence_gaps"]
-        );
     }
     assert!(refused_total > 0);
     assert!(r["inputs_rejected_total"].as_u64().unwrap() >= refused_total);
-    // The refusals are in the diagnostics too (controller and allocator
-    // publish them; the report's counters come from the same counts).
+    // The refusals are in each receiver's diagnostics too: the last one it
+    // published (10 Hz, after the drill's last fault at 2.9 s) carries at
+    // least the refusals of the drill and no more than its final count.
+    let rec = rollo::recording::Recording::read(&dir.path().join("drill.mcap")).expect("recording");
+    let diagnostics: Vec<rollo_interfaces::Diagnostics> = rec.decoded("diagnostics");
+    for process in ["estimator", "controller", "allocator", "plant"] {
+        let last = diagnostics
+            .iter()
+            .rfind(|d| d.process == rollo_interfaces::process_name(process))
+            .unwrap_or_else(|| panic!("no diagnostics from {process}"));
+        let of = |m: &serde_json::Value| -> u64 {
+            m.as_object()
+                .unwrap()
+                .iter()
+                .filter(|(k, _)| k.starts_with(&format!("{process}/")))
+                .map(|(_, v)| v.as_u64().unwrap())
+                .sum()
+        };
+        let drill_refused: u64 = receivers
+            .iter()
+            .filter(|(input, _)| input.starts_with(&format!("{process}/")))
+            .map(|(input, _)| {
+                r["inputs_rejected"]
+                    .as_object()
+                    .unwrap()
+                    .iter()
+                    .filter(|(k, _)| k.starts_with(&format!("{input}/")))
+                    .map(|(_, v)| v.as_u64().unwrap())
+                    .sum::<u64>()
+            })
+            .sum();
+        let held_invalid = if process == "controller" {
+            let c: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(dir.path().join("controller.json")).unwrap(),
+            )
+            .unwrap();
+            c["counters"]["holds_invalid_estimate"].as_u64().unwrap()
+        } else {
+            0
+        };
+        let all = of(&r["inputs_rejected"]) + held_invalid;
+        assert!(
+            drill_refused > 0 && last.rejected >= drill_refused && last.rejected <= all,
+            "{process}: diagnostics say {} rejected; the drill's refusals {drill_refused}, all {all}",
+            last.rejected
+        );
+    }
     // No thrust outside the rotors' bounds (MODEL.md's 0–6 N) was applied.
     let applied = thrusts(dir.path());
     assert!(applied.len() > 400);

@@ -246,16 +246,30 @@ fn real_time_run_reports_everything_and_leaves_nothing() {
         "cycles {}",
         report["cycles"]
     );
-    assert!(report["deadline_misses"].is_u64());
+    // Misses are the controller's own count, skipped cycles included, and
+    // no more than the cycles that could miss.
+    let controller: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
+            .unwrap();
+    let misses = report["deadline_misses"].as_u64().unwrap();
+    let skipped = controller["counters"]["skipped_cycles"].as_u64().unwrap();
+    assert_eq!(misses, controller["counters"]["deadline_misses"]);
+    assert!(
+        misses >= skipped && misses <= report["cycles"].as_u64().unwrap() + skipped,
+        "{misses} misses, {skipped} skipped of {} cycles",
+        report["cycles"]
+    );
     assert_eq!(report["period_us"], 1000);
     for h in ["wake", "cycle", "terrain_query", "end_to_end"] {
-        for k in ["p50", "p99", "p999", "p9999", "max"] {
-            let v = &report["latency_us"][h][k];
-            assert!(
-                v.as_f64().is_some_and(|x| x >= 0.0),
-                "latency_us.{h}.{k} = {v}"
-            );
-        }
+        // Percentiles of real durations: positive, finite, in order.
+        let ps: Vec<f64> = ["p50", "p99", "p999", "p9999", "max"]
+            .iter()
+            .map(|k| report["latency_us"][h][k].as_f64().unwrap())
+            .collect();
+        assert!(
+            ps[0] > 0.0 && ps.windows(2).all(|w| w[0] <= w[1]) && ps[4].is_finite(),
+            "latency_us.{h} = {ps:?}"
+        );
         assert!(
             report["latency_us"][h]["count"].as_u64().unwrap() > 1000,
             "{h} recorded"
@@ -286,8 +300,25 @@ fn real_time_run_reports_everything_and_leaves_nothing() {
     pids.dedup();
     assert_eq!(pids.len(), 5, "every process its own PID");
     assert!(!pids.contains(&(std::process::id() as u64)));
+    // Each process is on the deployment's core, or says why not.
+    let plan: std::collections::BTreeMap<&str, u64> = [
+        ("plant", 0),
+        ("estimator", 1),
+        ("controller", 1),
+        ("allocator", 1),
+        ("terrain-map", 1),
+    ]
+    .into();
     for p in procs {
-        assert!(p["name"].is_string() && p.get("core").is_some());
+        let name = p["name"].as_str().unwrap();
+        let refused = p["refused"].as_array().unwrap();
+        assert!(
+            p["core"].as_u64() == Some(plan[name])
+                || refused.iter().any(|r| r.as_str().unwrap().contains("core")),
+            "{name}: core {} (deploy/sim.toml: {}), refused {refused:?}",
+            p["core"],
+            plan[name]
+        );
     }
     assert_eq!(report["leftover_iceoryx2_files"], 0);
     assert!(
