@@ -9,10 +9,9 @@
 //! Then the pinning plans compared, and a rate sweep. Writes `bench.json`,
 //! the table (`bench.txt`), `.hgrm` files and a percentile plot per load.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow};
 use rollo_model::simulation::Scenario;
@@ -137,47 +136,32 @@ fn core_affinity_count() -> usize {
     std::thread::available_parallelism().map_or(2, |n| n.get())
 }
 
-/// A progress bar on stderr over the whole benchmark.
+/// A progress bar on stderr over the whole benchmark (indicatif: drawn on
+/// a terminal only, hidden when stderr is a file or a pipe).
 struct Progress {
-    total_s: f64,
-    done_s: f64,
+    bar: indicatif::ProgressBar,
 }
 
 impl Progress {
-    fn run<T>(
-        &mut self,
-        label: &str,
-        seconds: f64,
-        f: impl FnOnce() -> Result<T> + Send,
-    ) -> Result<T>
-    where
-        T: Send,
-    {
-        let start = Instant::now();
-        let (done, total) = (self.done_s, self.total_s);
-        let stop = std::sync::atomic::AtomicBool::new(false);
-        let r = std::thread::scope(|s| {
-            s.spawn(|| {
-                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                    let el = start.elapsed().as_secs_f64().min(seconds);
-                    let frac = ((done + el) / total).min(1.0);
-                    let width = 30;
-                    let filled = (frac * width as f64) as usize;
-                    eprint!(
-                        "\r[{}{}] {:>3.0}%  {label:<40}",
-                        "#".repeat(filled),
-                        ".".repeat(width - filled),
-                        frac * 100.0
-                    );
-                    let _ = std::io::stderr().flush();
-                    std::thread::sleep(Duration::from_millis(500));
-                }
-            });
-            let r = f();
-            stop.store(true, std::sync::atomic::Ordering::Relaxed);
-            r
-        });
-        self.done_s += seconds;
+    fn new(total_s: f64) -> Self {
+        let bar = indicatif::ProgressBar::new(total_s.ceil() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "[{elapsed_precise}] [{bar:30}] {percent:>3}%  {msg}",
+            )
+            .expect("a valid template")
+            .progress_chars("#>."),
+        );
+        if !bar.is_hidden() {
+            bar.enable_steady_tick(Duration::from_millis(500));
+        }
+        Self { bar }
+    }
+
+    fn run<T>(&mut self, label: &str, seconds: f64, f: impl FnOnce() -> Result<T>) -> Result<T> {
+        self.bar.set_message(label.to_string());
+        let r = f();
+        self.bar.inc(seconds.ceil() as u64);
         r
     }
 }
@@ -381,10 +365,7 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
     } else {
         (2 * (PLANS.len() - 1) + RATES.len()) as f64
     };
-    let mut progress = Progress {
-        total_s: 6.0 * o.duration + compare_runs * o.compare_duration,
-        done_s: 0.0,
-    };
+    let mut progress = Progress::new(6.0 * o.duration + compare_runs * o.compare_duration);
     let mut rows = Vec::new();
     let mut curves: Vec<(String, Vec<(String, Latency)>)> = Vec::new();
     for load in ["idle", "loaded"] {
@@ -474,7 +455,7 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
             rows.push(row);
         }
     }
-    eprintln!();
+    progress.bar.finish_and_clear();
     for (load, series) in &curves {
         let refs: Vec<(&str, &Latency)> = series.iter().map(|(n, l)| (n.as_str(), l)).collect();
         crate::plot::latency_percentiles(
