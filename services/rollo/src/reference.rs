@@ -144,7 +144,7 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
         }
         "estimator" => {
             sock.set_read_timeout(Some(Duration::from_millis(100)))?;
-            let mut filter = rollo_estimator::eskf::Eskf::new(
+            let mut filter = rollo_estimation::Eskf::new(
                 scenario.terrain.clone(),
                 rollo_estimator::eskf_params(cfg, &scenario.body, scenario.concavity_margin),
             );
@@ -159,12 +159,20 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
                             continue;
                         };
                         let fix = last_fix.filter(|f| f.header.origin_ns == imu.header.origin_ns);
-                        let Ok(Some(o)) = filter.update(&imu, fix.as_ref()) else {
+                        let Ok(Some(o)) = filter.update(
+                            &rollo_estimator::imu_measurement(&imu),
+                            fix.as_ref().map(rollo_estimator::pose_fix).as_ref(),
+                        ) else {
                             continue;
                         };
                         seq += 1;
-                        let e =
-                            o.message(&imu, seq, now_ns(), cfg.deployment.estimator.estimator_id);
+                        let e = rollo_estimator::estimate_message(
+                            &o,
+                            &imu,
+                            seq,
+                            now_ns(),
+                            cfg.deployment.estimator.estimator_id,
+                        );
                         encode(ESTIMATE, &e, &mut out);
                         send(&sock, dir, "controller", &out);
                     }

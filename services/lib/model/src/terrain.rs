@@ -173,6 +173,51 @@ pub trait Terrain {
     }
 }
 
+/// Why a [`JetSource`] gave no jet.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum JetUnavailable {
+    /// The terrain has none there.
+    #[error(transparent)]
+    Terrain(#[from] TerrainError),
+    /// The terrain-map server answered with a status other than a jet.
+    #[error("terrain-map server refused ({x}, {y}): status {status}")]
+    Refused {
+        /// x of the query (m).
+        x: f64,
+        /// y of the query (m).
+        y: f64,
+        /// The answer's status (`rollo_interfaces::terrain_status`).
+        status: u32,
+    },
+    /// No answer came before the deadline.
+    #[error("terrain-map server: no answer for ({x}, {y}) within {deadline_us} µs")]
+    NoAnswer {
+        /// x of the query (m).
+        x: f64,
+        /// y of the query (m).
+        y: f64,
+        /// The deadline (µs).
+        deadline_us: u64,
+    },
+    /// The query could not be sent or its answer received.
+    #[error("terrain-map server: {0}")]
+    Transport(String),
+}
+
+/// Where an algorithm gets terrain jets from: a [`Terrain`] evaluated in
+/// place, or a client of the terrain-map server (which may cache, expand
+/// and wait, hence `&mut self`, and may fail for reasons a terrain has not).
+pub trait JetSource {
+    /// The jet at (x, y) (m, inertial).
+    fn jet_at(&mut self, x: f64, y: f64) -> Result<Jet, JetUnavailable>;
+}
+
+impl<T: Terrain> JetSource for T {
+    fn jet_at(&mut self, x: f64, y: f64) -> Result<Jet, JetUnavailable> {
+        Ok(self.jet(x, y)?)
+    }
+}
+
 impl<T: Terrain + ?Sized> Terrain for &T {
     fn jet(&self, x: f64, y: f64) -> Result<Jet, TerrainError> {
         (**self).jet(x, y)

@@ -38,11 +38,11 @@
 //! restarts from the fix (it was the filter that was wrong). Updates use the
 //! Joseph form and the ESKF reset Jacobian.
 
-use anyhow::{Context, Result, bail};
-use nalgebra::{Matrix2, Matrix3, Matrix3x2, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
-use rollo_interfaces::{ImuSample, PositionFix};
+use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3};
 use rollo_model::geometry::ContactGeometry;
-use rollo_model::terrain::{AnalyticTerrain, Jet, Terrain};
+use rollo_model::terrain::JetSource;
+
+use crate::{Estimate, EstimationError as Error, ImuMeasurement, PoseFix, geometry};
 
 /// Dimension of the error state.
 pub const N: usize = 11;
@@ -69,18 +69,6 @@ const FIX_STD_FLOOR: f64 = 1e-6;
 
 /// Fixes rejected in a row after which the filter restarts from the fix.
 pub const REINIT_AFTER_REJECTED_FIXES: u32 = 5;
-
-/// Where the filter gets terrain jets from.
-pub trait JetSource {
-    /// The jet at (x, y) (m, inertial).
-    fn jet_at(&mut self, x: f64, y: f64) -> Result<Jet>;
-}
-
-impl JetSource for AnalyticTerrain {
-    fn jet_at(&mut self, x: f64, y: f64) -> Result<Jet> {
-        Ok(self.jet(x, y)?)
-    }
-}
 
 /// The filter's noise model and body.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -122,38 +110,6 @@ pub struct EskfCounts {
     pub accel_rejected: u64,
     /// Restarts from a fix after repeated rejections.
     pub reinitialisations: u64,
-}
-
-/// One estimate.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct EskfOutput {
-    /// Contact point (m, inertial).
-    pub contact: Vector3<f64>,
-    /// Centre (m, inertial).
-    pub centre: Vector3<f64>,
-    /// Orientation, body → inertial.
-    pub q: UnitQuaternion<f64>,
-    /// ω (rad/s, inertial), bias corrected.
-    pub omega: Vector3<f64>,
-    /// Contact velocity (m/s, inertial).
-    pub contact_velocity: Vector2<f64>,
-    /// ψ (rad).
-    pub psi: f64,
-    /// Variance of ψ (rad²).
-    pub psi_variance: f64,
-    /// Covariance of [x_C, y_C, θ_x, θ_y, θ_z] (m², m·rad, rad²), the
-    /// orientation error about the inertial axes.
-    pub covariance: SMatrix<f64, 5, 5>,
-    /// Variance of ω per inertial axis ((rad/s)²).
-    pub omega_variance: Vector3<f64>,
-    /// Gyro bias (rad/s, body) and its variances.
-    pub gyro_bias: Vector3<f64>,
-    /// Variances of the gyro bias ((rad/s)²).
-    pub gyro_bias_variance: Vector3<f64>,
-    /// Accelerometer bias (m/s², body).
-    pub accel_bias: Vector3<f64>,
-    /// Variances of the accelerometer bias ((m/s²)²).
-    pub accel_bias_variance: Vector3<f64>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -203,15 +159,8 @@ impl<S: JetSource> Eskf<S> {
         &mut self.source
     }
 
-    fn geometry(&mut self, c: &Vector2<f64>) -> Result<ContactGeometry> {
-        let jet = self.source.jet_at(c.x, c.y)?;
-        Ok(ContactGeometry::new(
-            c.x,
-            c.y,
-            &jet,
-            self.params.radius,
-            self.params.margin,
-        )?)
+    fn geometry(&mut self, c: &Vector2<f64>) -> Result<ContactGeometry, Error> {
+        geometry(&mut self.source, c, self.params.radius, self.params.margin)
     }
 
     /// The contact point under a centre at `p` (m) and J, the top 2×2 of S₃
@@ -221,30 +170,26 @@ impl<S: JetSource> Eskf<S> {
         &mut self,
         p: &Vector3<f64>,
         start: Vector2<f64>,
-    ) -> Result<(Vector2<f64>, Matrix2<f64>)> {
-        let r = self.params.radius;
-        let mut c = start;
-        for _ in 0..20 {
-            let g = self.geometry(&c)?;
-            let f = Vector2::new(c.x + r * g.n.x - p.x, c.y + r * g.n.y - p.y);
-            let step = top(&g.s3)
-                .lu()
-                .solve(&f)
-                .context("contact projection: singular S₃")?;
-            c -= step;
-            if step.norm() < 1e-14 * (1.0 + c.norm()) {
-                break;
-            }
-        }
-        let g = self.geometry(&c)?;
-        Ok((c, top(&g.s3)))
+    ) -> Result<(Vector2<f64>, Matrix2<f64>), Error> {
+        crate::contact_under(
+            &mut self.source,
+            self.params.radius,
+            self.params.margin,
+            p,
+            start,
+        )
     }
 
-    fn initialise(&mut self, t: f64, gyro: Vector3<f64>, fix: &PositionFix) -> Result<()> {
-        let p = Vector3::from(fix.position);
+    fn initialise(
+        &mut self,
+        t: f64,
+        gyro: Vector3<f64>,
+        fix: &PoseFix,
+        q: UnitQuaternion<f64>,
+    ) -> Result<(), Error> {
+        let p = fix.position;
         let start = self.state.map_or(p.xy(), |s| s.c);
         let (c, j) = self.contact_under(&p, start)?;
-        let q = quaternion(&fix.orientation);
         let (bg, ba) = match self.state {
             // A restart keeps the biases: they were not what failed.
             Some(s) => (s.bg, s.ba),
@@ -261,10 +206,10 @@ impl<S: JetSource> Eskf<S> {
             gyro,
         });
         let mut p = Mat::zeros();
-        let jinv = j.try_inverse().context("singular S₃ at the first fix")?;
-        let pc = fix.position_std_m.powi(2) * jinv * jinv.transpose();
+        let jinv = j.try_inverse().ok_or(Error::Singular("at the first fix"))?;
+        let pc = fix.position_std.powi(2) * jinv * jinv.transpose();
         p.fixed_view_mut::<2, 2>(IC, IC).copy_from(&pc);
-        let th = fix.orientation_std_rad.powi(2);
+        let th = fix.orientation_std.powi(2);
         let bg_var = self.params.initial_gyro_bias_std.powi(2);
         let ba_var = self.params.initial_accel_bias_std.powi(2);
         for i in 0..3 {
@@ -281,21 +226,29 @@ impl<S: JetSource> Eskf<S> {
     /// `None` until the first fix with an orientation arrives.
     pub fn update(
         &mut self,
-        imu: &ImuSample,
-        fix: Option<&PositionFix>,
-    ) -> Result<Option<EskfOutput>> {
-        let gyro = Vector3::from(imu.gyro);
-        let t = imu.sample_time_s;
+        imu: &ImuMeasurement,
+        fix: Option<&PoseFix>,
+    ) -> Result<Option<Estimate>, Error> {
+        let gyro = imu.gyro;
+        let t = imu.t;
         let Some(prev) = self.state else {
             match fix {
-                Some(f) if f.has_orientation == 1 => self.initialise(t, gyro, f)?,
+                Some(
+                    f @ PoseFix {
+                        orientation: Some(q),
+                        ..
+                    },
+                ) => self.initialise(t, gyro, f, *q)?,
                 _ => return Ok(None),
             }
             return self.output(&gyro).map(Some);
         };
         let dt = t - prev.t;
         if dt.is_nan() || dt <= 0.0 {
-            bail!("IMU sample time {t} s does not advance past {} s", prev.t);
+            return Err(Error::TimeNotAdvancing {
+                t,
+                previous: prev.t,
+            });
         }
         let geometry0 = self.geometry(&prev.c)?;
         let (mut x, geometry1) = self.propagate(&prev, &geometry0, gyro, dt)?;
@@ -321,7 +274,7 @@ impl<S: JetSource> Eskf<S> {
         g0: &ContactGeometry,
         gyro: Vector3<f64>,
         dt: f64,
-    ) -> Result<(Nominal, ContactGeometry)> {
+    ) -> Result<(Nominal, ContactGeometry), Error> {
         let wb0 = prev.gyro - prev.bg;
         let wb1 = gyro - prev.bg;
         let wb_mid = 0.5 * (wb0 + wb1);
@@ -390,7 +343,7 @@ impl<S: JetSource> Eskf<S> {
         x: &mut Nominal,
         prev: &Nominal,
         g1: &ContactGeometry,
-        imu: &ImuSample,
+        imu: &ImuMeasurement,
         dt: f64,
     ) {
         let r = self.params.radius;
@@ -403,7 +356,7 @@ impl<S: JetSource> Eskf<S> {
         let a = wdot.cross(&(r * g1.n)) + w1.cross(&(r * ndot));
         let u = rot.transpose() * (a - Vector3::new(0.0, 0.0, -self.params.gravity));
         let predicted = u + x.ba;
-        let innovation = Vector3::from(imu.accel) - predicted;
+        let innovation = imu.specific_force - predicted;
         let mut h = SMatrix::<f64, 3, N>::zeros();
         h.fixed_view_mut::<3, 3>(0, ITH)
             .copy_from(&u.cross_matrix());
@@ -422,16 +375,16 @@ impl<S: JetSource> Eskf<S> {
         }
     }
 
-    fn fuse_fix(&mut self, fix: &PositionFix, t: f64, gyro: Vector3<f64>) -> Result<()> {
+    fn fuse_fix(&mut self, fix: &PoseFix, t: f64, gyro: Vector3<f64>) -> Result<(), Error> {
         let Some(mut x) = self.state else {
             return Ok(());
         };
-        let (zc, j) = self.contact_under(&Vector3::from(fix.position), x.c)?;
-        let jinv = j.try_inverse().context("singular S₃ under the fix")?;
-        let rc = fix.position_std_m.max(FIX_STD_FLOOR).powi(2) * jinv * jinv.transpose();
+        let (zc, j) = self.contact_under(&fix.position, x.c)?;
+        let jinv = j.try_inverse().ok_or(Error::Singular("under the fix"))?;
+        let rc = fix.position_std.max(FIX_STD_FLOOR).powi(2) * jinv * jinv.transpose();
         let dc = zc - x.c;
-        let accepted = if fix.has_orientation == 1 {
-            let dth = (x.q.inverse() * quaternion(&fix.orientation)).scaled_axis();
+        let accepted = if let Some(qf) = fix.orientation {
+            let dth = (x.q.inverse() * qf).scaled_axis();
             let mut h = SMatrix::<f64, 5, N>::zeros();
             h.fixed_view_mut::<2, 2>(0, IC)
                 .copy_from(&Matrix2::identity());
@@ -439,7 +392,7 @@ impl<S: JetSource> Eskf<S> {
                 .copy_from(&Matrix3::identity());
             let mut rm = SMatrix::<f64, 5, 5>::zeros();
             rm.fixed_view_mut::<2, 2>(0, 0).copy_from(&rc);
-            let th = fix.orientation_std_rad.max(FIX_STD_FLOOR).powi(2);
+            let th = fix.orientation_std.max(FIX_STD_FLOOR).powi(2);
             for i in 2..5 {
                 rm[(i, i)] = th;
             }
@@ -457,11 +410,13 @@ impl<S: JetSource> Eskf<S> {
                 // An exact measurement is taken as it is: H x⁺ = z holds in
                 // exact arithmetic, and S can be ill-conditioned when the
                 // contact and orientation errors are both bias-driven.
-                if fix.position_std_m == 0.0 {
+                if fix.position_std == 0.0 {
                     x.c = zc;
                 }
-                if fix.has_orientation == 1 && fix.orientation_std_rad == 0.0 {
-                    x.q = quaternion(&fix.orientation);
+                if let Some(qf) = fix.orientation
+                    && fix.orientation_std == 0.0
+                {
+                    x.q = qf;
                 }
                 self.state = Some(x);
                 self.counts.fixes_fused += 1;
@@ -470,10 +425,11 @@ impl<S: JetSource> Eskf<S> {
             None => {
                 self.counts.fixes_rejected += 1;
                 self.rejected_in_a_row += 1;
-                if self.rejected_in_a_row >= REINIT_AFTER_REJECTED_FIXES && fix.has_orientation == 1
+                if self.rejected_in_a_row >= REINIT_AFTER_REJECTED_FIXES
+                    && let Some(qf) = fix.orientation
                 {
                     self.counts.reinitialisations += 1;
-                    self.initialise(t, gyro, fix)?;
+                    self.initialise(t, gyro, fix, qf)?;
                 }
             }
         }
@@ -510,8 +466,8 @@ impl<S: JetSource> Eskf<S> {
         Some(dx)
     }
 
-    fn output(&mut self, gyro: &Vector3<f64>) -> Result<EskfOutput> {
-        let x = self.state.context("no state")?;
+    fn output(&mut self, gyro: &Vector3<f64>) -> Result<Estimate, Error> {
+        let x = self.state.ok_or(Error::NoState)?;
         let g = self.geometry(&x.c)?;
         let rot = x.q.to_rotation_matrix().into_inner();
         let omega = x.q * (gyro - x.bg);
@@ -531,7 +487,7 @@ impl<S: JetSource> Eskf<S> {
                 self.p[(i + 2, i + 2)],
             )
         };
-        Ok(EskfOutput {
+        Ok(Estimate {
             contact: g.contact,
             centre: g.centre(),
             q: x.q,
@@ -558,10 +514,6 @@ fn velocity_map(g: &ContactGeometry) -> nalgebra::Matrix2x3<f64> {
     m
 }
 
-fn top(s3: &Matrix3x2<f64>) -> Matrix2<f64> {
-    Matrix2::new(s3[(0, 0)], s3[(0, 1)], s3[(1, 0)], s3[(1, 1)])
-}
-
 fn inject(x: &mut Nominal, dx: &Vec11) {
     x.c += Vector2::new(dx[IC], dx[IC + 1]);
     x.q *= UnitQuaternion::from_scaled_axis(Vector3::new(dx[ITH], dx[ITH + 1], dx[ITH + 2]));
@@ -573,18 +525,14 @@ fn symmetrize(p: &mut Mat) {
     *p = 0.5 * (*p + p.transpose());
 }
 
-fn quaternion(q: &[f64; 4]) -> UnitQuaternion<f64> {
-    UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::Complementary;
-    use rollo_interfaces::Header;
     use rollo_model::dynamics::Body;
     use rollo_model::noise::Gaussian;
     use rollo_model::plant::{Plant, PlantState};
+    use rollo_model::terrain::AnalyticTerrain;
 
     /// Reproducible Gaussian noise, one draw of a given std at a time.
     struct Noise(Gaussian);
@@ -653,7 +601,7 @@ mod tests {
         nees: Vec<f64>,
         complementary_pos: Vec<f64>,
         complementary_rot: Vec<f64>,
-        last: Option<EskfOutput>,
+        last: Option<Estimate>,
         counts: EskfCounts,
     }
 
@@ -686,25 +634,19 @@ mod tests {
                 0.05 * (0.3 * t).sin(),
             );
             let truth = plant.ideal_imu(&tau).unwrap();
-            let header = Header::new(k + 1, k, k);
-            let imu = ImuSample {
-                header,
-                sample_time_s: t,
-                gyro: (truth.gyro + s.gyro_bias + noise.vec(s.gyro_std)).into(),
-                accel: (truth.specific_force + s.accel_bias + noise.vec(s.accel_std)).into(),
+            let imu = ImuMeasurement {
+                t,
+                gyro: truth.gyro + s.gyro_bias + noise.vec(s.gyro_std),
+                specific_force: truth.specific_force + s.accel_bias + noise.vec(s.accel_std),
             };
             let q_true = plant.state.q;
             let fix = k.is_multiple_of(s.fix_every).then(|| {
                 let q = UnitQuaternion::from_scaled_axis(noise.vec(s.fix_rot_std)) * q_true;
-                PositionFix {
-                    header,
-                    sample_time_s: t,
-                    position: (truth.geometry.centre() + noise.vec(s.fix_pos_std)).into(),
-                    orientation: [q.w, q.i, q.j, q.k],
-                    position_std_m: s.fix_pos_std,
-                    orientation_std_rad: s.fix_rot_std,
-                    has_orientation: 1,
-                    reserved: 0,
+                PoseFix {
+                    position: truth.geometry.centre() + noise.vec(s.fix_pos_std),
+                    orientation: Some(q),
+                    position_std: s.fix_pos_std,
+                    orientation_std: s.fix_rot_std,
                 }
             });
             let o = filter.update(&imu, fix.as_ref()).unwrap().unwrap();
