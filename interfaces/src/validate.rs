@@ -229,8 +229,13 @@ impl Inbox {
     }
 }
 
+/// True when every value is finite.
+pub fn all_finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
 fn finite(v: &[f64]) -> Result<(), Reject> {
-    if v.iter().all(|x| x.is_finite()) {
+    if all_finite(v) {
         Ok(())
     } else {
         Err(Reject::NonFinite)

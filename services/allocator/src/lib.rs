@@ -29,7 +29,6 @@ use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
-use rollo_runtime::validate as checks;
 
 /// Why request `w`, received at `now_ns`, is refused (the contract's
 /// [`validate::wrench`]), or `Ok` if it is usable.
@@ -67,8 +66,8 @@ pub fn allocate(
     ));
     let tau = Vector3::from(w.generalized_force);
     if let Some(a) = bounded {
-        let contact = (checks::finite(&w.contact_force_without_rotors)
-            && checks::finite(&w.contact_normal))
+        let contact = (validate::all_finite(&w.contact_force_without_rotors)
+            && validate::all_finite(&w.contact_normal))
         .then(|| ContactModel {
             force_without_rotors: Vector3::from(w.contact_force_without_rotors),
             normal: Vector3::from(w.contact_normal),

@@ -23,53 +23,39 @@
 
 use std::time::Duration;
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Context, Result};
 use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
-use rollo_interfaces::validate::{self as contract, Inbox, Rejections, limits};
+use rollo_control::{Admission, EstimatorLock, Hold, HoldCounts, Integrator, TerrainChoice};
+use rollo_interfaces::validate::{self as contract, Inbox, limits};
 use rollo_interfaces::{
-    ControlReference, Diagnostics, Header, RotorCommand, StateEstimate, TerrainAnswer,
-    TerrainQuery, WrenchRequest, coordinates, estimate_flags, process_name, rotor_flags,
-    terrain_status, topics, wrench_flags,
+    ControlReference, Diagnostics, Header, RotorCommand, StateEstimate, WrenchRequest, coordinates,
+    estimate_flags, process_name, rotor_flags, topics, wrench_flags,
 };
 use rollo_model::control::{
     AngularVelocityReference, ControlOutput, Law, LawInput, TrajectoryReference,
 };
 use rollo_model::dynamics::{Body, Coordinates};
 use rollo_model::geometry::ContactGeometry;
-use rollo_model::terrain::Jet;
+use rollo_model::terrain::JetSource;
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::{RunConfig, TerrainQueryMode};
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
-use rollo_runtime::ipc::{Listen, Notify, Pub, SetNode, wait_event};
+use rollo_runtime::ipc::{Notify, Pub, SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
-use rollo_runtime::validate;
+use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
 
-type Client = rollo_runtime::ipc::Client<TerrainQuery, TerrainAnswer>;
-type Pending = rollo_runtime::ipc::Pending<TerrainQuery, TerrainAnswer>;
-
-/// Why a cycle held.
+/// What the loop counted (the holds and the hand-overs are counted by
+/// their own types).
 #[derive(Debug, Default, Clone, Copy)]
 struct Counts {
     cycles: u64,
-    holds_no_estimate: u64,
-    holds_stale_estimate: u64,
-    holds_invalid_estimate: u64,
-    holds_no_terrain: u64,
-    holds_too_concave: u64,
     terrain_fallbacks: u64,
-    terrain_predicted_hits: u64,
-    terrain_exact_queries: u64,
     deadline_misses: u64,
     skipped_cycles: u64,
     repeated_estimates: u64,
-    estimator_switches: u64,
-    conflicting_estimates: u64,
-    last_gap_cycles: u64,
-    max_gap_cycles: u64,
-    max_recovery_cycles: u64,
 }
 
 struct Ports {
@@ -77,9 +63,6 @@ struct Ports {
     wrench_notify: Notify,
     reference: Pub<ControlReference>,
     diagnostics: Pub<Diagnostics>,
-    client: Client,
-    query_notify: Notify,
-    answers: Listen,
     rotors: rollo_runtime::ipc::Sub<RotorCommand>,
 }
 
@@ -89,21 +72,11 @@ struct Controller<'a> {
     law: Law,
     margin: f64,
     mode: TerrainQueryMode,
-    integral: Vector3<f64>,
-    /// The last good terrain answer: where it was asked and its jet.
-    last_good: Option<(Vector2<f64>, Jet)>,
-    pending: Option<(Vector2<f64>, u64, Pending)>,
-    last_estimate_seq: u64,
-    /// The newest rotor command said the request was not fully produced.
-    saturated: bool,
-    /// The estimator the controller listens to, and when its last estimate arrived (ns).
-    locked_estimator: Option<u32>,
-    last_locked_ns: u64,
-    /// The cycle of the new estimator's first estimate, until control resumes.
-    switched_at_cycle: Option<u64>,
-    /// Estimates in a row from another estimator, and the cycle of the first.
-    foreign_run: u64,
-    first_foreign_cycle: Option<u64>,
+    terrain: TerrainClient,
+    integral: Integrator,
+    lock: EstimatorLock,
+    admission: Admission,
+    holds: HoldCounts,
     /// When the last wrench request was published (ns).
     last_publish_ns: u64,
     seq: u64,
@@ -111,136 +84,36 @@ struct Controller<'a> {
     diagnostics_seq: u64,
     /// References published (their own sequence: holds publish none).
     reference_seq: u64,
-    query_seq: u64,
     counts: Counts,
     wake: Latency,
     cycle: Latency,
     terrain_query: Latency,
-    terrain_turnaround: Latency,
     /// Estimates admitted by the contract's checks.
     est_inbox: Inbox,
     /// Rotor commands (read for the saturation flag) admitted.
     rotor_inbox: Inbox,
-    /// Terrain answers refused by the contract's checks.
-    answer_rejections: Rejections,
     inject: Injector,
 }
 
-/// The outcome of asking for the terrain.
-enum TerrainJet {
-    Fresh(Jet),
-    Fallback(Jet),
-    None,
-}
-
 impl Controller<'_> {
-    fn send_query(&mut self, ports: &Ports, at: Vector2<f64>) -> Result<()> {
-        self.query_seq += 1;
-        let now = now_ns();
-        let pending = ports
-            .client
-            .send_copy(TerrainQuery {
-                header: Header::new(self.query_seq, now, now),
-                x: at.x,
-                y: at.y,
-                radius: self.body.radius,
-            })
-            .map_err(|e| anyhow!("sending terrain query: {e:?}"))?;
-        ports
-            .query_notify
-            .notify()
-            .context("notifying terrain query")?;
-        self.pending = Some((at, now, pending));
-        Ok(())
-    }
-
-    /// The newest answer to the pending query, if it has arrived.
-    fn take_answer(&mut self) -> Result<Option<(Vector2<f64>, TerrainAnswer)>> {
-        let Some((at, sent, pending)) = &self.pending else {
-            return Ok(None);
-        };
-        let mut got = None;
-        while let Some(r) = pending
-            .receive()
-            .map_err(|e| anyhow!("receiving terrain answer: {e:?}"))?
-        {
-            got = Some(*r.payload());
-        }
-        if let Some(a) = got {
-            if let Err(r) = contract::terrain_answer(&a) {
-                self.answer_rejections.record(r);
-            }
-            self.terrain_turnaround
-                .record_ns(a.header.publish_ns.saturating_sub(*sent));
-            let at = *at;
-            self.pending = None;
-            return Ok(Some((at, a)));
-        }
-        Ok(None)
-    }
-
-    fn usable(&self, at: &Vector2<f64>, a: &TerrainAnswer, c: &Vector2<f64>) -> Option<Jet> {
-        let ok = (a.status == terrain_status::OK || a.status == terrain_status::TOO_CONCAVE)
-            && validate::finite(&a.jet)
-            && (at - c).norm() <= self.cfg.deployment.controller.max_taylor_distance_m;
-        ok.then(|| Jet::from_array(a.jet))
-    }
-
-    /// The terrain jet at `c`, timed into the `terrain_query` histogram.
-    fn terrain(&mut self, ports: &Ports, c: Vector2<f64>, lockstep: bool) -> Result<TerrainJet> {
+    /// The terrain jet at `c`, timed into the `terrain_query` histogram: the
+    /// client's answer (cached and expanded, or asked and waited for), else
+    /// the last good answer's expansion, else none.
+    fn terrain(&mut self, c: Vector2<f64>) -> TerrainChoice {
         let t0 = now_ns();
-        let r = self.terrain_inner(ports, c, lockstep);
+        let query = self.terrain.jet_at(c.x, c.y);
+        let choice = TerrainChoice::of(query, || self.terrain.fallback(c));
+        if !matches!(choice, TerrainChoice::Fresh(_)) {
+            self.counts.terrain_fallbacks += 1;
+        }
         self.terrain_query.record_ns(now_ns() - t0);
-        r
+        choice
     }
 
-    fn terrain_inner(
-        &mut self,
-        ports: &Ports,
-        c: Vector2<f64>,
-        lockstep: bool,
-    ) -> Result<TerrainJet> {
-        if self.mode == TerrainQueryMode::Predicted
-            && !lockstep
-            && let Some((at, a)) = self.take_answer()?
-            && let Some(jet) = self.usable(&at, &a, &c)
-        {
-            self.last_good = Some((at, jet));
-            self.counts.terrain_predicted_hits += 1;
-            return Ok(TerrainJet::Fresh(jet.taylor(c.x - at.x, c.y - at.y)));
-        }
-        // Ask for the exact point and wait for the answer up to the deadline.
-        self.counts.terrain_exact_queries += 1;
-        self.send_query(ports, c)?;
-        let deadline_ns = if lockstep {
-            5_000_000_000
-        } else {
-            self.cfg.deployment.controller.terrain_deadline_us * 1000
-        };
-        let start = now_ns();
-        loop {
-            if let Some((at, a)) = self.take_answer()? {
-                if let Some(jet) = self.usable(&at, &a, &c) {
-                    self.last_good = Some((at, jet));
-                    return Ok(TerrainJet::Fresh(jet.taylor(c.x - at.x, c.y - at.y)));
-                }
-                break;
-            }
-            let waited = now_ns() - start;
-            if waited >= deadline_ns || terminating() {
-                break;
-            }
-            wait_event(&ports.answers, Duration::from_nanos(deadline_ns - waited));
-        }
-        self.counts.terrain_fallbacks += 1;
-        Ok(match self.last_good {
-            Some((at, jet))
-                if (at - c).norm() <= self.cfg.deployment.controller.max_taylor_distance_m =>
-            {
-                TerrainJet::Fallback(jet.taylor(c.x - at.x, c.y - at.y))
-            }
-            _ => TerrainJet::None,
-        })
+    /// Counts why and publishes a hold.
+    fn hold_because(&mut self, ports: &Ports, why: Hold, e: Option<&StateEstimate>) -> Result<()> {
+        self.holds.record(why);
+        self.hold(ports, e)
     }
 
     fn hold(&mut self, ports: &Ports, e: Option<&StateEstimate>) -> Result<()> {
@@ -266,100 +139,38 @@ impl Controller<'_> {
         Ok(())
     }
 
-    /// Whether to take estimate `e` arriving at `now`: the controller listens
-    /// to one estimator at a time. Another estimator's estimates are rejected
-    /// and counted while the current one is fresh (two estimators publishing
-    /// at once are reported, never mixed). Another takes over only when the
-    /// current one has been silent for the staleness bound *and* the other
-    /// has published that many estimates in a row since — so a stall that
-    /// delays both, then delivers them out of turn, never flips the
-    /// controller. The gap is recorded in cycles, and the recovery from the
-    /// new estimator's first estimate to resumed control (bounded by
-    /// `stale_estimate_cycles` + 1).
-    fn accept(&mut self, e: &StateEstimate, now: u64) -> bool {
-        let cc = &self.cfg.deployment.controller;
-        let stale_ns = cc.stale_estimate_cycles * self.cfg.period_ns();
-        match self.locked_estimator {
-            Some(id) if id == e.estimator_id => {
-                // Repeats were refused per publisher before (a restarted
-                // estimator is a new publisher, numbering from 1 again).
-                self.foreign_run = 0;
-                self.first_foreign_cycle = None;
-            }
-            Some(_) => {
-                self.foreign_run += 1;
-                self.first_foreign_cycle.get_or_insert(self.counts.cycles);
-                let silent = now.saturating_sub(self.last_locked_ns) > stale_ns;
-                if !silent {
-                    self.counts.conflicting_estimates += 1;
-                    return false;
-                }
-                if self.foreign_run < cc.stale_estimate_cycles {
-                    return false;
-                }
-                let gap = now.saturating_sub(self.last_locked_ns) / self.cfg.period_ns();
-                self.counts.estimator_switches += 1;
-                self.counts.last_gap_cycles = gap;
-                self.counts.max_gap_cycles = self.counts.max_gap_cycles.max(gap);
-                self.switched_at_cycle = self.first_foreign_cycle.take();
-                self.foreign_run = 0;
-            }
-            None => {}
-        }
-        self.locked_estimator = Some(e.estimator_id);
-        self.last_estimate_seq = e.header.sequence;
-        self.last_locked_ns = now;
-        true
-    }
-
     /// One control cycle on estimate `e` (None: no estimate yet).
-    fn cycle(
-        &mut self,
-        ports: &Ports,
-        e: Option<StateEstimate>,
-        now: u64,
-        lockstep: bool,
-    ) -> Result<()> {
+    fn cycle(&mut self, ports: &Ports, e: Option<StateEstimate>, now: u64) -> Result<()> {
         self.counts.cycles += 1;
         while let Some(s) = ports.rotors.receive().context("receiving rotor command")? {
             let r = *s;
             let check = contract::rotor(&r, -limits::THRUST_N, limits::THRUST_N, now_ns());
             if self.rotor_inbox.admit(origin(&s), r.header.sequence, check) {
-                self.saturated = r.flags & rotor_flags::SATURATED != 0;
+                self.integral
+                    .set_saturated(r.flags & rotor_flags::SATURATED != 0);
             }
         }
         let Some(e) = e else {
-            self.counts.holds_no_estimate += 1;
-            return self.hold(ports, None);
+            return self.hold_because(ports, Hold::NoEstimate, None);
         };
-        let valid = validate::finite(&e.contact)
-            && validate::finite(&e.omega)
-            && validate::finite(&[e.psi, e.sample_time_s])
-            && validate::unit_quaternion(&e.orientation)
+        let valid = contract::all_finite(&e.contact)
+            && contract::all_finite(&e.omega)
+            && contract::all_finite(&[e.psi, e.sample_time_s])
+            && contract::quaternion(&e.orientation).is_ok()
             && e.flags & estimate_flags::ALL_VALID == estimate_flags::ALL_VALID;
-        if !valid {
-            self.counts.holds_invalid_estimate += 1;
-            return self.hold(ports, Some(&e));
-        }
-        let stale_ns = self.cfg.deployment.controller.stale_estimate_cycles * self.cfg.period_ns();
-        if !lockstep && now.saturating_sub(e.header.origin_ns) > stale_ns {
-            self.counts.holds_stale_estimate += 1;
-            return self.hold(ports, Some(&e));
+        if let Err(why) = self.admission.check(valid, e.header.origin_ns, now) {
+            return self.hold_because(ports, why, Some(&e));
         }
         let c = Vector2::new(e.contact[0], e.contact[1]);
-        let (jet, fallback) = match self.terrain(ports, c, lockstep)? {
-            TerrainJet::Fresh(j) => (j, false),
-            TerrainJet::Fallback(j) => (j, true),
-            TerrainJet::None => {
-                self.counts.holds_no_terrain += 1;
-                return self.hold(ports, Some(&e));
-            }
+        let (jet, fallback) = match self.terrain(c) {
+            TerrainChoice::Fresh(j) => (j, false),
+            TerrainChoice::Fallback(j) => (j, true),
+            TerrainChoice::None => return self.hold_because(ports, Hold::NoTerrain, Some(&e)),
         };
         let Ok(geom) = ContactGeometry::new(c.x, c.y, &jet, self.body.radius, self.margin) else {
-            self.counts.holds_too_concave += 1;
-            return self.hold(ports, Some(&e));
+            return self.hold_because(ports, Hold::TooConcave, Some(&e));
         };
-        let out = evaluate_on_estimate(&self.law, &self.body, &geom, &e, &self.integral);
+        let out = evaluate_on_estimate(&self.law, &self.body, &geom, &e, &self.integral.value());
         let omega = Vector3::from(e.omega);
         self.seq += 1;
         let flags = if fallback {
@@ -375,19 +186,14 @@ impl Controller<'_> {
             .context("publishing wrench")?;
         ports.wrench_notify.notify().context("notifying wrench")?;
         self.last_publish_ns = now_ns();
-        if let Some(c0) = self.switched_at_cycle.take() {
-            let recovery = self.counts.cycles - c0;
-            self.counts.max_recovery_cycles = self.counts.max_recovery_cycles.max(recovery);
-        }
-        // Off the critical path from here. No wind-up: the integral is frozen
-        // while the allocator reports the rotors saturated.
-        if !self.saturated {
-            self.integral += out.integral_rate * self.cfg.period_s();
-        }
+        self.lock.controlled(self.counts.cycles);
+        // Off the critical path from here.
+        self.integral
+            .advance(&out.integral_rate, self.cfg.period_s());
         self.publish_reference(ports, &e)?;
-        if self.mode == TerrainQueryMode::Predicted && !lockstep {
+        if self.mode == TerrainQueryMode::Predicted {
             let v = geom.contact_velocity(&omega);
-            self.send_query(ports, c + v * self.cfg.period_s())?;
+            self.terrain.prefetch(c + v * self.cfg.period_s())?;
         }
         Ok(())
     }
@@ -432,11 +238,11 @@ impl Controller<'_> {
                 header: Header::new(self.diagnostics_seq, now_ns(), 0),
                 process: process_name("controller"),
                 handled: c.cycles,
-                rejected: c.holds_invalid_estimate
+                rejected: self.holds.invalid_estimate
                     + self.est_inbox.rejections.total()
                     + self.rotor_inbox.rejections.total()
-                    + self.answer_rejections.total(),
-                stale: c.holds_stale_estimate + c.holds_no_estimate,
+                    + self.terrain.answer_rejections.total(),
+                stale: self.holds.stale_estimate + self.holds.no_estimate,
                 deadline_misses: c.deadline_misses,
                 fallbacks: c.terrain_fallbacks,
                 latency_us: [s.p50_us, s.p99_us, s.p999_us, s.p9999_us, s.max_us],
@@ -509,50 +315,53 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let node = SetNode::new(&cfg.prefix, "controller")?;
     let est_sub = node.subscriber::<StateEstimate>(topics::ESTIMATE)?;
     let est_listener = node.listener(topics::ESTIMATE)?;
-    let service = node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
     let ports = Ports {
         wrench: node.publisher::<WrenchRequest>(topics::WRENCH)?,
         wrench_notify: node.notifier(topics::WRENCH)?,
         reference: node.publisher::<ControlReference>(topics::REFERENCE)?,
         diagnostics: node.publisher::<Diagnostics>(topics::DIAGNOSTICS)?,
-        client: service
-            .client_builder()
-            .create()
-            .map_err(|e| anyhow!("creating terrain client: {e:?}"))?,
-        query_notify: node.notifier(topics::TERRAIN_REQUEST_EVENT)?,
-        answers: node.listener(topics::TERRAIN_ANSWER_EVENT)?,
         rotors: node.subscriber::<RotorCommand>(topics::ROTORS)?,
     };
     let cc = &cfg.deployment.controller;
+    let terrain = TerrainClient::open(
+        &node,
+        TerrainClientConfig {
+            radius: scenario.body.radius,
+            // Exact mode asks for every point; predicted mode expands the
+            // answer to the point it prefetched.
+            reuse_distance: match cc.terrain_query {
+                TerrainQueryMode::Predicted => cc.max_taylor_distance_m,
+                TerrainQueryMode::Exact => 0.0,
+            },
+            fallback_distance: cc.max_taylor_distance_m,
+            deadline_us: cc.terrain_deadline_us,
+            lockstep: cfg.lockstep,
+        },
+    )?;
     let mut ctl = Controller {
         cfg,
         body: scenario.body,
         law: scenario.law.clone(),
         margin: scenario.concavity_margin,
         mode: cc.terrain_query,
-        integral: Vector3::zeros(),
-        last_good: None,
-        pending: None,
-        last_estimate_seq: 0,
-        saturated: false,
-        locked_estimator: None,
-        last_locked_ns: 0,
-        switched_at_cycle: None,
-        foreign_run: 0,
-        first_foreign_cycle: None,
+        terrain,
+        integral: Integrator::default(),
+        lock: EstimatorLock::new(cc.stale_estimate_cycles, cfg.period_ns()),
+        admission: Admission {
+            stale_ns: cc.stale_estimate_cycles * cfg.period_ns(),
+            lockstep: cfg.lockstep,
+        },
+        holds: HoldCounts::default(),
         last_publish_ns: 0,
         seq: 0,
         diagnostics_seq: 0,
         reference_seq: 0,
-        query_seq: 0,
         counts: Counts::default(),
         wake: Latency::new(),
         cycle: Latency::new(),
         terrain_query: Latency::new(),
-        terrain_turnaround: Latency::new(),
         est_inbox: Inbox::default(),
         rotor_inbox: Inbox::default(),
-        answer_rejections: Rejections::default(),
         inject: Injector::default(),
     };
     let epoch = ready_and_wait_for_start("controller")?;
@@ -569,10 +378,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 if !ctl.est_inbox.admit(origin(&s), e.header.sequence, check) {
                     continue;
                 }
-                if !ctl.accept(&e, woke) {
+                if !ctl.lock.accept(e.estimator_id, woke, ctl.counts.cycles) {
                     continue;
                 }
-                ctl.cycle(&ports, Some(e), woke, true)?;
+                ctl.cycle(&ports, Some(e), woke)?;
                 ctl.cycle.record_ns(ctl.last_publish_ns - woke);
                 if ctl.counts.cycles.is_multiple_of(diag_every) {
                     ctl.diagnostics(&ports)?;
@@ -593,7 +402,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 if !ctl.est_inbox.admit(origin(&s), e.header.sequence, check) {
                     continue;
                 }
-                if ctl.accept(&e, tick.woke_ns) {
+                if ctl
+                    .lock
+                    .accept(e.estimator_id, tick.woke_ns, ctl.counts.cycles)
+                {
                     latest = Some(e);
                     fresh = true;
                 }
@@ -601,7 +413,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             if !fresh && latest.is_some() {
                 ctl.counts.repeated_estimates += 1;
             }
-            ctl.cycle(&ports, latest, tick.woke_ns, false)?;
+            ctl.cycle(&ports, latest, tick.woke_ns)?;
             let published = ctl.last_publish_ns;
             ctl.cycle.record_ns(published - tick.woke_ns);
             // The plant takes the command at its next tick: later than that is a miss.
@@ -615,28 +427,29 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         }
     }
     let c = ctl.counts;
+    let (h, l) = (ctl.holds, ctl.lock.counts());
     let mut r = ServiceResult::new("controller", realtime);
     for (k, v) in [
         ("cycles", c.cycles),
         ("deadline_misses", c.deadline_misses),
         ("skipped_cycles", c.skipped_cycles),
-        ("holds_no_estimate", c.holds_no_estimate),
-        ("holds_stale_estimate", c.holds_stale_estimate),
-        ("holds_invalid_estimate", c.holds_invalid_estimate),
-        ("holds_no_terrain", c.holds_no_terrain),
-        ("holds_too_concave", c.holds_too_concave),
+        ("holds_no_estimate", h.no_estimate),
+        ("holds_stale_estimate", h.stale_estimate),
+        ("holds_invalid_estimate", h.invalid_estimate),
+        ("holds_no_terrain", h.no_terrain),
+        ("holds_too_concave", h.too_concave),
         ("terrain_fallbacks", c.terrain_fallbacks),
-        ("terrain_predicted_hits", c.terrain_predicted_hits),
-        ("terrain_exact_queries", c.terrain_exact_queries),
+        ("terrain_predicted_hits", ctl.terrain.taylor_hits),
+        ("terrain_exact_queries", ctl.terrain.exact_queries),
         ("repeated_estimates", c.repeated_estimates),
-        ("estimator_switches", c.estimator_switches),
-        ("conflicting_estimates", c.conflicting_estimates),
-        ("last_gap_cycles", c.last_gap_cycles),
-        ("max_gap_cycles", c.max_gap_cycles),
-        ("max_recovery_cycles", c.max_recovery_cycles),
+        ("estimator_switches", l.switches),
+        ("conflicting_estimates", l.conflicting),
+        ("last_gap_cycles", l.last_gap_cycles),
+        ("max_gap_cycles", l.max_gap_cycles),
+        ("max_recovery_cycles", l.max_recovery_cycles),
         (
             "active_estimator_id",
-            u64::from(ctl.locked_estimator.unwrap_or(0)),
+            u64::from(ctl.lock.active().unwrap_or(0)),
         ),
         ("period_ns", cfg.period_ns()),
     ] {
@@ -649,7 +462,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     {
         r.count(&k, v);
     }
-    for (reason, v) in ctl.answer_rejections.named() {
+    for (reason, v) in ctl.terrain.answer_rejections.named() {
         if reason != "sequence_gaps" {
             r.count(&format!("input.terrain_answer.{reason}"), v);
         }
@@ -658,6 +471,6 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.histogram("wake", &ctl.wake);
     r.histogram("cycle", &ctl.cycle);
     r.histogram("terrain_query", &ctl.terrain_query);
-    r.histogram("terrain_turnaround", &ctl.terrain_turnaround);
+    r.histogram("terrain_turnaround", &ctl.terrain.turnaround);
     r.write(&cfg.out_dir, started)
 }

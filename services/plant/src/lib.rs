@@ -38,7 +38,6 @@ use rollo_runtime::ipc::{Notify, Pub, SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
-use rollo_runtime::validate;
 
 use rollo_model::noise::Gaussian;
 
@@ -276,9 +275,9 @@ impl PlantProcess<'_> {
     /// sample: validates it, converts it to τ, records the sample, advances.
     fn apply_and_step(&mut self, cmd: Option<RotorCommand>) -> Result<()> {
         if let Some(c) = cmd {
-            if validate::finite(&c.thrust) {
+            if contract::all_finite(&c.thrust) {
                 self.thrusts = Vector6::from(c.thrust);
-                self.unallocated = if validate::finite(&c.unallocated) {
+                self.unallocated = if contract::all_finite(&c.unallocated) {
                     Vector3::from(c.unallocated)
                 } else {
                     Vector3::zeros()

@@ -1,0 +1,401 @@
+//! What the controller decides each cycle, apart from its messages: which
+//! estimator it listens to and when another takes over
+//! ([`EstimatorLock`]), whether an estimate may drive the law
+//! ([`Admission`]), which terrain jet the cycle uses ([`TerrainChoice`]),
+//! why a cycle holds ([`Hold`], [`HoldCounts`]), and the integral term that
+//! does not wind up while the rotors are saturated ([`Integrator`]). Plain
+//! types on plain values (ids, nanoseconds, nalgebra vectors); the
+//! controller process turns its messages into these calls.
+
+use nalgebra::Vector3;
+use rollo_model::terrain::{Jet, JetUnavailable};
+
+/// Why a cycle held (τ = 0, flag `HOLD`, the allocator's safe output).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Hold {
+    /// No estimate has been admitted yet.
+    NoEstimate,
+    /// The newest estimate is older than the staleness bound.
+    StaleEstimate,
+    /// The estimate is non-finite, not a unit quaternion, or flagged invalid.
+    InvalidEstimate,
+    /// No terrain jet: the query failed and no good answer is near.
+    NoTerrain,
+    /// The terrain is too concave for the sphere at the contact.
+    TooConcave,
+}
+
+/// Holds counted by reason.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct HoldCounts {
+    /// [`Hold::NoEstimate`] (count).
+    pub no_estimate: u64,
+    /// [`Hold::StaleEstimate`] (count).
+    pub stale_estimate: u64,
+    /// [`Hold::InvalidEstimate`] (count).
+    pub invalid_estimate: u64,
+    /// [`Hold::NoTerrain`] (count).
+    pub no_terrain: u64,
+    /// [`Hold::TooConcave`] (count).
+    pub too_concave: u64,
+}
+
+impl HoldCounts {
+    /// Counts one hold.
+    pub fn record(&mut self, h: Hold) {
+        *match h {
+            Hold::NoEstimate => &mut self.no_estimate,
+            Hold::StaleEstimate => &mut self.stale_estimate,
+            Hold::InvalidEstimate => &mut self.invalid_estimate,
+            Hold::NoTerrain => &mut self.no_terrain,
+            Hold::TooConcave => &mut self.too_concave,
+        } += 1;
+    }
+}
+
+/// Whether an estimate may drive the law this cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Admission {
+    /// Older than this (ns, sample time to now) is stale.
+    pub stale_ns: u64,
+    /// Lockstep: the chain waits for every stage, so age means nothing.
+    pub lockstep: bool,
+}
+
+impl Admission {
+    /// `valid`: the estimate passed the contract's value checks and carries
+    /// every validity flag; `origin_ns`: its IMU sample's time; `now_ns`:
+    /// the cycle's time.
+    ///
+    /// ```
+    /// use rollo_control::{Admission, Hold};
+    /// let a = Admission { stale_ns: 20_000_000, lockstep: false };
+    /// assert_eq!(a.check(true, 1_000, 5_000_000), Ok(()));
+    /// assert_eq!(a.check(true, 1_000, 30_000_000), Err(Hold::StaleEstimate));
+    /// assert_eq!(a.check(false, 1_000, 5_000_000), Err(Hold::InvalidEstimate));
+    /// ```
+    pub fn check(&self, valid: bool, origin_ns: u64, now_ns: u64) -> Result<(), Hold> {
+        if !valid {
+            return Err(Hold::InvalidEstimate);
+        }
+        if !self.lockstep && now_ns.saturating_sub(origin_ns) > self.stale_ns {
+            return Err(Hold::StaleEstimate);
+        }
+        Ok(())
+    }
+}
+
+/// What the estimator lock and hand-over counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LockCounts {
+    /// Hand-overs to another estimator (count).
+    pub switches: u64,
+    /// Estimates of another estimator while the current one was fresh (count).
+    pub conflicting: u64,
+    /// The silence before the last hand-over (control periods).
+    pub last_gap_cycles: u64,
+    /// The longest such silence (control periods).
+    pub max_gap_cycles: u64,
+    /// The longest time from a new estimator's first estimate to control
+    /// on its estimates (control periods).
+    pub max_recovery_cycles: u64,
+}
+
+/// The controller listens to one estimator at a time. Another estimator's
+/// estimates are refused and counted while the current one is fresh (two
+/// estimators publishing at once are reported, never mixed). Another takes
+/// over only when the current one has been silent for the staleness bound
+/// *and* the other has published that many estimates in a row since — so a
+/// stall that delays both, then delivers them out of turn, never flips the
+/// controller. The gap is recorded in cycles, and the recovery from the new
+/// estimator's first estimate to resumed control (bounded by the staleness
+/// bound + 1).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EstimatorLock {
+    stale_cycles: u64,
+    period_ns: u64,
+    locked: Option<u32>,
+    last_locked_ns: u64,
+    /// The cycle of the new estimator's first estimate, until control resumes.
+    switched_at_cycle: Option<u64>,
+    /// Estimates in a row from another estimator, and the cycle of the first.
+    foreign_run: u64,
+    first_foreign_cycle: Option<u64>,
+    counts: LockCounts,
+}
+
+impl EstimatorLock {
+    /// A lock with a staleness bound of `stale_cycles` periods of `period_ns`.
+    pub fn new(stale_cycles: u64, period_ns: u64) -> Self {
+        Self {
+            stale_cycles,
+            period_ns,
+            locked: None,
+            last_locked_ns: 0,
+            switched_at_cycle: None,
+            foreign_run: 0,
+            first_foreign_cycle: None,
+            counts: LockCounts::default(),
+        }
+    }
+
+    /// Whether to take an estimate of `estimator_id` arriving at `now_ns`,
+    /// in control cycle `cycle`.
+    pub fn accept(&mut self, estimator_id: u32, now_ns: u64, cycle: u64) -> bool {
+        let stale_ns = self.stale_cycles * self.period_ns;
+        match self.locked {
+            Some(id) if id == estimator_id => {
+                self.foreign_run = 0;
+                self.first_foreign_cycle = None;
+            }
+            Some(_) => {
+                self.foreign_run += 1;
+                self.first_foreign_cycle.get_or_insert(cycle);
+                let silent = now_ns.saturating_sub(self.last_locked_ns) > stale_ns;
+                if !silent {
+                    self.counts.conflicting += 1;
+                    return false;
+                }
+                if self.foreign_run < self.stale_cycles {
+                    return false;
+                }
+                let gap = now_ns.saturating_sub(self.last_locked_ns) / self.period_ns;
+                self.counts.switches += 1;
+                self.counts.last_gap_cycles = gap;
+                self.counts.max_gap_cycles = self.counts.max_gap_cycles.max(gap);
+                self.switched_at_cycle = self.first_foreign_cycle.take();
+                self.foreign_run = 0;
+            }
+            None => {}
+        }
+        self.locked = Some(estimator_id);
+        self.last_locked_ns = now_ns;
+        true
+    }
+
+    /// Control ran on an estimate in cycle `cycle`: closes a hand-over's
+    /// recovery, if one is open.
+    pub fn controlled(&mut self, cycle: u64) {
+        if let Some(c0) = self.switched_at_cycle.take() {
+            let recovery = cycle - c0;
+            self.counts.max_recovery_cycles = self.counts.max_recovery_cycles.max(recovery);
+        }
+    }
+
+    /// The estimator listened to, if any.
+    pub fn active(&self) -> Option<u32> {
+        self.locked
+    }
+
+    /// What the lock counted.
+    pub fn counts(&self) -> LockCounts {
+        self.counts
+    }
+}
+
+/// The terrain jet a cycle uses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TerrainChoice {
+    /// An answer for this cycle (or its Taylor expansion within reach).
+    Fresh(Jet),
+    /// The query failed: the last good answer, expanded to the contact.
+    Fallback(Jet),
+    /// Neither: the cycle holds.
+    None,
+}
+
+impl TerrainChoice {
+    /// The choice from a query's outcome and, if it failed, the fallback.
+    pub fn of(query: Result<Jet, JetUnavailable>, fallback: impl FnOnce() -> Option<Jet>) -> Self {
+        match query {
+            Ok(j) => TerrainChoice::Fresh(j),
+            Err(_) => fallback().map_or(TerrainChoice::None, TerrainChoice::Fallback),
+        }
+    }
+}
+
+/// The law's integral term, frozen while the rotors report saturation (no
+/// wind-up: the error a saturated actuator cannot remove is not integrated).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Integrator {
+    value: Vector3<f64>,
+    saturated: bool,
+}
+
+impl Integrator {
+    /// The integral so far.
+    pub fn value(&self) -> Vector3<f64> {
+        self.value
+    }
+
+    /// The newest rotor command's saturation flag.
+    pub fn set_saturated(&mut self, saturated: bool) {
+        self.saturated = saturated;
+    }
+
+    /// Integrates `rate` over `dt` (s), unless saturated.
+    pub fn advance(&mut self, rate: &Vector3<f64>, dt: f64) {
+        if !self.saturated {
+            self.value += rate * dt;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rollo_model::terrain::{AnalyticTerrain, Terrain};
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn estimates_are_admitted_fresh_valid_and_any_age_in_lockstep() {
+        let rt = Admission {
+            stale_ns: 20 * MS,
+            lockstep: false,
+        };
+        assert_eq!(rt.check(true, 100 * MS, 120 * MS), Ok(()));
+        assert_eq!(rt.check(true, 100 * MS, 121 * MS), Err(Hold::StaleEstimate));
+        assert_eq!(
+            rt.check(false, 100 * MS, 101 * MS),
+            Err(Hold::InvalidEstimate)
+        );
+        let ls = Admission {
+            lockstep: true,
+            ..rt
+        };
+        assert_eq!(ls.check(true, 0, 10_000 * MS), Ok(()));
+        assert_eq!(ls.check(false, 0, 0), Err(Hold::InvalidEstimate));
+        // An estimate stamped after the cycle (clock skew) is not stale.
+        assert_eq!(rt.check(true, 200 * MS, 100 * MS), Ok(()));
+    }
+
+    #[test]
+    fn the_first_estimator_is_locked_and_a_second_one_is_refused_while_it_is_fresh() {
+        let mut l = EstimatorLock::new(20, MS);
+        assert!(l.accept(1, 0, 0));
+        for k in 1..100u64 {
+            assert!(l.accept(1, k * MS, k));
+            assert!(!l.accept(2, k * MS + 1, k), "cycle {k}");
+        }
+        assert_eq!(l.active(), Some(1));
+        assert_eq!(l.counts().conflicting, 99);
+        assert_eq!(l.counts().switches, 0);
+    }
+
+    #[test]
+    fn another_estimator_takes_over_after_the_silence_and_a_run_of_its_own() {
+        let mut l = EstimatorLock::new(20, MS);
+        for k in 0..50u64 {
+            assert!(l.accept(1, k * MS, k));
+            l.controlled(k);
+        }
+        // Estimator 1 falls silent at cycle 49; estimator 7 starts at 100.
+        let mut took_over = None;
+        for k in 100..200u64 {
+            if l.accept(7, k * MS, k) {
+                took_over = Some(k);
+                l.controlled(k);
+                break;
+            }
+        }
+        // Silent since 49 ms, so the bound holds at once; 7 needs 20 in a row.
+        assert_eq!(took_over, Some(119));
+        assert_eq!(l.active(), Some(7));
+        let c = l.counts();
+        assert_eq!(
+            (c.switches, c.last_gap_cycles, c.max_gap_cycles),
+            (1, 70, 70)
+        );
+        assert_eq!(c.max_recovery_cycles, 19, "{c:?}");
+        // The old one coming back is now the foreign one.
+        assert!(!l.accept(1, 120 * MS, 120));
+        assert_eq!(l.counts().conflicting, 1);
+    }
+
+    #[test]
+    fn a_stall_that_delays_both_estimators_does_not_flip_the_lock() {
+        let mut l = EstimatorLock::new(20, MS);
+        assert!(l.accept(1, 0, 0));
+        // A 30 ms stall: 1 has been silent past the bound, and the other's
+        // estimates of the stall arrive before 1's.
+        for i in 0..19u64 {
+            assert!(!l.accept(2, 30 * MS + i, 30));
+        }
+        assert!(l.accept(1, 30 * MS + 19, 30), "the current one is back");
+        for i in 0..19u64 {
+            assert!(!l.accept(2, 31 * MS + i, 31));
+        }
+        assert_eq!(l.active(), Some(1));
+        assert_eq!(l.counts().switches, 0);
+    }
+
+    #[test]
+    fn holds_are_counted_by_reason() {
+        let mut h = HoldCounts::default();
+        for r in [
+            Hold::NoEstimate,
+            Hold::StaleEstimate,
+            Hold::StaleEstimate,
+            Hold::InvalidEstimate,
+            Hold::NoTerrain,
+            Hold::TooConcave,
+            Hold::TooConcave,
+            Hold::TooConcave,
+        ] {
+            h.record(r);
+        }
+        assert_eq!(
+            h,
+            HoldCounts {
+                no_estimate: 1,
+                stale_estimate: 2,
+                invalid_estimate: 1,
+                no_terrain: 1,
+                too_concave: 3
+            }
+        );
+    }
+
+    #[test]
+    fn a_failed_query_falls_back_to_the_expansion_or_holds() {
+        let t = AnalyticTerrain::paper_bowl();
+        let jet = t.jet(0.3, 0.2).unwrap();
+        let failed = || {
+            Err(JetUnavailable::NoAnswer {
+                x: 0.3,
+                y: 0.2,
+                deadline_us: 300,
+            })
+        };
+        assert_eq!(
+            TerrainChoice::of(Ok(jet), || None),
+            TerrainChoice::Fresh(jet)
+        );
+        assert_eq!(
+            TerrainChoice::of(failed(), || Some(jet)),
+            TerrainChoice::Fallback(jet)
+        );
+        assert_eq!(TerrainChoice::of(failed(), || None), TerrainChoice::None);
+        // A fresh answer never asks for the fallback.
+        assert_eq!(
+            TerrainChoice::of(Ok(jet), || panic!("fallback asked for")),
+            TerrainChoice::Fresh(jet)
+        );
+    }
+
+    #[test]
+    fn the_integral_is_frozen_while_the_rotors_are_saturated() {
+        let mut i = Integrator::default();
+        let rate = Vector3::new(1.0, -2.0, 0.5);
+        i.advance(&rate, 0.001);
+        i.set_saturated(true);
+        for _ in 0..100 {
+            i.advance(&rate, 0.001);
+        }
+        assert_eq!(i.value(), rate * 0.001);
+        i.set_saturated(false);
+        i.advance(&rate, 0.001);
+        assert_eq!(i.value(), rate * 0.001 + rate * 0.001);
+    }
+}
