@@ -234,7 +234,7 @@ fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
     // The drill the README offers: every kind on every stream.
     let drill =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/faults-drill.toml");
-    let specs = rollo::up::load_faults(&drill).expect("the drill file");
+    let specs = rollo::launcher::load_faults(&drill).expect("the drill file");
     let drill = drill.to_str().unwrap();
     let o = rollo(&[
         "up",
@@ -460,5 +460,116 @@ fn another_user_cannot_publish_rotor_commands() {
     ok(&owner);
     let out = up.wait_with_output().expect("rollo up");
     ok(&out);
+    assert_clean(&prefix);
+}
+
+/// A second death while the first process is still restarting is handled
+/// at once: the launcher does not block while a restarted process comes up
+/// (its READY is one more event), so the estimator killed 10 ms after the
+/// controller's restart was spawned is detected before that restart is
+/// ready, and both come back and control resumes.
+#[test]
+fn two_deaths_inside_one_restart_window_are_both_handled() {
+    let _g = lock();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let prefix = format!("rollo-two-{}", std::process::id());
+    // restart_delay_ms 20: the controller's restart is spawned at ~2.02 s
+    // and takes 40–150 ms to be READY; the estimator dies at 2.03 s.
+    let o = rollo(&[
+        "up",
+        "--duration",
+        "4",
+        "--prefix",
+        &prefix,
+        "--kill",
+        "controller@2",
+        "--kill",
+        "estimator@2.03",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    ok(&o);
+    let r = report(dir.path());
+    let faults = r["faults"].as_array().expect("faults");
+    assert_eq!(faults.len(), 2, "{faults:?}");
+    let (first, second) = (&faults[0], &faults[1]);
+    assert_eq!(first["process"], "controller");
+    assert_eq!(second["process"], "estimator");
+    for f in faults {
+        assert_eq!(f["restarted"], true, "{f}");
+        assert!(f["control_resumed_after_us"].as_f64().is_some(), "{f}");
+    }
+    let first_ready = first["ready_ns"].as_u64().expect("first restart ready");
+    let second_detected = second["detected_ns"].as_u64().unwrap();
+    assert!(
+        second_detected < first_ready,
+        "the second death was seen {} µs after the first restart was ready",
+        (second_detected - first_ready) as f64 / 1e3
+    );
+    assert_eq!(r["restarts"], 2);
+    assert_clean(&prefix);
+}
+
+/// The launcher killed with -9: every process of the set sees it at once
+/// (PR_SET_PDEATHSIG), stops through its normal path — the allocator
+/// leaving the rotors' safe output as its last command — writes its
+/// results, and nothing of the set is left in /dev/shm.
+#[test]
+fn a_killed_launcher_takes_the_set_down_safely() {
+    let _g = lock();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let prefix = format!("rollo-orphan-{}", std::process::id());
+    let mut up = Command::new(ROLLO)
+        .args(["up", "--duration", "30", "--prefix", &prefix, "--out"])
+        .arg(dir.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("rollo up");
+    let started = Instant::now();
+    while pids(dir.path()).len() < 5 || !dir.path().join("run.toml").exists() {
+        assert!(started.elapsed() < Duration::from_secs(30), "no pids file");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    let children = pids(dir.path());
+    up.kill().expect("kill -9 the launcher");
+    up.wait().expect("reap the launcher");
+    let killed = Instant::now();
+    // Gone (or a zombie of the init that adopted them) well before the 30 s run ends.
+    let alive = |pid: u32| {
+        std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+            s.rsplit(')')
+                .next()
+                .is_some_and(|r| !r.trim_start().starts_with('Z'))
+        })
+    };
+    while children.values().any(|&p| alive(p)) {
+        assert!(
+            killed.elapsed() < Duration::from_secs(10),
+            "still running after the launcher died: {:?}",
+            children
+                .iter()
+                .filter(|(_, p)| alive(**p))
+                .collect::<Vec<_>>()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    eprintln!(
+        "the set stopped {:?} after the launcher died",
+        killed.elapsed()
+    );
+    for name in children.keys() {
+        let v: Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join(format!("{name}.json")))
+                .unwrap_or_else(|e| panic!("{name}.json: {e}")),
+        )
+        .expect("json");
+        assert!(v["counters"].is_object(), "{name}: {v}");
+    }
+    let a: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("allocator.json")).unwrap())
+            .unwrap();
+    assert_eq!(a["counters"]["final_safe_output"], 1, "{a}");
     assert_clean(&prefix);
 }

@@ -401,3 +401,96 @@ fn two_sets_under_different_prefixes_do_not_meet() {
         assert!(shm_entries(p).is_empty());
     }
 }
+
+/// The robot's deployment: no plant, drivers in its place. A separate
+/// program speaking the driver contract (IMU with its event, pose fixes;
+/// rotor commands taken) holds a sphere still at the scenario's start. The
+/// report comes from what the set itself knows — the controller's own
+/// tracking record, the histograms, the counters — with no truth in it.
+#[test]
+fn without_the_plant_a_driver_program_takes_its_place_and_the_report_is_the_sets() {
+    let _cores = CORES.write().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("drivers");
+    let p = prefix("drv");
+    let set = std::process::Command::new(ROLLO)
+        .args([
+            "up",
+            "--without",
+            "plant",
+            "--duration",
+            "2",
+            "--prefix",
+            &p,
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while !out.join("pids").exists() {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(20),
+            "the set never started"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let driver = std::process::Command::new(env!("CARGO_BIN_EXE_driver-stand-in"))
+        .arg("--run")
+        .arg(out.join("run.toml"))
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let o = set.wait_with_output().unwrap();
+    let _ = std::process::Command::new("kill")
+        .args(["-TERM", &driver.id().to_string()])
+        .status();
+    let d = driver.wait_with_output().unwrap();
+    ok(&o);
+    let said = String::from_utf8_lossy(&d.stdout);
+    let commands: u64 = said
+        .split_whitespace()
+        .rev()
+        .nth(2)
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("driver said `{said}`"));
+    assert!(commands > 1000, "the driver took {commands} rotor commands");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert!(!out.join("trajectory.csv").exists(), "no plant, no truth");
+    assert!(
+        r["estimation"].is_null(),
+        "no truth to compare with: {}",
+        r["estimation"]
+    );
+    let t = &r["tracking"];
+    assert_eq!(t["source"], "controller", "{t}");
+    assert!(
+        t["min_normal_force_n"].is_null(),
+        "not measured without a plant: {t}"
+    );
+    // Held still, the sphere's error is the reference's distance from the
+    // start: the law saw it from the first cycle on, and it does not close.
+    let e0 = t["initial_error"].as_f64().unwrap();
+    let rms = t["rms_error"].as_f64().unwrap();
+    assert!(e0 > 0.0 && rms >= 0.5 * e0, "{t}");
+    let procs = r["processes"].as_array().unwrap();
+    let names: Vec<&str> = procs.iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(names.len(), 4, "{names:?}");
+    assert!(!names.contains(&"plant"));
+    assert_eq!(r["without"], serde_json::json!(["plant"]));
+    assert!(r["cycles"].as_u64().unwrap() > 1500, "{}", r["cycles"]);
+    assert!(
+        r["latency_us"]["end_to_end"]["count"].as_u64().unwrap() > 1000,
+        "the chain ran on the driver's samples: {}",
+        r["latency_us"]["end_to_end"]
+    );
+    assert!(out.join("control.csv").is_file() && out.join("latency.svg").is_file());
+    assert!(
+        shm_entries(&p).is_empty(),
+        "left behind: {:?}",
+        shm_entries(&p)
+    );
+}

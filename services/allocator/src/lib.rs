@@ -234,8 +234,24 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 .context("publishing diagnostics")?;
         }
     }
+    // Stopping (the run's end, a signal, the launcher's death): the rotors'
+    // safe output is the last command the allocator leaves in force.
+    seq += 1;
+    let now = now_ns();
+    rotor_pub
+        .send_copy(RotorCommand {
+            header: Header::new(seq, now, now),
+            thrust: [rotors.thrust_min; 6],
+            predicted_normal_force: f64::NAN,
+            predicted_tangential_force: f64::NAN,
+            flags: rotor_flags::SAFE_OUTPUT,
+            ..RotorCommand::default()
+        })
+        .context("publishing the final safe output")?;
+    rotor_notify.notify().context("notifying rotor command")?;
     let mut r = ServiceResult::new("allocator", realtime);
     r.count("commands", commands);
+    r.count("final_safe_output", 1);
     r.count("rejected_requests", inbox.rejections.total());
     for (k, v) in inbox.counters("wrench") {
         r.count(&k, v);

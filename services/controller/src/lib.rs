@@ -24,7 +24,7 @@
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3, Vector6};
 use rollo_control::{Admission, EstimatorLock, Hold, HoldCounts, Integrator, TerrainChoice};
 use rollo_interfaces::validate::{self as contract, Inbox, limits};
 use rollo_interfaces::{
@@ -34,8 +34,9 @@ use rollo_interfaces::{
 use rollo_model::control::{
     AngularVelocityReference, ControlOutput, Law, LawInput, TrajectoryReference,
 };
-use rollo_model::dynamics::{Body, Coordinates};
+use rollo_model::dynamics::{Body, ContactForce, Coordinates};
 use rollo_model::geometry::ContactGeometry;
+use rollo_model::simulation::Sample;
 use rollo_model::terrain::JetSource;
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::{RunConfig, TerrainQueryMode};
@@ -93,6 +94,9 @@ struct Controller<'a> {
     /// Rotor commands (read for the saturation flag) admitted.
     rotor_inbox: Inbox,
     inject: Injector,
+    /// What the law saw and did every 10 ms of sample time (`control.csv`):
+    /// the tracking record of a set without a plant.
+    rows: Vec<Sample>,
 }
 
 impl Controller<'_> {
@@ -187,6 +191,7 @@ impl Controller<'_> {
         ports.wrench_notify.notify().context("notifying wrench")?;
         self.last_publish_ns = now_ns();
         self.lock.controlled(self.counts.cycles);
+        self.record(&e, &out, &geom);
         // Off the critical path from here.
         self.integral
             .advance(&out.integral_rate, self.cfg.period_s());
@@ -196,6 +201,35 @@ impl Controller<'_> {
             self.terrain.prefetch(c + v * self.cfg.period_s())?;
         }
         Ok(())
+    }
+
+    /// Records the cycle on estimate `e` every 10 ms of sample time: the
+    /// estimated state with the law's force and error (no contact force or
+    /// thrusts: the controller does not know them).
+    fn record(&mut self, e: &StateEstimate, out: &ControlOutput, geom: &ContactGeometry) {
+        let period = self.cfg.period_s();
+        let every = (0.01 / period).round().max(1.0);
+        let k = (e.sample_time_s / period).round();
+        if k % every != 0.0 || self.rows.len() == self.rows.capacity() {
+            return;
+        }
+        self.rows.push(Sample {
+            t: e.sample_time_s,
+            contact: Vector3::from(e.contact),
+            centre: Vector3::from(e.centre),
+            omega: Vector3::from(e.omega),
+            psi: e.psi,
+            generalized_force: out.generalized_force,
+            error: out.error,
+            contact_force: ContactForce {
+                lambda: Vector3::repeat(f64::NAN),
+                normal: f64::NAN,
+                tangential: f64::NAN,
+            },
+            thrusts: Vector6::repeat(f64::NAN),
+            max_curvature: geom.max_curvature,
+            unallocated: Vector3::zeros(),
+        });
     }
 
     fn publish_reference(&mut self, ports: &Ports, e: &StateEstimate) -> Result<()> {
@@ -363,6 +397,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         est_inbox: Inbox::default(),
         rotor_inbox: Inbox::default(),
         inject: Injector::default(),
+        rows: Vec::with_capacity(cfg.steps() as usize / 10 + 2),
     };
     let epoch = ready_and_wait_for_start("controller")?;
     ctl.inject = Injector::new(&cfg.deployment.faults, topics::WRENCH, epoch);
@@ -472,5 +507,6 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.histogram("cycle", &ctl.cycle);
     r.histogram("terrain_query", &ctl.terrain_query);
     r.histogram("terrain_turnaround", &ctl.terrain.turnaround);
+    rollo_runtime::record::write_csv(&cfg.out_dir.join("control.csv"), &ctl.rows)?;
     r.write(&cfg.out_dir, started)
 }

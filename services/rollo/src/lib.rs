@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod inspect;
+pub mod launcher;
 pub mod plot;
 pub mod recording;
 pub mod reference;
@@ -13,7 +14,6 @@ pub mod replay_check;
 pub mod sim;
 pub mod soak;
 pub mod terrain;
-pub mod up;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -366,6 +366,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 (None, None) => bail!("--prefix or --run is needed"),
             };
             rollo_runtime::lifecycle::install_signal_handlers();
+            rollo_runtime::lifecycle::follow_launcher();
             let (n, missed) = recording::record(&recording::RecorderOptions {
                 prefix,
                 file: out.clone(),
@@ -395,7 +396,7 @@ pub fn run(cli: Cli) -> Result<()> {
                 print!("{}", recording::summary(&file)?);
                 return Ok(());
             }
-            let prefix = prefix.unwrap_or_else(up::unique_prefix);
+            let prefix = prefix.unwrap_or_else(launcher::unique_prefix);
             rollo_runtime::lifecycle::install_signal_handlers();
             if check_controller {
                 let dir = tempfile_dir()?;
@@ -455,7 +456,7 @@ pub fn run(cli: Cli) -> Result<()> {
         }
         Some(Command::Plot { file, out }) => inspect::plot(&file, &out),
         Some(Command::Up(a)) => {
-            up::up(&up::UpOptions {
+            launcher::up(&launcher::UpOptions {
                 scenario: a.scenario,
                 duration: a.duration,
                 lockstep: a.lockstep,
@@ -588,7 +589,8 @@ pub fn run(cli: Cli) -> Result<()> {
             out,
             duration,
         }) => {
-            let p = up::write_run_file(config.as_deref(), &scenario, &prefix, &out, duration)?;
+            let p =
+                launcher::write_run_file(config.as_deref(), &scenario, &prefix, &out, duration)?;
             println!("wrote {}", p.display());
             Ok(())
         }
@@ -603,7 +605,7 @@ pub fn run(cli: Cli) -> Result<()> {
             reference::run_probe(&cfg)
         }
         None => {
-            up::up(&up::UpOptions::new("paper-trajectory"))?;
+            launcher::up(&launcher::UpOptions::new("paper-trajectory"))?;
             Ok(())
         }
     }

@@ -84,6 +84,51 @@ pub fn service_main(
     run_service(name, std::path::Path::new(path), run)
 }
 
+/// The environment variable through which the launcher gives the
+/// processes it starts its PID.
+pub const LAUNCHER_PID_ENV: &str = "ROLLO_LAUNCHER_PID";
+
+fn launcher_pid() -> Option<i32> {
+    std::env::var(LAUNCHER_PID_ENV).ok()?.parse().ok()
+}
+
+/// True when this process was started by a launcher that is gone.
+pub fn launcher_gone() -> bool {
+    launcher_pid()
+        .is_some_and(|pid| rustix::process::getppid().map(|p| p.as_raw_pid()) != Some(pid))
+}
+
+/// For a process the launcher started: the kernel sends it SIGTERM when the
+/// launcher dies (`PR_SET_PDEATHSIG`), so it goes through its normal stop —
+/// its safe behaviour, its results written — instead of running on
+/// unsupervised; a launcher already gone stops it at once. Without a
+/// launcher (by hand, systemd) nothing changes.
+pub fn follow_launcher() {
+    if launcher_pid().is_none() {
+        return;
+    }
+    if let Err(e) =
+        rustix::process::set_parent_process_death_signal(Some(rustix::process::Signal::TERM))
+    {
+        eprintln!("PR_SET_PDEATHSIG refused: {e}");
+    }
+    if launcher_gone() {
+        TERMINATE.store(true, Ordering::Relaxed);
+    }
+}
+
+/// After a run whose launcher died: the dead nodes' resources (the
+/// launcher's among them) are removed and, once no node of the set is
+/// alive, every file of the prefix — nobody else is left to do it.
+pub fn clean_up_after_launcher(prefix: &str) {
+    let _ = crate::ipc::cleanup_dead_nodes(prefix);
+    if crate::ipc::alive_nodes(prefix).is_ok_and(|n| n == 0) {
+        for f in crate::ipc::leftover_files(prefix) {
+            let _ = std::fs::remove_file(f);
+        }
+    }
+}
+
 /// Loads the run file and runs the service (used by the service binaries
 /// and by `rollo service NAME`).
 pub fn run_service(
@@ -92,7 +137,14 @@ pub fn run_service(
     run: fn(&crate::config::RunConfig) -> Result<()>,
 ) -> std::process::ExitCode {
     install_signal_handlers();
-    let result = crate::config::RunConfig::load(path).and_then(|cfg| run(&cfg));
+    follow_launcher();
+    let result = crate::config::RunConfig::load(path).and_then(|cfg| {
+        let r = run(&cfg);
+        if launcher_gone() {
+            clean_up_after_launcher(&cfg.prefix);
+        }
+        r
+    });
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

@@ -1,0 +1,179 @@
+//! `rollo up`: the launcher. Starts the set as separate OS processes, pins
+//! and prioritises them by the deployment, waits until all are ready, runs
+//! the scenario, stops them, removes every iceoryx2 resource of its prefix,
+//! and writes the run report: [`options`] (what it is asked), [`supervise`]
+//! (the processes, on events), [`deaths`] (what followed each death),
+//! [`report`] and [`print`] (the report), [`run_file`] (a set without it).
+
+mod child;
+pub mod deaths;
+pub mod options;
+pub mod print;
+pub mod report;
+pub mod run_file;
+pub mod supervise;
+
+pub use deaths::FaultRecord;
+pub use options::{
+    DEFAULT_DEPLOYMENT, UpOptions, deployment_with, load_deployment, load_faults, unique_prefix,
+};
+pub use print::print_report;
+pub use report::{Estimation, Report, estimation_errors};
+pub use run_file::write_run_file;
+pub use supervise::{Supervise, launch};
+
+use anyhow::{Context, Result, bail};
+use rollo_model::simulation::Scenario;
+use rollo_runtime::config::{PROCESSES, RunConfig};
+use rollo_runtime::scenario::ScenarioConfig;
+
+/// Runs the set and returns its report.
+pub fn up(opts: &UpOptions) -> Result<Report> {
+    rollo_runtime::lifecycle::install_signal_handlers();
+    let Some(preset) = Scenario::by_name(&opts.scenario) else {
+        bail!(
+            "--scenario `{}` is not known; choose one of {}",
+            opts.scenario,
+            Scenario::NAMES.join(", ")
+        );
+    };
+    for w in &opts.without {
+        if !PROCESSES.contains(&w.as_str()) {
+            bail!(
+                "--without `{w}`: no such process (known: {})",
+                PROCESSES.join(", ")
+            );
+        }
+    }
+    let deployment = load_deployment(opts.config.as_deref())?;
+    let mut deployment = deployment_with(&deployment, &opts.set)?;
+    if let Some(f) = &opts.faults {
+        deployment.faults.extend(load_faults(f)?);
+    }
+    let mut params = opts.params.clone();
+    if let Some(d) = opts.duration {
+        params.push(format!("duration={d:?}"));
+    }
+    let scenario_cfg = ScenarioConfig::from_scenario(&preset)
+        .with_overrides(opts.params_file.as_deref(), &params)?;
+    let scenario = scenario_cfg.build(&opts.scenario)?;
+    let out = opts
+        .out
+        .clone()
+        .unwrap_or_else(|| crate::sim::fresh_out_dir("up"));
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let out = out.canonicalize()?;
+    let prefix = opts.prefix.clone().unwrap_or_else(unique_prefix);
+    let run = RunConfig {
+        prefix: prefix.clone(),
+        out_dir: out.clone(),
+        lockstep: opts.lockstep,
+        duration_s: scenario.duration,
+        scenario_name: opts.scenario.clone(),
+        deployment,
+        scenario: scenario_cfg.clone(),
+    };
+    let run_path = out.join("run.toml");
+    run.save(&run_path)?;
+    let stale = rollo_runtime::ipc::cleanup_dead_nodes(&prefix).unwrap_or(0);
+    // A plant state left by an earlier run in this folder is not this run's.
+    let _ = std::fs::remove_file(rollo_plant::Resume::path(&out));
+
+    let mut names: Vec<&str> = PROCESSES
+        .iter()
+        .copied()
+        .filter(|n| !opts.without.iter().any(|w| w == n))
+        .collect();
+    let mut children: Vec<(String, Vec<String>)> = names
+        .iter()
+        .map(|n| {
+            let args = vec![
+                "service".into(),
+                n.to_string(),
+                "--run".into(),
+                run_path.display().to_string(),
+            ];
+            (n.to_string(), args)
+        })
+        .collect();
+    if let Some(file) = &opts.record {
+        // First, so it is subscribed before anything is published.
+        children.insert(
+            0,
+            (
+                "recorder".into(),
+                vec![
+                    "record".into(),
+                    "--run".into(),
+                    run_path.display().to_string(),
+                    "--out".into(),
+                    file.display().to_string(),
+                ],
+            ),
+        );
+        names.push("recorder");
+    }
+    let done_when = (opts.lockstep && names.contains(&"plant")).then_some("plant");
+    // In lockstep there is no supervision node: make the node counter
+    // owner-only before the processes open the domain all the same.
+    let counter = if opts.lockstep {
+        let n = rollo_runtime::ipc::SetNode::new(&prefix, "launcher")?;
+        restrict_global_counter(&prefix);
+        Some(n)
+    } else {
+        None
+    };
+    let supervise = (!opts.lockstep).then(|| Supervise {
+        prefix: prefix.clone(),
+        policy: run.deployment.supervisor.clone(),
+        period_ns: run.period_ns(),
+        kills: opts.kill.clone(),
+        out: out.clone(),
+    });
+    let (result, stop_result) = launch(
+        &out,
+        &children,
+        scenario.duration,
+        done_when,
+        supervise.as_ref(),
+    );
+    drop(counter);
+    let cleaned = rollo_runtime::ipc::cleanup_dead_nodes(&prefix).unwrap_or(0) + stale;
+    let mut leftovers = rollo_runtime::ipc::leftover_files(&prefix);
+    for f in &leftovers {
+        let _ = std::fs::remove_file(f);
+    }
+    leftovers.retain(|f| f.exists());
+    let faults = result?;
+    stop_result?;
+    let mut report = report::make_report(
+        &run,
+        &scenario,
+        &names,
+        &opts.without,
+        leftovers.len(),
+        cleaned,
+    )?;
+    report.restarts = faults.iter().filter(|f| f.restarted).count();
+    report.faults = faults;
+    std::fs::write(
+        out.join("report.json"),
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
+    if !opts.quiet {
+        print_report(&report);
+    }
+    Ok(report)
+}
+
+/// iceoryx2 creates its node counter (`…node.…global_mgmt`, 16 bytes)
+/// readable and writable by everyone, so that processes of different users
+/// may share a domain; the set's domain is its own user's: make it owner-only.
+pub(crate) fn restrict_global_counter(prefix: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    for f in rollo_runtime::ipc::leftover_files(prefix) {
+        if f.to_string_lossy().ends_with(".global_mgmt") {
+            let _ = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600));
+        }
+    }
+}

@@ -1,0 +1,131 @@
+//! What `rollo up` is asked to do: the options, the deployment with its
+//! `--set` overrides and `--faults` file, the prefix.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow};
+use rollo_runtime::clock::now_ns;
+use rollo_runtime::config::Deployment;
+
+/// The deployment used when `--config` is not given (`deploy/sim.toml`).
+pub const DEFAULT_DEPLOYMENT: &str = include_str!("../../../../deploy/sim.toml");
+
+/// What `rollo up` is asked to do.
+#[derive(Debug, Clone)]
+pub struct UpOptions {
+    /// Scenario name.
+    pub scenario: String,
+    /// Duration (s); default the scenario's.
+    pub duration: Option<f64>,
+    /// Lockstep instead of real time.
+    pub lockstep: bool,
+    /// Deployment file; default `deploy/sim.toml` (built in).
+    pub config: Option<PathBuf>,
+    /// Processes to leave out.
+    pub without: Vec<String>,
+    /// Output folder.
+    pub out: Option<PathBuf>,
+    /// iceoryx2 prefix; default unique per run.
+    pub prefix: Option<String>,
+    /// Scenario parameter overrides.
+    pub params: Vec<String>,
+    /// Scenario parameter file.
+    pub params_file: Option<PathBuf>,
+    /// Deployment overrides `key=value` (TOML), applied after the file.
+    pub set: Vec<String>,
+    /// Record every service to this MCAP file.
+    pub record: Option<PathBuf>,
+    /// Print less.
+    pub quiet: bool,
+    /// `kill -9` of process `name` at `t` s after the start (real time).
+    pub kill: Vec<(String, f64)>,
+    /// A TOML file of `[[faults]]` to add to the deployment's.
+    pub faults: Option<PathBuf>,
+}
+
+impl UpOptions {
+    /// The defaults: the paper's trajectory scenario in real time.
+    pub fn new(scenario: &str) -> Self {
+        Self {
+            scenario: scenario.into(),
+            duration: None,
+            lockstep: false,
+            config: None,
+            without: vec![],
+            record: None,
+            out: None,
+            prefix: None,
+            params: vec![],
+            params_file: None,
+            set: vec![],
+            quiet: false,
+            kill: vec![],
+            faults: None,
+        }
+    }
+}
+
+/// A prefix no other run uses.
+pub fn unique_prefix() -> String {
+    let n = now_ns() % 1_000_000_000;
+    format!("rollo{}x{n}", std::process::id())
+}
+
+/// Applies `key=value` overrides to a deployment (TOML values); unknown keys
+/// are refused with their name.
+pub fn deployment_with(base: &Deployment, set: &[String]) -> Result<Deployment> {
+    let mut table = toml::Table::try_from(base)?;
+    for pair in set {
+        let (k, v) = pair
+            .split_once('=')
+            .ok_or_else(|| anyhow!("--set `{pair}`: expected key=value"))?;
+        let value: toml::Value = match format!("v = {v}").parse::<toml::Table>() {
+            Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(v.into())),
+            Err(_) => toml::Value::String(v.trim().into()),
+        };
+        let mut t = &mut table;
+        let parts: Vec<&str> = k.trim().split('.').collect();
+        for (i, p) in parts.iter().enumerate() {
+            if i + 1 == parts.len() {
+                t.insert((*p).to_string(), value.clone());
+            } else {
+                t = t
+                    .entry((*p).to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                    .as_table_mut()
+                    .ok_or_else(|| anyhow!("--set `{pair}`: `{p}` is not a table"))?;
+            }
+        }
+    }
+    let d: Deployment = toml::Value::Table(table)
+        .try_into()
+        .map_err(|e| anyhow!("--set: {e}"))?;
+    d.validate().map_err(|e| anyhow!("--set: {e}"))?;
+    Ok(d)
+}
+
+/// The `[[faults]]` of a TOML file (nothing else in it); errors name the
+/// file, line and key.
+pub fn load_faults(path: &Path) -> Result<Vec<rollo_runtime::faults::FaultSpec>> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct File {
+        faults: Vec<rollo_runtime::faults::FaultSpec>,
+    }
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let f: File = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    for (i, spec) in f.faults.iter().enumerate() {
+        spec.validate(i)
+            .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    }
+    Ok(f.faults)
+}
+
+/// The deployment file `config`, or the built-in `deploy/sim.toml`.
+pub fn load_deployment(config: Option<&Path>) -> Result<Deployment> {
+    match config {
+        Some(p) => Deployment::load(p),
+        None => Deployment::parse(DEFAULT_DEPLOYMENT, "deploy/sim.toml (built in)"),
+    }
+}

@@ -1,0 +1,117 @@
+//! The report printed for a person: each latency against the period.
+
+use super::report::Report;
+use rollo_runtime::histogram::Percentiles;
+
+/// Prints the report for a person: each latency against the period.
+pub fn print_report(r: &Report) {
+    let mode = if r.lockstep { "lockstep" } else { "real time" };
+    println!(
+        "rollo up: {} ({mode}), {} s, {} cycles, period {} µs, prefix {}",
+        r.scenario, r.duration_s, r.cycles, r.period_us, r.prefix
+    );
+    let budget = r.period_us as f64;
+    println!(
+        "  {:<20} {:>9} {:>9} {:>9} {:>9} {:>9}   of the {budget} µs budget at p99",
+        "latency (µs)", "p50", "p99", "p99.9", "p99.99", "max"
+    );
+    let row = |name: &str, p: &Percentiles| {
+        println!(
+            "  {name:<20} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}   {:>5.1} %",
+            p.p50_us,
+            p.p99_us,
+            p.p999_us,
+            p.p9999_us,
+            p.max_us,
+            100.0 * p.p99_us / budget
+        );
+    };
+    row("wake-up lateness", &r.latency_us.wake);
+    row("cycle", &r.latency_us.cycle);
+    row("terrain in cycle", &r.latency_us.terrain_query);
+    row("terrain turnaround", &r.latency_us.terrain_turnaround);
+    row("end to end", &r.latency_us.end_to_end);
+    println!("  deadline misses: {}", r.deadline_misses);
+    if let Some(rec) = &r.recording {
+        println!(
+            "  recording: {} messages, {} missed → {}",
+            rec.messages, rec.missed, rec.file
+        );
+    }
+    if let Some(e) = &r.estimation {
+        println!(
+            "  estimation (rms / max): centre {:.2e} / {:.2e} m, contact velocity {:.2e} / {:.2e} m/s, orientation {:.2e} / {:.2e} rad, ω rms {:.2e} rad/s",
+            e.centre_rms_m,
+            e.centre_max_m,
+            e.contact_velocity_rms_mps,
+            e.contact_velocity_max_mps,
+            e.orientation_rms_rad,
+            e.orientation_max_rad,
+            e.omega_rms_radps
+        );
+    }
+    match &r.tracking {
+        Some(t) => println!(
+            "  tracking ({}): rms |e| {:.4e}, max |e| after settling {}, final {:.3e}, min normal force {}",
+            t.source,
+            t.rms_error,
+            t.max_error_after_settle
+                .map_or("(never settled)".to_string(), |e| format!("{e:.4e}")),
+            t.final_error,
+            t.min_normal_force_n
+                .map_or("(not measured)".to_string(), |f| format!("{f:.3} N"))
+        ),
+        None => {
+            println!("  tracking: nothing recorded (no plant, and no control cycle ran the law)")
+        }
+    }
+    for p in &r.processes {
+        let core = p.core.map_or("-".to_string(), |c| c.to_string());
+        let refused = if p.refused.is_empty() {
+            String::new()
+        } else {
+            format!("  refused: {}", p.refused.join("; "))
+        };
+        println!(
+            "  {:<12} pid {:>7} core {core} prio {:>2} mlock {} cpu {:.2} % of a core{refused}",
+            p.name,
+            p.pid,
+            p.priority,
+            if p.memory_locked { "yes" } else { "no " },
+            p.cpu_percent_of_one_core
+        );
+    }
+    if !r.without.is_empty() {
+        println!("  left out: {}", r.without.join(", "));
+    }
+    if r.inputs_rejected_total > 0 {
+        let list: Vec<String> = r
+            .inputs_rejected
+            .iter()
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        println!(
+            "  inputs refused: {} ({})",
+            r.inputs_rejected_total,
+            list.join(", ")
+        );
+    }
+    for f in &r.faults {
+        let us = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.0} µs", v));
+        println!(
+            "  {} (pid {}) died: {}; detected after {}, safe output after {}, restarted {}, control resumed after {}",
+            f.process,
+            f.pid,
+            f.status,
+            us(f.detection_us),
+            us(f.safe_output_after_us),
+            if f.restarted { "yes" } else { "no" },
+            us(f.control_resumed_after_us)
+        );
+    }
+    println!("  iceoryx2 files left: {}", r.leftover_iceoryx2_files);
+    println!(
+        "  wrote {}/{{report.json, *.hgrm, latency.svg, trajectory.csv, truth.csv, estimates.csv, terrain.svg, errors.svg}}",
+        r.out_dir.display()
+    );
+}
