@@ -6,9 +6,9 @@
 use std::process::Command;
 
 fn main() {
-    let out = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/rollo-soak");
+    let out = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/rollo-soak");
     let duration = std::env::var("ROLLO_SOAK_DURATION").unwrap_or_else(|_| "3600".into());
-    let status = Command::new(env!("CARGO_BIN_EXE_rollo"))
+    let status = Command::new(env!("CARGO_BIN_EXE_rollo-bench"))
         .args(["soak", "--duration", &duration, "--out"])
         .arg(&out)
         .status()

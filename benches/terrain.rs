@@ -24,7 +24,7 @@ use rollo_model::noise::Gaussian;
 use rollo_model::terrain::{AnalyticTerrain, Terrain};
 use rollo_runtime::histogram::Latency;
 
-const ROLLO: &str = env!("CARGO_BIN_EXE_rollo");
+const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-bench");
 const CRATER_EXTENT: [f64; 4] = [-2.0, 2.0, -2.5, 2.0];
 
 fn cloud(n: f64, noise: f64) -> SampleOptions {
@@ -93,7 +93,7 @@ fn percentiles(json: &serde_json::Value, key: &str) -> serde_json::Value {
 }
 
 fn main() {
-    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/rollo-bench");
+    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/rollo-bench");
     std::fs::create_dir_all(&out).unwrap();
     let mut report = serde_json::Map::new();
 

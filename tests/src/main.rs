@@ -1,5 +1,6 @@
-//! The rollo command line, built inside the system-test package.
+//! The rollo command line and the bench's commands (`rollo-bench`: the
+//! permission test's intruder, `bench`), built inside the system-test package.
 
 fn main() -> std::process::ExitCode {
-    rollo::main_entry()
+    rollo_bench::main_entry()
 }

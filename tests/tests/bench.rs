@@ -52,9 +52,10 @@ fn bench_writes_its_table_histograms_and_plots() {
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
+    // stderr is a pipe here: no progress bar is drawn into it.
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(
-        stderr.contains('%') && stderr.contains('#'),
-        "a progress bar on stderr"
+        !stderr.contains('\r') && !stderr.contains("[#") && !stderr.contains("%  "),
+        "progress drawn into a pipe:\n{stderr}"
     );
 }

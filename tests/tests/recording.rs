@@ -67,7 +67,10 @@ fn a_recording_opens_replays_bit_for_bit_and_plots() {
         "control/wrench",
         "actuators/rotors",
     ] {
-        assert_eq!(counts[&format!("{p}/{topic}")], steps, "{topic}");
+        // The allocator's last command, when it stops, is the safe output:
+        // the recorder, stopped after the set, has it too.
+        let last = u64::from(topic == "actuators/rotors");
+        assert_eq!(counts[&format!("{p}/{topic}")], steps + last, "{topic}");
     }
     let total: u64 = counts.values().sum();
     assert_eq!(report["recording"]["messages"], total);

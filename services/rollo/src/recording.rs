@@ -179,11 +179,8 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
     let started = now_ns();
     let realtime = rollo_runtime::rt::apply(&o.plan);
     // Below the chain even when it runs without real-time priority.
-    // SAFETY: setpriority on this process only.
-    #[allow(unsafe_code)]
-    unsafe {
-        libc::setpriority(libc::PRIO_PROCESS, 0, 10);
-    }
+    // Nice 10: the recorder gives way to everything else on its core.
+    let _ = rustix::process::setpriority_process(None, 10);
     let file = File::create(&o.file).with_context(|| format!("creating {}", o.file.display()))?;
     let mut w = mcap::Writer::new(BufWriter::new(file))
         .map_err(|e| anyhow!("{}: {e}", o.file.display()))?;

@@ -199,11 +199,10 @@ pub fn check_controller(file: &Path, prefix: &str, dir: &Path) -> Result<Control
         }
         Ok(())
     })();
-    // SAFETY: a signal to the child we started.
-    #[allow(unsafe_code)]
-    unsafe {
-        libc::kill(controller.id() as i32, libc::SIGTERM);
-    }
+    let _ = rustix::process::kill_process(
+        rustix::process::Pid::from_child(&controller),
+        rustix::process::Signal::TERM,
+    );
     let _ = controller.wait();
     stop.store(true, Ordering::Relaxed);
     let (known, unknown) = server

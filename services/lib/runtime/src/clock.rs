@@ -16,43 +16,25 @@ use std::sync::atomic::Ordering;
 
 /// CLOCK_MONOTONIC now (ns).
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    #[allow(unsafe_code)]
-    unsafe {
-        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
-    }
+    let ts = rustix::time::clock_gettime(rustix::time::ClockId::Monotonic);
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns`. Returns `false` if a
 /// termination signal arrived (see [`crate::lifecycle`]).
 pub fn sleep_until(deadline_ns: u64) -> bool {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    let ts = rustix::time::Timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as i64,
+        tv_nsec: (deadline_ns % 1_000_000_000) as i64,
     };
     loop {
         if crate::lifecycle::TERMINATE.load(Ordering::Relaxed) {
             return false;
         }
-        // SAFETY: plain FFI call with a valid timespec; no remainder pointer for TIMER_ABSTIME.
-        #[allow(unsafe_code)]
-        let rc = unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            )
-        };
-        match rc {
-            0 => return true,
-            libc::EINTR => continue,
-            _ => return now_ns() >= deadline_ns,
+        match rustix::thread::clock_nanosleep_absolute(rustix::thread::ClockId::Monotonic, &ts) {
+            Ok(()) => return true,
+            Err(rustix::io::Errno::INTR) => continue,
+            Err(_) => return now_ns() >= deadline_ns,
         }
     }
 }

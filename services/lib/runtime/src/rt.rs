@@ -48,6 +48,8 @@ pub fn apply(plan: &RealtimePlan) -> RealtimeReport {
         let param = libc::sched_param {
             sched_priority: plan.priority.clamp(1, 99),
         };
+        // rustix has no sched_setscheduler, and iceoryx2-bb-posix's maps
+        // priorities through a 0–255 scale that cannot name every FIFO level.
         // SAFETY: sched_setscheduler on the calling thread (pid 0) with a valid param.
         #[allow(unsafe_code)]
         let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
@@ -62,16 +64,10 @@ pub fn apply(plan: &RealtimePlan) -> RealtimeReport {
         }
     }
     if plan.lock_memory {
-        // SAFETY: mlockall has no memory-safety preconditions.
-        #[allow(unsafe_code)]
-        let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-        if rc == 0 {
-            report.memory_locked = true;
-        } else {
-            report.refused.push(format!(
-                "mlockall refused: {}",
-                std::io::Error::last_os_error()
-            ));
+        use rustix::mm::MlockAllFlags;
+        match rustix::mm::mlockall(MlockAllFlags::CURRENT | MlockAllFlags::FUTURE) {
+            Ok(()) => report.memory_locked = true,
+            Err(e) => report.refused.push(format!("mlockall refused: {e}")),
         }
     }
     report
@@ -79,45 +75,18 @@ pub fn apply(plan: &RealtimePlan) -> RealtimeReport {
 
 /// CPU time this process has used so far (user + system, µs).
 pub fn process_cpu_time_us() -> u64 {
-    let ru = rusage();
-    let us = |t: libc::timeval| t.tv_sec as u64 * 1_000_000 + t.tv_usec as u64;
-    us(ru.ru_utime) + us(ru.ru_stime)
+    let ts = rustix::time::clock_gettime(rustix::time::ClockId::ProcessCPUTime);
+    ts.tv_sec as u64 * 1_000_000 + ts.tv_nsec as u64 / 1000
 }
 
-/// The peak resident set size of this process so far (bytes).
+/// The peak resident set size of this process so far (bytes): `VmHWM` of
+/// /proc/self/status (0 where it cannot be read).
 pub fn peak_rss_bytes() -> u64 {
-    rusage().ru_maxrss.max(0) as u64 * 1024
-}
-
-fn rusage() -> libc::rusage {
-    let mut ru: libc::rusage = libc::rusage {
-        ru_utime: libc::timeval {
-            tv_sec: 0,
-            tv_usec: 0,
-        },
-        ru_stime: libc::timeval {
-            tv_sec: 0,
-            tv_usec: 0,
-        },
-        ru_maxrss: 0,
-        ru_ixrss: 0,
-        ru_idrss: 0,
-        ru_isrss: 0,
-        ru_minflt: 0,
-        ru_majflt: 0,
-        ru_nswap: 0,
-        ru_inblock: 0,
-        ru_oublock: 0,
-        ru_msgsnd: 0,
-        ru_msgrcv: 0,
-        ru_nsignals: 0,
-        ru_nvcsw: 0,
-        ru_nivcsw: 0,
-    };
-    // SAFETY: getrusage writes into the struct we own.
-    #[allow(unsafe_code)]
-    unsafe {
-        libc::getrusage(libc::RUSAGE_SELF, &mut ru);
-    }
-    ru
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+            line.split_whitespace().nth(1)?.parse::<u64>().ok()
+        })
+        .map_or(0, |kib| kib * 1024)
 }

@@ -25,6 +25,8 @@ use rustix::process::Signal;
 use super::child::{READY_WITHIN_NS, Running, wait};
 use super::deaths::{FaultRecord, attribute};
 
+/// Processes that only watch the set: stopped after it.
+const OBSERVERS: [&str; 1] = ["recorder"];
 /// How long a process may take to stop after SIGTERM before SIGKILL.
 const STOP_WITHIN_NS: u64 = 5_000_000_000;
 
@@ -159,16 +161,26 @@ impl Set<'_> {
         Ok(())
     }
 
-    /// Sends SIGTERM to every child and waits for all on their pidfds (and
-    /// their output); those not ended within 5 s are killed.
+    /// Stops the set, then its observers (the recorder), so that what the
+    /// set publishes while it stops — the allocator's last safe output — is
+    /// still recorded.
     fn stop_all(&mut self) -> Result<()> {
-        for r in &mut self.running {
+        let set = self.stop(|name| !OBSERVERS.contains(&name));
+        let observers = self.stop(|_| true);
+        set.and(observers)
+    }
+
+    /// Sends SIGTERM to the children `which` picks and waits for them on
+    /// their pidfds (and their output); those not ended within 5 s are killed.
+    fn stop(&mut self, which: impl Fn(&str) -> bool) -> Result<()> {
+        for r in self.running.iter_mut().filter(|r| which(&r.name)) {
             r.stdin.take();
             r.signal(Signal::TERM);
         }
         let deadline = now_ns() + STOP_WITHIN_NS;
         let mut failures = Vec::new();
-        loop {
+        let stopping = |r: &Running| r.pidfd.is_some() && which(&r.name);
+        while self.running.iter().any(stopping) {
             let ev = wait(&self.running, None, Some(deadline))?;
             let _ = self.read(&ev.output);
             for i in ev.ended {
@@ -180,17 +192,13 @@ impl Set<'_> {
                     failures.push(format!("{} exited with {status}", r.name));
                 }
             }
-            if self.running.iter().all(|r| r.pidfd.is_none()) {
-                break;
-            }
             if now_ns() >= deadline {
-                for r in self.running.iter_mut().filter(|r| r.pidfd.is_some()) {
+                for r in self.running.iter_mut().filter(|r| stopping(r)) {
                     r.signal(Signal::KILL);
                     let _ = r.child.wait();
                     r.pidfd = None;
                     failures.push(format!("{} did not stop within 5 s and was killed", r.name));
                 }
-                break;
             }
         }
         if failures.is_empty() {

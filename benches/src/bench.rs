@@ -21,8 +21,8 @@ use rollo_runtime::results::ServiceResult;
 use rollo_runtime::scenario::ScenarioConfig;
 use serde::Serialize;
 
-use crate::launcher::{DEFAULT_DEPLOYMENT, UpOptions, launch};
 use crate::reference::SOCKET_STAGES;
+use rollo::launcher::{DEFAULT_DEPLOYMENT, UpOptions, launch};
 
 /// What to run.
 #[derive(Debug, Clone)]
@@ -306,7 +306,7 @@ fn set_row(
     opts.out = Some(out.to_path_buf());
     opts.quiet = true;
     opts.set = set.to_vec();
-    let r = crate::launcher::up(&opts)?;
+    let r = rollo::launcher::up(&opts)?;
     let read = |f: &str| -> Latency {
         let ctl = ServiceResult::read(out, "controller").unwrap_or_default();
         let alloc = ServiceResult::read(out, "allocator").unwrap_or_default();
@@ -458,7 +458,7 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
     progress.bar.finish_and_clear();
     for (load, series) in &curves {
         let refs: Vec<(&str, &Latency)> = series.iter().map(|(n, l)| (n.as_str(), l)).collect();
-        crate::plot::latency_percentiles(
+        rollo::plot::latency_percentiles(
             &o.out.join(format!("percentiles-{load}.svg")),
             &format!("rollo bench, {load}, {rate} Hz"),
             &refs,

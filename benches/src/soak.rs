@@ -143,7 +143,7 @@ pub fn soak(opts: &SoakOptions) -> Result<SoakReport> {
         .with_context(|| format!("creating {}", opts.out.display()))?;
     let out = opts.out.canonicalize()?;
     let run_dir = out.join("run");
-    let prefix = crate::launcher::unique_prefix();
+    let prefix = rollo::launcher::unique_prefix();
     let before = dev_shm_entries();
     let exe = std::env::current_exe()?;
     let log = std::fs::File::create(out.join("up.log"))?;

@@ -1,0 +1,257 @@
+//! One function per command of the `rollo` binary: each turns its parsed
+//! arguments into the library's calls and prints what a person reads.
+
+use std::process::ExitCode;
+
+use anyhow::{Result, anyhow, bail};
+use rollo_model::simulation::{ControlMode, Scenario};
+use rollo_runtime::config::{PROCESSES, RunConfig};
+use rollo_runtime::lifecycle::install_signal_handlers;
+use rollo_runtime::scenario::ScenarioConfig;
+
+use crate::{
+    EchoArgs, RecordArgs, ReplayArgs, RunFileArgs, ScenarioArgs, ServiceArgs, SimArgs, TopArgs,
+    UpArgs, inspect, launcher, recording, replay_check, sim,
+};
+
+/// The `--set` overrides that make the plant's sensors ideal.
+pub const IDEAL_SENSORS: [&str; 6] = [
+    "plant.gyro_noise_std=0.0",
+    "plant.gyro_bias=[0.0, 0.0, 0.0]",
+    "plant.accel_noise_std=0.0",
+    "plant.accel_bias=[0.0, 0.0, 0.0]",
+    "plant.fix_position_std=0.0",
+    "plant.fix_orientation_std=0.0",
+];
+
+/// `rollo` alone: the set on the paper's trajectory scenario in real time.
+pub fn up_default() -> Result<()> {
+    launcher::up(&launcher::UpOptions::new("paper-trajectory"))?;
+    Ok(())
+}
+
+/// The scenario's preset by name, or the error that lists the names.
+pub fn preset(name: &str) -> Result<Scenario> {
+    Scenario::by_name(name).ok_or_else(|| {
+        anyhow!(
+            "--scenario `{name}` is not known; choose one of {}",
+            Scenario::NAMES.join(", ")
+        )
+    })
+}
+
+/// `--duration` as one more parameter override, after the others.
+fn overrides(s: &ScenarioArgs) -> Vec<String> {
+    let mut params = s.params.clone();
+    if let Some(d) = s.duration {
+        params.push(format!("duration={d:?}"));
+    }
+    params
+}
+
+/// `rollo sim`.
+pub fn sim(a: &SimArgs) -> Result<()> {
+    let preset = preset(&a.scenario.scenario)?;
+    let mut params = overrides(&a.scenario);
+    if let Some(act) = &a.actuators {
+        params.push(format!("actuators={act:?}"));
+    }
+    let cfg = ScenarioConfig::from_scenario(&preset)
+        .with_overrides(a.scenario.params_file.as_deref(), &params)?;
+    if a.print_params {
+        print!("{}", toml::to_string(&cfg)?);
+        return Ok(());
+    }
+    let scenario = cfg.build(&a.scenario.scenario)?;
+    let mode = match a.control_rate {
+        None => ControlMode::Continuous,
+        Some(r) if r.is_finite() && r > 0.0 => ControlMode::ZeroOrderHold { rate_hz: r },
+        Some(r) => bail!("--control-rate must be a positive number of Hz, got {r}"),
+    };
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| sim::fresh_out_dir(&a.scenario.scenario));
+    let report = sim::run(&scenario, mode, cfg.settle_fraction, &out)?;
+    sim::print_summary(&report, &out);
+    Ok(())
+}
+
+/// `--kill NAME@SECONDS`, checked.
+fn parse_kill(k: &str) -> Result<(String, f64)> {
+    let (n, t) = k
+        .split_once('@')
+        .ok_or_else(|| anyhow!("--kill `{k}`: expected NAME@SECONDS"))?;
+    let t: f64 = t
+        .parse()
+        .map_err(|_| anyhow!("--kill `{k}`: `{t}` is not a time in seconds"))?;
+    if !PROCESSES.contains(&n) || !t.is_finite() || t < 0.0 {
+        bail!(
+            "--kill `{k}`: expected one of {} and a time ≥ 0 s",
+            PROCESSES.join(", ")
+        );
+    }
+    Ok((n.to_string(), t))
+}
+
+/// `rollo up`.
+pub fn up(a: UpArgs) -> Result<()> {
+    let mut set: Vec<String> = Vec::new();
+    if a.ideal_sensors {
+        set.extend(IDEAL_SENSORS.iter().map(|s| s.to_string()));
+    }
+    if let Some(m) = &a.terrain_map {
+        let m = std::path::absolute(m)?;
+        set.push("terrain_map.source=\"map\"".into());
+        set.push(format!(
+            "terrain_map.map_file={:?}",
+            m.display().to_string()
+        ));
+    }
+    set.extend(a.set);
+    launcher::up(&launcher::UpOptions {
+        scenario: a.scenario.scenario,
+        duration: a.scenario.duration,
+        lockstep: a.lockstep,
+        config: a.config,
+        without: a.without,
+        out: a.out,
+        prefix: a.prefix,
+        params: a.scenario.params,
+        params_file: a.scenario.params_file,
+        set,
+        record: a.record.map(std::path::absolute).transpose()?,
+        quiet: false,
+        kill: a
+            .kill
+            .iter()
+            .map(|k| parse_kill(k))
+            .collect::<Result<_>>()?,
+        faults: a.faults,
+    })?;
+    Ok(())
+}
+
+/// `rollo service NAME --run RUN.toml`: one process of the set.
+pub fn service(a: &ServiceArgs) -> Result<()> {
+    let run: fn(&RunConfig) -> Result<()> = match a.name.as_str() {
+        "plant" => rollo_plant::run,
+        "estimator" => rollo_estimator::run,
+        "terrain-map" => rollo_terrain_map::run,
+        "controller" => rollo_controller::run,
+        "allocator" => rollo_allocator::run,
+        other => bail!(
+            "service `{other}`: no such process (known: {})",
+            PROCESSES.join(", ")
+        ),
+    };
+    if rollo_runtime::lifecycle::run_service(&a.name, &a.run, run) == ExitCode::SUCCESS {
+        Ok(())
+    } else {
+        // run_service printed the error with the process's name.
+        std::process::exit(1)
+    }
+}
+
+/// `rollo record`.
+pub fn record(a: &RecordArgs) -> Result<()> {
+    let run_cfg = a.run.as_deref().map(RunConfig::load).transpose()?;
+    let prefix = match (&a.prefix, &run_cfg) {
+        (Some(p), _) => p.clone(),
+        (None, Some(r)) => r.prefix.clone(),
+        (None, None) => bail!("--prefix or --run is needed"),
+    };
+    install_signal_handlers();
+    rollo_runtime::lifecycle::follow_launcher();
+    let (n, missed) = recording::record(&recording::RecorderOptions {
+        prefix,
+        file: a.out.clone(),
+        duration_s: a.duration,
+        run_toml: a.run.as_deref().map(std::fs::read_to_string).transpose()?,
+        results_dir: run_cfg.as_ref().map(|r| r.out_dir.clone()),
+        plan: run_cfg
+            .as_ref()
+            .map(|r| r.deployment.plan("recorder"))
+            .unwrap_or_default(),
+    })?;
+    eprintln!(
+        "rollo record: {n} messages, {missed} missed → {}",
+        a.out.display()
+    );
+    Ok(())
+}
+
+/// `rollo replay`.
+pub fn replay(a: ReplayArgs) -> Result<()> {
+    if a.info {
+        print!("{}", recording::summary(&a.file)?);
+        return Ok(());
+    }
+    let prefix = a.prefix.unwrap_or_else(launcher::unique_prefix);
+    install_signal_handlers();
+    if a.check_controller {
+        let dir = std::env::temp_dir().join(format!("rollo-replay-{}", std::process::id()));
+        std::fs::create_dir_all(&dir)?;
+        let r = replay_check::check_controller(&a.file, &prefix, &dir)?;
+        println!(
+            "rollo replay --check-controller: {} wrench requests recorded, {} replayed, {} identical (all but header.publish_ns); terrain answered {} from the recording, {} unknown",
+            r.recorded, r.replayed, r.identical, r.terrain_answered, r.terrain_unknown
+        );
+        let _ = rollo_runtime::ipc::cleanup_dead_nodes(&prefix);
+        for f in rollo_runtime::ipc::leftover_files(&prefix) {
+            let _ = std::fs::remove_file(f);
+        }
+        if r.identical != r.recorded || r.replayed != r.recorded {
+            bail!(
+                "the controller differs from the recording (first at wrench request {:?})",
+                r.first_difference
+            );
+        }
+        return Ok(());
+    }
+    let recorded_pace = match a.pace.as_str() {
+        "recorded" => true,
+        "fast" => false,
+        other => bail!("--pace `{other}`: recorded or fast"),
+    };
+    let n = recording::replay(&recording::ReplayOptions {
+        file: a.file,
+        prefix: prefix.clone(),
+        services: a.services,
+        recorded_pace,
+    })?;
+    println!("rollo replay: {n} messages on prefix {prefix}");
+    Ok(())
+}
+
+/// `rollo top`.
+pub fn top(a: &TopArgs) -> Result<()> {
+    install_signal_handlers();
+    if !(a.interval.is_finite() && a.interval > 0.0) {
+        bail!("--interval must be a positive number of seconds");
+    }
+    inspect::top(
+        &a.prefix,
+        std::time::Duration::from_secs_f64(a.interval),
+        a.frames,
+    )
+}
+
+/// `rollo echo`.
+pub fn echo(a: &EchoArgs) -> Result<()> {
+    install_signal_handlers();
+    inspect::echo(&a.prefix, &a.service, a.count)
+}
+
+/// `rollo run-file`.
+pub fn run_file(a: &RunFileArgs) -> Result<()> {
+    let p = launcher::write_run_file(
+        a.config.as_deref(),
+        &a.scenario,
+        &a.prefix,
+        &a.out,
+        a.duration,
+    )?;
+    println!("wrote {}", p.display());
+    Ok(())
+}
