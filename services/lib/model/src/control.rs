@@ -31,13 +31,25 @@ pub struct AngularVelocityTarget {
     pub omega_dot: Vector3<f64>,
 }
 
-/// References for the angular-velocity law.
+/// References for the angular-velocity law. With the `serde` feature, a
+/// table tagged by `kind`: `paper-angular-velocity`, or
+/// `constant-angular-velocity` with `omega`.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(tag = "kind", deny_unknown_fields)
+)]
 pub enum AngularVelocityReference {
     /// The paper's ω_d(t) = [1 + cos t, sin t − 1, −5 + e^{−t}] (rad/s).
+    #[cfg_attr(feature = "serde", serde(rename = "paper-angular-velocity"))]
     Paper,
-    /// A constant ω_d (rad/s, inertial).
-    Constant(Vector3<f64>),
+    /// A constant ω_d.
+    #[cfg_attr(feature = "serde", serde(rename = "constant-angular-velocity"))]
+    Constant {
+        /// ω_d (rad/s, inertial).
+        omega: [f64; 3],
+    },
 }
 
 impl AngularVelocityReference {
@@ -52,8 +64,8 @@ impl AngularVelocityReference {
                     omega_dot: Vector3::new(-s, c, -e),
                 }
             }
-            Self::Constant(w) => AngularVelocityTarget {
-                omega: *w,
+            Self::Constant { omega } => AngularVelocityTarget {
+                omega: Vector3::from(*omega),
                 omega_dot: Vector3::zeros(),
             },
         }
@@ -91,12 +103,47 @@ pub enum ReferenceError {
 
 /// A C² path through waypoints: one clamped cubic spline per axis in time,
 /// with zero velocity at both ends, held at the end points outside its span.
+/// With the `serde` feature it is written as its waypoints,
+/// `points = [[t, x, y, ψ], ...]`, and checked when read.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(try_from = "WaypointList", into = "WaypointList")
+)]
 pub struct WaypointPath {
     times: Vec<f64>,
     /// Per axis (x, y, ψ): knot values and second derivatives.
     values: [Vec<f64>; 3],
     second: [Vec<f64>; 3],
+}
+
+/// The waypoints of a [`WaypointPath`] as written: `[t, x, y, ψ]` each
+/// (s, m, m, rad).
+#[cfg(feature = "serde")]
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WaypointList {
+    points: Vec<[f64; 4]>,
+}
+
+#[cfg(feature = "serde")]
+impl TryFrom<WaypointList> for WaypointPath {
+    type Error = ReferenceError;
+    fn try_from(l: WaypointList) -> Result<Self, ReferenceError> {
+        let w: Vec<(f64, f64, f64, f64)> =
+            l.points.iter().map(|p| (p[0], p[1], p[2], p[3])).collect();
+        WaypointPath::new(&w)
+    }
+}
+
+#[cfg(feature = "serde")]
+impl From<WaypointPath> for WaypointList {
+    fn from(p: WaypointPath) -> Self {
+        WaypointList {
+            points: p.waypoints().iter().map(|w| [w.0, w.1, w.2, w.3]).collect(),
+        }
+    }
 }
 
 impl WaypointPath {
@@ -218,8 +265,14 @@ fn clamped_spline(t: &[f64], y: &[f64]) -> Vec<f64> {
     m
 }
 
-/// References for the trajectory law.
+/// References for the trajectory law. With the `serde` feature, a table
+/// tagged by `kind`: `circle`, `figure-eight` or `waypoints`.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)
+)]
 pub enum TrajectoryReference {
     /// x = cx + r cos(νt + φ), y = cy + r sin(νt + φ), ψ = 0.
     Circle {
@@ -230,6 +283,7 @@ pub enum TrajectoryReference {
         /// Angular rate ν (rad/s).
         rate: f64,
         /// Phase φ (rad).
+        #[cfg_attr(feature = "serde", serde(default))]
         phase: f64,
     },
     /// A lemniscate of Gerono: x = cx + a sin νt, y = cy + (b/2) sin 2νt, ψ = 0.

@@ -233,16 +233,24 @@ impl<T: Terrain + ?Sized> Terrain for &T {
 /// With a < 0 it is a pit: the paper's crater is a = −1, c = 1, w = 1 m, and
 /// its bowl (eq 31) is a = −6 m, c = 0.1, w = 10 m.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct GaussianBump {
     /// Amplitude a (m); the height at the centre is a·e^c.
     pub amplitude: f64,
     /// Exponent offset c (dimensionless).
+    #[cfg_attr(feature = "serde", serde(default))]
     pub offset: f64,
     /// Width w (m): the height falls by e at distance w from the centre.
     pub width: f64,
     /// Centre x0 (m).
+    #[cfg_attr(feature = "serde", serde(default))]
     pub x0: f64,
     /// Centre y0 (m).
+    #[cfg_attr(feature = "serde", serde(default))]
     pub y0: f64,
 }
 
@@ -294,8 +302,15 @@ impl Domain {
     }
 }
 
-/// The analytic terrains of the model, each with its parameters.
+/// The analytic terrains of the model, each with its parameters. With the
+/// `serde` feature, a table tagged by `kind` in kebab case
+/// (`{ kind = "sinusoidal-hills", amplitude = 0.1, ... }`), unknown keys refused.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)
+)]
 pub enum AnalyticTerrain {
     /// h = height.
     Plane {
@@ -320,35 +335,44 @@ pub enum AnalyticTerrain {
         /// Wavelength along y, λy (m).
         wavelength_y: f64,
         /// Phase along x, φx (rad).
+        #[cfg_attr(feature = "serde", serde(default))]
         phase_x: f64,
         /// Phase along y, φy (rad).
+        #[cfg_attr(feature = "serde", serde(default))]
         phase_y: f64,
     },
     /// A sum of Gaussian bumps (the paper's crater and bowl are single ones).
-    GaussianBumps(Vec<GaussianBump>),
+    GaussianBumps {
+        /// The bumps.
+        bumps: Vec<GaussianBump>,
+    },
 }
 
 impl AnalyticTerrain {
     /// The paper's crater (§IV-A): h = −e^{1 − x² − y²}.
     pub fn paper_crater() -> Self {
-        Self::GaussianBumps(vec![GaussianBump {
-            amplitude: -1.0,
-            offset: 1.0,
-            width: 1.0,
-            x0: 0.0,
-            y0: 0.0,
-        }])
+        Self::GaussianBumps {
+            bumps: vec![GaussianBump {
+                amplitude: -1.0,
+                offset: 1.0,
+                width: 1.0,
+                x0: 0.0,
+                y0: 0.0,
+            }],
+        }
     }
 
     /// The paper's bowl (eq 31): h = −6 e^{0.1 − (x² + y²)/100}.
     pub fn paper_bowl() -> Self {
-        Self::GaussianBumps(vec![GaussianBump {
-            amplitude: -6.0,
-            offset: 0.1,
-            width: 10.0,
-            x0: 0.0,
-            y0: 0.0,
-        }])
+        Self::GaussianBumps {
+            bumps: vec![GaussianBump {
+                amplitude: -6.0,
+                offset: 0.1,
+                width: 10.0,
+                x0: 0.0,
+                y0: 0.0,
+            }],
+        }
     }
 }
 
@@ -396,7 +420,7 @@ impl Terrain for AnalyticTerrain {
                     hyyy: -a * ky * ky * ky * sx * cy,
                 }
             }
-            Self::GaussianBumps(bumps) => {
+            Self::GaussianBumps { bumps } => {
                 let mut jet = Jet::default();
                 for b in bumps {
                     jet.add_assign(&b.jet(x, y));
@@ -459,7 +483,7 @@ mod tests {
                     * (y * (TAU / wavelength_y) + *phase_y).sin()
                     * *amplitude
             }
-            AnalyticTerrain::GaussianBumps(bumps) => {
+            AnalyticTerrain::GaussianBumps { bumps } => {
                 let mut s = x * 0.0;
                 for b in bumps {
                     let u = x - b.x0;
@@ -499,22 +523,24 @@ mod tests {
                 phase_x: 0.3,
                 phase_y: -0.7,
             },
-            AnalyticTerrain::GaussianBumps(vec![
-                GaussianBump {
-                    amplitude: 0.5,
-                    offset: 0.0,
-                    width: 1.2,
-                    x0: 0.5,
-                    y0: -0.3,
-                },
-                GaussianBump {
-                    amplitude: -0.3,
-                    offset: 0.2,
-                    width: 0.7,
-                    x0: -1.0,
-                    y0: 0.8,
-                },
-            ]),
+            AnalyticTerrain::GaussianBumps {
+                bumps: vec![
+                    GaussianBump {
+                        amplitude: 0.5,
+                        offset: 0.0,
+                        width: 1.2,
+                        x0: 0.5,
+                        y0: -0.3,
+                    },
+                    GaussianBump {
+                        amplitude: -0.3,
+                        offset: 0.2,
+                        width: 0.7,
+                        x0: -1.0,
+                        y0: 0.8,
+                    },
+                ],
+            },
         ]
     }
 

@@ -32,22 +32,24 @@ fn terrain_strategy() -> impl Strategy<Value = AnalyticTerrain> {
             }
         }),
         (-1.0..1.0f64, 0.8..2.0f64, -1.0..1.0f64).prop_map(|(a, w, c)| {
-            AnalyticTerrain::GaussianBumps(vec![
-                GaussianBump {
-                    amplitude: a,
-                    offset: 0.0,
-                    width: w,
-                    x0: c,
-                    y0: -c,
-                },
-                GaussianBump {
-                    amplitude: -0.5 * a,
-                    offset: 0.1,
-                    width: 1.5 * w,
-                    x0: -c,
-                    y0: 0.5,
-                },
-            ])
+            AnalyticTerrain::GaussianBumps {
+                bumps: vec![
+                    GaussianBump {
+                        amplitude: a,
+                        offset: 0.0,
+                        width: w,
+                        x0: c,
+                        y0: -c,
+                    },
+                    GaussianBump {
+                        amplitude: -0.5 * a,
+                        offset: 0.1,
+                        width: 1.5 * w,
+                        x0: -c,
+                        y0: 0.5,
+                    },
+                ],
+            }
         }),
     ]
 }
@@ -328,13 +330,15 @@ fn concavity_check_refuses_the_crater_bottom() {
     );
     assert!(geometry(&crater, -0.5, -0.5).is_ok());
     // A pit −(R/2)·e^{−r²/R²} has h_xx(0) = 1/R: the first column of S₃ vanishes.
-    let bowl = AnalyticTerrain::GaussianBumps(vec![GaussianBump {
-        amplitude: -R / 2.0,
-        offset: 0.0,
-        width: R,
-        x0: 0.0,
-        y0: 0.0,
-    }]);
+    let bowl = AnalyticTerrain::GaussianBumps {
+        bumps: vec![GaussianBump {
+            amplitude: -R / 2.0,
+            offset: 0.0,
+            width: R,
+            x0: 0.0,
+            y0: 0.0,
+        }],
+    };
     assert!((bowl.jet(0.0, 0.0).unwrap().hxx - 1.0 / R).abs() < 1e-12);
     assert!(matches!(
         geometry(&bowl, 0.0, 0.0),

@@ -7,113 +7,11 @@
 use anyhow::{Context, Result, anyhow, bail};
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
 use rollo_model::allocation::bounded::AllocatorSettings;
-use rollo_model::control::{
-    AngularVelocityReference, Gains, Law, TrajectoryReference, WaypointPath,
-};
+use rollo_model::control::{AngularVelocityReference, Gains, Law, TrajectoryReference};
 use rollo_model::dynamics::Drag;
 use rollo_model::simulation::{Actuation, InitialMotion, Scenario};
-use rollo_model::terrain::{AnalyticTerrain, GaussianBump};
+use rollo_model::terrain::AnalyticTerrain;
 use serde::{Deserialize, Serialize};
-
-/// A terrain, by kind and parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum TerrainConfig {
-    /// h = height (m).
-    Plane {
-        /// Height (m).
-        height: f64,
-    },
-    /// h = height + slope_x x + slope_y y.
-    InclinedPlane {
-        /// Height at the origin (m).
-        height: f64,
-        /// ∂h/∂x.
-        slope_x: f64,
-        /// ∂h/∂y.
-        slope_y: f64,
-    },
-    /// h = amplitude sin(2πx/λx + φx) sin(2πy/λy + φy).
-    SinusoidalHills {
-        /// Amplitude (m).
-        amplitude: f64,
-        /// λx (m).
-        wavelength_x: f64,
-        /// λy (m).
-        wavelength_y: f64,
-        /// φx (rad).
-        #[serde(default)]
-        phase_x: f64,
-        /// φy (rad).
-        #[serde(default)]
-        phase_y: f64,
-    },
-    /// Σ aᵢ exp(cᵢ − ((x − x0ᵢ)² + (y − y0ᵢ)²)/wᵢ²).
-    GaussianBumps {
-        /// The bumps.
-        bumps: Vec<BumpConfig>,
-    },
-}
-
-/// One Gaussian bump.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BumpConfig {
-    /// a (m).
-    pub amplitude: f64,
-    /// c.
-    #[serde(default)]
-    pub offset: f64,
-    /// w (m).
-    pub width: f64,
-    /// x0 (m).
-    #[serde(default)]
-    pub x0: f64,
-    /// y0 (m).
-    #[serde(default)]
-    pub y0: f64,
-}
-
-/// A reference for either law.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
-pub enum ReferenceConfig {
-    /// The paper's ω_d(t) (angular-velocity law).
-    PaperAngularVelocity,
-    /// A constant ω_d (rad/s) (angular-velocity law).
-    ConstantAngularVelocity {
-        /// ω_d (rad/s, inertial).
-        omega: [f64; 3],
-    },
-    /// A circle (trajectory law).
-    Circle {
-        /// Centre (m).
-        centre: [f64; 2],
-        /// Radius (m).
-        radius: f64,
-        /// Rate (rad/s).
-        rate: f64,
-        /// Phase (rad).
-        #[serde(default)]
-        phase: f64,
-    },
-    /// A lemniscate of Gerono (trajectory law).
-    FigureEight {
-        /// Centre (m).
-        centre: [f64; 2],
-        /// Half-width along x (m).
-        half_width: f64,
-        /// Height along y (m).
-        height: f64,
-        /// Rate (rad/s).
-        rate: f64,
-    },
-    /// A C² path through `[t, x, y, psi]` waypoints (s, m, m, rad) (trajectory law).
-    Waypoints {
-        /// The waypoints.
-        points: Vec<[f64; 4]>,
-    },
-}
 
 /// Every parameter of a scenario. SI units; frames as in MODEL.md.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -137,8 +35,8 @@ pub struct ScenarioConfig {
     pub drag_area: Option<f64>,
     /// Wind (m/s, inertial).
     pub wind: [f64; 3],
-    /// The terrain.
-    pub terrain: TerrainConfig,
+    /// The terrain: the model's own type, a table tagged by `kind`.
+    pub terrain: AnalyticTerrain,
     /// Initial contact x (m).
     pub x0: f64,
     /// Initial contact y (m).
@@ -159,8 +57,10 @@ pub struct ScenarioConfig {
     pub kv: [f64; 3],
     /// K_i per axis (1/s³) (trajectory law).
     pub ki: [f64; 3],
-    /// The reference.
-    pub reference: ReferenceConfig,
+    /// The reference: a table tagged by `kind`, read as the law's own
+    /// reference type (`AngularVelocityReference` or `TrajectoryReference`)
+    /// when the scenario is built.
+    pub reference: toml::Value,
     /// Duration (s).
     pub duration: f64,
     /// Largest RK4 step (s).
@@ -239,47 +139,17 @@ impl ScenarioConfig {
                 [0.0; 3],
                 (*kv).into(),
                 [0.0; 3],
-                match reference {
-                    AngularVelocityReference::Paper => ReferenceConfig::PaperAngularVelocity,
-                    AngularVelocityReference::Constant(w) => {
-                        ReferenceConfig::ConstantAngularVelocity { omega: (*w).into() }
-                    }
-                },
+                toml::Value::try_from(reference),
             ),
             Law::Trajectory { gains, reference } => (
                 "trajectory",
                 gains.kp.into(),
                 gains.kv.into(),
                 gains.ki.into(),
-                match reference {
-                    TrajectoryReference::Circle {
-                        centre,
-                        radius,
-                        rate,
-                        phase,
-                    } => ReferenceConfig::Circle {
-                        centre: *centre,
-                        radius: *radius,
-                        rate: *rate,
-                        phase: *phase,
-                    },
-                    TrajectoryReference::FigureEight {
-                        centre,
-                        half_width,
-                        height,
-                        rate,
-                    } => ReferenceConfig::FigureEight {
-                        centre: *centre,
-                        half_width: *half_width,
-                        height: *height,
-                        rate: *rate,
-                    },
-                    TrajectoryReference::Waypoints(p) => ReferenceConfig::Waypoints {
-                        points: p.waypoints().iter().map(|w| [w.0, w.1, w.2, w.3]).collect(),
-                    },
-                },
+                toml::Value::try_from(reference),
             ),
         };
+        let reference = reference.expect("a model reference is a TOML table");
         Self {
             mass: s.body.mass,
             radius: s.body.radius,
@@ -290,7 +160,7 @@ impl ScenarioConfig {
             drag_coefficient: drag.coefficient,
             drag_area: ((drag.area - default_area).abs() > 1e-15).then_some(drag.area),
             wind: drag.wind.into(),
-            terrain: terrain_config(&s.terrain),
+            terrain: s.terrain.clone(),
             x0: s.initial_contact.x,
             y0: s.initial_contact.y,
             orientation0: [roll, pitch, yaw],
@@ -390,16 +260,7 @@ impl ScenarioConfig {
         let law = match self.law.as_str() {
             "angular-velocity" => Law::AngularVelocity {
                 kv: self.kv.into(),
-                reference: match &self.reference {
-                    ReferenceConfig::PaperAngularVelocity => AngularVelocityReference::Paper,
-                    ReferenceConfig::ConstantAngularVelocity { omega } => {
-                        AngularVelocityReference::Constant((*omega).into())
-                    }
-                    other => bail!(
-                        "key `reference`: kind `{}` is a trajectory reference; law `angular-velocity` takes `paper-angular-velocity` or `constant-angular-velocity`",
-                        reference_kind(other)
-                    ),
-                },
+                reference: self.reference_as("angular-velocity", "trajectory")?,
             },
             "trajectory" => Law::Trajectory {
                 gains: Gains {
@@ -407,43 +268,7 @@ impl ScenarioConfig {
                     kv: self.kv.into(),
                     ki: self.ki.into(),
                 },
-                reference: match &self.reference {
-                    ReferenceConfig::Circle {
-                        centre,
-                        radius,
-                        rate,
-                        phase,
-                    } => TrajectoryReference::Circle {
-                        centre: *centre,
-                        radius: *radius,
-                        rate: *rate,
-                        phase: *phase,
-                    },
-                    ReferenceConfig::FigureEight {
-                        centre,
-                        half_width,
-                        height,
-                        rate,
-                    } => TrajectoryReference::FigureEight {
-                        centre: *centre,
-                        half_width: *half_width,
-                        height: *height,
-                        rate: *rate,
-                    },
-                    ReferenceConfig::Waypoints { points } => TrajectoryReference::Waypoints(
-                        WaypointPath::new(
-                            &points
-                                .iter()
-                                .map(|p| (p[0], p[1], p[2], p[3]))
-                                .collect::<Vec<_>>(),
-                        )
-                        .map_err(|e| anyhow!("key `reference.points`: {e}"))?,
-                    ),
-                    other => bail!(
-                        "key `reference`: kind `{}` is an angular-velocity reference; law `trajectory` takes `circle`, `figure-eight` or `waypoints`",
-                        reference_kind(other)
-                    ),
-                },
+                reference: self.reference_as("trajectory", "angular-velocity")?,
             },
             other => {
                 bail!("key `law`: `{other}` is not a law; use `angular-velocity` or `trajectory`")
@@ -498,7 +323,7 @@ impl ScenarioConfig {
         let scenario = Scenario {
             name: name.into(),
             body,
-            terrain: build_terrain(&self.terrain)?,
+            terrain: check_terrain(&self.terrain)?,
             law,
             initial_contact: Vector2::new(self.x0, self.y0),
             initial_orientation: UnitQuaternion::from_euler_angles(r, p, y),
@@ -516,6 +341,34 @@ impl ScenarioConfig {
             )
         })?;
         Ok(scenario)
+    }
+
+    /// The reference read as law `law`'s own type; a reference of the other
+    /// law is named as such.
+    fn reference_as<R: serde::de::DeserializeOwned>(
+        &self,
+        law: &str,
+        other_law: &str,
+    ) -> Result<R> {
+        self.reference.clone().try_into().map_err(|e: toml::de::Error| {
+            let kind = self.reference.get("kind").and_then(|k| k.as_str());
+            let other = match other_law {
+                "trajectory" => toml::Value::try_into::<TrajectoryReference>(self.reference.clone()).is_ok(),
+                _ => toml::Value::try_into::<AngularVelocityReference>(self.reference.clone()).is_ok(),
+            };
+            match kind {
+                Some(k) if other => anyhow!(
+                    "key `reference`: kind `{k}` is a{} {other_law} reference; law `{law}` takes {}",
+                    if other_law.starts_with('a') { "n" } else { "" },
+                    if law == "trajectory" {
+                        "`circle`, `figure-eight` or `waypoints`"
+                    } else {
+                        "`paper-angular-velocity` or `constant-angular-velocity`"
+                    }
+                ),
+                _ => anyhow!("key `reference`: {}", e.message()),
+            }
+        })
     }
 
     /// Applies overrides: first the TOML file `file` (if any), then each
@@ -587,114 +440,32 @@ fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<
     Ok(())
 }
 
-fn reference_kind(r: &ReferenceConfig) -> &'static str {
-    match r {
-        ReferenceConfig::PaperAngularVelocity => "paper-angular-velocity",
-        ReferenceConfig::ConstantAngularVelocity { .. } => "constant-angular-velocity",
-        ReferenceConfig::Circle { .. } => "circle",
-        ReferenceConfig::FigureEight { .. } => "figure-eight",
-        ReferenceConfig::Waypoints { .. } => "waypoints",
-    }
-}
-
-fn terrain_config(t: &AnalyticTerrain) -> TerrainConfig {
+/// The terrain's parameters checked (errors name the key).
+pub fn check_terrain(t: &AnalyticTerrain) -> Result<AnalyticTerrain> {
     match t {
-        AnalyticTerrain::Plane { height } => TerrainConfig::Plane { height: *height },
-        AnalyticTerrain::InclinedPlane {
-            height,
-            slope_x,
-            slope_y,
-        } => TerrainConfig::InclinedPlane {
-            height: *height,
-            slope_x: *slope_x,
-            slope_y: *slope_y,
-        },
         AnalyticTerrain::SinusoidalHills {
-            amplitude,
             wavelength_x,
             wavelength_y,
-            phase_x,
-            phase_y,
-        } => TerrainConfig::SinusoidalHills {
-            amplitude: *amplitude,
-            wavelength_x: *wavelength_x,
-            wavelength_y: *wavelength_y,
-            phase_x: *phase_x,
-            phase_y: *phase_y,
-        },
-        AnalyticTerrain::GaussianBumps(b) => TerrainConfig::GaussianBumps {
-            bumps: b
-                .iter()
-                .map(|b| BumpConfig {
-                    amplitude: b.amplitude,
-                    offset: b.offset,
-                    width: b.width,
-                    x0: b.x0,
-                    y0: b.y0,
-                })
-                .collect(),
-        },
-    }
-}
-
-/// The model terrain of a terrain config, checked (errors name the key).
-pub fn build_terrain(t: &TerrainConfig) -> Result<AnalyticTerrain> {
-    Ok(match t {
-        TerrainConfig::Plane { height } => AnalyticTerrain::Plane { height: *height },
-        TerrainConfig::InclinedPlane {
-            height,
-            slope_x,
-            slope_y,
-        } => AnalyticTerrain::InclinedPlane {
-            height: *height,
-            slope_x: *slope_x,
-            slope_y: *slope_y,
-        },
-        TerrainConfig::SinusoidalHills {
-            amplitude,
-            wavelength_x,
-            wavelength_y,
-            phase_x,
-            phase_y,
-        } => {
-            if !(*wavelength_x > 0.0 && *wavelength_y > 0.0) {
-                bail!("key `terrain.wavelength_x/_y`: wavelengths must be positive");
-            }
-            AnalyticTerrain::SinusoidalHills {
-                amplitude: *amplitude,
-                wavelength_x: *wavelength_x,
-                wavelength_y: *wavelength_y,
-                phase_x: *phase_x,
-                phase_y: *phase_y,
-            }
+            ..
+        } if !(*wavelength_x > 0.0 && *wavelength_y > 0.0) => {
+            bail!("key `terrain.wavelength_x/_y`: wavelengths must be positive")
         }
-        TerrainConfig::GaussianBumps { bumps } => {
+        AnalyticTerrain::GaussianBumps { bumps } => {
             if bumps.is_empty() {
                 bail!("key `terrain.bumps`: at least one bump");
             }
-            AnalyticTerrain::GaussianBumps(
-                bumps
-                    .iter()
-                    .enumerate()
-                    .map(|(i, b)| {
-                        if !(b.width.is_finite() && b.width > 0.0) {
-                            bail!(
-                                "key `terrain.bumps[{i}].width`: must be positive, got {}",
-                                b.width
-                            );
-                        }
-                        Ok(GaussianBump {
-                            amplitude: b.amplitude,
-                            offset: b.offset,
-                            width: b.width,
-                            x0: b.x0,
-                            y0: b.y0,
-                        })
-                    })
-                    .collect::<Result<_>>()?,
-            )
+            for (i, b) in bumps.iter().enumerate() {
+                if !(b.width.is_finite() && b.width > 0.0) {
+                    bail!(
+                        "key `terrain.bumps[{i}].width`: must be positive, got {}",
+                        b.width
+                    );
+                }
+            }
         }
-    })
+        _ => {}
+    }
+    Ok(t.clone())
 }
 
 /// Applies arbitrary text as `--param` overrides (one per line, at most
@@ -755,7 +526,11 @@ mod tests {
             .unwrap();
         assert_eq!(c.mass, 2.5);
         assert_eq!(c.kv, [1.0, 2.0, 3.0]);
-        assert!(matches!(c.reference, ReferenceConfig::Circle { radius, .. } if radius == 4.0));
+        let built = c.build("x").unwrap();
+        assert!(matches!(
+            built.law,
+            Law::Trajectory { reference: TrajectoryReference::Circle { radius, .. }, .. } if radius == 4.0
+        ));
         let err = base
             .with_overrides(None, &["masss=2".into()])
             .unwrap_err()
