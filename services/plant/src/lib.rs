@@ -21,14 +21,11 @@
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
-use nalgebra::{UnitQuaternion, Vector3, Vector6};
+use nalgebra::{UnitQuaternion, Vector3};
 use rollo_interfaces::validate::{self as contract, Inbox, limits};
 use rollo_interfaces::{Header, ImuSample, PositionFix, RotorCommand, TrueState, topics};
-use rollo_model::allocation::RotorGeometry;
-use rollo_model::control::Law;
-use rollo_model::plant::{ImuReading, Plant};
-use rollo_model::simulation::{Sample, sample_of};
-use rollo_model::terrain::AnalyticTerrain;
+use rollo_model::plant::Plant;
+use rollo_model::robot::{CommandWatchdog, SensorModel, SimulatedRobot};
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::faults::Injector;
@@ -39,37 +36,15 @@ use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
 
-use rollo_model::noise::Gaussian;
-
 /// How long lockstep waits for a rotor command before declaring the chain dead.
 const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(10);
 
-struct Sensors {
-    gyro: Gaussian,
-    accel: Gaussian,
-    fix_pos: Gaussian,
-    fix_rot: Gaussian,
-}
-
 struct PlantProcess<'a> {
     cfg: &'a RunConfig,
-    plant: Plant<AnalyticTerrain>,
-    law: Law,
-    rotors: RotorGeometry,
-    sensors: Sensors,
-    fix_every: u64,
-    sample_every: Option<u64>,
-    step: u64,
+    robot: SimulatedRobot,
     seq: u64,
     fix_seq: u64,
-    /// The thrusts in force (N) and their generalized force (ω coordinates).
-    thrusts: Vector6<f64>,
-    tau_omega: Vector3<f64>,
-    unallocated: Vector3<f64>,
     last_origin_ns: u64,
-    samples: Vec<Sample>,
-    truth: Vec<PoseRow>,
-    rejected: u64,
     late: u64,
     stalled: u64,
     step_time: Latency,
@@ -78,8 +53,8 @@ struct PlantProcess<'a> {
     /// Thrust range a command must stay inside (N): the rotors' bounds, or
     /// the contract's limit with ideal actuators.
     thrust_range: (f64, f64),
-    /// When the last admitted rotor command arrived (ns; 0: none yet).
-    last_command_ns: u64,
+    /// The rotors' staleness rule.
+    watchdog: CommandWatchdog,
     /// Ticks stepped under the rotors' failsafe (lower bound) because the
     /// commands went stale.
     failsafe_ticks: u64,
@@ -137,7 +112,7 @@ impl PlantProcess<'_> {
             let c = *s;
             let check = contract::rotor(&c, lo, hi, now_ns());
             if self.rotor_inbox.admit(origin(&s), c.header.sequence, check) {
-                self.last_command_ns = now_ns();
+                self.watchdog.fed(now_ns());
                 newest = Some(c);
             }
         }
@@ -148,9 +123,9 @@ impl PlantProcess<'_> {
     fn diagnostics(&self, p: &Pub<rollo_interfaces::Diagnostics>) -> Result<()> {
         let s = self.step_time.summary();
         p.send_copy(rollo_interfaces::Diagnostics {
-            header: Header::new(self.step / 100, now_ns(), 0),
+            header: Header::new(self.robot.step / 100, now_ns(), 0),
             process: rollo_interfaces::process_name("plant"),
-            handled: self.step,
+            handled: self.robot.step,
             rejected: self.rotor_inbox.rejections.total(),
             stale: self.late,
             deadline_misses: self.stalled,
@@ -164,10 +139,8 @@ impl PlantProcess<'_> {
     /// Without a fresh command for `stale_command_cycles`, the rotors fall
     /// to their lower bound (the ESCs' failsafe).
     fn failsafe_if_stale(&mut self, now: u64) {
-        let stale = self.cfg.deployment.plant.stale_command_cycles * self.cfg.period_ns();
-        if self.last_command_ns > 0 && now.saturating_sub(self.last_command_ns) > stale {
-            self.thrusts = Vector6::repeat(self.rotors.thrust_min);
-            self.unallocated = Vector3::zeros();
+        if self.watchdog.stale(now) {
+            self.robot.failsafe();
             self.failsafe_ticks += 1;
         }
     }
@@ -183,33 +156,14 @@ impl PlantProcess<'_> {
         notify: &Notify,
         done: bool,
     ) -> Result<()> {
-        let s = self.plant.state;
-        let t = self.plant.t;
+        let x = self.robot.sense()?;
         let origin = now_ns();
         self.last_origin_ns = origin;
-        // Specific force: the acceleration under the generalized force in force now.
-        let ImuReading {
-            gyro,
-            specific_force: specific,
-            accel,
-            geometry: geom,
-            terms,
-        } = self.plant.ideal_imu(&self.tau_omega)?;
-        let pc = &self.cfg.deployment.plant;
-        let gyro_m =
-            Vector3::from_fn(|i, _| gyro[i] + pc.gyro_bias[i] + self.sensors.gyro.sample());
-        let accel_m =
-            Vector3::from_fn(|i, _| specific[i] + pc.accel_bias[i] + self.sensors.accel.sample());
         self.seq += 1;
         let header = Header::new(self.seq, origin, origin);
-        let centre = geom.centre();
         let qv = |q: &UnitQuaternion<f64>| [q.w, q.i, q.j, q.k];
-        if self.step.is_multiple_of(self.fix_every) {
-            let pos = Vector3::from_fn(|i, _| centre[i] + self.sensors.fix_pos.sample());
-            let dq = UnitQuaternion::from_scaled_axis(Vector3::from_fn(|_, _| {
-                self.sensors.fix_rot.sample()
-            }));
-            let q_fix = dq * s.q;
+        let pc = &self.cfg.deployment.plant;
+        if let Some(f) = x.fix {
             self.fix_seq += 1;
             self.fix_inject
                 .send(
@@ -218,9 +172,9 @@ impl PlantProcess<'_> {
                         // Its own sequence, +1 per fix (as every publisher's); the
                         // time of the sample it belongs to is the shared origin.
                         header: Header::new(self.fix_seq, origin, origin),
-                        sample_time_s: t,
-                        position: pos.into(),
-                        orientation: qv(&q_fix),
+                        sample_time_s: x.t,
+                        position: f.position.into(),
+                        orientation: qv(&f.orientation),
                         position_std_m: pc.fix_position_std,
                         orientation_std_rad: pc.fix_orientation_std,
                         has_orientation: 1,
@@ -229,29 +183,20 @@ impl PlantProcess<'_> {
                 )
                 .context("publishing position fix")?;
         }
-        let contact_force = self.plant.body.contact_force(
-            &geom,
-            &terms,
-            &accel,
-            &self
-                .rotors
-                .wrench(&s.q, &self.thrusts)
-                .fixed_rows::<3>(0)
-                .into(),
-        );
+        let t = &x.truth;
         truth
             .send_copy(TrueState {
                 header,
-                sample_time_s: t,
-                step: self.step,
-                contact: geom.contact.into(),
-                centre: centre.into(),
-                orientation: qv(&s.q),
-                omega: s.omega.into(),
-                contact_velocity: terms.contact_velocity.into(),
-                psi: s.psi,
-                normal_force: contact_force.normal,
-                tangential_force: contact_force.tangential,
+                sample_time_s: x.t,
+                step: x.step,
+                contact: t.contact.into(),
+                centre: t.centre.into(),
+                orientation: qv(&t.q),
+                omega: t.omega.into(),
+                contact_velocity: t.contact_velocity.into(),
+                psi: t.psi,
+                normal_force: t.normal_force,
+                tangential_force: t.tangential_force,
                 done: u32::from(done),
                 reserved: 0,
             })
@@ -261,9 +206,9 @@ impl PlantProcess<'_> {
                 imu,
                 ImuSample {
                     header,
-                    sample_time_s: t,
-                    gyro: gyro_m.into(),
-                    accel: accel_m.into(),
+                    sample_time_s: x.t,
+                    gyro: x.gyro.into(),
+                    accel: x.specific_force.into(),
                 },
             )
             .context("publishing IMU sample")?;
@@ -271,51 +216,17 @@ impl PlantProcess<'_> {
         Ok(())
     }
 
-    /// Takes rotor command `cmd` as the input of the step from the current
-    /// sample: validates it, converts it to τ, records the sample, advances.
+    /// Takes rotor command `cmd` (if any) as the input of the step from the
+    /// current sample and steps.
     fn apply_and_step(&mut self, cmd: Option<RotorCommand>) -> Result<()> {
         if let Some(c) = cmd {
-            if contract::all_finite(&c.thrust) {
-                self.thrusts = Vector6::from(c.thrust);
-                self.unallocated = if contract::all_finite(&c.unallocated) {
-                    Vector3::from(c.unallocated)
-                } else {
-                    Vector3::zeros()
-                };
-            } else {
-                self.rejected += 1;
-                self.thrusts = Vector6::zeros();
-            }
+            self.robot.command(&c.thrust, &c.unallocated);
         }
-        let s = self.plant.state;
-        let (geom, _) = self.plant.evaluate(&s)?;
-        let g = self.rotors.wrench(&s.q, &self.thrusts);
-        self.tau_omega = geom.b().transpose() * g;
-        if let Some(n) = self.sample_every
-            && self.step.is_multiple_of(n)
-        {
-            self.samples.push(sample_of(
-                &self.plant,
-                &self.law,
-                &self.rotors,
-                &self.thrusts,
-                &self.tau_omega,
-                &self.unallocated,
-            )?);
-            self.truth.push(PoseRow {
-                t: self.plant.t,
-                centre: geom.centre().into(),
-                q: [s.q.w, s.q.i, s.q.j, s.q.k],
-                omega: s.omega.into(),
-                contact_velocity: geom.contact_velocity(&s.omega).into(),
-            });
-        }
-        if self.step < self.cfg.steps() {
-            let t0 = now_ns();
-            let t_next = (self.step + 1) as f64 * self.cfg.period_s();
-            self.plant.advance_held_to(t_next, &self.tau_omega)?;
+        let t0 = now_ns();
+        let stepping = !self.robot.done();
+        self.robot.step()?;
+        if stepping {
             self.step_time.record_ns(now_ns() - t0);
-            self.step += 1;
         }
         Ok(())
     }
@@ -337,10 +248,6 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
 
     let pc = &cfg.deployment.plant;
     let rate = 1.0 / cfg.period_s();
-    let fix_every = (rate / pc.fix_rate_hz).round().max(1.0) as u64;
-    let per_row = 0.01 / cfg.period_s();
-    let sample_every = ((per_row - per_row.round()).abs() < 1e-9 && per_row >= 1.0)
-        .then(|| per_row.round() as u64);
     let state = scenario.initial_state()?;
     let mut plant = Plant::new(
         scenario.body,
@@ -349,29 +256,29 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         cfg.period_s() / f64::from(pc.substeps),
     );
     plant.concavity_margin = scenario.concavity_margin;
+    let sensors = SensorModel {
+        gyro_noise_std: pc.gyro_noise_std,
+        gyro_bias: pc.gyro_bias,
+        accel_noise_std: pc.accel_noise_std,
+        accel_bias: pc.accel_bias,
+        fix_position_std: pc.fix_position_std,
+        fix_orientation_std: pc.fix_orientation_std,
+        fix_every: (rate / pc.fix_rate_hz).round().max(1.0) as u64,
+        seed: pc.seed,
+    };
     let mut p = PlantProcess {
         cfg,
-        plant,
-        law: scenario.law.clone(),
-        rotors: scenario.rotors,
-        sensors: Sensors {
-            gyro: Gaussian::new(pc.seed, pc.gyro_noise_std),
-            accel: Gaussian::new(pc.seed.wrapping_add(1), pc.accel_noise_std),
-            fix_pos: Gaussian::new(pc.seed.wrapping_add(2), pc.fix_position_std),
-            fix_rot: Gaussian::new(pc.seed.wrapping_add(3), pc.fix_orientation_std),
-        },
-        fix_every,
-        sample_every,
-        step: 0,
+        robot: SimulatedRobot::new(
+            plant,
+            scenario.law.clone(),
+            scenario.rotors,
+            sensors,
+            cfg.period_s(),
+            cfg.steps(),
+        ),
         seq: 0,
         fix_seq: 0,
-        thrusts: Vector6::zeros(),
-        tau_omega: Vector3::zeros(),
-        unallocated: Vector3::zeros(),
         last_origin_ns: 0,
-        truth: Vec::with_capacity(cfg.steps() as usize / 10 + 2),
-        samples: Vec::with_capacity((cfg.duration_s / 0.01) as usize + 2),
-        rejected: 0,
         late: 0,
         stalled: 0,
         step_time: Latency::new(),
@@ -382,7 +289,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             }
             rollo_model::simulation::Actuation::Ideal => (-limits::THRUST_N, limits::THRUST_N),
         },
-        last_command_ns: 0,
+        watchdog: CommandWatchdog::new(pc.stale_command_cycles * cfg.period_ns()),
         failsafe_ticks: 0,
         resumed_ticks: 0,
         imu_inject: Injector::default(),
@@ -396,7 +303,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             .with_context(|| format!("{}: not a plant state", resume_file.display()))?;
         std::fs::remove_file(&resume_file)
             .with_context(|| format!("removing {}", resume_file.display()))?;
-        p.plant.state = rollo_model::plant::PlantState {
+        p.robot.plant.state = rollo_model::plant::PlantState {
             contact: nalgebra::Vector2::from(r.contact),
             q: UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
                 r.orientation[0],
@@ -407,8 +314,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             omega: Vector3::from(r.omega),
             psi: r.psi,
         };
-        p.plant.t = r.step as f64 * cfg.period_s();
-        p.step = r.step;
+        p.robot.plant.t = r.step as f64 * cfg.period_s();
+        p.robot.step = r.step;
         Some(r)
     } else {
         None
@@ -437,7 +344,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 if now_ns() - waited > LOCKSTEP_TIMEOUT.as_nanos() as u64 {
                     failure = Some(format!(
                         "lockstep: no rotor command for step {} within {:?}: is the chain alive?",
-                        p.step, LOCKSTEP_TIMEOUT
+                        p.robot.step, LOCKSTEP_TIMEOUT
                     ));
                     break 'outer;
                 }
@@ -449,12 +356,12 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     imu_notify.notify().context("notifying the IMU event")?;
                 }
             };
-            let last = p.step >= steps;
+            let last = p.robot.done();
             p.apply_and_step(cmd)?;
             if last {
                 break;
             }
-            let done = p.step >= steps;
+            let done = p.robot.done();
             p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, done)?;
         }
     } else {
@@ -463,8 +370,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             if resume.is_some() {
                 // The world went on while the plant was down: step that
                 // time under the rotors' failsafe, publishing nothing.
-                p.thrusts = Vector6::repeat(p.rotors.thrust_min);
-                while p.step < first.index.min(steps) {
+                p.robot.failsafe();
+                while p.robot.step < first.index.min(steps) {
                     p.resumed_ticks += 1;
                     p.apply_and_step(None)?;
                 }
@@ -474,7 +381,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 // The world does not stop when the computer stalls: ticks the
                 // plant slept through are stepped now, under the command in force.
                 for _ in 0..tick.skipped {
-                    if p.step >= steps {
+                    if p.robot.done() {
                         break;
                     }
                     p.stalled += 1;
@@ -492,30 +399,45 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                         other
                     }
                 };
-                if p.step >= steps {
+                if p.robot.done() {
                     // The run is over: record the last row, then wait for termination.
-                    if p.sample_every.is_some_and(|n| p.step.is_multiple_of(n))
-                        && p.samples.last().is_none_or(|s| s.t < p.plant.t - 1e-9)
+                    if p.robot.records_now()
+                        && p.robot
+                            .samples
+                            .last()
+                            .is_none_or(|s| s.t < p.robot.plant.t - 1e-9)
                     {
                         p.apply_and_step(cmd)?;
                     }
                     continue;
                 }
                 p.apply_and_step(cmd)?;
-                let done = p.step >= steps;
+                let done = p.robot.done();
                 p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, done)?;
-                if p.step.is_multiple_of(100) {
+                if p.robot.step.is_multiple_of(100) {
                     p.diagnostics(&diag_pub)?;
                 }
             }
         }
     }
     let out = &cfg.out_dir;
-    rollo_runtime::record::write_csv(&out.join("trajectory.csv"), &p.samples)?;
-    rollo_runtime::record::write_poses(&out.join("truth.csv"), &p.truth)?;
+    rollo_runtime::record::write_csv(&out.join("trajectory.csv"), &p.robot.samples)?;
+    let truth: Vec<PoseRow> = p
+        .robot
+        .truth
+        .iter()
+        .map(|(t, x)| PoseRow {
+            t: *t,
+            centre: x.centre.into(),
+            q: [x.q.w, x.q.i, x.q.j, x.q.k],
+            omega: x.omega.into(),
+            contact_velocity: x.contact_velocity.into(),
+        })
+        .collect();
+    rollo_runtime::record::write_poses(&out.join("truth.csv"), &truth)?;
     let mut r = ServiceResult::new("plant", realtime);
-    r.count("steps", p.step);
-    r.count("rejected_rotor_commands", p.rejected);
+    r.count("steps", p.robot.step);
+    r.count("rejected_rotor_commands", p.robot.rejected);
     r.count("late_rotor_commands", p.late);
     r.count("stalled_ticks_caught_up", p.stalled);
     r.count("failsafe_ticks", p.failsafe_ticks);

@@ -19,5 +19,6 @@ pub mod dynamics;
 pub mod geometry;
 pub mod noise;
 pub mod plant;
+pub mod robot;
 pub mod simulation;
 pub mod terrain;

@@ -3,6 +3,7 @@
 //! machine, and zero std gives exact zeros.
 
 /// A Gaussian source with a fixed standard deviation.
+#[derive(Debug, Clone)]
 pub struct Gaussian {
     state: u64,
     std: f64,
