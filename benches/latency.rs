@@ -1,4 +1,4 @@
-//! `cargo bench`: the latency benchmark of the set (`rollo bench`), as a
+//! `cargo bench`: the latency benchmark of the set (`rollo-bench bench`), as a
 //! `harness = false` bench: the same runs, tables, `.hgrm` files and plots,
 //! written under `target/rollo-bench/`.
 
@@ -12,6 +12,6 @@ fn main() {
         .args(["bench", "--duration", &duration, "--out"])
         .arg(&out)
         .status()
-        .expect("running rollo bench");
-    assert!(status.success(), "rollo bench failed");
+        .expect("running rollo-bench bench");
+    assert!(status.success(), "rollo-bench bench failed");
 }

@@ -1,4 +1,4 @@
-//! `rollo bench`: the latency benchmark of the set on this machine.
+//! `rollo-bench bench`: the latency benchmark of the set on this machine.
 //!
 //! For each load — idle, then both cores loaded by CPU hogs the benchmark
 //! starts and stops itself — it runs, one after the other:

@@ -1,4 +1,4 @@
-//! `rollo soak`: the set in real time for a long run (default an hour),
+//! `rollo-bench soak`: the set in real time for a long run (default an hour),
 //! sampling every process's resident memory and open file descriptors and
 //! the shared-memory entries, before, during and after.
 //!
@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-/// What `rollo soak` is asked to do.
+/// What `rollo-bench soak` is asked to do.
 #[derive(Debug, Clone)]
 pub struct SoakOptions {
     /// Run length (s).
