@@ -4,7 +4,7 @@
 use std::process::ExitCode;
 
 use anyhow::{Result, anyhow, bail};
-use rollo_model::simulation::{ControlMode, Scenario};
+use rollo_model::simulation::ControlMode;
 use rollo_runtime::config::{PROCESSES, RunConfig};
 use rollo_runtime::lifecycle::install_signal_handlers;
 use rollo_runtime::scenario::ScenarioConfig;
@@ -30,16 +30,6 @@ pub fn up_default() -> Result<()> {
     Ok(())
 }
 
-/// The scenario's preset by name, or the error that lists the names.
-pub fn preset(name: &str) -> Result<Scenario> {
-    Scenario::by_name(name).ok_or_else(|| {
-        anyhow!(
-            "--scenario `{name}` is not known; choose one of {}",
-            Scenario::NAMES.join(", ")
-        )
-    })
-}
-
 /// `--duration` as one more parameter override, after the others.
 fn overrides(s: &ScenarioArgs) -> Vec<String> {
     let mut params = s.params.clone();
@@ -51,7 +41,7 @@ fn overrides(s: &ScenarioArgs) -> Vec<String> {
 
 /// `rollo sim`.
 pub fn sim(a: &SimArgs) -> Result<()> {
-    let preset = preset(&a.scenario.scenario)?;
+    let preset = launcher::scenario_preset(&a.scenario.scenario)?;
     let mut params = overrides(&a.scenario);
     if let Some(act) = &a.actuators {
         params.push(format!("actuators={act:?}"));

@@ -15,7 +15,8 @@ pub mod supervise;
 
 pub use deaths::FaultRecord;
 pub use options::{
-    DEFAULT_DEPLOYMENT, UpOptions, deployment_with, load_deployment, load_faults, unique_prefix,
+    DEFAULT_DEPLOYMENT, UpOptions, deployment_with, load_deployment, load_faults, scenario_preset,
+    unique_prefix,
 };
 pub use print::print_report;
 pub use report::{Estimation, Report, estimation_errors};
@@ -23,20 +24,13 @@ pub use run_file::write_run_file;
 pub use supervise::{Supervise, launch};
 
 use anyhow::{Context, Result, bail};
-use rollo_model::simulation::Scenario;
 use rollo_runtime::config::{PROCESSES, RunConfig};
 use rollo_runtime::scenario::ScenarioConfig;
 
 /// Runs the set and returns its report.
 pub fn up(opts: &UpOptions) -> Result<Report> {
     rollo_runtime::lifecycle::install_signal_handlers();
-    let Some(preset) = Scenario::by_name(&opts.scenario) else {
-        bail!(
-            "--scenario `{}` is not known; choose one of {}",
-            opts.scenario,
-            Scenario::NAMES.join(", ")
-        );
-    };
+    let preset = options::scenario_preset(&opts.scenario)?;
     for w in &opts.without {
         if !PROCESSES.contains(&w.as_str()) {
             bail!(

@@ -122,6 +122,17 @@ pub fn load_faults(path: &Path) -> Result<Vec<rollo_runtime::faults::FaultSpec>>
     Ok(f.faults)
 }
 
+/// The scenario preset called `name`, or the error that lists the names.
+pub fn scenario_preset(name: &str) -> Result<rollo_model::simulation::Scenario> {
+    use rollo_model::simulation::Scenario;
+    Scenario::by_name(name).ok_or_else(|| {
+        anyhow!(
+            "--scenario `{name}` is not known; choose one of {}",
+            Scenario::NAMES.join(", ")
+        )
+    })
+}
+
 /// The deployment file `config`, or the built-in `deploy/sim.toml`.
 pub fn load_deployment(config: Option<&Path>) -> Result<Deployment> {
     match config {

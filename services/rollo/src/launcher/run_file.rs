@@ -2,8 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, anyhow};
-use rollo_model::simulation::Scenario;
+use anyhow::{Context, Result};
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::scenario::ScenarioConfig;
 
@@ -20,12 +19,7 @@ pub fn write_run_file(
     duration_s: f64,
 ) -> Result<PathBuf> {
     let deployment = load_deployment(config)?;
-    let preset = Scenario::by_name(scenario).ok_or_else(|| {
-        anyhow!(
-            "--scenario `{scenario}` is not known; choose one of {}",
-            Scenario::NAMES.join(", ")
-        )
-    })?;
+    let preset = super::options::scenario_preset(scenario)?;
     let scenario_cfg = ScenarioConfig::from_scenario(&preset)
         .with_overrides(None, &[format!("duration={duration_s:?}")])?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
