@@ -207,10 +207,9 @@ impl Controller<'_> {
     /// estimated state with the law's force and error (no contact force or
     /// thrusts: the controller does not know them).
     fn record(&mut self, e: &StateEstimate, out: &ControlOutput, geom: &ContactGeometry) {
-        let period = self.cfg.period_s();
-        let every = (0.01 / period).round().max(1.0);
-        let k = (e.sample_time_s / period).round();
-        if k % every != 0.0 || self.rows.len() == self.rows.capacity() {
+        if !rollo_runtime::record::is_record_time(e.sample_time_s, self.cfg.period_s())
+            || self.rows.len() == self.rows.capacity()
+        {
             return;
         }
         self.rows.push(Sample {

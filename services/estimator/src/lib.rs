@@ -190,7 +190,6 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut fixes: Vec<PositionFix> = Vec::with_capacity(8);
     let mut compute = Latency::new();
     // The estimates at the plant's record times (every 10 ms), for the report.
-    let record_every = (0.01 / period).round().max(1.0);
     let mut rows: Vec<PoseRow> = Vec::with_capacity(cfg.steps() as usize / 10 + 2);
     while !terminating() {
         if !wait_event(&imu_listener, Duration::from_millis(100)) {
@@ -256,8 +255,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     })
                     .context("publishing diagnostics")?;
             }
-            let k = (imu.sample_time_s / period).round();
-            if k % record_every == 0.0 && rows.len() < rows.capacity() {
+            if rollo_runtime::record::is_record_time(imu.sample_time_s, period)
+                && rows.len() < rows.capacity()
+            {
                 rows.push(PoseRow {
                     t: imu.sample_time_s,
                     centre: out.centre.into(),

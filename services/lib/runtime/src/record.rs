@@ -39,6 +39,14 @@ pub const CSV_COLUMNS: [&str; 29] = [
     "unalloc_3",
 ];
 
+/// Whether sample time `t` (s) is one of the records' instants, every
+/// 10 ms, on a clock of period `period` (s): the rows of `estimates.csv`
+/// and `control.csv` fall on the same instants as the plant's.
+pub fn is_record_time(t: f64, period: f64) -> bool {
+    let every = (0.01 / period).round().max(1.0);
+    (t / period).round() % every == 0.0
+}
+
 /// Writes samples as `trajectory.csv` rows.
 pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
     let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
