@@ -336,7 +336,7 @@ pub mod wrench_flags {
 
 message! {
     /// The controller's request: the generalized force τ = Gᵀ g_p with Gᵀ.
-    #[type_name("rollo.WrenchRequest.v1")]
+    #[type_name("rollo.WrenchRequest.v2")]
     pub struct WrenchRequest {
         /// Common header; `origin_ns` is the estimate's.
         pub header: Header,
@@ -362,6 +362,10 @@ message! {
         pub contact_force_without_rotors: [f64; 3],
         /// Unit normal of the terrain at the contact (inertial).
         pub contact_normal: [f64; 3],
+        /// C = ∂λ/∂τ, row-major 3×3 (N per unit of τ): the contact force of
+        /// λ₀ + C (τ_produced − τ) − f_p when τ is not fully produced (all
+        /// zero: unknown, λ taken as if τ were).
+        pub contact_force_per_generalized_force: [[f64; 3]; 3],
     }
 }
 

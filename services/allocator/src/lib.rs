@@ -66,11 +66,14 @@ pub fn allocate(
     ));
     let tau = Vector3::from(w.generalized_force);
     if let Some(a) = bounded {
+        let per_tau = w.contact_force_per_generalized_force;
         let contact = (validate::all_finite(&w.contact_force_without_rotors)
-            && validate::all_finite(&w.contact_normal))
+            && validate::all_finite(&w.contact_normal)
+            && per_tau.iter().all(|r| validate::all_finite(r)))
         .then(|| ContactModel {
             force_without_rotors: Vector3::from(w.contact_force_without_rotors),
             normal: Vector3::from(w.contact_normal),
+            force_per_generalized_force: nalgebra::Matrix3::from_fn(|i, j| per_tau[i][j]),
         });
         let r = a.solve(&g, &q, &tau, contact.as_ref());
         cmd.thrust = r.thrusts.into();

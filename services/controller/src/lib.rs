@@ -228,6 +228,9 @@ impl Controller<'_> {
             thrusts: Vector6::repeat(f64::NAN),
             max_curvature: geom.max_curvature,
             unallocated: Vector3::zeros(),
+            path_time: f64::NAN,
+            path_rate: f64::NAN,
+            events: 0,
         });
     }
 
@@ -337,6 +340,10 @@ pub fn wrench_request(
         error: out.error.into(),
         contact_force_without_rotors: out.contact_force_without_rotors.into(),
         contact_normal: out.normal.into(),
+        contact_force_per_generalized_force: {
+            let c = out.contact_force_per_generalized_force;
+            [0, 1, 2].map(|i| [c[(i, 0)], c[(i, 1)], c[(i, 2)]])
+        },
     }
 }
 

@@ -256,6 +256,9 @@ pub fn plot(file: &Path, out: &Path) -> Result<()> {
             thrusts: nalgebra::Vector6::zeros(),
             max_curvature: 0.0,
             unallocated: Vector3::zeros(),
+            path_time: f64::NAN,
+            path_rate: f64::NAN,
+            events: 0,
         });
     }
     if samples.is_empty() {

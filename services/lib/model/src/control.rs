@@ -399,6 +399,10 @@ pub struct ControlOutput {
     pub contact_force_without_rotors: Vector3<f64>,
     /// The unit normal at the contact (inertial).
     pub normal: Vector3<f64>,
+    /// ∂λ/∂τ = m G₁ (GᵀMG)⁻¹ (G₁ the first three rows of G; N per unit of
+    /// τ): how the contact force changes when the rotors produce τ + Δτ
+    /// instead of τ, the motion following. Zero if GᵀMG is singular.
+    pub contact_force_per_generalized_force: nalgebra::Matrix3<f64>,
 }
 
 /// The measured state a law needs.
@@ -438,6 +442,14 @@ impl Law {
         }
     }
 
+    /// The reference's target at time `t` (s), ungoverned.
+    pub fn target_at(&self, t: f64) -> Target {
+        match self {
+            Self::AngularVelocity { reference, .. } => Target::AngularVelocity(reference.at(t)),
+            Self::Trajectory { reference, .. } => Target::Trajectory(reference.at(t)),
+        }
+    }
+
     /// Evaluates the law. Pure and allocation-free.
     pub fn evaluate(&self, body: &Body, input: &LawInput<'_>) -> ControlOutput {
         let terms = body.terms(input.geom, input.q, input.omega);
@@ -451,9 +463,28 @@ impl Law {
         input: &LawInput<'_>,
         terms: &Terms,
     ) -> ControlOutput {
+        self.evaluate_target(body, input, terms, &self.target_at(input.t))
+    }
+
+    /// As [`Law::evaluate_with_terms`], toward `target` instead of the
+    /// reference's own (a governed reference, see [`crate::governor`]). A
+    /// target of the other law's kind is read as zero motion.
+    pub fn evaluate_target(
+        &self,
+        body: &Body,
+        input: &LawInput<'_>,
+        terms: &Terms,
+        target: &Target,
+    ) -> ControlOutput {
         match self {
-            Self::AngularVelocity { kv, reference } => {
-                let target = reference.at(input.t);
+            Self::AngularVelocity { kv, .. } => {
+                let target = match target {
+                    Target::AngularVelocity(t) => *t,
+                    Target::Trajectory(_) => AngularVelocityTarget {
+                        omega: Vector3::zeros(),
+                        omega_dot: Vector3::zeros(),
+                    },
+                };
                 let red =
                     body.reduced(input.geom, terms, Coordinates::AngularVelocity, input.omega);
                 let error = target.omega - input.omega;
@@ -468,8 +499,15 @@ impl Law {
                     Vector3::zeros(),
                 )
             }
-            Self::Trajectory { gains, reference } => {
-                let target = reference.at(input.t);
+            Self::Trajectory { gains, .. } => {
+                let target = match target {
+                    Target::Trajectory(t) => *t,
+                    Target::AngularVelocity(_) => TrajectoryTarget {
+                        theta: Vector3::new(input.geom.contact.x, input.geom.contact.y, input.psi),
+                        theta_dot: Vector3::zeros(),
+                        theta_ddot: Vector3::zeros(),
+                    },
+                };
                 let v = terms.contact_velocity;
                 let theta = Vector3::new(input.geom.contact.x, input.geom.contact.y, input.psi);
                 let theta_dot = Vector3::new(v.x, v.y, input.geom.n.dot(input.omega));
@@ -484,6 +522,15 @@ impl Law {
             }
         }
     }
+}
+
+/// What a law tracks at one instant: its reference's target, or a governed one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Target {
+    /// ω_d and ω̇_d (eq 18).
+    AngularVelocity(AngularVelocityTarget),
+    /// θ_d, θ̇_d, θ̈_d (eq 28).
+    Trajectory(TrajectoryTarget),
 }
 
 fn output(
@@ -505,6 +552,12 @@ fn output(
         integral_rate,
         contact_force_without_rotors: lambda0,
         normal: geom.n,
+        contact_force_per_generalized_force: red
+            .mass
+            .try_inverse()
+            .map_or_else(nalgebra::Matrix3::zeros, |inv| {
+                body.mass * red.g.fixed_rows::<3>(0) * inv
+            }),
     }
 }
 

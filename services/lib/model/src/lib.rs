@@ -17,6 +17,7 @@ pub mod allocation;
 pub mod control;
 pub mod dynamics;
 pub mod geometry;
+pub mod governor;
 pub mod noise;
 pub mod plant;
 pub mod robot;

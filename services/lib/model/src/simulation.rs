@@ -33,6 +33,7 @@ use crate::control::{
 };
 use crate::dynamics::{Body, ContactForce, Coordinates, Terms};
 use crate::geometry::ContactGeometry;
+use crate::governor::{Governor, GovernorSettings, Measured};
 use crate::plant::{DEFAULT_CONCAVITY_MARGIN, Plant, PlantError, PlantState, StageInput};
 use crate::terrain::AnalyticTerrain;
 
@@ -77,6 +78,50 @@ pub struct Scenario {
     pub rotors: RotorGeometry,
     /// Ideal or bounded actuators.
     pub actuation: Actuation,
+    /// The plant's true body where it differs from the controller's model
+    /// `body` (model error); `None`: the model is exact.
+    pub plant_body: Option<Body>,
+    /// The reference governor, or `None` for the reference as it is (the paper's).
+    pub governor: Option<GovernorSettings>,
+    /// Friction coefficient μ of the contact: above it the sphere slips.
+    pub friction: f64,
+    /// What a lift-off (λ·n < 0) does to the run.
+    pub on_contact_loss: ContactLossPolicy,
+}
+
+/// What a run does when the contact force says the sphere would leave the
+/// ground (the plant cannot fly it: it would otherwise keep it on the
+/// surface regardless).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "kebab-case")
+)]
+pub enum ContactLossPolicy {
+    /// Record it as an event and go on (the paper's assumption of contact).
+    Flag,
+    /// Stop the run there, as for a concavity the sphere cannot touch.
+    Stop,
+}
+
+/// Bits of [`Sample::events`].
+pub mod contact_events {
+    /// λ·n < 0: the sphere would leave the ground.
+    pub const CONTACT_LOST: u32 = 1;
+    /// |λ_t| > μ λ·n: the sphere would slip.
+    pub const SLIP: u32 = 2;
+
+    /// The bits of a contact force under friction `mu`.
+    pub fn of(force: &crate::dynamics::ContactForce, mu: f64) -> u32 {
+        if force.normal < 0.0 {
+            CONTACT_LOST
+        } else if force.tangential > mu * force.normal {
+            SLIP
+        } else {
+            0
+        }
+    }
 }
 
 impl Scenario {
@@ -98,6 +143,10 @@ impl Scenario {
             concavity_margin: DEFAULT_CONCAVITY_MARGIN,
             rotors: RotorGeometry::hexacopter_default(),
             actuation: Actuation::Ideal,
+            plant_body: None,
+            governor: None,
+            friction: AllocatorSettings::default().friction,
+            on_contact_loss: ContactLossPolicy::Flag,
         }
     }
 
@@ -126,7 +175,52 @@ impl Scenario {
             concavity_margin: DEFAULT_CONCAVITY_MARGIN,
             rotors: RotorGeometry::hexacopter_default(),
             actuation: Actuation::Ideal,
+            plant_body: None,
+            governor: None,
+            friction: AllocatorSettings::default().friction,
+            on_contact_loss: ContactLossPolicy::Flag,
         }
+    }
+
+    /// The paper's circle on its bowl with MODEL.md's real rotors: bounded
+    /// thrusts (0–6 N, contact kept first), the reference governor, ψ fed
+    /// back with what the rotors leave once x and y are served (allocation
+    /// weight 0.05), a small integral term, and a lift-off stopping the run.
+    pub fn robot_trajectory() -> Self {
+        let mut s = Self::paper_trajectory();
+        s.name = "robot-trajectory".into();
+        s.law = Law::Trajectory {
+            gains: Gains {
+                kp: Vector3::new(10.0, 10.0, 4.0),
+                kv: Vector3::new(5.0, 5.0, 4.0),
+                ki: Vector3::new(2.0, 2.0, 0.0),
+            },
+            reference: TrajectoryReference::paper_circle(),
+        };
+        s.actuation = Actuation::Bounded(AllocatorSettings {
+            weights: Vector3::new(1.0, 1.0, 0.05),
+            ..AllocatorSettings::default()
+        });
+        s.governor = Some(GovernorSettings::default());
+        s.on_contact_loss = ContactLossPolicy::Stop;
+        s
+    }
+
+    /// The paper's angular-velocity profile with MODEL.md's real rotors and
+    /// the governor, on the paper's crater but started on its rim (at
+    /// (−1.5, −1.5) m) instead of on its 67° wall, which no 6 N rotors hold.
+    pub fn robot_angular_velocity() -> Self {
+        let mut s = Self::paper_angular_velocity();
+        s.name = "robot-angular-velocity".into();
+        s.initial_contact = Vector2::new(-1.5, -1.5);
+        s.actuation = Actuation::Bounded(AllocatorSettings::default());
+        s.governor = Some(GovernorSettings {
+            transition_acceleration: 4.0,
+            lag_tolerance: 1.0,
+            ..GovernorSettings::default()
+        });
+        s.on_contact_loss = ContactLossPolicy::Stop;
+        s
     }
 
     /// A scenario by its name.
@@ -134,12 +228,24 @@ impl Scenario {
         match name {
             "paper-angular-velocity" => Some(Self::paper_angular_velocity()),
             "paper-trajectory" => Some(Self::paper_trajectory()),
+            "robot-angular-velocity" => Some(Self::robot_angular_velocity()),
+            "robot-trajectory" => Some(Self::robot_trajectory()),
             _ => None,
         }
     }
 
     /// The names [`Scenario::by_name`] knows.
-    pub const NAMES: [&'static str; 2] = ["paper-angular-velocity", "paper-trajectory"];
+    pub const NAMES: [&'static str; 4] = [
+        "paper-angular-velocity",
+        "paper-trajectory",
+        "robot-angular-velocity",
+        "robot-trajectory",
+    ];
+
+    /// The plant's true body: `plant_body`, else the model's.
+    pub fn true_body(&self) -> Body {
+        self.plant_body.unwrap_or(self.body)
+    }
 
     /// Whether the sphere can roll where the scenario sends it: at the
     /// initial contact point and, for the trajectory law, at every point of
@@ -232,6 +338,12 @@ pub struct Sample {
     pub max_curvature: f64,
     /// τ not produced by the rotors (law coordinates; zero with ideal actuators).
     pub unallocated: Vector3<f64>,
+    /// The governor's path time s (s; NaN without a governor).
+    pub path_time: f64,
+    /// The governor's path rate σ (1 = the reference's timing; NaN without).
+    pub path_rate: f64,
+    /// [`contact_events`] bits at this instant.
+    pub events: u32,
 }
 
 /// Why a run stopped.
@@ -254,6 +366,20 @@ pub enum SimulationError {
     /// Bad run parameters.
     #[error("invalid run parameter: {0}")]
     Parameter(&'static str),
+    /// The contact force says the sphere leaves the ground (policy `Stop`).
+    #[error(
+        "at t = {t:.4} s: the sphere would leave the ground at ({x:.4}, {y:.4}) m: normal force {normal:.4} N < 0; the plant cannot keep it on the surface"
+    )]
+    ContactLost {
+        /// Time (s).
+        t: f64,
+        /// Contact x (m).
+        x: f64,
+        /// Contact y (m).
+        y: f64,
+        /// λ·n (N).
+        normal: f64,
+    },
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -296,6 +422,7 @@ fn realise(
             let cm = ContactModel {
                 force_without_rotors: out.contact_force_without_rotors,
                 normal: out.normal,
+                force_per_generalized_force: out.contact_force_per_generalized_force,
             };
             let r = a.solve(&out.g, q, &out.generalized_force, Some(&cm));
             let tau_omega = geom.b().transpose() * rotors.wrench(q, &r.thrusts);
@@ -326,6 +453,64 @@ pub struct ClosedLoop {
     allocator: Option<Allocator>,
     /// The last allocation problem posed at a control instant (for benchmarks).
     pub last_problem: Option<AllocationProblem>,
+    /// The controller's model of the body (the plant's own may differ).
+    pub model: Body,
+    /// The reference governor, if the scenario has one.
+    pub governor: Option<Governor>,
+    /// μ of the contact, for the slip check.
+    friction: f64,
+    on_contact_loss: ContactLossPolicy,
+    /// The contact checked at every control instant.
+    pub contact: ContactLog,
+    /// The governor's cost per control cycle (ns), for benchmarks.
+    pub governor_ns: Vec<u32>,
+}
+
+/// Lift-off and slip as the plant saw them, checked at every control
+/// instant (or every sample in continuous mode).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ContactLog {
+    /// Instants checked.
+    pub checks: u64,
+    /// Instants with λ·n < 0.
+    pub lost: u64,
+    /// Instants with |λ_t| > μ λ·n (in contact).
+    pub slipping: u64,
+    /// When the sphere first would leave the ground (s).
+    pub first_lost: Option<f64>,
+    /// When it first would slip (s).
+    pub first_slip: Option<f64>,
+    /// Lift-off episodes (rising edges).
+    pub lost_episodes: u64,
+    /// Slip episodes (rising edges).
+    pub slip_episodes: u64,
+    /// The bits of the last check.
+    pub last: u32,
+}
+
+impl ContactLog {
+    /// Records one check of `force` at time `t` with friction `mu`; returns
+    /// its [`contact_events`] bits.
+    pub fn record(&mut self, t: f64, force: &ContactForce, mu: f64) -> u32 {
+        let bits = contact_events::of(force, mu);
+        self.checks += 1;
+        if bits & contact_events::CONTACT_LOST != 0 {
+            self.lost += 1;
+            self.first_lost.get_or_insert(t);
+            if self.last & contact_events::CONTACT_LOST == 0 {
+                self.lost_episodes += 1;
+            }
+        }
+        if bits & contact_events::SLIP != 0 {
+            self.slipping += 1;
+            self.first_slip.get_or_insert(t);
+            if self.last & contact_events::SLIP == 0 {
+                self.slip_episodes += 1;
+            }
+        }
+        self.last = bits;
+        bits
+    }
 }
 
 /// One allocation problem: G, orientation, τ and the contact model.
@@ -372,13 +557,39 @@ impl ClosedLoop {
             .initial_state()
             .map_err(|source| SimulationError::Plant { t: 0.0, source })?;
         let mut plant = Plant::new(
-            scenario.body,
+            scenario.true_body(),
             scenario.terrain.clone(),
             state,
             scenario.max_step,
         );
         plant.concavity_margin = scenario.concavity_margin;
+        let governor = match (scenario.governor, mode) {
+            (None, _) => None,
+            (Some(_), ControlMode::Continuous) => {
+                return Err(SimulationError::Parameter(
+                    "the governor runs at control instants: give a control rate",
+                ));
+            }
+            (Some(settings), _) => {
+                settings
+                    .check()
+                    .map_err(|_| SimulationError::Parameter("a governor setting is not valid"))?;
+                let mut g = Governor::new(&scenario.law, scenario.body, settings);
+                g.prepare(
+                    &mut scenario.terrain.clone(),
+                    scenario.concavity_margin,
+                    scenario.duration,
+                );
+                Some(g)
+            }
+        };
         Ok(Self {
+            model: scenario.body,
+            governor,
+            friction: scenario.friction,
+            on_contact_loss: scenario.on_contact_loss,
+            contact: ContactLog::default(),
+            governor_ns: Vec::new(),
             plant,
             law: scenario.law.clone(),
             rotors: scenario.rotors,
@@ -407,13 +618,40 @@ impl ClosedLoop {
         }
     }
 
-    /// Evaluates the law at the plant's current state.
+    /// Evaluates the law at the plant's current state, with the
+    /// controller's model of the body, toward the governed target if there
+    /// is a governor (advancing it: call once per control instant).
     fn command(&mut self, geom: &ContactGeometry, terms: &Terms) -> Result<Held, SimulationError> {
         let t = self.plant.t;
-        let s = &self.plant.state;
+        let s = self.plant.state;
         let integral = self.integral_now();
-        let out = self.law.evaluate_with_terms(
-            &self.plant.body,
+        let model_terms;
+        let terms = if self.model == self.plant.body {
+            terms
+        } else {
+            model_terms = self.model.terms(geom, &s.q, &s.omega);
+            &model_terms
+        };
+        let target = match self.governor.as_mut() {
+            Some(g) => {
+                let t0 = std::time::Instant::now();
+                let v = terms.contact_velocity;
+                let target = g.step(
+                    t,
+                    &Measured {
+                        theta: Vector3::new(geom.contact.x, geom.contact.y, s.psi),
+                        theta_dot: Vector3::new(v.x, v.y, geom.n.dot(&s.omega)),
+                        omega: s.omega,
+                    },
+                );
+                self.governor_ns
+                    .push(t0.elapsed().as_nanos().min(u32::MAX as u128) as u32);
+                target
+            }
+            None => self.law.target_at(t),
+        };
+        let out = self.law.evaluate_target(
+            &self.model,
             &LawInput {
                 t,
                 geom,
@@ -423,6 +661,7 @@ impl ClosedLoop {
                 integral: &integral,
             },
             terms,
+            &target,
         );
         let q = s.q;
         self.last_problem = Some(AllocationProblem {
@@ -432,6 +671,7 @@ impl ClosedLoop {
             contact: ContactModel {
                 force_without_rotors: out.contact_force_without_rotors,
                 normal: out.normal,
+                force_per_generalized_force: out.contact_force_per_generalized_force,
             },
         });
         let (thrusts, tau_omega, unallocated, saturated) =
@@ -456,14 +696,52 @@ impl ClosedLoop {
             (ControlMode::ZeroOrderHold { .. }, Some(h)) => h,
             _ => self.command(&geom, &terms)?,
         };
-        sample_of(
+        let mut sample = sample_of(
             &self.plant,
             &self.law,
             &self.rotors,
             &applied.thrusts,
             &applied.tau_omega,
             &applied.unallocated,
-        )
+        )?;
+        sample.events = contact_events::of(&sample.contact_force, self.friction);
+        if let Some(p) = self.governor.as_ref().and_then(Governor::progress) {
+            // The error the law saw: against the governed target, held
+            // since the last control instant.
+            sample.error = applied.output.error;
+            sample.path_time = p.path_time;
+            sample.path_rate = p.rate;
+        }
+        Ok(sample)
+    }
+
+    /// Checks the contact under the held command at the current instant:
+    /// records lift-off and slip, and stops the run at a lift-off if the
+    /// scenario says so.
+    fn check_contact(&mut self) -> Result<(), SimulationError> {
+        let Some(h) = self.held else {
+            return Ok(());
+        };
+        let s = sample_of(
+            &self.plant,
+            &self.law,
+            &self.rotors,
+            &h.thrusts,
+            &h.tau_omega,
+            &h.unallocated,
+        )?;
+        let bits = self.contact.record(s.t, &s.contact_force, self.friction);
+        if bits & contact_events::CONTACT_LOST != 0
+            && self.on_contact_loss == ContactLossPolicy::Stop
+        {
+            return Err(SimulationError::ContactLost {
+                t: s.t,
+                x: s.contact.x,
+                y: s.contact.y,
+                normal: s.contact_force.normal,
+            });
+        }
+        Ok(())
     }
 
     /// Runs from the current time to `duration` (s), calling `on_sample` at
@@ -499,10 +777,27 @@ impl ClosedLoop {
                     .map_err(|source| SimulationError::Plant { t, source })?;
                 let held = self.command(&geom, &terms)?;
                 self.held = Some(held);
+                self.check_contact()?;
                 k += 1;
             }
             if t >= j as f64 * sample_interval - eps {
-                on_sample(&self.sample()?);
+                let sample = self.sample()?;
+                if !period.is_finite() {
+                    let bits = self
+                        .contact
+                        .record(sample.t, &sample.contact_force, self.friction);
+                    if bits & contact_events::CONTACT_LOST != 0
+                        && self.on_contact_loss == ContactLossPolicy::Stop
+                    {
+                        return Err(SimulationError::ContactLost {
+                            t: sample.t,
+                            x: sample.contact.x,
+                            y: sample.contact.y,
+                            normal: sample.contact_force.normal,
+                        });
+                    }
+                }
+                on_sample(&sample);
                 j += 1;
             }
             if t >= duration - eps {
@@ -536,10 +831,18 @@ impl ClosedLoop {
             }
             _ => {
                 let law = &self.law;
-                let body = self.plant.body;
+                let body = self.model;
+                let exact_model = body == self.plant.body;
                 let rotors = self.rotors;
                 let mut allocator = self.allocator.as_mut();
                 self.plant.advance_to(t_next, |stage| {
+                    let model_terms;
+                    let terms = if exact_model {
+                        stage.terms
+                    } else {
+                        model_terms = body.terms(stage.geom, &stage.state.q, &stage.state.omega);
+                        &model_terms
+                    };
                     let out = law.evaluate_with_terms(
                         &body,
                         &LawInput {
@@ -550,7 +853,7 @@ impl ClosedLoop {
                             psi: stage.state.psi,
                             integral: stage.aux,
                         },
-                        stage.terms,
+                        terms,
                     );
                     let (_, tau, _, saturated) = realise(
                         &rotors,
@@ -642,6 +945,9 @@ pub fn sample_of<T: crate::terrain::Terrain>(
         thrusts: *thrusts,
         max_curvature: geom.max_curvature,
         unallocated: *unallocated,
+        path_time: f64::NAN,
+        path_rate: f64::NAN,
+        events: 0,
     })
 }
 

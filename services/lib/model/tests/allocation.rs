@@ -176,7 +176,7 @@ proptest! {
         let rotors = RotorGeometry::hexacopter_default();
         let tau = Vector3::from(tau);
         let lambda0 = c.n * ln + Vector3::from(l0);
-        let cm = ContactModel { force_without_rotors: lambda0, normal: c.n };
+        let cm = ContactModel { force_without_rotors: lambda0, normal: c.n, force_per_generalized_force: nalgebra::Matrix3::zeros() };
         let s = settings(true);
         let mut alloc = Allocator::new(rotors, s);
         let out = alloc.solve(&c.g, &c.q, &tau, Some(&cm));

@@ -7,7 +7,9 @@ use anyhow::{Context, Result};
 use rollo_model::simulation::Sample;
 
 /// The columns of `trajectory.csv`, in order (SI units).
-pub const CSV_COLUMNS: [&str; 29] = [
+/// The last four are the governor's path time and rate (NaN without one)
+/// and the plant's contact events at the row (1 = lift-off, slip).
+pub const CSV_COLUMNS: [&str; 33] = [
     "t",
     "x_c",
     "y_c",
@@ -37,7 +39,15 @@ pub const CSV_COLUMNS: [&str; 29] = [
     "unalloc_1",
     "unalloc_2",
     "unalloc_3",
+    "path_s",
+    "path_rate",
+    "contact_lost",
+    "slip",
 ];
+
+/// The columns before the governor and contact events were recorded: such
+/// files are still read (those four as NaN and 0).
+const OLD_COLUMNS: usize = 29;
 
 /// Whether sample time `t` (s) is one of the records' instants, every
 /// 10 ms, on a clock of period `period` (s): the rows of `estimates.csv`
@@ -77,6 +87,11 @@ pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
         row.extend(s.thrusts.iter());
         row.push(s.max_curvature);
         row.extend(s.unallocated.iter());
+        row.push(s.path_time);
+        row.push(s.path_rate);
+        use rollo_model::simulation::contact_events as ev;
+        row.push(f64::from(u8::from(s.events & ev::CONTACT_LOST != 0)));
+        row.push(f64::from(u8::from(s.events & ev::SLIP != 0)));
         // `{:?}` prints the shortest representation that round-trips exactly.
         let line: Vec<String> = row.iter().map(|v| format!("{v:?}")).collect();
         writeln!(w, "{}", line.join(","))?;
@@ -97,9 +112,13 @@ pub fn read_csv(path: &Path) -> Result<Vec<Sample>> {
         .next()
         .map(|(_, l)| l)
         .ok_or_else(|| anyhow::anyhow!("{}: empty file", path.display()))?;
-    if header != CSV_COLUMNS.join(",") {
+    let columns = if header == CSV_COLUMNS.join(",") {
+        CSV_COLUMNS.len()
+    } else if header == CSV_COLUMNS[..OLD_COLUMNS].join(",") {
+        OLD_COLUMNS
+    } else {
         anyhow::bail!("{}: line 1: unexpected header `{header}`", path.display());
-    }
+    };
     let mut out = Vec::new();
     for (i, line) in lines {
         let v: Vec<f64> = line
@@ -107,15 +126,21 @@ pub fn read_csv(path: &Path) -> Result<Vec<Sample>> {
             .map(|x| x.parse::<f64>())
             .collect::<Result<_, _>>()
             .map_err(|e| anyhow::anyhow!("{}: line {}: {e}", path.display(), i + 1))?;
-        if v.len() != CSV_COLUMNS.len() {
+        if v.len() != columns {
             anyhow::bail!(
-                "{}: line {}: {} values, expected {}",
+                "{}: line {}: {} values, expected {columns}",
                 path.display(),
                 i + 1,
                 v.len(),
-                CSV_COLUMNS.len()
             );
         }
+        let extra = |k: usize, default: f64| v.get(OLD_COLUMNS + k).copied().unwrap_or(default);
+        use rollo_model::simulation::contact_events as ev;
+        let events = if extra(2, 0.0) != 0.0 {
+            ev::CONTACT_LOST
+        } else {
+            0
+        } | if extra(3, 0.0) != 0.0 { ev::SLIP } else { 0 };
         let normal = v[14];
         let tangential = v[18];
         out.push(Sample {
@@ -134,6 +159,9 @@ pub fn read_csv(path: &Path) -> Result<Vec<Sample>> {
             thrusts: Vector6::from_column_slice(&v[19..25]),
             max_curvature: v[25],
             unallocated: Vector3::new(v[26], v[27], v[28]),
+            path_time: extra(0, f64::NAN),
+            path_rate: extra(1, f64::NAN),
+            events,
         });
     }
     Ok(out)

@@ -9,7 +9,8 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
 use rollo_model::allocation::bounded::AllocatorSettings;
 use rollo_model::control::{AngularVelocityReference, Gains, Law, TrajectoryReference};
 use rollo_model::dynamics::Drag;
-use rollo_model::simulation::{Actuation, InitialMotion, Scenario};
+use rollo_model::governor::GovernorSettings;
+use rollo_model::simulation::{Actuation, ContactLossPolicy, InitialMotion, Scenario};
 use rollo_model::terrain::AnalyticTerrain;
 use serde::{Deserialize, Serialize};
 
@@ -88,8 +89,35 @@ pub struct ScenarioConfig {
     pub preferred_thrust: [f64; 6],
     /// Normal-force margin the allocator keeps where it can (N).
     pub normal_force_margin: f64,
-    /// Friction coefficient μ of the contact.
+    /// Friction coefficient μ of the contact: the allocator's cone, the
+    /// governor's, and the plant's slip check.
     pub friction: f64,
+    /// What a lift-off (λ·n < 0) does: `flag` (an event, the run goes on) or
+    /// `stop` (the run ends there, as at a concavity).
+    pub on_contact_loss: ContactLossPolicy,
+    /// Shape the reference with the governor (`[governor]`).
+    pub governed: bool,
+    /// The governor's settings (used when `governed`).
+    pub governor: GovernorSettings,
+    /// The plant's true values where they differ from the controller's
+    /// model above (model error).
+    pub plant: PlantTruth,
+}
+
+/// The plant's true body where it differs from the controller's model
+/// (`[plant]`); an absent key is the model's value.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlantTruth {
+    /// True mass (kg).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mass: Option<f64>,
+    /// True J_b is the model's times this (dimensionless).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inertia_scale: Option<f64>,
+    /// True C_d.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drag_coefficient: Option<f64>,
 }
 
 impl ScenarioConfig {
@@ -188,7 +216,22 @@ impl ScenarioConfig {
             allocation_weights: alloc.weights.into(),
             preferred_thrust: alloc.preferred.into(),
             normal_force_margin: alloc.normal_force_margin,
-            friction: alloc.friction,
+            friction: s.friction,
+            on_contact_loss: s.on_contact_loss,
+            governed: s.governor.is_some(),
+            governor: s.governor.unwrap_or_default(),
+            plant: match s.plant_body {
+                None => PlantTruth::default(),
+                Some(p) => PlantTruth {
+                    mass: (p.mass != s.body.mass).then_some(p.mass),
+                    inertia_scale: (p.inertia_body != s.body.inertia_body)
+                        .then(|| p.inertia_body[(0, 0)] / s.body.inertia_body[(0, 0)]),
+                    drag_coefficient: match (p.drag, s.body.drag) {
+                        (Some(a), Some(b)) if a.coefficient != b.coefficient => Some(a.coefficient),
+                        _ => None,
+                    },
+                },
+            },
         }
     }
 
@@ -319,8 +362,16 @@ impl ScenarioConfig {
             }),
             other => bail!("key `actuators`: `{other}` is not known; use `ideal` or `bounded`"),
         };
+        if let Err(key) = self.governor.check() {
+            bail!("key `governor.{key}`: must be a positive finite number");
+        }
+        let plant_body = self.plant_body(&body)?;
         let [r, p, y] = self.orientation0;
         let scenario = Scenario {
+            plant_body,
+            governor: self.governed.then_some(self.governor),
+            friction: self.friction,
+            on_contact_loss: self.on_contact_loss,
             name: name.into(),
             body,
             terrain: check_terrain(&self.terrain)?,
@@ -341,6 +392,37 @@ impl ScenarioConfig {
             )
         })?;
         Ok(scenario)
+    }
+
+    /// The plant's body from `[plant]` on top of the model's, or `None` if
+    /// it is the model's.
+    fn plant_body(
+        &self,
+        model: &rollo_model::dynamics::Body,
+    ) -> Result<Option<rollo_model::dynamics::Body>> {
+        let p = self.plant;
+        let mut body = *model;
+        for (key, v) in [
+            ("plant.mass", p.mass),
+            ("plant.inertia_scale", p.inertia_scale),
+            ("plant.drag_coefficient", p.drag_coefficient),
+        ] {
+            if let Some(v) = v
+                && !(v.is_finite() && v > 0.0)
+            {
+                bail!("key `{key}`: must be a positive finite number, got {v}");
+            }
+        }
+        if let Some(m) = p.mass {
+            body.mass = m;
+        }
+        if let Some(k) = p.inertia_scale {
+            body.inertia_body *= k;
+        }
+        if let (Some(c), Some(d)) = (p.drag_coefficient, body.drag.as_mut()) {
+            d.coefficient = c;
+        }
+        Ok((body != *model).then_some(body))
     }
 
     /// The reference read as law `law`'s own type; a reference of the other

@@ -60,6 +60,13 @@ pub struct AllocatorSettings {
     pub friction: f64,
     /// Enforce the contact conditions (when a contact model is given).
     pub contact_constraints: bool,
+    /// Keep the contact before the motion: stage 1 minimises the motion's
+    /// residual with the contact conditions as hard constraints (where the
+    /// thrusts at their lower bound keep them), so a saturated command gives
+    /// way on τ rather than lift the sphere or make it slip. Off: the
+    /// motion first, the contact with what is left (the contact conditions
+    /// the motion breaks are reported).
+    pub contact_first: bool,
 }
 
 impl Default for AllocatorSettings {
@@ -71,19 +78,23 @@ impl Default for AllocatorSettings {
             normal_force_margin: 0.5,
             friction: 0.8,
             contact_constraints: true,
+            contact_first: true,
         }
     }
 }
 
-/// What the allocator knows of the contact: λ = λ₀ − f_p, with λ₀ the contact
-/// force the requested motion implies without rotors (m r̈_P − w − f_d) and
-/// f_p the rotors' force.
+/// What the allocator knows of the contact: λ = λ₀ + C (Gᵀ A f − τ) − f_p,
+/// with λ₀ the contact force the requested motion implies without rotors
+/// (m r̈_P − w − f_d), C = ∂λ/∂τ (the motion that a τ not fully produced
+/// gives instead), and f_p the rotors' force.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactModel {
     /// λ₀ (N, inertial).
     pub force_without_rotors: Vector3<f64>,
     /// Unit normal n at the contact (inertial).
     pub normal: Vector3<f64>,
+    /// C = ∂λ/∂τ (N per unit of τ); zero: λ as if τ were produced.
+    pub force_per_generalized_force: Matrix3<f64>,
 }
 
 /// The result of one allocation.
@@ -402,12 +413,59 @@ impl Allocator {
             bound_rows.push(&e, hi);
             bound_rows.push(&(-e), -lo);
         }
-        // Stage 1: motion.
         let w = Matrix3::from_diagonal(&s.weights);
         let start = self.last.unwrap_or(pref).map(|f| f.clamp(lo, hi));
         let mut extra_iterations = 0;
-        let (mut u1, it1, ok1) =
-            bounded_least_squares(&(w * b), &(w * tau), lo, hi, start, s.max_iterations);
+        let p_force = a_full.fixed_view::<3, 6>(0, 0).into_owned();
+        // The contact rows, on λ(f) = λc + L f with λc = λ₀ − Cτ, L = C b − P.
+        let mut contact_rows = Rows::new();
+        if let (Some(cm), true) = (contact, s.contact_constraints) {
+            let lambda_c = cm.force_without_rotors - cm.force_per_generalized_force * tau;
+            let l = cm.force_per_generalized_force * b - p_force;
+            // Normal: n·λ ≥ margin ⇔ −(Lᵀn)·f ≤ n·λc − margin.
+            let n = cm.normal;
+            contact_rows.push(
+                &(-(l.transpose() * n)),
+                n.dot(&lambda_c) - s.normal_force_margin,
+            );
+            // Friction: d_j·λ ≤ 0, d_j = t_j − μ'n ⇔ (Lᵀd_j)·f ≤ −d_j·λc.
+            let t1 = n
+                .cross(&Vector3::x())
+                .try_normalize(1e-6)
+                .unwrap_or_else(|| n.cross(&Vector3::y()).normalize());
+            let t2 = n.cross(&t1);
+            let mu = s.friction * (std::f64::consts::PI / FRICTION_FACES as f64).cos();
+            for j in 0..FRICTION_FACES {
+                let ang = std::f64::consts::TAU * j as f64 / FRICTION_FACES as f64;
+                let d = t1 * ang.cos() + t2 * ang.sin() - mu * n;
+                contact_rows.push(&(l.transpose() * d), -d.dot(&lambda_c));
+            }
+        }
+        let keeps = |u: &Vector6<f64>| {
+            (0..contact_rows.n).all(|i| contact_rows.value(i, u) <= contact_rows.b[i] + 1e-9)
+        };
+        // Stage 1 with the contact first: from thrusts that keep it (the
+        // warm start, else all at the lower bound), the motion's weighted
+        // residual with the bounds and the contact rows hard.
+        let contact_start = (s.contact_first && contact_rows.n > 0)
+            .then(|| [start, Vector6::repeat(lo)].into_iter().find(|u| keeps(u)))
+            .flatten();
+        let (mut u1, it1, ok1) = match contact_start {
+            Some(u0) => {
+                let wb = w * b;
+                let eps = 1e-9 * (1.0 + wb.norm_squared());
+                let h1 = wb.transpose() * wb + Matrix6::identity() * eps;
+                let c1 = wb.transpose() * (w * tau) + pref * eps;
+                let mut r1 = bound_rows;
+                for i in 0..contact_rows.n {
+                    r1.push(&contact_rows.a.row(i).transpose(), contact_rows.b[i]);
+                }
+                let (u, it, ok, _) = active_set(&h1, &c1, &r1, u0, s.max_iterations);
+                (u, it, ok)
+            }
+            // Stage 1: the motion first.
+            None => bounded_least_squares(&(w * b), &(w * tau), lo, hi, start, s.max_iterations),
+        };
         let achieved = b * u1;
         // Stage 2: thrust, with the motion held and the contact kept.
         let mut rows = Rows::new();
@@ -420,30 +478,7 @@ impl Allocator {
         }
         let mut h2 = Matrix6::identity();
         let mut c2 = pref;
-        let p_force = a_full.fixed_view::<3, 6>(0, 0).into_owned();
-        let mut contact_rows = Rows::new();
-        if let (Some(cm), true) = (contact, s.contact_constraints) {
-            // λ = λ₀ − P f. Normal: n·λ ≥ margin ⇔ (nᵀP) f ≤ n·λ₀ − margin.
-            let n = cm.normal;
-            contact_rows.push(
-                &(p_force.transpose() * n),
-                n.dot(&cm.force_without_rotors) - s.normal_force_margin,
-            );
-            // Friction: d_j·λ ≤ μ' n·λ ⇔ −(d_j − μ'n)ᵀP f ≤ −(d_j − μ'n)·λ₀.
-            let t1 = n
-                .cross(&Vector3::x())
-                .try_normalize(1e-6)
-                .unwrap_or_else(|| n.cross(&Vector3::y()).normalize());
-            let t2 = n.cross(&t1);
-            let mu = s.friction * (std::f64::consts::PI / FRICTION_FACES as f64).cos();
-            for j in 0..FRICTION_FACES {
-                let ang = std::f64::consts::TAU * j as f64 / FRICTION_FACES as f64;
-                let d = t1 * ang.cos() + t2 * ang.sin() - mu * n;
-                contact_rows.push(
-                    &(-(p_force.transpose() * d)),
-                    -d.dot(&cm.force_without_rotors),
-                );
-            }
+        if contact_rows.n > 0 {
             // Contact rows the motion's solution already keeps are hard. For
             // the others, first look for thrusts that reach them (least
             // squares on their violation, the motion and bounds held), then
@@ -507,7 +542,8 @@ impl Allocator {
             }
         }
         if let Some(cm) = contact {
-            let lambda = cm.force_without_rotors - p_force * f;
+            let lambda = cm.force_without_rotors + cm.force_per_generalized_force * (b * f - tau)
+                - p_force * f;
             let nf = lambda.dot(&cm.normal);
             out.normal_force = nf;
             out.tangential_force = (lambda - nf * cm.normal).norm();
