@@ -54,6 +54,8 @@ pub fn sim(a: &SimArgs) -> Result<()> {
     }
     let scenario = cfg.build(&a.scenario.scenario)?;
     let mode = match a.control_rate {
+        // A governor runs at control instants: the set's 1 kHz.
+        None if scenario.governor.is_some() => ControlMode::ZeroOrderHold { rate_hz: 1000.0 },
         None => ControlMode::Continuous,
         Some(r) if r.is_finite() && r > 0.0 => ControlMode::ZeroOrderHold { rate_hz: r },
         Some(r) => bail!("--control-rate must be a positive number of Hz, got {r}"),

@@ -62,7 +62,7 @@ pub enum Command {
 /// The scenario and its overrides, shared by `rollo sim` and `rollo up`.
 #[derive(Debug, Clone, Args)]
 pub struct ScenarioArgs {
-    /// Scenario: paper-angular-velocity or paper-trajectory.
+    /// Scenario: paper-angular-velocity, paper-trajectory (the paper's, ideal rotors), robot-angular-velocity or robot-trajectory (real rotors, governed).
     #[arg(long, default_value = "paper-trajectory")]
     pub scenario: String,
     /// Duration (s); default the scenario's.
@@ -87,7 +87,8 @@ pub struct SimArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Evaluate the law at this rate (Hz) with a zero-order hold; without it
-    /// the law is evaluated inside the integrator (continuous, as the paper).
+    /// the law is evaluated inside the integrator (continuous, as the paper),
+    /// or at 1000 Hz for a governed scenario (the governor runs per cycle).
     #[arg(long)]
     pub control_rate: Option<f64>,
     /// Print the scenario's parameters as TOML and exit.

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use rollo_model::control::Law;
+use rollo_model::governor::Governor;
 use rollo_model::simulation::{ClosedLoop, ControlMode, Sample, Scenario, Summary, tracked_norm};
 use serde::Serialize;
 
@@ -62,6 +63,61 @@ pub struct SimReport {
     pub samples: usize,
     /// Why the run stopped before its duration, if it did.
     pub stopped_early: Option<String>,
+    /// The contact as the plant checked it at every control instant.
+    pub contact: ContactReport,
+    /// ψ at the end and its largest |ψ| (rad): the spin about the normal.
+    pub psi_final_rad: f64,
+    /// max |ψ| over the run (rad).
+    pub psi_max_abs_rad: f64,
+    /// The governed reference's figures, if the scenario has a governor.
+    pub governor: Option<GovernorReport>,
+}
+
+/// Lift-off and slip as the plant saw them.
+#[derive(Debug, Clone, Serialize)]
+pub struct ContactReport {
+    /// Control instants checked.
+    pub checks: u64,
+    /// Instants with λ·n < 0 (the sphere would leave the ground).
+    pub lift_off_instants: u64,
+    /// Lift-off episodes.
+    pub lift_off_episodes: u64,
+    /// First lift-off (s).
+    pub first_lift_off_s: Option<f64>,
+    /// Instants with |λ_t| > μ λ·n (the sphere would slip).
+    pub slip_instants: u64,
+    /// Slip episodes.
+    pub slip_episodes: u64,
+    /// First slip (s).
+    pub first_slip_s: Option<f64>,
+    /// μ of the check.
+    pub friction: f64,
+}
+
+/// What the governor made of the reference (after its transition).
+#[derive(Debug, Clone, Serialize)]
+pub struct GovernorReport {
+    /// When the transition from the robot's state ended (s).
+    pub transition_end_s: f64,
+    /// For a path: RMS distance from the contact point to the path after the
+    /// transition (m); for an angular-velocity profile: RMS distance from ω
+    /// to the profile (rad/s).
+    pub path_error_rms: f64,
+    /// The largest such distance after the transition (m, or rad/s).
+    pub path_error_max: f64,
+    /// "m" or "rad/s".
+    pub path_error_unit: String,
+    /// Mean path rate σ after the transition (1 = the paper's timing).
+    pub path_rate_mean: f64,
+    /// σ at the end.
+    pub path_rate_final: f64,
+    /// Mean speed along the path after the transition (m/s; rad/s² of the
+    /// profile's ω̇ for an angular-velocity profile).
+    pub speed_along_path: f64,
+    /// The same at the paper's timing (σ = 1).
+    pub reference_speed: f64,
+    /// The governor's cost per control cycle (ns): median, 99th, max.
+    pub cost_ns_p50_p99_max: [u64; 3],
 }
 
 /// Runs `scenario` and writes the outputs into `out`. Returns the report.
@@ -88,6 +144,39 @@ pub fn run(
     }
     let tracked = scenario.law.tracked_axes();
     let summary = Summary::of(&samples, settle_fraction, tracked).context("no samples")?;
+    let log = sim.contact;
+    let contact = ContactReport {
+        checks: log.checks,
+        lift_off_instants: log.lost,
+        lift_off_episodes: log.lost_episodes,
+        first_lift_off_s: log.first_lost,
+        slip_instants: log.slipping,
+        slip_episodes: log.slip_episodes,
+        first_slip_s: log.first_slip,
+        friction: scenario.friction,
+    };
+    let governor = sim
+        .governor
+        .as_ref()
+        .and_then(|g| governor_report(g, &samples, &sim.governor_ns));
+    // Time with τ not produced on the axes the allocator serves first
+    // (x, y of a path; every axis of ω): ψ takes what is left by design.
+    let primary = match scenario.law {
+        Law::Trajectory { .. } if scenario.governor.is_some() => [true, true, false],
+        _ => [true, true, true],
+    };
+    let dt = if samples.len() > 1 {
+        (samples[samples.len() - 1].t - samples[0].t) / (samples.len() - 1) as f64
+    } else {
+        0.0
+    };
+    let saturated_time = samples
+        .iter()
+        .filter(|s| {
+            tracked_norm(&s.unallocated, primary) > 1e-6 * (1.0 + s.generalized_force.norm())
+        })
+        .count() as f64
+        * dt;
     let at = samples.iter().find(|s| (s.t - 1.5).abs() < 1e-9);
     let tracked_norm = |e: &nalgebra::Vector3<f64>| tracked_norm(e, tracked);
     let report = SimReport {
@@ -124,10 +213,14 @@ pub fn run(
             rollo_model::simulation::Actuation::Ideal => "ideal".into(),
             rollo_model::simulation::Actuation::Bounded(_) => "bounded".into(),
         },
-        saturated_time_s: summary.saturated_time,
+        saturated_time_s: saturated_time,
         peak_unallocated: summary.peak_unallocated,
         samples: samples.len(),
         stopped_early: stopped_early.clone(),
+        contact,
+        psi_final_rad: samples.last().map_or(0.0, |s| s.psi),
+        psi_max_abs_rad: samples.iter().map(|s| s.psi.abs()).fold(0.0, f64::max),
+        governor,
     };
     rollo_runtime::record::write_csv(&out.join("trajectory.csv"), &samples)?;
     let json = serde_json::to_string_pretty(&report)?;
@@ -140,6 +233,59 @@ pub fn run(
         anyhow::bail!("{why}");
     }
     Ok(report)
+}
+
+/// The governor's figures from a run's samples (`None` before it started).
+fn governor_report(g: &Governor, samples: &[Sample], cost_ns: &[u32]) -> Option<GovernorReport> {
+    let end = g.progress()?.transition_end;
+    let after: Vec<&Sample> = samples.iter().filter(|s| s.t >= end).collect();
+    let (dist, unit): (Vec<f64>, &str) = match g.settings() {
+        _ if after.is_empty() => (Vec::new(), "m"),
+        _ => {
+            let trajectory = g
+                .distance_to_path(samples[0].contact.xy(), 0.0, 0.0)
+                .is_some();
+            let d = after
+                .iter()
+                .filter_map(|s| {
+                    if trajectory {
+                        g.distance_to_path(s.contact.xy(), s.path_time, 0.5)
+                    } else {
+                        g.distance_to_profile(&s.omega, s.path_time, 0.5)
+                    }
+                })
+                .collect();
+            (d, if trajectory { "m" } else { "rad/s" })
+        }
+    };
+    let mean = |v: &mut dyn Iterator<Item = f64>| {
+        let (n, sum) = v.fold((0usize, 0.0), |(n, a), x| (n + 1, a + x));
+        if n == 0 { f64::NAN } else { sum / n as f64 }
+    };
+    let mut cost: Vec<u32> = cost_ns.to_vec();
+    cost.sort_unstable();
+    let pct = |p: f64| -> u64 {
+        if cost.is_empty() {
+            0
+        } else {
+            u64::from(cost[((cost.len() - 1) as f64 * p).round() as usize])
+        }
+    };
+    Some(GovernorReport {
+        transition_end_s: end,
+        path_error_rms: (dist.iter().map(|d| d * d).sum::<f64>() / dist.len().max(1) as f64).sqrt(),
+        path_error_max: dist.iter().copied().fold(0.0, f64::max),
+        path_error_unit: unit.into(),
+        path_rate_mean: mean(&mut after.iter().map(|s| s.path_rate)),
+        path_rate_final: samples.last().map_or(f64::NAN, |s| s.path_rate),
+        speed_along_path: mean(
+            &mut after
+                .iter()
+                .map(|s| s.path_rate * g.nominal_speed(s.path_time)),
+        ),
+        reference_speed: mean(&mut after.iter().map(|s| g.nominal_speed(s.path_time))),
+        cost_ns_p50_p99_max: [pct(0.5), pct(0.99), pct(1.0)],
+    })
 }
 
 /// Prints the summary for a person.
@@ -180,6 +326,44 @@ pub fn print_summary(r: &SimReport, out: &Path) {
             "  saturated       {:.2} s of {} s, peak unallocated |tau| {:.4}",
             r.saturated_time_s, r.duration_s, r.peak_unallocated
         );
+    }
+    let c = &r.contact;
+    println!(
+        "  contact         lift-off at {} of {} control instants ({} episodes{}), slip (mu {}) at {} ({} episodes{})",
+        c.lift_off_instants,
+        c.checks,
+        c.lift_off_episodes,
+        c.first_lift_off_s
+            .map_or(String::new(), |t| format!(", first at {t:.3} s")),
+        c.friction,
+        c.slip_instants,
+        c.slip_episodes,
+        c.first_slip_s
+            .map_or(String::new(), |t| format!(", first at {t:.3} s")),
+    );
+    println!(
+        "  psi             final {:.4} rad, max |psi| {:.4} rad",
+        r.psi_final_rad, r.psi_max_abs_rad
+    );
+    if let Some(g) = &r.governor {
+        println!(
+            "  governor        transition until {:.2} s; after it path error rms {:.4} max {:.4} [{}]",
+            g.transition_end_s, g.path_error_rms, g.path_error_max, g.path_error_unit
+        );
+        println!(
+            "                  path rate mean {:.3} final {:.3} (1 = the paper's timing): speed {:.3} against the paper's {:.3} [{}]",
+            g.path_rate_mean,
+            g.path_rate_final,
+            g.speed_along_path,
+            g.reference_speed,
+            if g.path_error_unit == "m" {
+                "m/s"
+            } else {
+                "rad/s2"
+            }
+        );
+        let [p50, p99, max] = g.cost_ns_p50_p99_max;
+        println!("                  cost per cycle p50 {p50} ns, p99 {p99} ns, max {max} ns");
     }
     if let Some(why) = &r.stopped_early {
         println!("  STOPPED EARLY   {why}");

@@ -89,6 +89,10 @@ pub struct Scenario {
     pub on_contact_loss: ContactLossPolicy,
 }
 
+/// The robot presets' normal-force margin (N): a 20 % weight error of the
+/// paper's 1 kg robot, and half a newton more.
+pub const ROBOT_NORMAL_FORCE_MARGIN: f64 = 2.5;
+
 /// What a run does when the contact force says the sphere would leave the
 /// ground (the plant cannot fly it: it would otherwise keep it on the
 /// surface regardless).
@@ -186,6 +190,8 @@ impl Scenario {
     /// thrusts (0–6 N, contact kept first), the reference governor, ψ fed
     /// back with what the rotors leave once x and y are served (allocation
     /// weight 0.05), a small integral term, and a lift-off stopping the run.
+    /// The normal-force margin, 2.5 N, covers a 20 % error in the model's
+    /// weight (0.2 m g ≈ 2 N).
     pub fn robot_trajectory() -> Self {
         let mut s = Self::paper_trajectory();
         s.name = "robot-trajectory".into();
@@ -199,9 +205,13 @@ impl Scenario {
         };
         s.actuation = Actuation::Bounded(AllocatorSettings {
             weights: Vector3::new(1.0, 1.0, 0.05),
+            normal_force_margin: ROBOT_NORMAL_FORCE_MARGIN,
             ..AllocatorSettings::default()
         });
-        s.governor = Some(GovernorSettings::default());
+        s.governor = Some(GovernorSettings {
+            normal_force_margin: ROBOT_NORMAL_FORCE_MARGIN,
+            ..GovernorSettings::default()
+        });
         s.on_contact_loss = ContactLossPolicy::Stop;
         s
     }
@@ -213,10 +223,14 @@ impl Scenario {
         let mut s = Self::paper_angular_velocity();
         s.name = "robot-angular-velocity".into();
         s.initial_contact = Vector2::new(-1.5, -1.5);
-        s.actuation = Actuation::Bounded(AllocatorSettings::default());
+        s.actuation = Actuation::Bounded(AllocatorSettings {
+            normal_force_margin: ROBOT_NORMAL_FORCE_MARGIN,
+            ..AllocatorSettings::default()
+        });
         s.governor = Some(GovernorSettings {
             transition_acceleration: 4.0,
             lag_tolerance: 1.0,
+            normal_force_margin: ROBOT_NORMAL_FORCE_MARGIN,
             ..GovernorSettings::default()
         });
         s.on_contact_loss = ContactLossPolicy::Stop;
