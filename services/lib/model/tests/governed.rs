@@ -61,9 +61,15 @@ fn the_paper_circle_is_followed_with_real_rotors_on_its_path_not_its_clock() {
             .iter()
             .all(|x| x.thrusts.iter().all(|f| (0.0..=6.0).contains(f)))
     );
-    // ψ has feedback now: it stays within a radian (the paper's drifts).
-    let psi = samples.iter().map(|x| x.psi.abs()).fold(0.0, f64::max);
-    assert!(psi < 1.0, "max |psi| {psi} rad");
+    // ψ has feedback now, with what the rotors leave: it swings while x and
+    // y take them all (the transition), then comes back and stays (the
+    // paper's, without feedback, drifts away).
+    let psi = samples
+        .iter()
+        .filter(|x| x.t >= s.duration - 3.0)
+        .map(|x| x.psi.abs())
+        .fold(0.0, f64::max);
+    assert!(psi < 0.2, "max |psi| over the last 3 s: {psi} rad");
 }
 
 #[test]
