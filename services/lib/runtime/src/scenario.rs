@@ -89,6 +89,9 @@ pub struct ScenarioConfig {
     pub preferred_thrust: [f64; 6],
     /// Normal-force margin the allocator keeps where it can (N).
     pub normal_force_margin: f64,
+    /// The bounded allocator keeps the contact before the motion (true on the
+    /// robot presets; false, the paper's priority, on the paper's).
+    pub contact_first: bool,
     /// Friction coefficient μ of the contact: the allocator's cone, the
     /// governor's, and the plant's slip check.
     pub friction: f64,
@@ -153,7 +156,11 @@ impl ScenarioConfig {
         };
         let alloc = match s.actuation {
             Actuation::Bounded(a) => a,
-            Actuation::Ideal => AllocatorSettings::default(),
+            // The paper's presets: its priority, the motion first.
+            Actuation::Ideal => AllocatorSettings {
+                contact_first: false,
+                ..AllocatorSettings::default()
+            },
         };
         let (omega0, contact_velocity0, psi_dot0) = match s.initial_motion {
             InitialMotion::AngularVelocity(w) => (Some([w.x, w.y, w.z]), None, 0.0),
@@ -216,6 +223,7 @@ impl ScenarioConfig {
             allocation_weights: alloc.weights.into(),
             preferred_thrust: alloc.preferred.into(),
             normal_force_margin: alloc.normal_force_margin,
+            contact_first: alloc.contact_first,
             friction: s.friction,
             on_contact_loss: s.on_contact_loss,
             governed: s.governor.is_some(),
@@ -358,6 +366,7 @@ impl ScenarioConfig {
                 preferred: self.preferred_thrust.into(),
                 normal_force_margin: self.normal_force_margin,
                 friction: self.friction,
+                contact_first: self.contact_first,
                 ..AllocatorSettings::default()
             }),
             other => bail!("key `actuators`: `{other}` is not known; use `ideal` or `bounded`"),
