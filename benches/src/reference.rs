@@ -214,6 +214,7 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
                             &geom,
                             &e,
                             &integral,
+                            &scenario.law.target_at(e.sample_time_s),
                         );
                         integral += o.integral_rate * cfg.period_s();
                         seq += 1;

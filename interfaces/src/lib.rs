@@ -166,6 +166,15 @@ pub mod estimate_flags {
     pub const OMEGA_VALID: u32 = 4;
     /// All of the above.
     pub const ALL_VALID: u32 = POSITION_VALID | ORIENTATION_VALID | OMEGA_VALID;
+    /// Why an estimate is invalid: its IMU sample was refused by the
+    /// contract's checks (the estimate repeats the last good state).
+    pub const SAMPLE_REFUSED: u32 = 8;
+    /// Why: the filter failed on the sample (e.g. the terrain gave no jet).
+    pub const FILTER_FAILED: u32 = 16;
+    /// Why: the filter waits for its first position fix.
+    pub const AWAITING_FIX: u32 = 32;
+    /// The reasons an estimator may give with an invalid estimate.
+    pub const REASONS: u32 = SAMPLE_REFUSED | FILTER_FAILED | AWAITING_FIX;
 }
 
 message! {

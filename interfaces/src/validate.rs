@@ -332,7 +332,7 @@ pub fn estimate(m: &StateEstimate, now_ns: u64) -> Result<(), Reject> {
     finite(&[m.psi])?;
     quaternion(&m.orientation)?;
     sample_time(m.sample_time_s)?;
-    if m.flags & !estimate_flags::ALL_VALID != 0 {
+    if m.flags & !(estimate_flags::ALL_VALID | estimate_flags::REASONS) != 0 {
         return Err(Reject::Malformed);
     }
     within(&m.contact, limits::POSITION_M)?;

@@ -573,3 +573,43 @@ fn a_killed_launcher_takes_the_set_down_safely() {
     assert_eq!(a["counters"]["final_safe_output"], 1, "{a}");
     assert_clean(&prefix);
 }
+
+#[test]
+fn a_refused_imu_sample_in_lockstep_is_answered_down_the_chain_and_the_run_goes_on() {
+    // Before: a refused sample got no estimate, so no command, and the
+    // lockstep plant waited for it until it gave up. Now the estimator
+    // answers it with an invalid estimate saying why, the controller holds,
+    // the allocator gives its safe output, and the plant steps on.
+    let dir = tempfile::tempdir().unwrap();
+    let p = format!("fi{}", std::process::id());
+    ok(&rollo(&[
+        "up",
+        "--lockstep",
+        "--duration",
+        "10",
+        "--prefix",
+        &p,
+        "--set",
+        "faults=[{topic=\"sensors/imu\",kind=\"nan\",at_s=0.3,count=3}]",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]));
+    let r = report(dir.path());
+    assert_eq!(r["cycles"], 10_001, "every step had its command");
+    assert_eq!(r["faults_injected"]["plant"], 3);
+    assert_eq!(r["inputs_rejected"]["estimator/imu/non_finite"], 3);
+    let counter = |process: &str, key: &str| -> u64 {
+        r["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["name"] == process)
+            .and_then(|x| x["counters"][key].as_u64())
+            .unwrap_or(0)
+    };
+    assert_eq!(counter("estimator", "invalid_estimates_published"), 3);
+    assert_eq!(counter("controller", "holds_invalid_estimate"), 3);
+    assert_eq!(counter("allocator", "safe_outputs"), 3);
+    assert_eq!(counter("plant", "failsafe_ticks"), 0);
+    assert_clean(&p);
+}

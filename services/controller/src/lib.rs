@@ -31,11 +31,10 @@ use rollo_interfaces::{
     ControlReference, Diagnostics, Header, RotorCommand, StateEstimate, WrenchRequest, coordinates,
     estimate_flags, process_name, rotor_flags, topics, wrench_flags,
 };
-use rollo_model::control::{
-    AngularVelocityReference, ControlOutput, Law, LawInput, TrajectoryReference,
-};
+use rollo_model::control::{ControlOutput, Law, LawInput, Target};
 use rollo_model::dynamics::{Body, ContactForce, Coordinates};
 use rollo_model::geometry::ContactGeometry;
+use rollo_model::governor::{Governor, Measured};
 use rollo_model::simulation::Sample;
 use rollo_model::terrain::JetSource;
 use rollo_runtime::clock::{FixedRate, now_ns};
@@ -71,6 +70,13 @@ struct Controller<'a> {
     cfg: &'a RunConfig,
     body: Body,
     law: Law,
+    /// The reference governor, if the scenario has one: it sets the target
+    /// each cycle, before the law.
+    governor: Option<Governor>,
+    /// The governor's cost per cycle.
+    governor_time: Latency,
+    /// The target of the last cycle (published as the reference).
+    target: Option<Target>,
     margin: f64,
     mode: TerrainQueryMode,
     terrain: TerrainClient,
@@ -174,8 +180,33 @@ impl Controller<'_> {
         let Ok(geom) = ContactGeometry::new(c.x, c.y, &jet, self.body.radius, self.margin) else {
             return self.hold_because(ports, Hold::TooConcave, Some(&e));
         };
-        let out = evaluate_on_estimate(&self.law, &self.body, &geom, &e, &self.integral.value());
         let omega = Vector3::from(e.omega);
+        let target = match self.governor.as_mut() {
+            Some(g) => {
+                let t0 = now_ns();
+                let v = geom.contact_velocity(&omega);
+                let target = g.step(
+                    e.sample_time_s,
+                    &Measured {
+                        theta: Vector3::new(c.x, c.y, e.psi),
+                        theta_dot: Vector3::new(v.x, v.y, geom.n.dot(&omega)),
+                        omega,
+                    },
+                );
+                self.governor_time.record_ns(now_ns() - t0);
+                target
+            }
+            None => self.law.target_at(e.sample_time_s),
+        };
+        self.target = Some(target);
+        let out = evaluate_on_estimate(
+            &self.law,
+            &self.body,
+            &geom,
+            &e,
+            &self.integral.value(),
+            &target,
+        );
         self.seq += 1;
         let flags = if fallback {
             wrench_flags::TERRAIN_FALLBACK
@@ -212,6 +243,7 @@ impl Controller<'_> {
         {
             return;
         }
+        let progress = self.governor.as_ref().and_then(Governor::progress);
         self.rows.push(Sample {
             t: e.sample_time_s,
             contact: Vector3::from(e.contact),
@@ -228,8 +260,8 @@ impl Controller<'_> {
             thrusts: Vector6::repeat(f64::NAN),
             max_curvature: geom.max_curvature,
             unallocated: Vector3::zeros(),
-            path_time: f64::NAN,
-            path_rate: f64::NAN,
+            path_time: progress.map_or(f64::NAN, |p| p.path_time),
+            path_rate: progress.map_or(f64::NAN, |p| p.rate),
             events: 0,
         });
     }
@@ -242,15 +274,13 @@ impl Controller<'_> {
             sample_time_s: t,
             ..ControlReference::default()
         };
-        match &self.law {
-            Law::AngularVelocity { reference, .. } => {
-                let tgt = AngularVelocityReference::at(reference, t);
+        match self.target.unwrap_or_else(|| self.law.target_at(t)) {
+            Target::AngularVelocity(tgt) => {
                 r.mode = 0;
                 r.value = tgt.omega.into();
                 r.rate = tgt.omega_dot.into();
             }
-            Law::Trajectory { reference, .. } => {
-                let tgt = TrajectoryReference::at(reference, t);
+            Target::Trajectory(tgt) => {
                 r.mode = 1;
                 r.value = tgt.theta.into();
                 r.rate = tgt.theta_dot.into();
@@ -288,13 +318,15 @@ impl Controller<'_> {
     }
 }
 
-/// The law on an estimate: orientation and ω from `e`, the terrain from `geom`.
+/// The law on an estimate toward `target`: orientation and ω from `e`, the
+/// terrain from `geom`.
 pub fn evaluate_on_estimate(
     law: &Law,
     body: &Body,
     geom: &ContactGeometry,
     e: &StateEstimate,
     integral: &Vector3<f64>,
+    target: &Target,
 ) -> ControlOutput {
     let q = UnitQuaternion::new_normalize(Quaternion::new(
         e.orientation[0],
@@ -303,7 +335,8 @@ pub fn evaluate_on_estimate(
         e.orientation[3],
     ));
     let omega = Vector3::from(e.omega);
-    law.evaluate(
+    let terms = body.terms(geom, &q, &omega);
+    law.evaluate_target(
         body,
         &LawInput {
             t: e.sample_time_s,
@@ -313,6 +346,8 @@ pub fn evaluate_on_estimate(
             psi: e.psi,
             integral,
         },
+        &terms,
+        target,
     )
 }
 
@@ -382,6 +417,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         cfg,
         body: scenario.body,
         law: scenario.law.clone(),
+        governor: scenario
+            .governor
+            .map(|settings| Governor::new(&scenario.law, scenario.body, settings)),
+        governor_time: Latency::new(),
+        target: None,
         margin: scenario.concavity_margin,
         mode: cc.terrain_query,
         terrain,
@@ -406,6 +446,16 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         rows: Vec::with_capacity(cfg.steps() as usize / 10 + 2),
     };
     let epoch = ready_and_wait_for_start("controller")?;
+    // The governor's speed envelope, from the terrain-map server's jets
+    // along the path (every set member is up now), before the first cycle.
+    if let Some(g) = ctl.governor.as_mut() {
+        let samples = g.prepare(
+            &mut ctl.terrain,
+            scenario.concavity_margin,
+            scenario.duration,
+        );
+        eprintln!("controller: governor envelope from {samples} terrain jets along the path");
+    }
     ctl.inject = Injector::new(&cfg.deployment.faults, topics::WRENCH, epoch);
     let diag_every = (0.1 / cfg.period_s()).round().max(1.0) as u64;
     let mut latest: Option<StateEstimate> = None;
@@ -513,6 +563,15 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.histogram("cycle", &ctl.cycle);
     r.histogram("terrain_query", &ctl.terrain_query);
     r.histogram("terrain_turnaround", &ctl.terrain.turnaround);
+    if let Some(p) = ctl.governor.as_ref().and_then(Governor::progress) {
+        r.histogram("governor", &ctl.governor_time);
+        // When the transition ended, in µs of sample time (the report's
+        // path error counts from there).
+        r.count(
+            "governor_transition_end_us",
+            (p.transition_end * 1e6).round().max(0.0) as u64,
+        );
+    }
     rollo_runtime::record::write_csv(&cfg.out_dir.join("control.csv"), &ctl.rows)?;
     r.write(&cfg.out_dir, started)
 }

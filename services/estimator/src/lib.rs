@@ -57,6 +57,42 @@ pub fn estimate_message(
     }
 }
 
+/// The estimate that answers a sample the filter could not use: the last
+/// good state `last` (or the initial one), flagged invalid with `reason`
+/// (an [`estimate_flags`] reason bit). It carries the sample's time and
+/// origin where they are sane (a finite time not before the last estimate's,
+/// an origin not in the future), so a lockstep plant waiting for that
+/// sample's command gets it; else the last estimate's time and now. The
+/// chain answers every sample: the controller holds on it.
+pub fn invalid_estimate(
+    last: &StateEstimate,
+    imu: &ImuSample,
+    sequence: u64,
+    publish_ns: u64,
+    reason: u32,
+) -> StateEstimate {
+    let time_ok = imu.sample_time_s.is_finite() && imu.sample_time_s >= last.sample_time_s;
+    let origin_ok = imu.header.origin_ns <= publish_ns && imu.header.origin_ns > 0;
+    StateEstimate {
+        header: Header::new(
+            sequence,
+            publish_ns,
+            if origin_ok {
+                imu.header.origin_ns
+            } else {
+                publish_ns
+            },
+        ),
+        sample_time_s: if time_ok {
+            imu.sample_time_s
+        } else {
+            last.sample_time_s
+        },
+        flags: reason,
+        ..*last
+    }
+}
+
 /// The filter's view of an IMU sample.
 pub fn imu_measurement(imu: &ImuSample) -> ImuMeasurement {
     ImuMeasurement {
@@ -186,6 +222,14 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut fix_inbox = Inbox::default();
     let mut waiting = 0u64;
     let mut failures = 0u64;
+    let mut invalid_published = 0u64;
+    // What an invalid estimate repeats: the last good one, at first the
+    // scenario's initial pose at rest (flags say it is not valid anyway).
+    let mut last_good = StateEstimate {
+        orientation: [1.0, 0.0, 0.0, 0.0],
+        estimator_id: id,
+        ..StateEstimate::default()
+    };
     let mut last_failure: Option<String> = None;
     let mut fixes: Vec<PositionFix> = Vec::with_capacity(8);
     let mut compute = Latency::new();
@@ -210,7 +254,23 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 fixes.push(fx);
             }
             let t0 = now_ns();
+            // A sample the filter cannot use still gets an answer: an
+            // invalid estimate saying why, so the chain (and a lockstep
+            // plant) never waits on an estimate that will not come.
+            let mut answer_invalid = |reason: u32| -> Result<()> {
+                seq += 1;
+                invalid_published += 1;
+                inject
+                    .send(
+                        &est_pub,
+                        invalid_estimate(&last_good, &imu, seq, now_ns(), reason),
+                    )
+                    .context("publishing invalid estimate")?;
+                est_notify.notify().context("notifying estimate")?;
+                Ok(())
+            };
             if !imu_inbox.admit(origin(&s), imu.header.sequence, contract::imu(&imu, t0)) {
+                answer_invalid(estimate_flags::SAMPLE_REFUSED)?;
                 continue;
             }
             let fix = fixes
@@ -223,19 +283,21 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     Ok(Some(o)) => o,
                     Ok(None) => {
                         waiting += 1;
+                        answer_invalid(estimate_flags::AWAITING_FIX)?;
                         continue;
                     }
                     Err(e) => {
-                        // No estimate for this sample: the controller's staleness
-                        // bound decides what happens if this persists.
                         failures += 1;
                         last_failure = Some(format!("t = {} s: {e:#}", imu.sample_time_s));
+                        answer_invalid(estimate_flags::FILTER_FAILED)?;
                         continue;
                     }
                 };
             seq += 1;
+            let message = estimate_message(&out, &imu, seq, now_ns(), id);
+            last_good = message;
             inject
-                .send(&est_pub, estimate_message(&out, &imu, seq, now_ns(), id))
+                .send(&est_pub, message)
                 .context("publishing estimate")?;
             est_notify.notify().context("notifying estimate")?;
             compute.record_ns(now_ns() - t0);
@@ -287,6 +349,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.count("faults_injected", inject.injected);
     r.count("samples_before_first_fix", waiting);
     r.count("update_failures", failures);
+    r.count("invalid_estimates_published", invalid_published);
     r.histogram("update_compute", &compute);
     if let Filter::Eskf(f) = &mut filter {
         let c = f.counts();

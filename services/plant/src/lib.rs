@@ -250,7 +250,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let rate = 1.0 / cfg.period_s();
     let state = scenario.initial_state()?;
     let mut plant = Plant::new(
-        scenario.body,
+        // The true body: the scenario's `[plant]` where it differs from the
+        // controller's model.
+        scenario.true_body(),
         scenario.terrain.clone(),
         state,
         cfg.period_s() / f64::from(pc.substeps),
@@ -275,7 +277,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             sensors,
             cfg.period_s(),
             cfg.steps(),
-        ),
+        )
+        .with_friction(scenario.friction),
         seq: 0,
         fix_seq: 0,
         last_origin_ns: 0,
@@ -438,6 +441,12 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut r = ServiceResult::new("plant", realtime);
     r.count("steps", p.robot.step);
     r.count("rejected_rotor_commands", p.robot.rejected);
+    let c = p.robot.contact;
+    r.count("contact_checks", c.checks);
+    r.count("contact_lost_samples", c.lost);
+    r.count("contact_lost_episodes", c.lost_episodes);
+    r.count("slip_samples", c.slipping);
+    r.count("slip_episodes", c.slip_episodes);
     r.count("late_rotor_commands", p.late);
     r.count("stalled_ticks_caught_up", p.stalled);
     r.count("failsafe_ticks", p.failsafe_ticks);

@@ -155,10 +155,21 @@ pub fn run(
         first_slip_s: log.first_slip,
         friction: scenario.friction,
     };
-    let governor = sim
-        .governor
-        .as_ref()
-        .and_then(|g| governor_report(g, &samples, &sim.governor_ns));
+    let governor = sim.governor.as_ref().and_then(|g| {
+        let mut cost: Vec<u32> = sim.governor_ns.clone();
+        cost.sort_unstable();
+        let pct = |p: f64| -> u64 {
+            cost.get(((cost.len().max(1) - 1) as f64 * p).round() as usize)
+                .map_or(0, |&c| u64::from(c))
+        };
+        let end = g.progress()?.transition_end;
+        Some(governor_report(
+            g,
+            end,
+            &samples,
+            [pct(0.5), pct(0.99), pct(1.0)],
+        ))
+    });
     // Time with τ not produced on the axes the allocator serves first
     // (x, y of a path; every axis of ω): ψ takes what is left by design.
     let primary = match scenario.law {
@@ -235,57 +246,51 @@ pub fn run(
     Ok(report)
 }
 
-/// The governor's figures from a run's samples (`None` before it started).
-fn governor_report(g: &Governor, samples: &[Sample], cost_ns: &[u32]) -> Option<GovernorReport> {
-    let end = g.progress()?.transition_end;
-    let after: Vec<&Sample> = samples.iter().filter(|s| s.t >= end).collect();
-    let (dist, unit): (Vec<f64>, &str) = match g.settings() {
-        _ if after.is_empty() => (Vec::new(), "m"),
-        _ => {
-            let trajectory = g
-                .distance_to_path(samples[0].contact.xy(), 0.0, 0.0)
-                .is_some();
-            let d = after
-                .iter()
-                .filter_map(|s| {
-                    if trajectory {
-                        g.distance_to_path(s.contact.xy(), s.path_time, 0.5)
-                    } else {
-                        g.distance_to_profile(&s.omega, s.path_time, 0.5)
-                    }
-                })
-                .collect();
-            (d, if trajectory { "m" } else { "rad/s" })
-        }
-    };
+/// The governor's figures from a run's samples, whose path times it set,
+/// after its transition ended at `transition_end` (s); `cost_ns`: its cost
+/// per cycle (median, 99th, max).
+pub fn governor_report(
+    g: &Governor,
+    transition_end: f64,
+    samples: &[Sample],
+    cost_ns: [u64; 3],
+) -> GovernorReport {
+    let after: Vec<&Sample> = samples
+        .iter()
+        .filter(|s| s.t >= transition_end && s.path_time.is_finite())
+        .collect();
+    let trajectory = g
+        .distance_to_path(nalgebra::Vector2::zeros(), 0.0, 0.0)
+        .is_some();
+    let dist: Vec<f64> = after
+        .iter()
+        .filter_map(|s| {
+            if trajectory {
+                g.distance_to_path(s.contact.xy(), s.path_time, 0.5)
+            } else {
+                g.distance_to_profile(&s.omega, s.path_time, 0.5)
+            }
+        })
+        .collect();
     let mean = |v: &mut dyn Iterator<Item = f64>| {
         let (n, sum) = v.fold((0usize, 0.0), |(n, a), x| (n + 1, a + x));
         if n == 0 { f64::NAN } else { sum / n as f64 }
     };
-    let mut cost: Vec<u32> = cost_ns.to_vec();
-    cost.sort_unstable();
-    let pct = |p: f64| -> u64 {
-        if cost.is_empty() {
-            0
-        } else {
-            u64::from(cost[((cost.len() - 1) as f64 * p).round() as usize])
-        }
-    };
-    Some(GovernorReport {
-        transition_end_s: end,
+    GovernorReport {
+        transition_end_s: transition_end,
         path_error_rms: (dist.iter().map(|d| d * d).sum::<f64>() / dist.len().max(1) as f64).sqrt(),
         path_error_max: dist.iter().copied().fold(0.0, f64::max),
-        path_error_unit: unit.into(),
+        path_error_unit: if trajectory { "m" } else { "rad/s" }.into(),
         path_rate_mean: mean(&mut after.iter().map(|s| s.path_rate)),
-        path_rate_final: samples.last().map_or(f64::NAN, |s| s.path_rate),
+        path_rate_final: after.last().map_or(f64::NAN, |s| s.path_rate),
         speed_along_path: mean(
             &mut after
                 .iter()
                 .map(|s| s.path_rate * g.nominal_speed(s.path_time)),
         ),
         reference_speed: mean(&mut after.iter().map(|s| g.nominal_speed(s.path_time))),
-        cost_ns_p50_p99_max: [pct(0.5), pct(0.99), pct(1.0)],
-    })
+        cost_ns_p50_p99_max: cost_ns,
+    }
 }
 
 /// Prints the summary for a person.

@@ -106,6 +106,10 @@ pub struct SimulatedRobot {
     pub truth: Vec<(f64, Truth)>,
     /// Commands whose thrusts were not finite (count): taken as zero thrust.
     pub rejected: u64,
+    /// μ of the contact, for the slip check.
+    pub friction: f64,
+    /// Lift-off and slip, checked at every recorded sample (10 ms).
+    pub contact: crate::simulation::ContactLog,
 }
 
 impl SimulatedRobot {
@@ -144,7 +148,15 @@ impl SimulatedRobot {
             samples: Vec::with_capacity((steps as usize) / 10 + 2),
             truth: Vec::with_capacity((steps as usize) / 10 + 2),
             rejected: 0,
+            friction: crate::allocation::bounded::AllocatorSettings::default().friction,
+            contact: crate::simulation::ContactLog::default(),
         }
+    }
+
+    /// The same robot with contact friction `mu` for the slip check.
+    pub fn with_friction(mut self, mu: f64) -> Self {
+        self.friction = mu;
+        self
     }
 
     /// True once every step of the run was taken.
@@ -246,14 +258,18 @@ impl SimulatedRobot {
         let g = self.rotors.wrench(&s.q, &self.thrusts);
         self.tau_omega = geom.b().transpose() * g;
         if self.records_now() {
-            self.samples.push(sample_of(
+            let mut sample = sample_of(
                 &self.plant,
                 &self.law,
                 &self.rotors,
                 &self.thrusts,
                 &self.tau_omega,
                 &self.unallocated,
-            )?);
+            )?;
+            sample.events = self
+                .contact
+                .record(sample.t, &sample.contact_force, self.friction);
+            self.samples.push(sample);
             self.truth.push((
                 self.plant.t,
                 Truth {

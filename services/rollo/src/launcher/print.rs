@@ -65,6 +65,35 @@ pub fn print_report(r: &Report) {
             println!("  tracking: nothing recorded (no plant, and no control cycle ran the law)")
         }
     }
+    if let Some(c) = &r.contact {
+        println!(
+            "  contact (plant, 10 ms records): lift-off {} of {} ({} episodes), slip {} ({} episodes), min normal force {:.3} N, max friction needed {:.3}, saturated {:.2} s, psi final {:.4} rad (max |psi| {:.4})",
+            c.lift_off_samples,
+            c.checks,
+            c.lift_off_episodes,
+            c.slip_samples,
+            c.slip_episodes,
+            c.min_normal_force_n,
+            c.max_required_friction,
+            c.saturated_time_s,
+            c.psi_final_rad,
+            c.psi_max_abs_rad
+        );
+    }
+    if let Some(g) = &r.path {
+        let [p50, p99, max] = g.cost_ns_p50_p99_max;
+        println!(
+            "  governor: transition until {:.2} s; path error rms {:.4} max {:.4} [{}]; path rate mean {:.3} final {:.3}; speed {:.3} against the paper's {:.3}; cost p50 {p50} ns p99 {p99} ns max {max} ns",
+            g.transition_end_s,
+            g.path_error_rms,
+            g.path_error_max,
+            g.path_error_unit,
+            g.path_rate_mean,
+            g.path_rate_final,
+            g.speed_along_path,
+            g.reference_speed
+        );
+    }
     for p in &r.processes {
         let core = p.core.map_or("-".to_string(), |c| c.to_string());
         let refused = if p.refused.is_empty() {

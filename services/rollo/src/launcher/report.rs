@@ -152,6 +152,32 @@ pub struct Latencies {
     pub end_to_end: Percentiles,
 }
 
+/// The contact and the rotors as the plant saw them (10 ms records).
+#[derive(Debug, Clone, Serialize)]
+pub struct ContactFigures {
+    /// Records checked.
+    pub checks: u64,
+    /// Records with λ·n < 0 (the sphere would leave the ground).
+    pub lift_off_samples: u64,
+    /// Lift-off episodes.
+    pub lift_off_episodes: u64,
+    /// Records with |λ_t| > μ λ·n (the sphere would slip).
+    pub slip_samples: u64,
+    /// Slip episodes.
+    pub slip_episodes: u64,
+    /// min λ·n (N).
+    pub min_normal_force_n: f64,
+    /// max |λ_t|/λ·n where λ·n > 0: the friction the run needed.
+    pub max_required_friction: f64,
+    /// Time with τ not produced on the axes served first (s): x, y of a
+    /// governed path, every axis otherwise.
+    pub saturated_time_s: f64,
+    /// ψ at the end (rad).
+    pub psi_final_rad: f64,
+    /// max |ψ| (rad).
+    pub psi_max_abs_rad: f64,
+}
+
 /// `report.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
@@ -174,6 +200,14 @@ pub struct Report {
     /// Tracking: from the true state where a plant publishes it, else
     /// from the controller's own errors; `None` when neither was recorded.
     pub tracking: Option<Tracking>,
+    /// The governed reference's figures (path error after the transition,
+    /// path rate, speed against the paper's, the governor's cost), from the
+    /// true contact point (the estimate's without a plant) and the
+    /// controller's path times; `None` without a governor.
+    pub path: Option<crate::sim::GovernorReport>,
+    /// The contact as the plant saw it at its 10 ms records; `None` without
+    /// a plant.
+    pub contact: Option<ContactFigures>,
     /// The estimate against the plant's true state at the 10 ms record
     /// times; `None` when the estimator wrote no `estimates.csv` (another
     /// program in its place).
@@ -258,7 +292,50 @@ pub(crate) fn make_report(
         Err(_) if !out.join(file).exists() => vec![],
         Err(e) => return Err(e),
     };
-    let tracking = tracking(&samples, source, run.scenario.settle_fraction, scenario);
+    // A governed run's law tracks the governor's target, which the plant
+    // does not know: its tracking figures are the controller's errors.
+    let tracking = match rollo_runtime::record::read_csv(&out.join("control.csv")) {
+        Ok(control) if scenario.governor.is_some() => tracking(
+            &control,
+            "controller",
+            run.scenario.settle_fraction,
+            scenario,
+        ),
+        _ => tracking(&samples, source, run.scenario.settle_fraction, scenario),
+    };
+    let plant = get("plant");
+    let contact = plant
+        .filter(|_| source == "truth" && !samples.is_empty())
+        .map(|p| contact_figures(p, &samples, scenario));
+    let path = scenario.governor.and_then(|settings| {
+        let end_us = *ctl.counters.get("governor_transition_end_us")?;
+        // The controller's path time at each record instant.
+        let control = rollo_runtime::record::read_csv(&out.join("control.csv")).ok()?;
+        let by_t: std::collections::HashMap<u64, (f64, f64)> = control
+            .iter()
+            .map(|c| ((c.t * 1e6).round() as u64, (c.path_time, c.path_rate)))
+            .collect();
+        let joined: Vec<Sample> = samples
+            .iter()
+            .filter_map(|s| {
+                let (path_time, path_rate) = *by_t.get(&((s.t * 1e6).round() as u64))?;
+                Some(Sample {
+                    path_time,
+                    path_rate,
+                    ..*s
+                })
+            })
+            .collect();
+        let g = rollo_model::governor::Governor::new(&scenario.law, scenario.body, settings);
+        let cost = ctl.latency("governor").summary();
+        let ns = |us: f64| (us * 1e3).round() as u64;
+        Some(crate::sim::governor_report(
+            &g,
+            end_us as f64 * 1e-6,
+            &joined,
+            [ns(cost.p50_us), ns(cost.p99_us), ns(cost.max_us)],
+        ))
+    });
     if !samples.is_empty() {
         plot::terrain_with_path(&out.join("terrain.svg"), scenario, &samples)?;
         plot::errors(&out.join("errors.svg"), scenario, &samples)?;
@@ -301,6 +378,8 @@ pub(crate) fn make_report(
             end_to_end: e2e.summary(),
         },
         tracking,
+        path,
+        contact,
         estimation: match (
             rollo_runtime::record::read_poses(&out.join("truth.csv")),
             rollo_runtime::record::read_poses(&out.join("estimates.csv")),
@@ -325,6 +404,51 @@ pub(crate) fn make_report(
         faults_injected,
         out_dir: out.clone(),
     })
+}
+
+/// The plant's contact counters and the figures of its records.
+fn contact_figures(
+    plant: &ServiceResult,
+    samples: &[Sample],
+    scenario: &Scenario,
+) -> ContactFigures {
+    let count = |k: &str| plant.counters.get(k).copied().unwrap_or(0);
+    let primary = match scenario.law {
+        rollo_model::control::Law::Trajectory { .. } if scenario.governor.is_some() => {
+            [true, true, false]
+        }
+        _ => [true, true, true],
+    };
+    let dt = if samples.len() > 1 {
+        (samples[samples.len() - 1].t - samples[0].t) / (samples.len() - 1) as f64
+    } else {
+        0.0
+    };
+    ContactFigures {
+        checks: count("contact_checks"),
+        lift_off_samples: count("contact_lost_samples"),
+        lift_off_episodes: count("contact_lost_episodes"),
+        slip_samples: count("slip_samples"),
+        slip_episodes: count("slip_episodes"),
+        min_normal_force_n: samples
+            .iter()
+            .map(|s| s.contact_force.normal)
+            .fold(f64::INFINITY, f64::min),
+        max_required_friction: samples
+            .iter()
+            .filter(|s| s.contact_force.normal > 0.0)
+            .map(|s| s.contact_force.required_friction())
+            .fold(0.0, f64::max),
+        saturated_time_s: samples
+            .iter()
+            .filter(|s| {
+                tracked_norm(&s.unallocated, primary) > 1e-6 * (1.0 + s.generalized_force.norm())
+            })
+            .count() as f64
+            * dt,
+        psi_final_rad: samples.last().map_or(0.0, |s| s.psi),
+        psi_max_abs_rad: samples.iter().map(|s| s.psi.abs()).fold(0.0, f64::max),
+    }
 }
 
 /// The refusals, gaps and injections in the processes' counters
