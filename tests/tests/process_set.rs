@@ -494,3 +494,80 @@ fn without_the_plant_a_driver_program_takes_its_place_and_the_report_is_the_sets
         shm_entries(&p)
     );
 }
+
+/// The governed robot scenario (real rotors, contact first, the governor in
+/// the controller process): the set and `rollo sim` agree to 1e-8 m while
+/// the rotors have room, and both keep the circle, the contact and the
+/// spin. They part later, by design of the physics, not of the code: the
+/// estimate equals the truth to rounding (1e-16 m), and a saturated
+/// contact-first allocation, whose active constraints switch with the
+/// rolling shell's orientation, amplifies that (1e-9 m at 1.4 s, 1e-4 m at
+/// 1.8 s); the motion-first paper runs above stay within 1e-9 m.
+#[test]
+fn lockstep_runs_the_governor_as_the_simulation_does() {
+    let _cores = shared();
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("set"), dir.path().join("sim"));
+    let p = prefix("governed");
+    ok(&rollo(&[
+        "up",
+        "--lockstep",
+        "--scenario",
+        "robot-trajectory",
+        COMPARABLE[0],
+        COMPARABLE[1],
+        COMPARABLE[2],
+        "--duration",
+        "10",
+        "--prefix",
+        &p,
+        "--set",
+        "plant.fix_rate_hz=1000",
+        "--out",
+        a.to_str().unwrap(),
+    ]));
+    ok(&rollo(&[
+        "sim",
+        "--scenario",
+        "robot-trajectory",
+        "--duration",
+        "10",
+        "--out",
+        b.to_str().unwrap(),
+    ]));
+    let (ra, rb) = (
+        rows(&a.join("trajectory.csv")),
+        rows(&b.join("trajectory.csv")),
+    );
+    assert_eq!(ra.len(), rb.len());
+    let early = ra
+        .iter()
+        .zip(&rb)
+        .take_while(|(x, _)| x[0] <= 1.2 + 1e-9)
+        .map(|(x, y)| (1..7).map(|i| (x[i] - y[i]).abs()).fold(0.0, f64::max))
+        .fold(0.0, f64::max);
+    assert!(
+        early < 1e-8,
+        "the set and the simulation differ by {early:e} m before 1.2 s"
+    );
+    // Both keep the path (after the governor's transition), the contact and ψ.
+    let set: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("report.json")).unwrap()).unwrap();
+    let sim: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(b.join("summary.json")).unwrap()).unwrap();
+    for (who, g) in [("set", &set["path"]), ("sim", &sim["governor"])] {
+        let rms = g["path_error_rms"].as_f64().unwrap();
+        let max = g["path_error_max"].as_f64().unwrap();
+        let rate = g["path_rate_mean"].as_f64().unwrap();
+        assert!(
+            rms < 0.03 && max < 0.08 && rate > 0.75,
+            "{who}: path error rms {rms} max {max} m, rate {rate}"
+        );
+    }
+    assert_eq!(set["contact"]["lift_off_samples"], 0);
+    assert_eq!(set["contact"]["checks"], 1001);
+    assert_eq!(sim["contact"]["lift_off_instants"], 0);
+    let psi = set["contact"]["psi_final_rad"].as_f64().unwrap();
+    assert!(psi.abs() < 0.2, "psi at the end {psi} rad");
+    assert!(shm_entries(&p).is_empty());
+}
