@@ -243,7 +243,9 @@ message! {
         pub gyro_bias: [f64; 3],
         /// Estimated accelerometer bias (m/s², body); zero if none.
         pub accel_bias: [f64; 3],
-        /// [`estimate_flags`] bits.
+        /// [`estimate_flags`] bits: `ALL_VALID` for an estimate to act on; an
+        /// invalid one (a sample the estimator could not use) clears them and
+        /// sets its reason (`REASONS`), so every sample is answered.
         pub flags: u32,
         /// Identity of the estimator that published this (chosen by the estimator).
         pub estimator_id: u32,
