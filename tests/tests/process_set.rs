@@ -556,8 +556,8 @@ fn lockstep_runs_the_governor_as_the_simulation_does() {
     let sim: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(b.join("summary.json")).unwrap()).unwrap();
     for (who, g) in [("set", &set["path"]), ("sim", &sim["governor"])] {
-        let rms = g["path_error_rms"].as_f64().unwrap();
-        let max = g["path_error_max"].as_f64().unwrap();
+        let rms = g["path_error_rms_m"].as_f64().unwrap();
+        let max = g["path_error_max_m"].as_f64().unwrap();
         let rate = g["path_rate_mean"].as_f64().unwrap();
         assert!(
             rms < 0.03 && max < 0.08 && rate > 0.75,

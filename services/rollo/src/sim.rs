@@ -107,6 +107,14 @@ pub struct GovernorReport {
     pub path_error_max: f64,
     /// "m" or "rad/s".
     pub path_error_unit: String,
+    /// For a path: `path_error_rms` in m (`None` for a profile).
+    pub path_error_rms_m: Option<f64>,
+    /// For a path: `path_error_max` in m.
+    pub path_error_max_m: Option<f64>,
+    /// For an angular-velocity profile: `path_error_rms` in rad/s.
+    pub profile_error_rms_radps: Option<f64>,
+    /// For an angular-velocity profile: `path_error_max` in rad/s.
+    pub profile_error_max_radps: Option<f64>,
     /// Mean path rate σ after the transition (1 = the paper's timing).
     pub path_rate_mean: f64,
     /// σ at the end.
@@ -276,11 +284,17 @@ pub fn governor_report(
         let (n, sum) = v.fold((0usize, 0.0), |(n, a), x| (n + 1, a + x));
         if n == 0 { f64::NAN } else { sum / n as f64 }
     };
+    let rms = (dist.iter().map(|d| d * d).sum::<f64>() / dist.len().max(1) as f64).sqrt();
+    let max = dist.iter().copied().fold(0.0, f64::max);
     GovernorReport {
         transition_end_s: transition_end,
-        path_error_rms: (dist.iter().map(|d| d * d).sum::<f64>() / dist.len().max(1) as f64).sqrt(),
-        path_error_max: dist.iter().copied().fold(0.0, f64::max),
+        path_error_rms: rms,
+        path_error_max: max,
         path_error_unit: if trajectory { "m" } else { "rad/s" }.into(),
+        path_error_rms_m: trajectory.then_some(rms),
+        path_error_max_m: trajectory.then_some(max),
+        profile_error_rms_radps: (!trajectory).then_some(rms),
+        profile_error_max_radps: (!trajectory).then_some(max),
         path_rate_mean: mean(&mut after.iter().map(|s| s.path_rate)),
         path_rate_final: after.last().map_or(f64::NAN, |s| s.path_rate),
         speed_along_path: mean(

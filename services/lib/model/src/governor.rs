@@ -364,8 +364,10 @@ impl Governor {
                 lo.get_or_insert(u);
                 hi = Some(u);
             }
-            if demand < least.0 {
-                least = (demand, u);
+            // Ties go to the faster rate: where the demand does not depend
+            // on σ (a path at rest, a waypoint's end) the path must go on.
+            if demand <= least.0 * (1.0 + 1e-9) + 1e-12 {
+                least = (demand.min(least.0), u);
             }
         }
         match (lo, hi) {
@@ -769,6 +771,28 @@ mod tests {
             lag(&g)
         );
         assert!(lag_at_10 > 2.0 * set.lag_tolerance, "{lag_at_10}");
+    }
+
+    #[test]
+    fn a_path_at_rest_where_no_rate_is_feasible_is_not_pinned_at_zero() {
+        // Waypoints from the paper's start on its bowl's wall: holding still
+        // there needs more than the budget, and at the path's resting start
+        // no rate is feasible; the envelope gives the least-demand rate,
+        // ties to the faster, not zero: the path goes on.
+        let mut scn = Scenario::robot_trajectory();
+        let path = crate::control::WaypointPath::new(&[
+            (0.0, 3.0, 6.0, 0.0),
+            (4.0, 0.0, 5.0, 0.0),
+            (8.0, -4.0, 3.0, 0.0),
+        ])
+        .unwrap();
+        if let Law::Trajectory { reference, .. } = &mut scn.law {
+            *reference = TrajectoryReference::Waypoints(path);
+        }
+        let mut g = Governor::new(&scn.law, scn.body, GovernorSettings::default());
+        let n = g.prepare(&mut scn.terrain.clone(), scn.concavity_margin, 10.0);
+        assert_eq!(n, (8.0f64 / 0.02).ceil() as usize + 1);
+        assert!(g.envelope(0.0) > 0.0, "{:?}", g.envelope_band(0.0));
     }
 
     #[test]
