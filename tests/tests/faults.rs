@@ -613,3 +613,46 @@ fn a_refused_imu_sample_in_lockstep_is_answered_down_the_chain_and_the_run_goes_
     assert_eq!(counter("plant", "failsafe_ticks"), 0);
     assert_clean(&p);
 }
+
+#[test]
+fn with_no_estimate_the_sensor_synchronous_controller_holds_on_its_watchdog() {
+    // The estimate trigger waits on the estimate's event with an absolute
+    // deadline: with no estimator at all every cycle is a deadline hold,
+    // the allocator answers each with its safe output, and the set stops
+    // cleanly (the watchdog wait is a poll with a deadline, not a spin).
+    let _l = lock();
+    let dir = tempfile::tempdir().unwrap();
+    let p = format!("fw{}", std::process::id());
+    ok(&rollo(&[
+        "up",
+        "--duration",
+        "1",
+        "--without",
+        "estimator",
+        "--prefix",
+        &p,
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]));
+    let r = report(dir.path());
+    let counter = |process: &str, key: &str| -> u64 {
+        r["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["name"] == process)
+            .and_then(|x| x["counters"][key].as_u64())
+            .unwrap_or(0)
+    };
+    let cycles = counter("controller", "cycles");
+    assert!(cycles > 0);
+    assert_eq!(counter("controller", "estimate_deadline_holds"), cycles);
+    assert_eq!(counter("controller", "holds_stale_estimate"), cycles);
+    // Every rotor command the plant got was the safe output (lower bound).
+    assert!(
+        thrusts(dir.path())
+            .iter()
+            .all(|f| f.iter().all(|&x| x == 0.0))
+    );
+    assert_clean(&p);
+}

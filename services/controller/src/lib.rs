@@ -1,7 +1,9 @@
 //! The controller process: the fixed-rate loop of the set.
 //!
-//! Each cycle (real time: on an absolute deadline `phase_us` after the
-//! plant's tick; lockstep: when a new estimate arrives):
+//! Each cycle (real time: woken by the estimate's event, with an absolute
+//! deadline as its watchdog, or with `trigger = "timer"` on an absolute
+//! deadline `phase_us` after the plant's tick; lockstep: when a new estimate
+//! arrives):
 //! 1. take the newest [`StateEstimate`] without waiting, and check it
 //!    (finite, unit quaternion, valid flags, not older than
 //!    `stale_estimate_cycles`); otherwise **hold** (τ = 0, flag `HOLD`) and count why;
@@ -38,11 +40,11 @@ use rollo_model::governor::{Governor, Measured};
 use rollo_model::simulation::Sample;
 use rollo_model::terrain::JetSource;
 use rollo_runtime::clock::{FixedRate, now_ns};
-use rollo_runtime::config::{RunConfig, TerrainQueryMode};
+use rollo_runtime::config::{ControllerTrigger, RunConfig, TerrainQueryMode};
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
-use rollo_runtime::ipc::{Notify, Pub, SetNode, wait_event};
+use rollo_runtime::ipc::{Notify, Pub, SetNode, wait_event, wait_event_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
 use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
@@ -56,6 +58,8 @@ struct Counts {
     deadline_misses: u64,
     skipped_cycles: u64,
     repeated_estimates: u64,
+    /// Sensor-synchronous: deadlines passed without an estimate (holds).
+    estimate_deadline_holds: u64,
 }
 
 struct Ports {
@@ -479,6 +483,67 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 }
             }
         }
+    } else if cc.trigger == ControllerTrigger::Estimate {
+        // Sensor-synchronous: woken by each estimate's event, once. The
+        // watchdog is an absolute deadline: the next sample's expected time
+        // (the last estimate's origin + one period) plus the allowance.
+        let period = cfg.period_ns();
+        let allowance = cc.estimate_deadline_us * 1000;
+        let mut deadline = epoch + period + allowance;
+        while !terminating() {
+            if now_ns() < deadline {
+                wait_event_until(&est_listener, deadline);
+            }
+            let woke = now_ns();
+            let mut fresh = None;
+            while let Some(s) = est_sub.receive().context("receiving estimate")? {
+                let e = *s;
+                let check = contract::estimate(&e, woke);
+                if !ctl.est_inbox.admit(origin(&s), e.header.sequence, check) {
+                    continue;
+                }
+                if ctl.lock.accept(e.estimator_id, woke, ctl.counts.cycles) {
+                    if fresh.is_some() {
+                        // Two estimates for one wake-up: the older is skipped.
+                        ctl.counts.skipped_cycles += 1;
+                    }
+                    fresh = Some(e);
+                }
+            }
+            match fresh {
+                Some(e) => {
+                    // Publish → woken: the hop's wake latency.
+                    ctl.wake.record_ns(woke.saturating_sub(e.header.publish_ns));
+                    latest = Some(e);
+                    ctl.cycle(&ports, latest, woke)?;
+                    let published = ctl.last_publish_ns;
+                    ctl.cycle.record_ns(published - woke);
+                    // The plant takes the command at its next tick.
+                    if published > e.header.origin_ns + period {
+                        ctl.counts.deadline_misses += 1;
+                    }
+                    // Never earlier than half a period from now: an
+                    // estimate of an old sample must not start a burst of
+                    // holds (at most one hold per period, whatever the
+                    // origins say).
+                    deadline = (e.header.origin_ns + period + allowance).max(woke + period / 2);
+                }
+                None if woke >= deadline => {
+                    // No estimate by the deadline: hold, as for a stale one,
+                    // and keep the rate (the next deadline one period on).
+                    ctl.counts.estimate_deadline_holds += 1;
+                    ctl.counts.cycles += 1;
+                    ctl.hold_because(&ports, Hold::StaleEstimate, latest.as_ref())?;
+                    deadline = (deadline + period).max(woke + period / 2);
+                }
+                // An event without an admitted estimate (refused, or from an
+                // estimator not in control): wait again, same deadline.
+                None => continue,
+            }
+            if ctl.counts.cycles.is_multiple_of(diag_every) {
+                ctl.diagnostics(&ports)?;
+            }
+        }
     } else {
         let period = cfg.period_ns();
         let mut clock = FixedRate::new(epoch, period, cc.phase_us * 1000, cc.spin_margin_us * 1000);
@@ -533,6 +598,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         ("terrain_predicted_hits", ctl.terrain.taylor_hits),
         ("terrain_exact_queries", ctl.terrain.exact_queries),
         ("repeated_estimates", c.repeated_estimates),
+        ("estimate_deadline_holds", c.estimate_deadline_holds),
         ("estimator_switches", l.switches),
         ("conflicting_estimates", l.conflicting),
         ("last_gap_cycles", l.last_gap_cycles),

@@ -171,12 +171,33 @@ pub enum TerrainQueryMode {
     Exact,
 }
 
+/// What starts a real-time control cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerTrigger {
+    /// The estimate's event: the cycle runs on each estimate as it is
+    /// published (sensor-synchronous; fixed-rate at the IMU's rate), with an
+    /// absolute deadline `estimate_deadline_us` after the next sample's
+    /// expected time as its watchdog (no estimate by then: a hold, counted).
+    Estimate,
+    /// A timer `phase_us` after the plant's tick, for sensors that are not
+    /// periodic: the newest estimate, whatever it is.
+    Timer,
+}
+
 /// Controller settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
-    /// Offset of the controller's cycle after the plant's tick (µs): set just
-    /// after the estimate is expected.
+    /// What starts a real-time cycle: `estimate` (sensor-synchronous) or
+    /// `timer` (at `phase_us`). Lockstep always runs on the estimate.
+    pub trigger: ControllerTrigger,
+    /// With `trigger = "estimate"`: the watchdog, how long after the next
+    /// sample's expected time (the last estimate's sample time + one period)
+    /// an estimate may still come before the cycle holds (µs).
+    pub estimate_deadline_us: u64,
+    /// With `trigger = "timer"`: offset of the controller's cycle after the
+    /// plant's tick (µs), set just after the estimate is expected.
     pub phase_us: u64,
     /// Deadline of a terrain answer inside the cycle (µs).
     pub terrain_deadline_us: u64,
@@ -194,6 +215,8 @@ pub struct ControllerConfig {
 impl Default for ControllerConfig {
     fn default() -> Self {
         Self {
+            trigger: ControllerTrigger::Estimate,
+            estimate_deadline_us: 500,
             phase_us: 250,
             terrain_deadline_us: 300,
             terrain_query: TerrainQueryMode::Predicted,

@@ -257,6 +257,32 @@ pub fn wait_event(listener: &Listener<Svc>, timeout: Duration) -> bool {
     }
 }
 
+/// Blocks until `listener`'s event fires or the absolute time `until_ns`
+/// (CLOCK_MONOTONIC) passes, whichever is first, then takes the event's
+/// notifications without blocking. Returns true if the event fired. A
+/// watchdog wait: `poll(2)` on the listener's descriptor with a nanosecond
+/// timeout (iceoryx2's own timed wait oversleeps by milliseconds here), no
+/// periodic wake-up.
+pub fn wait_event_until(listener: &Listener<Svc>, until_ns: u64) -> bool {
+    use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
+    use rustix::event::{PollFd, PollFlags, poll};
+    // SAFETY: the listener owns this descriptor and outlives the poll below.
+    #[allow(unsafe_code)]
+    let fd =
+        unsafe { std::os::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) };
+    let left = until_ns.saturating_sub(crate::clock::now_ns());
+    let timeout = rustix::time::Timespec {
+        tv_sec: (left / 1_000_000_000) as i64,
+        tv_nsec: (left % 1_000_000_000) as i64,
+    };
+    let mut fds = [PollFd::from_borrowed_fd(fd, PollFlags::IN)];
+    // An interrupted poll (a signal) counts as a wake-up without an event.
+    let _ = poll(&mut fds, Some(&timeout));
+    let mut got = false;
+    let _ = listener.try_wait(|_| got = true);
+    got
+}
+
 /// Removes the resources of dead nodes under `prefix` (iceoryx2's dead-node
 /// cleanup). Returns how many dead nodes were cleaned.
 pub fn cleanup_dead_nodes(prefix: &str) -> Result<usize> {
