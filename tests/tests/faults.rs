@@ -36,6 +36,17 @@ fn pids(dir: &Path) -> BTreeMap<String, u32> {
         .collect()
 }
 
+/// Counter `key` of `process` in a report (0 if absent).
+fn counter(r: &Value, process: &str, key: &str) -> u64 {
+    r["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["name"] == process)
+        .and_then(|x| x["counters"][key].as_u64())
+        .unwrap_or(0)
+}
+
 fn now_ns() -> u64 {
     rollo_runtime::clock::now_ns()
 }
@@ -598,15 +609,7 @@ fn a_refused_imu_sample_in_lockstep_is_answered_down_the_chain_and_the_run_goes_
     assert_eq!(r["cycles"], 10_001, "every step had its command");
     assert_eq!(r["faults_injected"]["plant"], 3);
     assert_eq!(r["inputs_rejected"]["estimator/imu/non_finite"], 3);
-    let counter = |process: &str, key: &str| -> u64 {
-        r["processes"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|x| x["name"] == process)
-            .and_then(|x| x["counters"][key].as_u64())
-            .unwrap_or(0)
-    };
+    let counter = |process: &str, key: &str| counter(&r, process, key);
     assert_eq!(counter("estimator", "invalid_estimates_published"), 3);
     assert_eq!(counter("controller", "holds_invalid_estimate"), 3);
     assert_eq!(counter("allocator", "safe_outputs"), 3);
@@ -635,15 +638,7 @@ fn with_no_estimate_the_sensor_synchronous_controller_holds_on_its_watchdog() {
         dir.path().to_str().unwrap(),
     ]));
     let r = report(dir.path());
-    let counter = |process: &str, key: &str| -> u64 {
-        r["processes"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|x| x["name"] == process)
-            .and_then(|x| x["counters"][key].as_u64())
-            .unwrap_or(0)
-    };
+    let counter = |process: &str, key: &str| counter(&r, process, key);
     let cycles = counter("controller", "cycles");
     assert!(cycles > 0);
     assert_eq!(counter("controller", "estimate_deadline_holds"), cycles);

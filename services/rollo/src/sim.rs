@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use rollo_model::control::Law;
 use rollo_model::governor::Governor;
-use rollo_model::simulation::{ClosedLoop, ControlMode, Sample, Scenario, Summary, tracked_norm};
+use rollo_model::simulation::{
+    ClosedLoop, ControlMode, Sample, Scenario, Summary, saturated_time, tracked_norm,
+};
 use serde::Serialize;
 
 use crate::plot;
@@ -178,24 +180,8 @@ pub fn run(
             [pct(0.5), pct(0.99), pct(1.0)],
         ))
     });
-    // Time with τ not produced on the axes the allocator serves first
-    // (x, y of a path; every axis of ω): ψ takes what is left by design.
-    let primary = match scenario.law {
-        Law::Trajectory { .. } if scenario.governor.is_some() => [true, true, false],
-        _ => [true, true, true],
-    };
-    let dt = if samples.len() > 1 {
-        (samples[samples.len() - 1].t - samples[0].t) / (samples.len() - 1) as f64
-    } else {
-        0.0
-    };
-    let saturated_time = samples
-        .iter()
-        .filter(|s| {
-            tracked_norm(&s.unallocated, primary) > 1e-6 * (1.0 + s.generalized_force.norm())
-        })
-        .count() as f64
-        * dt;
+    // Time with τ not produced on the axes the allocator serves first.
+    let saturated_time = saturated_time(&samples, scenario.primary_axes(), 1e-6);
     let at = samples.iter().find(|s| (s.t - 1.5).abs() < 1e-9);
     let tracked_norm = |e: &nalgebra::Vector3<f64>| tracked_norm(e, tracked);
     let report = SimReport {
@@ -267,9 +253,7 @@ pub fn governor_report(
         .iter()
         .filter(|s| s.t >= transition_end && s.path_time.is_finite())
         .collect();
-    let trajectory = g
-        .distance_to_path(nalgebra::Vector2::zeros(), 0.0, 0.0)
-        .is_some();
+    let trajectory = g.follows_path();
     let dist: Vec<f64> = after
         .iter()
         .filter_map(|s| {

@@ -266,6 +266,11 @@ impl Governor {
         &self.settings
     }
 
+    /// True for a path (trajectory law), false for an angular-velocity profile.
+    pub fn follows_path(&self) -> bool {
+        matches!(self.law, Law::Trajectory { .. })
+    }
+
     /// Samples the speed envelope along the path from the terrain's jets
     /// (trajectory law only): over one period of a periodic path, else over
     /// `horizon` (s) or the path's end. Where the terrain gives no jet or no

@@ -261,6 +261,15 @@ impl Scenario {
         self.plant_body.unwrap_or(self.body)
     }
 
+    /// The axes of τ the allocator serves first: x and y of a governed path
+    /// (ψ takes what is left, by design), every axis otherwise.
+    pub fn primary_axes(&self) -> [bool; 3] {
+        match self.law {
+            Law::Trajectory { .. } if self.governor.is_some() => [true, true, false],
+            _ => [true, true, true],
+        }
+    }
+
     /// Whether the sphere can roll where the scenario sends it: at the
     /// initial contact point and, for the trajectory law, at every point of
     /// the reference path (sampled every 10 ms over the run, at most 100 001 points) the terrain
@@ -965,6 +974,22 @@ pub fn sample_of<T: crate::terrain::Terrain>(
     })
 }
 
+/// The time (s, from the samples' spacing) with τ not produced on `axes`:
+/// samples whose unallocated τ over those axes exceeds `relative`·(1 + |τ|).
+pub fn saturated_time(samples: &[Sample], axes: [bool; 3], relative: f64) -> f64 {
+    let dt = match (samples.first(), samples.last()) {
+        (Some(a), Some(b)) if samples.len() > 1 => (b.t - a.t) / (samples.len() - 1) as f64,
+        _ => 0.0,
+    };
+    samples
+        .iter()
+        .filter(|s| {
+            tracked_norm(&s.unallocated, axes) > relative * (1.0 + s.generalized_force.norm())
+        })
+        .count() as f64
+        * dt
+}
+
 /// The figures `rollo sim` prints.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Summary {
@@ -1057,18 +1082,7 @@ impl Summary {
                 .count(),
             peak_thrust: fold(&|s| s.thrusts.max(), f64::NEG_INFINITY, f64::max),
             min_thrust: fold(&|s| s.thrusts.min(), f64::INFINITY, f64::min),
-            saturated_time: {
-                let dt = if samples.len() > 1 {
-                    (last.t - first.t) / (samples.len() - 1) as f64
-                } else {
-                    0.0
-                };
-                samples
-                    .iter()
-                    .filter(|s| s.unallocated.norm() > 1e-9 * (1.0 + s.generalized_force.norm()))
-                    .count() as f64
-                    * dt
-            },
+            saturated_time: saturated_time(samples, [true; 3], 1e-9),
             peak_unallocated: fold(&|s| s.unallocated.norm(), 0.0, f64::max),
         })
     }

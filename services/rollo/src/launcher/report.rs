@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use rollo_model::simulation::{Sample, Scenario, Summary, tracked_norm};
+use rollo_model::simulation::{Sample, Scenario, Summary, saturated_time, tracked_norm};
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::histogram::{Latency, Percentiles};
 use rollo_runtime::record::PoseRow;
@@ -413,39 +413,16 @@ fn contact_figures(
     scenario: &Scenario,
 ) -> ContactFigures {
     let count = |k: &str| plant.counters.get(k).copied().unwrap_or(0);
-    let primary = match scenario.law {
-        rollo_model::control::Law::Trajectory { .. } if scenario.governor.is_some() => {
-            [true, true, false]
-        }
-        _ => [true, true, true],
-    };
-    let dt = if samples.len() > 1 {
-        (samples[samples.len() - 1].t - samples[0].t) / (samples.len() - 1) as f64
-    } else {
-        0.0
-    };
+    let summary = Summary::of(samples, 0.02, scenario.law.tracked_axes());
     ContactFigures {
         checks: count("contact_checks"),
         lift_off_samples: count("contact_lost_samples"),
         lift_off_episodes: count("contact_lost_episodes"),
         slip_samples: count("slip_samples"),
         slip_episodes: count("slip_episodes"),
-        min_normal_force_n: samples
-            .iter()
-            .map(|s| s.contact_force.normal)
-            .fold(f64::INFINITY, f64::min),
-        max_required_friction: samples
-            .iter()
-            .filter(|s| s.contact_force.normal > 0.0)
-            .map(|s| s.contact_force.required_friction())
-            .fold(0.0, f64::max),
-        saturated_time_s: samples
-            .iter()
-            .filter(|s| {
-                tracked_norm(&s.unallocated, primary) > 1e-6 * (1.0 + s.generalized_force.norm())
-            })
-            .count() as f64
-            * dt,
+        min_normal_force_n: summary.map_or(f64::NAN, |s| s.min_normal_force),
+        max_required_friction: summary.map_or(f64::NAN, |s| s.max_required_friction),
+        saturated_time_s: saturated_time(samples, scenario.primary_axes(), 1e-6),
         psi_final_rad: samples.last().map_or(0.0, |s| s.psi),
         psi_max_abs_rad: samples.iter().map(|s| s.psi.abs()).fold(0.0, f64::max),
     }
