@@ -39,9 +39,20 @@ pub struct BenchOptions {
     pub main_only: bool,
 }
 
-/// The pinning and priority plans compared (as deployment overrides of `deploy/sim.toml`).
-pub const PLANS: [(&str, &[&str]); 3] = [
+/// The pinning and priority plans compared (as deployment overrides of
+/// `deploy/sim.toml`; the first is the deployment itself, measured in the
+/// main comparison).
+pub const PLANS: [(&str, &[&str]); 5] = [
     ("chain-on-core-1-fifo", &[]),
+    (
+        "chain-descending-fifo",
+        &[
+            "processes.estimator.priority=82",
+            "processes.controller.priority=81",
+            "processes.allocator.priority=80",
+        ],
+    ),
+    ("plant-on-chain-core", &["processes.plant.core=1"]),
     (
         "spread-fifo",
         &[
@@ -93,11 +104,24 @@ pub struct Row {
     pub cycles: u64,
     /// CPU time per process (% of one core).
     pub cpu_percent: Vec<(String, f64)>,
+    /// Each hop's wake latency, publish to woken (µs): IMU → estimator,
+    /// estimate → controller, wrench → allocator.
+    pub hops: Vec<(String, Percentiles)>,
 }
 
 impl Row {
     fn cpu_total(&self) -> f64 {
         self.cpu_percent.iter().map(|c| c.1).sum()
+    }
+
+    /// CPU of the chain's processes (the set's estimator, controller,
+    /// allocator, terrain-map).
+    fn chain_cpu(&self) -> f64 {
+        self.cpu_percent
+            .iter()
+            .filter(|c| rollo::launcher::report::CHAIN.contains(&c.0.as_str()))
+            .map(|c| c.1)
+            .sum()
     }
 }
 
@@ -222,6 +246,71 @@ fn probe_row(dep: &Deployment, o: &BenchOptions, load: &str, out: &Path, rate: u
             "probe".into(),
             100.0 * p.cpu_time_us as f64 / p.wall_time_us.max(1) as f64,
         )],
+        hops: Vec::new(),
+    })
+}
+
+fn wake_chain_row(
+    dep: &Deployment,
+    o: &BenchOptions,
+    load: &str,
+    out: &Path,
+    rate: u64,
+    flavour: &str,
+) -> Result<Row> {
+    let (run, path) = run_config(dep, &o.scenario, o.duration, out)?;
+    let children: Vec<(String, Vec<String>)> = crate::wake_chain::STAGES
+        .iter()
+        .rev() // receivers first
+        .map(|s| {
+            (
+                format!("wake-{flavour}-{s}"),
+                vec![
+                    "wake-stage".into(),
+                    s.to_string(),
+                    "--events".into(),
+                    flavour.into(),
+                    "--run".into(),
+                    path.display().to_string(),
+                ],
+            )
+        })
+        .collect();
+    let source = format!("wake-{flavour}-plant");
+    let (r, s) = launch(out, &children, run.duration_s, Some(&source), None);
+    r?;
+    s?;
+    let res: Vec<ServiceResult> = crate::wake_chain::STAGES
+        .iter()
+        .map(|s| ServiceResult::read(out, &format!("wake-{flavour}-{s}")))
+        .collect::<Result<_>>()?;
+    let e2e = res[3].latency("end_to_end");
+    e2e.write_hgrm(&out.join("end_to_end.hgrm"))?;
+    let hops: Vec<(String, Percentiles)> = ["imu", "estimate", "wrench"]
+        .iter()
+        .zip(&res[1..])
+        .map(|(h, r)| (h.to_string(), r.latency("wake").summary()))
+        .collect();
+    Ok(Row {
+        what: format!("wake chain ({flavour} events)"),
+        load: load.into(),
+        rate_hz: rate,
+        wake: res[1].latency("wake").summary(),
+        cycle: Some(res[0].latency("notify").summary()),
+        terrain_query: None,
+        end_to_end: Some(e2e.summary()),
+        deadline_misses: 0,
+        cycles: res[3].counters.get("samples").copied().unwrap_or(0),
+        cpu_percent: res
+            .iter()
+            .map(|r| {
+                (
+                    r.name.clone(),
+                    100.0 * r.cpu_time_us as f64 / r.wall_time_us.max(1) as f64,
+                )
+            })
+            .collect(),
+        hops,
     })
 }
 
@@ -289,6 +378,7 @@ fn socket_row(
                 )
             })
             .collect(),
+        hops: Vec::new(),
     })
 }
 
@@ -315,6 +405,13 @@ fn set_row(
             other => ctl.latency(other),
         }
     };
+    let est = ServiceResult::read(out, "estimator").unwrap_or_default();
+    let alloc = ServiceResult::read(out, "allocator").unwrap_or_default();
+    let hops = vec![
+        ("imu".to_string(), est.latency("imu_hop").summary()),
+        ("estimate".to_string(), r.latency_us.wake),
+        ("wrench".to_string(), alloc.latency("wrench_hop").summary()),
+    ];
     let hists = [
         read("wake"),
         read("cycle"),
@@ -337,6 +434,7 @@ fn set_row(
                 .iter()
                 .map(|p| (p.name.clone(), p.cpu_percent_of_one_core))
                 .collect(),
+            hops,
         },
         hists,
     ))
@@ -347,6 +445,7 @@ fn rate_overrides(rate: u64) -> Vec<String> {
     vec![
         format!("period_us={period}"),
         format!("controller.phase_us={}", period / 4),
+        format!("controller.estimate_deadline_us={}", period / 2),
         format!(
             "controller.terrain_deadline_us={}",
             (period * 3 / 10).max(20)
@@ -363,9 +462,9 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
     let compare_runs = if o.main_only {
         0.0
     } else {
-        (2 * (PLANS.len() - 1) + RATES.len()) as f64
+        (2 * (PLANS.len() - 1) + 2 * RATES.len()) as f64
     };
-    let mut progress = Progress::new(6.0 * o.duration + compare_runs * o.compare_duration);
+    let mut progress = Progress::new(14.0 * o.duration + compare_runs * o.compare_duration);
     let mut rows = Vec::new();
     let mut curves: Vec<(String, Vec<(String, Latency)>)> = Vec::new();
     for load in ["idle", "loaded"] {
@@ -389,29 +488,83 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
                 rate,
             )
         })?;
+        let (sem, _) = progress.run(
+            &format!("{load}: the set, semaphore events"),
+            o.duration,
+            || {
+                set_row(
+                    "rollo set, semaphore events",
+                    &["events=\"semaphore\"".to_string()],
+                    o,
+                    load,
+                    &base.join("set-semaphore"),
+                    o.duration,
+                    rate,
+                )
+            },
+        )?;
+        let (timer, timer_h) =
+            progress.run(&format!("{load}: the set, phase-timed"), o.duration, || {
+                set_row(
+                    "rollo set, phase-timed (trigger = timer)",
+                    &["controller.trigger=\"timer\"".to_string()],
+                    o,
+                    load,
+                    &base.join("set-timer"),
+                    o.duration,
+                    rate,
+                )
+            })?;
         let sock = progress.run(&format!("{load}: socket pipeline"), o.duration, || {
             socket_row(&dep, o, load, &base.join("sockets"), rate)
         })?;
+        let mut chains = Vec::new();
+        for flavour in crate::wake_chain::FLAVOURS {
+            chains.push(progress.run(
+                &format!("{load}: wake chain, {flavour} events"),
+                o.duration,
+                || {
+                    wake_chain_row(
+                        &dep,
+                        o,
+                        load,
+                        &base.join(format!("wake-{flavour}")),
+                        rate,
+                        flavour,
+                    )
+                },
+            )?);
+        }
         let [wake, cycle, terrain, e2e] = h;
         let probe_wake = ServiceResult::read(&base.join("probe"), "probe")?.latency("wake");
         let sock_ctl = ServiceResult::read(&base.join("sockets"), "uds-controller")?;
         let sock_alloc = ServiceResult::read(&base.join("sockets"), "uds-allocator")?;
-        curves.push((
-            load.into(),
-            vec![
-                ("probe wake-up".into(), probe_wake),
-                ("set wake-up".into(), wake),
-                ("set cycle".into(), cycle),
-                ("set terrain in cycle".into(), terrain),
-                ("set end to end".into(), e2e),
-                ("sockets cycle".into(), sock_ctl.latency("cycle")),
-                (
-                    "sockets end to end".into(),
-                    sock_alloc.latency("end_to_end"),
-                ),
-            ],
-        ));
-        rows.extend([probe, set, sock]);
+        let mut series = vec![
+            ("probe wake-up".into(), probe_wake),
+            ("set estimate hop".into(), wake),
+            ("set cycle".into(), cycle),
+            ("set terrain in cycle".into(), terrain),
+            ("set end to end".into(), e2e),
+            ("phase-timed end to end".into(), timer_h[3].clone()),
+            ("sockets cycle".into(), sock_ctl.latency("cycle")),
+            (
+                "sockets end to end".into(),
+                sock_alloc.latency("end_to_end"),
+            ),
+        ];
+        for flavour in crate::wake_chain::FLAVOURS {
+            let r = ServiceResult::read(
+                &base.join(format!("wake-{flavour}")),
+                &format!("wake-{flavour}-allocator"),
+            )?;
+            series.push((
+                format!("wake chain ({flavour}) end to end"),
+                r.latency("end_to_end"),
+            ));
+        }
+        curves.push((load.into(), series));
+        rows.extend([probe, set, sem, timer, sock]);
+        rows.extend(chains);
     }
     if !o.main_only {
         for (name, set) in PLANS.iter().skip(1) {
@@ -439,6 +592,18 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
             }
         }
         for r in RATES {
+            let mut dep_r = dep.clone();
+            dep_r.period_us = 1_000_000 / r;
+            dep_r.controller.phase_us = dep_r.period_us / 4;
+            let mut o_r = o.clone();
+            o_r.duration = o.compare_duration;
+            let out = o.out.join("rates").join(format!("{r}hz-probe"));
+            let mut probe =
+                progress.run(&format!("rate {r} Hz, probe"), o.compare_duration, || {
+                    probe_row(&dep_r, &o_r, "idle", &out, r)
+                })?;
+            probe.what = format!("rate sweep {r} Hz, bare probe");
+            rows.push(probe);
             let out = o.out.join("rates").join(format!("{r}hz"));
             let (row, _) =
                 progress.run(&format!("rate {r} Hz, idle"), o.compare_duration, || {
@@ -522,6 +687,68 @@ pub fn format_table(rows: &[Row], period_us: u64) -> String {
             r.cpu_total()
         );
     }
+    s += "\neach hop's wake-up, publish → woken (µs): p50 / p99 / p99.9; chain CPU (% of a core)\n";
+    for r in rows.iter().filter(|r| !r.hops.is_empty()) {
+        let hops: Vec<String> = r
+            .hops
+            .iter()
+            .map(|(h, p)| format!("{h} {:.1} / {:.1} / {:.1}", p.p50_us, p.p99_us, p.p999_us))
+            .collect();
+        s += &format!(
+            "  {:<42} {:<6} {} | chain cpu {:.2}\n",
+            r.what,
+            r.load,
+            hops.join(", "),
+            r.chain_cpu()
+        );
+    }
+    s += "\nratios and targets (same run):\n";
+    for load in ["idle", "loaded"] {
+        let find = |w: &str| {
+            rows.iter()
+                .find(|r| r.load == load && r.what == w && r.rate_hz == 1_000_000 / period_us)
+        };
+        let (Some(set), Some(timer), Some(probe)) = (
+            find("rollo set (iceoryx2)"),
+            find("rollo set, phase-timed (trigger = timer)"),
+            find("bare timer probe"),
+        ) else {
+            continue;
+        };
+        let (Some(e), Some(t), Some(c)) = (&set.end_to_end, &timer.end_to_end, &set.cycle) else {
+            continue;
+        };
+        let verdict = |ok: bool| if ok { "met" } else { "missed" };
+        s += &format!(
+            "  {load}: end to end p50 {:.1} µs (target ≤ 40: {}), p99 {:.1} µs (target ≤ 250: {}); phase-timed / sensor-synchronous p50 = {:.2} (target ≥ 5: {}), p99 = {:.2}\n",
+            e.p50_us,
+            verdict(e.p50_us <= 40.0),
+            e.p99_us,
+            verdict(e.p99_us <= 250.0),
+            t.p50_us / e.p50_us.max(1e-9),
+            verdict(t.p50_us / e.p50_us.max(1e-9) >= 5.0),
+            t.p99_us / e.p99_us.max(1e-9),
+        );
+        s += &format!(
+            "  {load}: cycle p99 {:.1} µs (target ≤ 20: {}); chain CPU {:.2} % of a core (target ≤ 8: {}); misses {} vs the probe's {} ({})\n",
+            c.p99_us,
+            verdict(c.p99_us <= 20.0),
+            set.chain_cpu(),
+            verdict(set.chain_cpu() <= 8.0),
+            set.deadline_misses,
+            probe.deadline_misses,
+            verdict(set.deadline_misses <= probe.deadline_misses),
+        );
+        if let Some(sem) = find("rollo set, semaphore events")
+            && let Some(se) = &sem.end_to_end
+        {
+            s += &format!(
+                "  {load}: semaphore events / socket events end to end p50 = {:.2}, p99 = {:.2} (< 1: semaphores ahead)\n",
+                se.p50_us / e.p50_us.max(1e-9),
+                se.p99_us / e.p99_us.max(1e-9)
+            );
+        }
+    }
     s += "\nratios (same run):\n";
     for load in ["idle", "loaded"] {
         let find = |w: &str| {
@@ -558,18 +785,27 @@ pub fn format_table(rows: &[Row], period_us: u64) -> String {
             );
         }
     }
+    // A rate is sustained when the set misses no more deadlines than the
+    // bare probe at that rate, in the same run.
     let sustained: Vec<u64> = rows
         .iter()
-        .filter(|r| r.what.starts_with("rate sweep") && r.deadline_misses == 0)
+        .filter(|r| r.what == format!("rate sweep {} Hz", r.rate_hz))
+        .filter(|r| {
+            rows.iter()
+                .find(|p| p.what == format!("rate sweep {} Hz, bare probe", r.rate_hz))
+                .is_some_and(|p| r.deadline_misses <= p.deadline_misses)
+        })
         .map(|r| r.rate_hz)
         .collect();
     if rows.iter().any(|r| r.what.starts_with("rate sweep")) {
         s += &match sustained.iter().max() {
-            Some(r) => format!("  highest rate with no deadline miss: {r} Hz\n"),
+            Some(r) => {
+                format!("  highest rate whose misses are no more than the bare probe's: {r} Hz\n")
+            }
             None => {
                 let fewest = rows
                     .iter()
-                    .filter(|r| r.what.starts_with("rate sweep"))
+                    .filter(|r| r.what.starts_with("rate sweep") && !r.what.ends_with("probe"))
                     .min_by(|a, b| {
                         let fa = a.deadline_misses as f64 / a.cycles.max(1) as f64;
                         let fb = b.deadline_misses as f64 / b.cycles.max(1) as f64;
@@ -583,7 +819,7 @@ pub fn format_table(rows: &[Row], period_us: u64) -> String {
                     })
                     .unwrap_or_default();
                 format!(
-                    "  no rate ran without a deadline miss (the bare probe misses too); fewest misses: {fewest}\n"
+                    "  no rate ran with no more misses than the bare probe; fewest misses: {fewest}\n"
                 )
             }
         };

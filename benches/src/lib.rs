@@ -8,6 +8,7 @@
 pub mod bench;
 pub mod reference;
 pub mod soak;
+pub mod wake_chain;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -55,6 +56,18 @@ pub enum Command {
         /// The socket folder.
         #[arg(long)]
         dir: PathBuf,
+    },
+    /// One stage of the wake-up chain probe (the benchmark's reference).
+    #[command(hide = true)]
+    WakeStage {
+        /// plant, estimator, controller or allocator.
+        name: String,
+        /// socket or semaphore.
+        #[arg(long)]
+        events: String,
+        /// The run file.
+        #[arg(long)]
+        run: PathBuf,
     },
     /// The bare timer probe (the benchmark's reference).
     #[command(hide = true)]
@@ -157,6 +170,11 @@ pub fn run(command: Command) -> Result<()> {
             rollo_runtime::lifecycle::install_signal_handlers();
             let cfg = rollo_runtime::config::RunConfig::load(&run)?;
             reference::run_stage(&name, &cfg, &dir)
+        }
+        Command::WakeStage { name, events, run } => {
+            rollo_runtime::lifecycle::install_signal_handlers();
+            let cfg = rollo_runtime::config::RunConfig::load(&run)?;
+            wake_chain::run_stage(&name, &events, &cfg)
         }
         Command::ReferenceProbe { run } => {
             rollo_runtime::lifecycle::install_signal_handlers();

@@ -182,23 +182,26 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
             r.count("estimates", seq);
         }
         "controller" => {
-            sock.set_nonblocking(true)?;
+            // Sensor-synchronous, as the set's default: a blocking receive
+            // of each estimate, with the estimate allowance as its timeout.
             let cc = &cfg.deployment.controller;
-            let mut clock = FixedRate::new(epoch, period, cc.phase_us * 1000, 0);
+            sock.set_read_timeout(Some(Duration::from_nanos(
+                period + cc.estimate_deadline_us * 1000,
+            )))?;
             let (mut wake, mut cycle) = (Latency::new(), Latency::new());
-            let mut latest: Option<StateEstimate> = None;
             let (mut cycles, mut misses, mut seq) = (0u64, 0u64, 0u64);
             let mut integral = Vector3::zeros();
-            while let Some(tick) = clock.wait() {
-                wake.record_ns(tick.lateness_ns());
-                misses += tick.skipped;
-                while let Ok(n) = sock.recv(&mut buf) {
-                    if n > 0 && buf[0] == ESTIMATE {
-                        latest = decode::<StateEstimate>(&buf[1..n]).or(latest);
-                    }
+            let _ = epoch;
+            while !terminating() {
+                let Ok(n) = sock.recv(&mut buf) else { continue };
+                let woke = now_ns();
+                if n == 0 || buf[0] != ESTIMATE {
+                    continue;
                 }
+                let latest = decode::<StateEstimate>(&buf[1..n]);
                 cycles += 1;
                 if let Some(e) = latest {
+                    wake.record_ns(woke.saturating_sub(e.header.publish_ns));
                     let c = Vector2::new(e.contact[0], e.contact[1]);
                     let jet = scenario.terrain.jet(c.x, c.y)?;
                     if let Ok(geom) = ContactGeometry::new(
@@ -220,13 +223,14 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
                         seq += 1;
                         let w = rollo_controller::wrench_request(&o, &e, seq, now_ns(), 0);
                         encode(WRENCH, &w, &mut out);
+                        let published = now_ns();
                         send(&sock, dir, "allocator", &out);
+                        cycle.record_ns(published - woke);
+                        // The plant takes the command at its next tick.
+                        if published > e.header.origin_ns + period {
+                            misses += 1;
+                        }
                     }
-                }
-                let published = now_ns();
-                cycle.record_ns(published - tick.woke_ns);
-                if published > tick.deadline_ns - cc.phase_us * 1000 + period {
-                    misses += 1;
                 }
             }
             r.count("cycles", cycles);

@@ -623,15 +623,31 @@ fn with_no_estimate_the_sensor_synchronous_controller_holds_on_its_watchdog() {
     // deadline: with no estimator at all every cycle is a deadline hold,
     // the allocator answers each with its safe output, and the set stops
     // cleanly (the watchdog wait is a poll with a deadline, not a spin).
+    holds_on_its_watchdog("socket", "fw");
+}
+
+#[test]
+fn with_semaphore_events_the_watchdog_holds_and_the_set_stops_cleanly() {
+    // The same with `events = "semaphore"`: the deadline is a per-thread
+    // timer whose signal interrupts sem_wait, and termination ends every
+    // semaphore wait (the set stops within the launcher's grace, results
+    // written).
+    holds_on_its_watchdog("semaphore", "fs");
+}
+
+fn holds_on_its_watchdog(events: &str, tag: &str) {
     let _l = lock();
     let dir = tempfile::tempdir().unwrap();
-    let p = format!("fw{}", std::process::id());
+    let p = format!("{tag}{}", std::process::id());
+    let kind = format!("events=\"{events}\"");
     ok(&rollo(&[
         "up",
         "--duration",
         "1",
         "--without",
         "estimator",
+        "--set",
+        &kind,
         "--prefix",
         &p,
         "--out",

@@ -74,12 +74,13 @@ fn shm_entries(prefix: &str) -> Vec<String> {
     out
 }
 
-fn lockstep_matches_sim(scenario: &str) {
+fn lockstep_matches_sim(scenario: &str, events: &str) {
     let _cores = shared();
     let dir = tempfile::tempdir().unwrap();
     let set_out = dir.path().join("set");
     let sim_out = dir.path().join("sim");
-    let p = prefix(&scenario.replace('-', ""));
+    let p = prefix(&format!("{}{events}", scenario.replace('-', "")));
+    let kind = format!("events=\"{events}\"");
     ok(&rollo(&[
         "up",
         "--lockstep",
@@ -92,6 +93,8 @@ fn lockstep_matches_sim(scenario: &str) {
         &p,
         "--set",
         "plant.fix_rate_hz=1000",
+        "--set",
+        &kind,
         "--out",
         set_out.to_str().unwrap(),
     ]));
@@ -124,13 +127,20 @@ fn lockstep_matches_sim(scenario: &str) {
 /// complementary estimator, so the estimate is the true state to rounding).
 #[test]
 fn lockstep_reproduces_the_single_process_simulation_trajectory() {
-    lockstep_matches_sim("paper-trajectory");
+    lockstep_matches_sim("paper-trajectory", "socket");
+}
+
+/// (a) with `events = "semaphore"`: the chain woken by semaphores runs the
+/// same computations in the same order — bit-equal to the simulation too.
+#[test]
+fn lockstep_with_semaphore_events_reproduces_the_simulation() {
+    lockstep_matches_sim("paper-trajectory", "semaphore");
 }
 
 /// (a), the angular-velocity scenario.
 #[test]
 fn lockstep_reproduces_the_single_process_simulation_angular_velocity() {
-    lockstep_matches_sim("paper-angular-velocity");
+    lockstep_matches_sim("paper-angular-velocity", "socket");
 }
 
 /// With MODEL.md's thrust limits the process set's allocator and the

@@ -26,7 +26,7 @@ use rollo_runtime::config::RunConfig;
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
-use rollo_runtime::ipc::{SetNode, wait_event};
+use rollo_runtime::ipc::{SetNode, wait_chain_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
 
@@ -133,7 +133,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("allocator"));
     let node = SetNode::new(&cfg.prefix, "allocator")?;
     let wrench_sub = node.subscriber::<WrenchRequest>(topics::WRENCH)?;
-    let wrench_listener = node.listener(topics::WRENCH)?;
+    let wrench_listener = node.chain_listener(topics::WRENCH, cfg.deployment.events)?;
     let rotor_pub = node.publisher::<RotorCommand>(topics::ROTORS)?;
     let rotor_notify = node.notifier(topics::ROTORS)?;
     let diag_pub = node.publisher::<Diagnostics>(topics::DIAGNOSTICS)?;
@@ -152,15 +152,20 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let (mut safe_outputs, mut commands) = (0u64, 0u64);
     let mut end_to_end = Latency::new();
     let mut compute = Latency::new();
+    let (mut hop, mut stage) = (Latency::new(), Latency::new());
     let mut last_request_ns = 0u64;
     let mut safe_since_stale = false;
     while !terminating() {
-        let timeout = if cfg.lockstep {
-            Duration::from_millis(100)
+        // Woken by the wrench request's event. The staleness watchdog is an
+        // absolute deadline armed only while the safe output for this gap
+        // has not been given: a set without requests does not wake.
+        let deadline = if cfg.lockstep || last_request_ns == 0 || safe_since_stale {
+            u64::MAX
         } else {
-            stale
+            last_request_ns + stale.as_nanos() as u64
         };
-        wait_event(&wrench_listener, timeout);
+        wait_chain_until(&wrench_listener, deadline);
+        let woke = now_ns();
         let mut newest = None;
         while let Some(s) = wrench_sub.receive().context("receiving wrench request")? {
             let w = *s;
@@ -171,6 +176,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         let now = now_ns();
         let mut cmd = match newest {
             Some(w) => {
+                // Publish → woken: the wrench hop's wake latency.
+                hop.record_ns(woke.saturating_sub(w.header.publish_ns));
                 last_request_ns = now;
                 safe_since_stale = false;
                 let t0 = now_ns();
@@ -214,12 +221,17 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         inject
             .send(&rotor_pub, cmd)
             .context("publishing rotor command")?;
+        let published = now_ns();
+        if wseq != 0 {
+            // Woken to published: the allocator's stage.
+            stage.record_ns(published - woke);
+        }
         rotor_notify.notify().context("notifying rotor command")?;
         commands += 1;
         // End to end is from a fresh sensor sample to its rotor command: a
         // hold (stale or missing estimate) or the safe output is not one.
         if wseq != 0 && flags & rotor_flags::SAFE_OUTPUT == 0 {
-            end_to_end.record_ns(now_ns().saturating_sub(origin));
+            end_to_end.record_ns(published.saturating_sub(origin));
         }
         if commands.is_multiple_of(100) {
             let s = end_to_end.summary();
@@ -263,6 +275,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.count("safe_outputs", safe_outputs);
     r.histogram("end_to_end", &end_to_end);
     r.histogram("allocation_compute", &compute);
+    r.histogram("wrench_hop", &hop);
+    r.histogram("stage", &stage);
     r.histogram("allocation_iterations", &iterations);
     r.count("saturated_commands", saturated);
     r.write(&cfg.out_dir, started)

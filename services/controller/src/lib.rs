@@ -23,8 +23,6 @@
 //! included), in-cycle terrain time, terrain turnaround (query sent → answer
 //! published by the server), deadline misses (publish after the plant's next tick).
 
-use std::time::Duration;
-
 use anyhow::{Context, Result};
 use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3, Vector6};
 use rollo_control::{Admission, EstimatorLock, Hold, HoldCounts, Integrator, TerrainChoice};
@@ -44,7 +42,7 @@ use rollo_runtime::config::{ControllerTrigger, RunConfig, TerrainQueryMode};
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
-use rollo_runtime::ipc::{Notify, Pub, SetNode, wait_event, wait_event_until};
+use rollo_runtime::ipc::{ChainNotify, Pub, SetNode, wait_chain_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
 use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
@@ -64,7 +62,7 @@ struct Counts {
 
 struct Ports {
     wrench: Pub<WrenchRequest>,
-    wrench_notify: Notify,
+    wrench_notify: ChainNotify,
     reference: Pub<ControlReference>,
     diagnostics: Pub<Diagnostics>,
     rotors: rollo_runtime::ipc::Sub<RotorCommand>,
@@ -133,7 +131,6 @@ impl Controller<'_> {
     fn hold(&mut self, ports: &Ports, e: Option<&StateEstimate>) -> Result<()> {
         self.seq += 1;
         let now = now_ns();
-        self.last_publish_ns = now;
         let mut w = WrenchRequest {
             header: Header::new(self.seq, now, e.map_or(now, |e| e.header.origin_ns)),
             flags: wrench_flags::HOLD,
@@ -149,6 +146,7 @@ impl Controller<'_> {
         self.inject
             .send(&ports.wrench, w)
             .context("publishing wrench")?;
+        self.last_publish_ns = now_ns();
         ports.wrench_notify.notify().context("notifying wrench")?;
         Ok(())
     }
@@ -223,8 +221,10 @@ impl Controller<'_> {
                 wrench_request(&out, &e, self.seq, now_ns(), flags),
             )
             .context("publishing wrench")?;
-        ports.wrench_notify.notify().context("notifying wrench")?;
+        // The cycle ends when the request is published, before the notify:
+        // a higher-priority allocator on this core runs inside it.
         self.last_publish_ns = now_ns();
+        ports.wrench_notify.notify().context("notifying wrench")?;
         self.lock.controlled(self.counts.cycles);
         self.record(&e, &out, &geom);
         // Off the critical path from here.
@@ -393,10 +393,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("controller"));
     let node = SetNode::new(&cfg.prefix, "controller")?;
     let est_sub = node.subscriber::<StateEstimate>(topics::ESTIMATE)?;
-    let est_listener = node.listener(topics::ESTIMATE)?;
+    let est_listener = node.chain_listener(topics::ESTIMATE, cfg.deployment.events)?;
     let ports = Ports {
         wrench: node.publisher::<WrenchRequest>(topics::WRENCH)?,
-        wrench_notify: node.notifier(topics::WRENCH)?,
+        wrench_notify: node.chain_notifier(topics::WRENCH, cfg.deployment.events)?,
         reference: node.publisher::<ControlReference>(topics::REFERENCE)?,
         diagnostics: node.publisher::<Diagnostics>(topics::DIAGNOSTICS)?,
         rotors: node.subscriber::<RotorCommand>(topics::ROTORS)?,
@@ -465,7 +465,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut latest: Option<StateEstimate> = None;
     if cfg.lockstep {
         while !terminating() {
-            wait_event(&est_listener, Duration::from_millis(100));
+            wait_chain_until(&est_listener, u64::MAX);
             while let Some(s) = est_sub.receive().context("receiving estimate")? {
                 let e = *s;
                 let woke = now_ns();
@@ -492,7 +492,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         let mut deadline = epoch + period + allowance;
         while !terminating() {
             if now_ns() < deadline {
-                wait_event_until(&est_listener, deadline);
+                wait_chain_until(&est_listener, deadline);
             }
             let woke = now_ns();
             let mut fresh = None;

@@ -6,8 +6,6 @@
 //! one [`StateEstimate`] per IMU sample. This crate only turns messages into
 //! the filter's calls and back.
 
-use std::time::Duration;
-
 use anyhow::{Context, Result};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rollo_estimation::{
@@ -22,7 +20,7 @@ use rollo_runtime::config::{EstimatorFilter, EstimatorTerrain};
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
-use rollo_runtime::ipc::{SetNode, wait_event};
+use rollo_runtime::ipc::{SetNode, wait_chain_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
@@ -183,9 +181,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let node = SetNode::new(&cfg.prefix, "estimator")?;
     let imu_sub = node.subscriber::<ImuSample>(topics::IMU)?;
     let fix_sub = node.subscriber::<PositionFix>(topics::POSITION)?;
-    let imu_listener = node.listener(topics::IMU)?;
+    let imu_listener = node.chain_listener(topics::IMU, cfg.deployment.events)?;
     let est_pub = node.publisher::<StateEstimate>(topics::ESTIMATE)?;
-    let est_notify = node.notifier(topics::ESTIMATE)?;
+    let est_notify = node.chain_notifier(topics::ESTIMATE, cfg.deployment.events)?;
     let diag_pub = node.publisher::<rollo_interfaces::Diagnostics>(topics::DIAGNOSTICS)?;
     let ec = &cfg.deployment.estimator;
     let jets = match ec.terrain {
@@ -233,14 +231,22 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut last_failure: Option<String> = None;
     let mut fixes: Vec<PositionFix> = Vec::with_capacity(8);
     let mut compute = Latency::new();
+    let (mut hop, mut stage) = (Latency::new(), Latency::new());
     // The estimates at the plant's record times (every 10 ms), for the report.
     let mut rows: Vec<PoseRow> = Vec::with_capacity(cfg.steps() as usize / 10 + 2);
     while !terminating() {
-        if !wait_event(&imu_listener, Duration::from_millis(100)) {
-            // timeouts and signals: look again (samples may also be there without an event)
-        }
+        // Woken by the IMU sample's event (or termination), once.
+        wait_chain_until(&imu_listener, u64::MAX);
+        let woke = now_ns();
+        let mut first = true;
         while let Some(s) = imu_sub.receive().context("receiving IMU sample")? {
             let imu = *s;
+            if first {
+                // Publish → woken: the IMU hop's wake latency (the first
+                // sample of the wake-up; later ones waited in the buffer).
+                hop.record_ns(woke.saturating_sub(imu.header.publish_ns));
+                first = false;
+            }
             // The fix of a sample is published before it: drain the fixes
             // per sample, or a burst would outrun them.
             while let Some(f) = fix_sub.receive().context("receiving position fix")? {
@@ -299,8 +305,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             inject
                 .send(&est_pub, message)
                 .context("publishing estimate")?;
+            let published = now_ns();
+            compute.record_ns(published - t0);
+            stage.record_ns(published - woke);
             est_notify.notify().context("notifying estimate")?;
-            compute.record_ns(now_ns() - t0);
             if seq.is_multiple_of(100) {
                 let s = compute.summary();
                 diag_pub
@@ -351,6 +359,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.count("update_failures", failures);
     r.count("invalid_estimates_published", invalid_published);
     r.histogram("update_compute", &compute);
+    r.histogram("imu_hop", &hop);
+    r.histogram("stage", &stage);
     if let Filter::Eskf(f) = &mut filter {
         let c = f.counts();
         r.count("fixes_fused", c.fixes_fused);

@@ -31,7 +31,7 @@ use rollo_runtime::config::RunConfig;
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
-use rollo_runtime::ipc::{Notify, Pub, SetNode, wait_event};
+use rollo_runtime::ipc::{ChainNotify, Pub, SetNode, wait_event_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
@@ -153,7 +153,7 @@ impl PlantProcess<'_> {
         imu: &Pub<ImuSample>,
         fix: &Pub<PositionFix>,
         truth: &Pub<TrueState>,
-        notify: &Notify,
+        notify: &ChainNotify,
         done: bool,
     ) -> Result<()> {
         let x = self.robot.sense()?;
@@ -241,7 +241,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let imu_pub = node.publisher::<ImuSample>(topics::IMU)?;
     let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
     let truth_pub = node.publisher::<TrueState>(topics::TRUTH)?;
-    let imu_notify = node.notifier(topics::IMU)?;
+    let imu_notify = node.chain_notifier(topics::IMU, cfg.deployment.events)?;
     let rotor_sub = node.subscriber::<RotorCommand>(topics::ROTORS)?;
     let rotor_listener = node.listener(topics::ROTORS)?;
     let diag_pub = node.publisher::<rollo_interfaces::Diagnostics>(topics::DIAGNOSTICS)?;
@@ -351,7 +351,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     ));
                     break 'outer;
                 }
-                if !wait_event(&rotor_listener, Duration::from_millis(100)) {
+                if !wait_event_until(&rotor_listener, now_ns() + 100_000_000) {
                     // Nothing yet: a consumer may have joined late; give it
                     // the current sample and wake it.
                     rollo_runtime::ipc::deliver_history(&fix_pub);

@@ -18,7 +18,7 @@ use rollo_interfaces::{
     RotorCommand, StateEstimate, TerrainAnswer, TerrainQuery, WrenchRequest, terrain_status, topics,
 };
 use rollo_runtime::clock::now_ns;
-use rollo_runtime::ipc::{SetNode, wait_event};
+use rollo_runtime::ipc::{SetNode, wait_event_until};
 
 use crate::recording::{Recording, replay_run_file};
 
@@ -66,7 +66,8 @@ fn serve(
     let _ = ready.send(());
     let (mut known, mut unknown) = (0, 0);
     while !stop.load(Ordering::Relaxed) {
-        wait_event(&requests, Duration::from_millis(50));
+        // A thread stopped by a flag: it looks again every 50 ms (a tool, not the set).
+        wait_event_until(&requests, now_ns() + 50_000_000);
         let mut any = false;
         while let Some(req) = server.receive().context("receiving a terrain query")? {
             let q = *req.payload();
@@ -185,7 +186,7 @@ pub fn check_controller(file: &Path, prefix: &str, dir: &Path) -> Result<Control
                             e.header.sequence
                         );
                     }
-                    wait_event(&wrench_events, Duration::from_millis(100));
+                    wait_event_until(&wrench_events, deadline);
                 };
                 let bytes = to_cdr(&w).context("encoding")?;
                 let k = out.replayed;

@@ -9,8 +9,6 @@
 //! carry the fit's height uncertainty and say `NO_DATA` where the cloud had
 //! too few points.
 
-use std::time::Duration;
-
 use anyhow::{Context, Result};
 use rollo_cloud::spline::SplineMap;
 use rollo_interfaces::{Header, TerrainAnswer, TerrainQuery, terrain_status, topics};
@@ -117,7 +115,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut refused = rollo_interfaces::validate::Rejections::default();
     let mut compute = Latency::new();
     while !terminating() {
-        wait_event(&requests, Duration::from_millis(100));
+        wait_event(&requests);
         let mut any = false;
         while let Some(req) = server.receive().context("receiving terrain query")? {
             let t0 = now_ns();

@@ -345,6 +345,10 @@ impl Default for TerrainMapConfig {
 pub struct Deployment {
     /// Control period (µs).
     pub period_us: u64,
+    /// How the chain's events wake their listeners: `socket` (iceoryx2's
+    /// default) or `semaphore` (cheaper wake-ups; see
+    /// [`crate::ipc::EventKind`]).
+    pub events: crate::ipc::EventKind,
     /// Per-process pinning and priority, by process name.
     pub processes: BTreeMap<String, RealtimePlan>,
     /// Plant settings.
@@ -369,6 +373,7 @@ impl Default for Deployment {
     fn default() -> Self {
         Self {
             period_us: 1000,
+            events: crate::ipc::EventKind::Socket,
             processes: BTreeMap::new(),
             plant: PlantConfig::default(),
             estimator: EstimatorConfig::default(),

@@ -3,26 +3,92 @@
 //! 1. It sets up its ports, then prints `READY <name> <pid>` on stdout.
 //! 2. The launcher, once every process is ready, writes `START <epoch_ns>` on
 //!    its stdin: the common time origin of the fixed-rate loops.
-//! 3. SIGTERM or SIGINT sets [`TERMINATE`]; every blocking wait of the set
-//!    wakes within its timeout, sees it and returns, and the process writes
-//!    its results and exits 0.
+//! 3. SIGTERM or SIGINT sets [`TERMINATE`] and makes the process's
+//!    termination descriptor ([`termination_fd`], an eventfd) readable;
+//!    every blocking wait of the set polls that descriptor with its own, so
+//!    it wakes at once — without a timeout to look again — and the process
+//!    writes its results and exits 0.
 
 use std::io::{BufRead, Write};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::os::fd::BorrowedFd;
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
 use anyhow::{Context, Result, bail};
 
 /// Set by SIGTERM/SIGINT.
 pub static TERMINATE: AtomicBool = AtomicBool::new(false);
 
+/// The eventfd that becomes readable on termination (-1 before
+/// [`install_signal_handlers`]). Never drained: termination is final, and
+/// every later wait returns at once.
+static TERMINATION_FD: AtomicI32 = AtomicI32::new(-1);
+
 extern "C" fn on_signal(_: libc::c_int) {
-    TERMINATE.store(true, Ordering::Relaxed);
+    request_termination();
+}
+
+/// Sets [`TERMINATE`] and wakes every wait on [`termination_fd`]
+/// (async-signal-safe: an atomic store and a `write(2)`).
+pub fn request_termination() {
+    TERMINATE.store(true, Ordering::SeqCst);
+    let fd = TERMINATION_FD.load(Ordering::SeqCst);
+    if fd >= 0 {
+        let one = 1u64;
+        // SAFETY: writing 8 bytes from a live u64 to an eventfd this process owns.
+        #[allow(unsafe_code)]
+        unsafe {
+            libc::write(fd, (&raw const one).cast(), 8);
+        }
+    }
+    crate::ipc::semaphore::wake_waiter_for_termination();
+}
+
+/// The descriptor that becomes readable once termination is requested, for
+/// a blocking wait to poll with its own (none before
+/// [`install_signal_handlers`]).
+pub fn termination_fd() -> Option<BorrowedFd<'static>> {
+    let fd = TERMINATION_FD.load(Ordering::SeqCst);
+    // SAFETY: the eventfd is created once and never closed: it lives as long as the process.
+    #[allow(unsafe_code)]
+    (fd >= 0).then(|| unsafe { BorrowedFd::borrow_raw(fd) })
+}
+
+/// Blocks until termination is requested (a `poll(2)` on
+/// [`termination_fd`], no periodic wake-up).
+pub fn wait_for_termination() {
+    while !terminating() {
+        let Some(fd) = termination_fd() else {
+            // No descriptor (eventfd refused at start): the signal still
+            // interrupts the sleep.
+            std::thread::sleep(std::time::Duration::from_secs(3600));
+            continue;
+        };
+        let mut fds = [rustix::event::PollFd::new(
+            &fd,
+            rustix::event::PollFlags::IN,
+        )];
+        let _ = rustix::event::poll(&mut fds, None);
+    }
 }
 
 /// Installs the SIGTERM/SIGINT handler (without SA_RESTART, so blocking
-/// calls return EINTR and the loops notice).
+/// calls return EINTR) and creates the termination descriptor.
 pub fn install_signal_handlers() {
-    // SAFETY: sigaction with a handler that only stores to an atomic, which is async-signal-safe.
+    if TERMINATION_FD.load(Ordering::SeqCst) < 0 {
+        // SAFETY: eventfd(2) with constant flags; the descriptor is kept for the process's life.
+        #[allow(unsafe_code)]
+        let fd = unsafe { libc::eventfd(0, libc::EFD_CLOEXEC | libc::EFD_NONBLOCK) };
+        if fd >= 0 {
+            TERMINATION_FD.store(fd, Ordering::SeqCst);
+        } else {
+            eprintln!(
+                "eventfd refused ({}): waits will not wake on termination",
+                std::io::Error::last_os_error()
+            );
+        }
+    }
+    // SAFETY: sigaction with a handler that only stores to an atomic and
+    // writes to an eventfd, both async-signal-safe.
     #[allow(unsafe_code)]
     unsafe {
         let mut sa: libc::sigaction = std::mem::zeroed();
@@ -113,7 +179,7 @@ pub fn follow_launcher() {
         eprintln!("PR_SET_PDEATHSIG refused: {e}");
     }
     if launcher_gone() {
-        TERMINATE.store(true, Ordering::Relaxed);
+        request_termination();
     }
 }
 

@@ -12,8 +12,6 @@
 //! one the server computes for that point, which keeps a lockstep run
 //! deterministic.
 
-use std::time::Duration;
-
 use nalgebra::Vector2;
 use rollo_interfaces::validate::{self as contract, Rejections};
 use rollo_interfaces::{Header, TerrainAnswer, TerrainQuery, terrain_status, topics};
@@ -21,7 +19,7 @@ use rollo_model::terrain::{Jet, JetSource, JetUnavailable};
 
 use crate::clock::now_ns;
 use crate::histogram::Latency;
-use crate::ipc::{Client, Listen, Notify, Pending, SetNode, wait_event};
+use crate::ipc::{Client, Listen, Notify, Pending, SetNode, wait_event_until};
 use crate::lifecycle::terminating;
 
 type JetClient = Client<TerrainQuery, TerrainAnswer>;
@@ -233,7 +231,7 @@ impl JetSource for TerrainClient {
                     deadline_us: deadline_ns / 1000,
                 });
             }
-            wait_event(&self.answers, Duration::from_nanos(deadline_ns - waited));
+            wait_event_until(&self.answers, start + deadline_ns);
         }
     }
 }

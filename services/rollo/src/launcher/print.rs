@@ -26,8 +26,12 @@ pub fn print_report(r: &Report) {
             100.0 * p.p99_us / budget
         );
     };
-    row("wake-up lateness", &r.latency_us.wake);
+    row("IMU hop", &r.latency_us.imu_hop);
+    row("estimator stage", &r.latency_us.estimator_stage);
+    row("controller wake-up", &r.latency_us.wake);
     row("cycle", &r.latency_us.cycle);
+    row("wrench hop", &r.latency_us.wrench_hop);
+    row("allocator stage", &r.latency_us.allocator_stage);
     row("terrain in cycle", &r.latency_us.terrain_query);
     row("terrain turnaround", &r.latency_us.terrain_turnaround);
     row("end to end", &r.latency_us.end_to_end);
@@ -110,6 +114,12 @@ pub fn print_report(r: &Report) {
             p.cpu_percent_of_one_core
         );
     }
+    println!(
+        "  cpu: chain ({}) {:.2} % of a core, the whole set {:.2} %",
+        super::report::CHAIN.join(" + "),
+        r.chain_cpu_percent,
+        r.set_cpu_percent
+    );
     if !r.without.is_empty() {
         println!("  left out: {}", r.without.join(", "));
     }

@@ -137,13 +137,28 @@ pub fn estimation_errors(truth: &[PoseRow], estimates: &[PoseRow]) -> Option<Est
     })
 }
 
+/// The processes of the chain, whose CPU the report adds up (the plant
+/// stands in for the robot and is not part of it).
+pub const CHAIN: [&str; 4] = ["estimator", "controller", "allocator", "terrain-map"];
+
 /// The latency histograms of the report (µs).
 #[derive(Debug, Clone, Serialize)]
 pub struct Latencies {
-    /// Controller wake-up lateness.
+    /// The controller's wake-up: with `trigger = "estimate"` the estimate
+    /// hop (estimate published → controller woken), with `trigger =
+    /// "timer"` how late the timer woke it.
     pub wake: Percentiles,
-    /// Controller cycle: wake → wrench published, terrain included.
+    /// IMU hop: sample published by the plant (or IMU driver) → estimator woken.
+    pub imu_hop: Percentiles,
+    /// Estimator stage: woken → estimate published (before its notify).
+    pub estimator_stage: Percentiles,
+    /// Controller cycle: woken → wrench request published (before its
+    /// notify), terrain included.
     pub cycle: Percentiles,
+    /// Wrench hop: request published → allocator woken.
+    pub wrench_hop: Percentiles,
+    /// Allocator stage: woken → rotor command published (before its notify).
+    pub allocator_stage: Percentiles,
     /// Time inside the cycle spent obtaining the terrain jet.
     pub terrain_query: Percentiles,
     /// Terrain query sent → answer published by the server.
@@ -216,6 +231,11 @@ pub struct Report {
     pub recording: Option<RecordingReport>,
     /// The processes.
     pub processes: Vec<ProcessReport>,
+    /// CPU of the chain — estimator, controller, allocator, terrain-map —
+    /// in % of one core over the run.
+    pub chain_cpu_percent: f64,
+    /// CPU of every process of the set (% of one core).
+    pub set_cpu_percent: f64,
     /// Processes left out (`--without`).
     pub without: Vec<String>,
     /// iceoryx2 files of the prefix left after the run (must be 0).
@@ -266,6 +286,11 @@ pub(crate) fn make_report(
     let terrain = hist(ctl, "terrain_query", "terrain_query")?;
     let turnaround = hist(ctl, "terrain_turnaround", "terrain_turnaround")?;
     let e2e = hist(alloc, "end_to_end", "end_to_end")?;
+    let est = get("estimator").unwrap_or(&empty);
+    let imu_hop = hist(est, "imu_hop", "imu_hop")?;
+    let est_stage = hist(est, "stage", "estimator_stage")?;
+    let wrench_hop = hist(alloc, "wrench_hop", "wrench_hop")?;
+    let alloc_stage = hist(alloc, "stage", "allocator_stage")?;
     plot::latency_percentiles(
         &out.join("latency.svg"),
         &format!(
@@ -273,8 +298,12 @@ pub(crate) fn make_report(
             run.scenario_name, run.deployment.period_us
         ),
         &[
-            ("wake-up lateness", &wake),
+            ("IMU hop", &imu_hop),
+            ("estimator stage", &est_stage),
+            ("controller wake-up", &wake),
             ("cycle", &cycle),
+            ("wrench hop", &wrench_hop),
+            ("allocator stage", &alloc_stage),
             ("terrain in cycle", &terrain),
             ("terrain turnaround", &turnaround),
             ("end to end", &e2e),
@@ -340,7 +369,7 @@ pub(crate) fn make_report(
         plot::terrain_with_path(&out.join("terrain.svg"), scenario, &samples)?;
         plot::errors(&out.join("errors.svg"), scenario, &samples)?;
     }
-    let processes = results
+    let processes: Vec<ProcessReport> = results
         .iter()
         .map(|r| ProcessReport {
             name: r.name.clone(),
@@ -372,7 +401,11 @@ pub(crate) fn make_report(
         period_us: run.deployment.period_us,
         latency_us: Latencies {
             wake: wake.summary(),
+            imu_hop: imu_hop.summary(),
+            estimator_stage: est_stage.summary(),
             cycle: cycle.summary(),
+            wrench_hop: wrench_hop.summary(),
+            allocator_stage: alloc_stage.summary(),
             terrain_query: terrain.summary(),
             terrain_turnaround: turnaround.summary(),
             end_to_end: e2e.summary(),
@@ -392,6 +425,12 @@ pub(crate) fn make_report(
             messages: r.counters.get("messages").copied().unwrap_or(0),
             missed: r.counters.get("missed").copied().unwrap_or(0),
         }),
+        chain_cpu_percent: processes
+            .iter()
+            .filter(|p| CHAIN.contains(&p.name.as_str()))
+            .map(|p| p.cpu_percent_of_one_core)
+            .sum(),
+        set_cpu_percent: processes.iter().map(|p| p.cpu_percent_of_one_core).sum(),
         processes,
         without: without.to_vec(),
         leftover_iceoryx2_files: leftovers,

@@ -6,8 +6,6 @@
 //! iceoryx2's own signal handling is disabled: [`crate::lifecycle`] owns
 //! SIGTERM/SIGINT.
 
-use std::time::Duration;
-
 use anyhow::{Context, Result, anyhow};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -15,6 +13,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use rollo_interfaces::service_name;
+
+pub mod semaphore;
 
 /// A received sample of `T`.
 pub type Received<T> = iceoryx2::sample::Sample<Svc, T, ()>;
@@ -72,6 +72,8 @@ pub struct SetNode {
     pub node: Node<Svc>,
     /// The set's prefix.
     pub prefix: String,
+    /// The node of the semaphore-woken events, made on first use.
+    semaphore_node: std::cell::OnceCell<Node<semaphore::SemaphoreService>>,
 }
 
 impl std::fmt::Debug for SetNode {
@@ -114,6 +116,7 @@ impl SetNode {
         Ok(Self {
             node,
             prefix: prefix.to_string(),
+            semaphore_node: std::cell::OnceCell::new(),
         })
     }
 
@@ -215,6 +218,65 @@ impl SetNode {
             .map_err(|e| anyhow!("creating listener on `{topic}`: {e:?}"))
     }
 
+    fn semaphore_event(
+        &self,
+        topic: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<semaphore::SemaphoreService>>
+    {
+        let node = match self.semaphore_node.get() {
+            Some(n) => n,
+            None => {
+                let n = NodeBuilder::new()
+                    .config(&config_for(&self.prefix)?)
+                    .signal_handling_mode(SignalHandlingMode::Disabled)
+                    .create::<semaphore::SemaphoreService>()
+                    .map_err(|e| anyhow!("creating the semaphore-event node: {e:?}"))?;
+                self.semaphore_node.get_or_init(|| n)
+            }
+        };
+        // Its own service name: a socket-event port of the same topic
+        // (another flavour's process, by mistake) never opens it.
+        let name = self.name(&format!("{topic}/semaphore-event"))?;
+        node.service_builder(&name)
+            .event()
+            .max_notifiers(MAX_PUBLISHERS)
+            .max_listeners(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| anyhow!("opening semaphore event service `{topic}`: {e:?}"))
+    }
+
+    /// A notifier of one of the chain's events (IMU sample, estimate,
+    /// wrench request) in the deployment's flavour.
+    pub fn chain_notifier(&self, topic: &str, kind: EventKind) -> Result<ChainNotify> {
+        Ok(match kind {
+            EventKind::Socket => ChainNotify::Socket(self.notifier(topic)?),
+            EventKind::Semaphore => ChainNotify::Semaphore(
+                self.semaphore_event(topic)?
+                    .notifier_builder()
+                    .create()
+                    .map_err(|e| anyhow!("creating notifier on `{topic}`: {e:?}"))?,
+            ),
+        })
+    }
+
+    /// A listener of one of the chain's events in the deployment's flavour,
+    /// for the calling thread (a semaphore listener's deadline timer
+    /// signals this thread).
+    pub fn chain_listener(&self, topic: &str, kind: EventKind) -> Result<ChainListen> {
+        Ok(match kind {
+            EventKind::Socket => ChainListen::Socket(self.listener(topic)?),
+            EventKind::Semaphore => ChainListen::Semaphore {
+                listener: self
+                    .semaphore_event(topic)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| anyhow!("creating listener on `{topic}`: {e:?}"))?,
+                timer: semaphore::WatchdogTimer::for_this_thread()?,
+            },
+        })
+    }
+
     /// The request–response service of `topic`.
     pub fn request_response<Q, A>(
         &self,
@@ -247,21 +309,13 @@ pub fn deliver_history<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(p: &P
     let _ = p.update_connections();
 }
 
-/// Blocks on `listener` until an event or `timeout`; returns whether an
-/// event arrived. Interrupted waits (signals) return `false`.
-pub fn wait_event(listener: &Listener<Svc>, timeout: Duration) -> bool {
-    let mut got = false;
-    match listener.timed_wait(|_| got = true, timeout) {
-        Ok(n) => got || n > 0,
-        Err(_) => false,
-    }
-}
-
-/// Blocks until `listener`'s event fires or the absolute time `until_ns`
-/// (CLOCK_MONOTONIC) passes, whichever is first, then takes the event's
-/// notifications without blocking. Returns true if the event fired. A
-/// watchdog wait: `poll(2)` on the listener's descriptor with a nanosecond
-/// timeout (iceoryx2's own timed wait oversleeps by milliseconds here), no
+/// Blocks until `listener`'s event fires, termination is requested
+/// ([`crate::lifecycle::termination_fd`]) or the absolute time `until_ns`
+/// (CLOCK_MONOTONIC; `u64::MAX`: no deadline) passes, whichever is first,
+/// then takes the event's notifications without blocking. Returns true if
+/// the event fired. One `poll(2)` on the listener's descriptor and the
+/// termination descriptor with a nanosecond timeout (iceoryx2's own timed
+/// wait oversleeps by milliseconds here): a watchdog wait, never a
 /// periodic wake-up.
 pub fn wait_event_until(listener: &Listener<Svc>, until_ns: u64) -> bool {
     use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
@@ -270,17 +324,104 @@ pub fn wait_event_until(listener: &Listener<Svc>, until_ns: u64) -> bool {
     #[allow(unsafe_code)]
     let fd =
         unsafe { std::os::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) };
-    let left = until_ns.saturating_sub(crate::clock::now_ns());
-    let timeout = rustix::time::Timespec {
-        tv_sec: (left / 1_000_000_000) as i64,
-        tv_nsec: (left % 1_000_000_000) as i64,
-    };
-    let mut fds = [PollFd::from_borrowed_fd(fd, PollFlags::IN)];
+    let timeout = (until_ns != u64::MAX).then(|| {
+        let left = until_ns.saturating_sub(crate::clock::now_ns());
+        rustix::time::Timespec {
+            tv_sec: (left / 1_000_000_000) as i64,
+            tv_nsec: (left % 1_000_000_000) as i64,
+        }
+    });
+    let term = crate::lifecycle::termination_fd();
+    let mut fds = [
+        PollFd::from_borrowed_fd(fd, PollFlags::IN),
+        PollFd::from_borrowed_fd(term.unwrap_or(fd), PollFlags::IN),
+    ];
+    let n = if term.is_some() { 2 } else { 1 };
     // An interrupted poll (a signal) counts as a wake-up without an event.
-    let _ = poll(&mut fds, Some(&timeout));
+    let _ = poll(&mut fds[..n], timeout.as_ref());
     let mut got = false;
     let _ = listener.try_wait(|_| got = true);
     got
+}
+
+/// [`wait_event_until`] without a deadline: until the event fires or
+/// termination is requested.
+pub fn wait_event(listener: &Listener<Svc>) -> bool {
+    wait_event_until(listener, u64::MAX)
+}
+
+/// How the chain's events (IMU sample → estimator, estimate → controller,
+/// wrench request → allocator) wake their listener: the deployment's
+/// `events` key. Every other event of the set is a socket.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EventKind {
+    /// iceoryx2's default: a Unix datagram socket per listener, waited in
+    /// `poll(2)` with the termination descriptor and a deadline.
+    #[default]
+    Socket,
+    /// A process-shared semaphore (`sem_post` / `sem_wait`, a futex): a
+    /// cheaper wake-up; a deadline is a per-thread POSIX timer whose signal
+    /// interrupts the wait. Every process of the chain — an external IMU
+    /// driver too — must use the same kind.
+    Semaphore,
+}
+
+/// A notifier of a chain event, of either kind.
+#[derive(Debug)]
+pub enum ChainNotify {
+    /// A socket event.
+    Socket(Notifier<Svc>),
+    /// A semaphore event.
+    Semaphore(Notifier<semaphore::SemaphoreService>),
+}
+
+impl ChainNotify {
+    /// Wakes the event's listeners.
+    pub fn notify(&self) -> Result<()> {
+        match self {
+            Self::Socket(n) => n.notify().map(|_| ()).map_err(|e| anyhow!("{e:?}")),
+            Self::Semaphore(n) => n.notify().map(|_| ()).map_err(|e| anyhow!("{e:?}")),
+        }
+    }
+}
+
+/// A listener of a chain event, of either kind.
+#[derive(Debug)]
+pub enum ChainListen {
+    /// A socket event.
+    Socket(Listener<Svc>),
+    /// A semaphore event and its deadline timer.
+    Semaphore {
+        /// The listener.
+        listener: Listener<semaphore::SemaphoreService>,
+        /// Its deadline timer, signalling the thread that made it.
+        timer: semaphore::WatchdogTimer,
+    },
+}
+
+/// [`wait_event_until`] for a chain event of either kind: until the event
+/// fires, termination is requested or `until_ns` (`u64::MAX`: no
+/// deadline) passes. Returns true if the event fired.
+pub fn wait_chain_until(listener: &ChainListen, until_ns: u64) -> bool {
+    match listener {
+        ChainListen::Socket(l) => wait_event_until(l, until_ns),
+        ChainListen::Semaphore { listener, timer } => {
+            let mut got = false;
+            if crate::lifecycle::terminating() || crate::clock::now_ns() >= until_ns {
+                let _ = listener.try_wait(|_| got = true);
+                return got;
+            }
+            timer.arm(until_ns);
+            // sem_wait returns on a post, or with EINTR on the deadline's
+            // (or termination's) signal.
+            let _ = listener.blocking_wait(|_| got = true);
+            // Not left armed past the wait: its signal would interrupt
+            // another system call.
+            timer.arm(u64::MAX);
+            got
+        }
+    }
 }
 
 /// Removes the resources of dead nodes under `prefix` (iceoryx2's dead-node
