@@ -277,7 +277,9 @@ fn wake_chain_row(
         })
         .collect();
     let source = format!("wake-{flavour}-plant");
-    let (r, s) = launch(out, &children, run.duration_s, Some(&source), None);
+    // The source ends the run after its duration; the launcher's own stop
+    // comes later, so it never races the source's end.
+    let (r, s) = launch(out, &children, run.duration_s + 5.0, Some(&source), None);
     r?;
     s?;
     let res: Vec<ServiceResult> = crate::wake_chain::STAGES

@@ -123,7 +123,7 @@ fn run<S: Service>(stage: &str, flavour: &str, cfg: &RunConfig) -> Result<()> {
             let woke = now_ns();
             while let Some(s) = sub.receive().context("receiving")? {
                 let h = s.header;
-                if h.sequence == STOP {
+                if h.seq == STOP {
                     // Passed on; the launcher stops the stage once the
                     // source has ended.
                     forward(h)?;

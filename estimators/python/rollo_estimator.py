@@ -27,9 +27,9 @@ import iceoryx2 as iox2
 
 
 class Header(ctypes.Structure):
-    """rollo.Header.v1: sequence, publish time, origin sensor time (ns, CLOCK_MONOTONIC)."""
+    """rollo.Header.v1: seq (sequence number), publish time, origin sensor time (ns, CLOCK_MONOTONIC)."""
 
-    _fields_ = [("sequence", ctypes.c_uint64), ("publish_ns", ctypes.c_uint64), ("origin_ns", ctypes.c_uint64)]
+    _fields_ = [("seq", ctypes.c_uint64), ("publish_ns", ctypes.c_uint64), ("origin_ns", ctypes.c_uint64)]
 
 
 def _f64s(n):

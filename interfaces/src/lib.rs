@@ -14,7 +14,7 @@
 //! ```
 //! use rollo_interfaces::{Header, ImuSample, service_name, topics};
 //! let imu = ImuSample { header: Header::new(7, 100, 90), ..ImuSample::default() };
-//! assert_eq!(imu.header.sequence, 7);
+//! assert_eq!(imu.header.seq, 7);
 //! assert_eq!(service_name("rollo", topics::IMU), "rollo/sensors/imu");
 //! ```
 
@@ -28,7 +28,7 @@ message! {
     #[type_name("rollo.Header.v1")]
     pub struct Header {
         /// Publisher's sequence number, +1 per message (count).
-        pub sequence: u64,
+        pub seq: u64,
         /// When this message was published (ns, CLOCK_MONOTONIC).
         pub publish_ns: u64,
         /// When the sensor sample this message derives from was taken (ns,
@@ -40,9 +40,9 @@ message! {
 
 impl Header {
     /// A header.
-    pub fn new(sequence: u64, publish_ns: u64, origin_ns: u64) -> Self {
+    pub fn new(seq: u64, publish_ns: u64, origin_ns: u64) -> Self {
         Self {
-            sequence,
+            seq,
             publish_ns,
             origin_ns,
         }

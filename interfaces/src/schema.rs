@@ -237,14 +237,46 @@ mod tests {
     use super::*;
     use crate::*;
 
-    /// Every message's bytes are its CDR encoding, and its IDL names every field.
+    /// The reserved words of OMG IDL 4.2 (§7.2.4, Table 7-6). IDL
+    /// identifiers collide with them case-insensitively, so a field named
+    /// `sequence` (or `Sequence`) is a syntax error to Foxglove's parser.
+    const IDL_KEYWORDS: &[&str] = &[
+        "abstract", "any", "alias", "attribute", "bitfield", "bitmask", "bitset", "boolean",
+        "case", "char", "component", "connector", "const", "consumes", "context", "custom",
+        "default", "double", "exception", "emits", "enum", "eventtype", "factory", "false",
+        "finder", "fixed", "float", "getraises", "getter", "home", "import", "in", "inout",
+        "interface", "local", "long", "manages", "map", "mirrorport", "module", "multiple",
+        "native", "object", "octet", "oneway", "out", "primarykey", "private", "port",
+        "porttype", "provides", "public", "publishes", "raises", "readonly", "setraises",
+        "setter", "sequence", "short", "string", "struct", "supports", "switch", "true",
+        "truncatable", "typedef", "typeid", "typename", "typeprefix", "unsigned", "union",
+        "uses", "valuebase", "valuetype", "void", "wchar", "wstring", "int8", "uint8", "int16",
+        "int32", "int64", "uint16", "uint32", "uint64",
+    ];
+
+    /// Every message's bytes are its CDR encoding, its IDL names every
+    /// field, and no name (field or struct) is an IDL keyword in any case.
     #[test]
     fn every_message_is_cdr_and_has_a_schema() {
         fn check<T: Message>() {
             assert!(layout_is_cdr::<T>(), "{} is not laid out as CDR", T::NAME);
             let idl = idl::<T>();
+            let reserved = |n: &str| IDL_KEYWORDS.contains(&n.to_ascii_lowercase().as_str());
+            assert!(!reserved(T::NAME), "{} is an IDL keyword", T::NAME);
             for f in T::fields() {
                 assert!(idl.contains(&format!(" {}", f.name)), "{}: {idl}", T::NAME);
+                assert!(
+                    !reserved(f.name),
+                    "{}.{} is an OMG IDL keyword: Foxglove cannot parse the schema",
+                    T::NAME,
+                    f.name
+                );
+                assert!(
+                    !f.name.starts_with('_') && f.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'),
+                    "{}.{} is not an IDL identifier",
+                    T::NAME,
+                    f.name
+                );
             }
         }
         check::<Header>();

@@ -47,7 +47,7 @@ pub fn allocate(
     let safe = Vector6::repeat(rotors.thrust_min);
     let mut cmd = RotorCommand {
         sample_time_s: w.sample_time_s,
-        wrench_sequence: w.header.sequence,
+        wrench_sequence: w.header.seq,
         thrust: safe.into(),
         predicted_normal_force: f64::NAN,
         predicted_tangential_force: f64::NAN,
@@ -169,7 +169,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         let mut newest = None;
         while let Some(s) = wrench_sub.receive().context("receiving wrench request")? {
             let w = *s;
-            if inbox.admit(origin(&s), w.header.sequence, check(&w, now_ns())) {
+            if inbox.admit(origin(&s), w.header.seq, check(&w, now_ns())) {
                 newest = Some(w);
             }
         }
@@ -213,7 +213,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             saturated += 1;
         }
         seq += 1;
-        cmd.header.sequence = seq;
+        cmd.header.seq = seq;
         cmd.header.publish_ns = now_ns();
         let origin = cmd.header.origin_ns;
         let wseq = cmd.wrench_sequence;

@@ -138,7 +138,7 @@ impl Controller<'_> {
         };
         if let Some(e) = e {
             w.sample_time_s = e.sample_time_s;
-            w.estimate_sequence = e.header.sequence;
+            w.estimate_sequence = e.header.seq;
             w.orientation = e.orientation;
         } else {
             w.orientation = [1.0, 0.0, 0.0, 0.0];
@@ -157,7 +157,7 @@ impl Controller<'_> {
         while let Some(s) = ports.rotors.receive().context("receiving rotor command")? {
             let r = *s;
             let check = contract::rotor(&r, -limits::THRUST_N, limits::THRUST_N, now_ns());
-            if self.rotor_inbox.admit(origin(&s), r.header.sequence, check) {
+            if self.rotor_inbox.admit(origin(&s), r.header.seq, check) {
                 self.integral
                     .set_saturated(r.flags & rotor_flags::SATURATED != 0);
             }
@@ -367,7 +367,7 @@ pub fn wrench_request(
     WrenchRequest {
         header: Header::new(sequence, publish_ns, e.header.origin_ns),
         sample_time_s: e.sample_time_s,
-        estimate_sequence: e.header.sequence,
+        estimate_sequence: e.header.seq,
         coordinates: match out.coords {
             Coordinates::AngularVelocity => coordinates::ANGULAR_VELOCITY,
             Coordinates::ContactPoint => coordinates::CONTACT_POINT,
@@ -470,7 +470,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 let e = *s;
                 let woke = now_ns();
                 let check = contract::estimate(&e, woke);
-                if !ctl.est_inbox.admit(origin(&s), e.header.sequence, check) {
+                if !ctl.est_inbox.admit(origin(&s), e.header.seq, check) {
                     continue;
                 }
                 if !ctl.lock.accept(e.estimator_id, woke, ctl.counts.cycles) {
@@ -499,7 +499,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             while let Some(s) = est_sub.receive().context("receiving estimate")? {
                 let e = *s;
                 let check = contract::estimate(&e, woke);
-                if !ctl.est_inbox.admit(origin(&s), e.header.sequence, check) {
+                if !ctl.est_inbox.admit(origin(&s), e.header.seq, check) {
                     continue;
                 }
                 if ctl.lock.accept(e.estimator_id, woke, ctl.counts.cycles) {
@@ -555,7 +555,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             while let Some(s) = est_sub.receive().context("receiving estimate")? {
                 let e = *s;
                 let check = contract::estimate(&e, now_ns());
-                if !ctl.est_inbox.admit(origin(&s), e.header.sequence, check) {
+                if !ctl.est_inbox.admit(origin(&s), e.header.seq, check) {
                     continue;
                 }
                 if ctl

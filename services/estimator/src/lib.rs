@@ -251,7 +251,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             // per sample, or a burst would outrun them.
             while let Some(f) = fix_sub.receive().context("receiving position fix")? {
                 let fx = *f;
-                if !fix_inbox.admit(origin(&f), fx.header.sequence, contract::fix(&fx, now_ns())) {
+                if !fix_inbox.admit(origin(&f), fx.header.seq, contract::fix(&fx, now_ns())) {
                     continue;
                 }
                 if fixes.len() == fixes.capacity() {
@@ -275,7 +275,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 est_notify.notify().context("notifying estimate")?;
                 Ok(())
             };
-            if !imu_inbox.admit(origin(&s), imu.header.sequence, contract::imu(&imu, t0)) {
+            if !imu_inbox.admit(origin(&s), imu.header.seq, contract::imu(&imu, t0)) {
                 answer_invalid(estimate_flags::SAMPLE_REFUSED)?;
                 continue;
             }

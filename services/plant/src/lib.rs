@@ -111,7 +111,7 @@ impl PlantProcess<'_> {
         while let Some(s) = sub.receive().context("receiving rotor command")? {
             let c = *s;
             let check = contract::rotor(&c, lo, hi, now_ns());
-            if self.rotor_inbox.admit(origin(&s), c.header.sequence, check) {
+            if self.rotor_inbox.admit(origin(&s), c.header.seq, check) {
                 self.watchdog.fed(now_ns());
                 newest = Some(c);
             }

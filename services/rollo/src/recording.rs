@@ -102,11 +102,11 @@ impl<T: Message + ZeroCopySend + std::fmt::Debug> Tap for TypedTap<T> {
             let data = to_cdr(&m).context("a message not laid out as CDR")?;
             let h = header_of(&data).context("a message without a header")?;
             if let Some(&prev) = self.last.get(&publisher)
-                && h.sequence > prev + 1
+                && h.seq > prev + 1
             {
-                self.missed += h.sequence - prev - 1;
+                self.missed += h.seq - prev - 1;
             }
-            self.last.insert(publisher, h.sequence);
+            self.last.insert(publisher, h.seq);
             self.received += 1;
             self.seq = self.seq.wrapping_add(1);
             w.write_to_known_channel(

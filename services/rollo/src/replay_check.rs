@@ -86,7 +86,7 @@ fn serve(
                     }
                 }
             };
-            a.query_sequence = q.header.sequence;
+            a.query_sequence = q.header.seq;
             a.header.origin_ns = q.header.origin_ns;
             a.header.publish_ns = now_ns();
             req.send_copy(a).context("answering")?;
@@ -183,7 +183,7 @@ pub fn check_controller(file: &Path, prefix: &str, dir: &Path) -> Result<Control
                     if now_ns() > deadline {
                         bail!(
                             "the controller published no wrench for estimate {}",
-                            e.header.sequence
+                            e.header.seq
                         );
                     }
                     wait_event_until(&wrench_events, deadline);

@@ -26,7 +26,7 @@ use rollo_runtime::results::ServiceResult;
 pub fn answer<T: Terrain>(terrain: &T, q: &TerrainQuery, margin: f64, seq: u64) -> TerrainAnswer {
     let mut a = TerrainAnswer {
         header: Header::new(seq, 0, q.header.origin_ns),
-        query_sequence: q.header.sequence,
+        query_sequence: q.header.seq,
         x: q.x,
         y: q.y,
         ..TerrainAnswer::default()

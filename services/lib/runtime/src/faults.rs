@@ -262,7 +262,7 @@ impl Injector {
             p.send_copy(msg).context("publishing")?;
             return Ok(());
         }
-        msg.header_mut().sequence += self.seq_offset;
+        msg.header_mut().seq += self.seq_offset;
         let now = now_ns();
         match self.take(now) {
             None => {}
@@ -271,7 +271,7 @@ impl Injector {
             }
             Some(FaultKind::Gap) => {
                 self.seq_offset += 1;
-                msg.header_mut().sequence += 1;
+                msg.header_mut().seq += 1;
             }
             Some(FaultKind::Future) => {
                 let h = msg.header_mut();
