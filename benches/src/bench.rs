@@ -43,7 +43,7 @@ pub struct BenchOptions {
 /// `deploy/sim.toml`; the first is the deployment itself, measured in the
 /// main comparison).
 pub const PLANS: [(&str, &[&str]); 5] = [
-    ("chain-on-core-1-fifo", &[]),
+    ("chain-and-plant-on-core-1-fifo", &[]),
     (
         "chain-descending-fifo",
         &[
@@ -52,7 +52,7 @@ pub const PLANS: [(&str, &[&str]); 5] = [
             "processes.allocator.priority=80",
         ],
     ),
-    ("plant-on-chain-core", &["processes.plant.core=1"]),
+    ("plant-on-core-0", &["processes.plant.core=0"]),
     (
         "spread-fifo",
         &[
@@ -623,6 +623,11 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
         }
     }
     progress.bar.finish_and_clear();
+    // The references' iceoryx2 domain (probe, sockets, wake chains): the
+    // node counter every node of a domain shares outlives its nodes.
+    for f in rollo_runtime::ipc::leftover_files(&format!("rollobench{}", std::process::id())) {
+        let _ = std::fs::remove_file(f);
+    }
     for (load, series) in &curves {
         let refs: Vec<(&str, &Latency)> = series.iter().map(|(n, l)| (n.as_str(), l)).collect();
         rollo::plot::latency_percentiles(

@@ -312,7 +312,7 @@ fn real_time_run_reports_everything_and_leaves_nothing() {
     assert!(!pids.contains(&(std::process::id() as u64)));
     // Each process is on the deployment's core, or says why not.
     let plan: std::collections::BTreeMap<&str, u64> = [
-        ("plant", 0),
+        ("plant", 1),
         ("estimator", 1),
         ("controller", 1),
         ("allocator", 1),
