@@ -101,6 +101,176 @@ fn a_recording_opens_replays_bit_for_bit_and_plots() {
     }
 }
 
+/// A lockstep recording opens with the libraries Foxglove itself reads
+/// files with (`tests/foxglove/read_mcap.mjs`: @mcap/core's indexed and
+/// stream readers, @foxglove/omgidl-parser, @foxglove/omgidl-serialization):
+/// every schema parses, every message of every channel decodes, the counts
+/// match the recorder's, the decoded true states, estimates and rotor
+/// commands are exactly what rollo's own decoder reads from the same bytes,
+/// and the true states and estimates are the run's `truth.csv` and
+/// `estimates.csv` rows exactly (the times to 1e-9 s: the files count
+/// them in 10 ms records, the messages in steps).
+#[test]
+fn a_recording_opens_in_foxglove_s_own_readers() {
+    // One at a time from here: installing the packages is a load too.
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let Some(npm) = common::node::foxglove_packages() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("run.mcap");
+    let out = dir.path().join("up");
+    let p = prefix("fox");
+    ok(&rollo(&[
+        "up",
+        "--lockstep",
+        "--duration",
+        "3",
+        "--prefix",
+        &p,
+        "--record",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["recording"]["missed"], 0, "{}", report["recording"]);
+    let o = Command::new("node")
+        .arg(npm.join("read_mcap.mjs"))
+        .arg(&file)
+        .output()
+        .expect("running node");
+    assert!(
+        o.status.success(),
+        "Foxglove's readers refused the recording:\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let read: serde_json::Value = serde_json::from_slice(&o.stdout).expect("the script's JSON");
+    let topics = read["topics"].as_object().unwrap();
+    assert_eq!(topics.len(), 9, "{:?}", topics.keys());
+    let mut total = 0;
+    for (topic, t) in topics {
+        assert_eq!(t["schema_encoding"], "omgidl", "{topic}");
+        assert_eq!(t["message_encoding"], "cdr", "{topic}");
+        assert!(t["messages"].as_u64().unwrap() > 0, "{topic}: no messages");
+        assert_eq!(t["decoded"], t["messages"], "{topic}: not all decoded");
+        total += t["messages"].as_u64().unwrap();
+    }
+    assert_eq!(report["recording"]["messages"], total);
+    assert_eq!(read["summary_message_count"], total);
+    assert_eq!(read["stream_reader_messages"], total);
+    assert_eq!(read["stream_reader_done"], true);
+
+    // Decoded values against the run's own files, bit for bit.
+    let csv = |name: &str| -> Vec<Vec<f64>> {
+        std::fs::read_to_string(out.join(name))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect()
+    };
+    for (topic, file) in [
+        ("truth/state", "truth.csv"),
+        ("state/estimate", "estimates.csv"),
+    ] {
+        let decoded: Vec<Vec<f64>> = read["values"][topic]
+            .as_array()
+            .unwrap_or_else(|| panic!("no {topic} values"))
+            .iter()
+            .map(|r| {
+                r.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect()
+            })
+            .collect();
+        let rows = csv(file);
+        assert!(rows.len() > 250, "{file}: {} rows", rows.len());
+        for row in &rows {
+            let m = decoded
+                .iter()
+                .find(|m| (m[0] - row[0]).abs() < 1e-9)
+                .unwrap_or_else(|| panic!("{topic}: no message at t = {}", row[0]));
+            assert_eq!(
+                m[1..],
+                row[1..],
+                "{topic} at t = {}: Foxglove decoded {m:?}, {file} has {row:?}",
+                row[0]
+            );
+        }
+    }
+    // Exactly what rollo's own decoder reads from the same bytes (JSON
+    // carries shortest round-trip decimals; only a zero's sign is lost).
+    let buf = std::fs::read(&file).unwrap();
+    let flat = |t: f64, parts: &[&[f64]]| -> Vec<f64> {
+        std::iter::once(t)
+            .chain(parts.iter().flat_map(|p| p.iter().copied()))
+            .collect()
+    };
+    for topic in ["truth/state", "state/estimate"] {
+        let ours: Vec<Vec<f64>> = mcap::MessageStream::new(&buf)
+            .unwrap()
+            .map(|m| m.unwrap())
+            .filter(|m| m.channel.topic.ends_with(&format!("/{topic}")))
+            .map(|m| {
+                if topic == "truth/state" {
+                    let s: rollo_interfaces::TrueState =
+                        rollo_interfaces::schema::from_cdr(&m.data).unwrap();
+                    flat(
+                        s.sample_time_s,
+                        &[&s.centre, &s.orientation, &s.omega, &s.contact_velocity],
+                    )
+                } else {
+                    let s: rollo_interfaces::StateEstimate =
+                        rollo_interfaces::schema::from_cdr(&m.data).unwrap();
+                    flat(
+                        s.sample_time_s,
+                        &[&s.centre, &s.orientation, &s.omega, &s.contact_velocity],
+                    )
+                }
+            })
+            .collect();
+        let theirs: Vec<Vec<f64>> = read["values"][topic]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                r.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect()
+            })
+            .collect();
+        assert_eq!(theirs, ours, "{topic}");
+    }
+    let ours: Vec<(f64, [f64; 6])> = mcap::MessageStream::new(&buf)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with("/actuators/rotors"))
+        .map(|m| {
+            let c: rollo_interfaces::RotorCommand =
+                rollo_interfaces::schema::from_cdr(&m.data).expect("a rotor command");
+            (c.header.seq as f64, c.thrust)
+        })
+        .collect();
+    let theirs = read["values"]["actuators/rotors"].as_array().unwrap();
+    assert_eq!(theirs.len(), ours.len());
+    for (t, (seq, thrust)) in theirs.iter().zip(&ours) {
+        let t: Vec<f64> = t
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(t[0], *seq);
+        assert_eq!(t[1..], thrust[..]);
+    }
+}
+
 /// `rollo top` shows a running set's services with their publishers and
 /// rates; `rollo echo` prints its estimates as they come.
 #[test]

@@ -113,6 +113,7 @@ pub fn up(a: UpArgs) -> Result<()> {
         params_file: a.scenario.params_file,
         set,
         record: a.record.map(std::path::absolute).transpose()?,
+        foxglove: a.foxglove,
         quiet: false,
         kill: a
             .kill
@@ -143,6 +144,22 @@ pub fn service(a: &ServiceArgs) -> Result<()> {
         // run_service printed the error with the process's name.
         std::process::exit(1)
     }
+}
+
+/// `rollo foxglove`.
+pub fn foxglove(a: &crate::FoxgloveArgs) -> Result<()> {
+    let run = RunConfig::load(&a.run)?;
+    install_signal_handlers();
+    rollo_runtime::lifecycle::follow_launcher();
+    crate::live::serve(
+        &run,
+        &crate::live::LiveOptions {
+            listen: a.listen.clone(),
+            raw_rate_hz: a.rate,
+            scene_rate_hz: a.scene_rate,
+            ..crate::live::LiveOptions::default()
+        },
+    )
 }
 
 /// `rollo record`.

@@ -9,6 +9,7 @@
 pub mod commands;
 pub mod inspect;
 pub mod launcher;
+pub mod live;
 pub mod plot;
 pub mod recording;
 pub mod replay_check;
@@ -41,6 +42,8 @@ pub enum Command {
     Service(ServiceArgs),
     /// Record a running set's services to an MCAP file (until Ctrl-C or --duration).
     Record(RecordArgs),
+    /// Serve a running set live to Foxglove (`rollo up --foxglove` starts it).
+    Foxglove(FoxgloveArgs),
     /// Republish a recording's services on a prefix, or check a controller against it.
     Replay(ReplayArgs),
     /// The services of a running set, live: ports, rates, ages, latencies.
@@ -130,6 +133,13 @@ pub struct UpArgs {
     /// Record every service of the set to this MCAP file.
     #[arg(long, value_name = "FILE.mcap")]
     pub record: Option<PathBuf>,
+    /// Serve the set live to Foxglove on a WebSocket server at ADDR
+    /// (default 127.0.0.1:8765, Foxglove's own): every service with its
+    /// schema, the 3D scene, errors and latencies (a process of its own,
+    /// off the chain's core; port 0 picks a free port, written to
+    /// `foxglove.addr` in the run folder).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = live::DEFAULT_ADDR)]
+    pub foxglove: Option<String>,
     /// `kill -9` a process of the set at a time after the start, e.g.
     /// `--kill controller@2.5` (repeatable; real time): the launcher
     /// detects the death, restarts it by the deployment's `[supervisor]`
@@ -171,6 +181,23 @@ pub struct RecordArgs {
     /// Stop after this many seconds.
     #[arg(long)]
     pub duration: Option<f64>,
+}
+
+/// Arguments of `rollo foxglove`.
+#[derive(Debug, Args)]
+pub struct FoxgloveArgs {
+    /// The run file of the set (prefix, scenario, deployment).
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Address to listen on.
+    #[arg(long, default_value = live::DEFAULT_ADDR)]
+    pub listen: String,
+    /// Most messages per second per service channel.
+    #[arg(long, default_value_t = 100.0)]
+    pub rate: f64,
+    /// Scene updates per second.
+    #[arg(long, default_value_t = 20.0)]
+    pub scene_rate: f64,
 }
 
 /// Arguments of `rollo replay`.
@@ -279,6 +306,7 @@ pub fn run(command: Option<Command>) -> Result<()> {
         Some(Command::Up(a)) => c::up(a),
         Some(Command::Service(a)) => c::service(&a),
         Some(Command::Record(a)) => c::record(&a),
+        Some(Command::Foxglove(a)) => c::foxglove(&a),
         Some(Command::Replay(a)) => c::replay(a),
         Some(Command::Top(a)) => c::top(&a),
         Some(Command::Echo(a)) => c::echo(&a),

@@ -232,6 +232,159 @@ pub fn errors(path: &Path, scenario: &Scenario, samples: &[Sample]) -> Result<()
     Ok(())
 }
 
+/// The scene the live view sends (`rollo_scene::Scene`) as a picture: the
+/// terrain mesh (wireframe, coloured by height), the reference (blue) and
+/// actual (red) paths, the sphere as three great circles of its body frame
+/// (so its orientation shows), the contact point and the arrows.
+pub fn scene_svg(
+    path: &Path,
+    title: &str,
+    scene: &rollo_scene::Scene,
+    bounds: rollo_scene::Bounds,
+) -> Result<()> {
+    use nalgebra::Vector3;
+    let e = err(path);
+    let rgb = |c: rollo_scene::Rgba| {
+        RGBColor(
+            (c.0[0] * 255.0) as u8,
+            (c.0[1] * 255.0) as u8,
+            (c.0[2] * 255.0) as u8,
+        )
+    };
+    let mut zs: Vec<f64> = scene
+        .terrain
+        .iter()
+        .flat_map(|m| m.vertices.iter().map(|v| v[2]))
+        .chain(scene.balls.iter().map(|b| b.centre[2] + b.radius))
+        .chain(scene.arrows.iter().flat_map(|a| [a.from[2], a.to[2]]))
+        .collect();
+    zs.retain(|z| z.is_finite());
+    let (z0, z1) = zs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &z| {
+            (a.min(z), b.max(z))
+        });
+    let (z0, z1) = if z1 - z0 < 1e-6 {
+        (z0 - 0.5, z0 + 0.5)
+    } else {
+        (z0, z1)
+    };
+    let root = SVGBackend::new(path, (1000, 760)).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let root = root.titled(title, ("sans-serif", 20)).map_err(&e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .margin(20)
+        .build_cartesian_3d(bounds.x[0]..bounds.x[1], z0..z1, bounds.y[0]..bounds.y[1])
+        .map_err(&e)?;
+    chart.with_projection(|mut p| {
+        p.pitch = 0.55;
+        p.yaw = 0.75;
+        p.scale = 0.9;
+        p.into_matrix()
+    });
+    chart
+        .configure_axes()
+        .light_grid_style(BLACK.mix(0.05))
+        .max_light_lines(3)
+        .x_formatter(&|v| format!("x {v:.1}"))
+        .z_formatter(&|v| format!("y {v:.1}"))
+        .draw()
+        .map_err(&e)?;
+    // World (x, y, z up) to the chart's (x, height, y).
+    let at = |p: [f64; 3]| (p[0], p[2], p[1]);
+    if let Some(m) = &scene.terrain
+        && let Some(n) = m.grid
+    {
+        // The grid's rows and columns: a light picture of the same mesh.
+        let wire = RGBColor(110, 140, 110).mix(0.45);
+        for k in 0..n {
+            let row: Vec<_> = (0..n).map(|i| at(m.vertices[k * n + i])).collect();
+            let col: Vec<_> = (0..n).map(|j| at(m.vertices[j * n + k])).collect();
+            chart
+                .draw_series([PathElement::new(row, wire), PathElement::new(col, wire)])
+                .map_err(&e)?;
+        }
+    } else if let Some(m) = &scene.terrain {
+        for t in &m.triangles {
+            let c = m.colors[t[0] as usize];
+            let pts: Vec<_> = t
+                .iter()
+                .chain(std::iter::once(&t[0]))
+                .map(|&i| at(m.vertices[i as usize]))
+                .collect();
+            chart
+                .draw_series(std::iter::once(PathElement::new(pts, rgb(c).mix(0.35))))
+                .map_err(&e)?;
+        }
+    }
+    for l in &scene.lines {
+        chart
+            .draw_series(LineSeries::new(
+                l.points.iter().map(|&p| at(p)),
+                rgb(l.color).stroke_width(3),
+            ))
+            .map_err(&e)?;
+    }
+    for b in &scene.balls {
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            b.orientation[0],
+            b.orientation[1],
+            b.orientation[2],
+            b.orientation[3],
+        ));
+        let c = Vector3::from(b.centre);
+        // Three great circles: the body's yz, zx and xy planes.
+        for (u, v) in [(1, 2), (2, 0), (0, 1)] {
+            let pts: Vec<_> = (0..=48)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / 48.0;
+                    let local = Vector3::ith(u, a.cos()) + Vector3::ith(v, a.sin());
+                    let p = c + q * local * b.radius;
+                    at([p.x, p.y, p.z])
+                })
+                .collect();
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    pts,
+                    rgb(b.color).stroke_width(2),
+                )))
+                .map_err(&e)?;
+        }
+    }
+    for a in &scene.arrows {
+        chart
+            .draw_series(std::iter::once(PathElement::new(
+                vec![at(a.from), at(a.to)],
+                rgb(a.color).stroke_width(3),
+            )))
+            .map_err(&e)?;
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                at(a.to),
+                3,
+                rgb(a.color).filled(),
+            )))
+            .map_err(&e)?;
+    }
+    root.present().map_err(&e)?;
+    Ok(())
+}
+
+/// The label of the percentile axis at x = 1/(1 − p), as people write
+/// percentiles: `50%`, `99%`, `99.9%`, `99.99%` — as many decimals as the
+/// nines need, never a floating-point tail (`99.99900000000001%`).
+pub fn percentile_label(x: f64) -> String {
+    let p = 100.0 * (1.0 - 1.0 / x);
+    let decimals = (x.log10() - 1e-9).ceil().max(2.0) as usize - 2;
+    let s = format!("{p:.decimals$}");
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    format!("{s}%")
+}
+
 /// latency.svg: latency against percentile, the HdrHistogram convention:
 /// x is 1/(1 − p) on a log scale (labelled as percentiles), y is µs on a log
 /// scale, with the period drawn as the budget line.
@@ -270,14 +423,7 @@ pub fn latency_percentiles(
         .configure_mesh()
         .x_desc("percentile")
         .y_desc("latency (µs)")
-        .x_label_formatter(&|x| {
-            let p = 100.0 * (1.0 - 1.0 / x);
-            if p < 99.0 {
-                format!("{p:.0}%")
-            } else {
-                format!("{p}%")
-            }
-        })
+        .x_label_formatter(&|x| percentile_label(*x))
         .draw()
         .map_err(&e)?;
     let colours = [
@@ -315,4 +461,28 @@ pub fn latency_percentiles(
         .map_err(&e)?;
     root.present().map_err(&e)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::percentile_label;
+
+    #[test]
+    fn percentiles_are_labelled_as_people_write_them() {
+        for (x, label) in [
+            (1.0, "0%"),
+            (2.0, "50%"),
+            (10.0, "90%"),
+            (20.0, "95%"),
+            (100.0, "99%"),
+            (200.0, "99.5%"),
+            (1000.0, "99.9%"),
+            (2000.0, "99.95%"),
+            (1e4, "99.99%"),
+            (1e5, "99.999%"),
+            (1e6, "99.9999%"),
+        ] {
+            assert_eq!(percentile_label(x), label, "x = {x}");
+        }
+    }
 }

@@ -4,6 +4,7 @@
 
 use std::process::{Command, Output};
 
+pub mod node;
 pub mod python;
 
 /// The rollo binary built from this workspace.

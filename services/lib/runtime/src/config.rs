@@ -411,9 +411,9 @@ impl Deployment {
             );
         }
         for name in self.processes.keys() {
-            if !PROCESSES.contains(&name.as_str()) && name != "recorder" {
+            if !PROCESSES.contains(&name.as_str()) && name != "recorder" && name != "foxglove" {
                 bail!(
-                    "key `processes.{name}`: no such process (known: {}, recorder)",
+                    "key `processes.{name}`: no such process (known: {}, recorder, foxglove)",
                     PROCESSES.join(", ")
                 );
             }

@@ -107,6 +107,23 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         );
         names.push("recorder");
     }
+    if let Some(addr) = &opts.foxglove {
+        // Before the set, like the recorder: subscribed before anything is published.
+        children.insert(
+            0,
+            (
+                "foxglove".into(),
+                vec![
+                    "foxglove".into(),
+                    "--run".into(),
+                    run_path.display().to_string(),
+                    "--listen".into(),
+                    addr.clone(),
+                ],
+            ),
+        );
+        names.push("foxglove");
+    }
     let done_when = (opts.lockstep && names.contains(&"plant")).then_some("plant");
     // In lockstep there is no supervision node: make the node counter
     // owner-only before the processes open the domain all the same.

@@ -35,6 +35,8 @@ pub struct UpOptions {
     pub set: Vec<String>,
     /// Record every service to this MCAP file.
     pub record: Option<PathBuf>,
+    /// Serve the set live to Foxglove at this address.
+    pub foxglove: Option<String>,
     /// Print less.
     pub quiet: bool,
     /// `kill -9` of process `name` at `t` s after the start (real time).
@@ -53,6 +55,7 @@ impl UpOptions {
             config: None,
             without: vec![],
             record: None,
+            foxglove: None,
             out: None,
             prefix: None,
             params: vec![],

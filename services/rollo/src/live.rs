@@ -1,0 +1,659 @@
+//! `rollo foxglove`: the set live in Foxglove, off the critical chain.
+//!
+//! A process of its own (`rollo up --foxglove [ADDR]`), under the normal
+//! scheduler at nice 10 on the plant's core like the recorder. It takes
+//! what the services hold every 10 ms (subscribers with 256-sample
+//! buffers: the chain never waits on it) and serves, on a Foxglove
+//! WebSocket server (the Foxglove SDK, `foxglove` crate, no TLS, no
+//! compression):
+//!
+//! - every service of the set as a channel `/{topic}` with its OMG IDL
+//!   schema and CDR messages — the bytes of the recordings — at most
+//!   `raw_rate_hz` per channel (the newest sample each time; the rest are
+//!   counted as `decimated`);
+//! - `/scene`: a `foxglove.SceneUpdate` at `scene_rate_hz` — the terrain as
+//!   a mesh (the terrain the set serves, analytic or fitted map) and the
+//!   reference path once a second, the sphere with its body axes, the
+//!   contact point, the actual path, the contact force and the rotor thrusts
+//!   as arrows every time ([`rollo_scene`]);
+//! - `/errors` and `/latency` (JSON): the tracking error against the
+//!   reference and each process's latency percentiles, for Plot panels.
+//!
+//! Nothing flows the other way: the server advertises no client-publish,
+//! parameter or service capability, and its subscribers only read. A slow
+//! client's queue drops its oldest messages (the SDK's backlog); samples the
+//! live view could not take in time are counted as `missed` (sequence gaps).
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use anyhow::{Context, Result, anyhow};
+use foxglove::messages::{
+    ArrowPrimitive, Color, LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate,
+    SpherePrimitive, TriangleListPrimitive, Vector3 as FVector3, line_primitive,
+};
+use foxglove::{
+    Channel, ChannelBuilder, Context as FoxContext, RawChannel, Schema, WebSocketServer,
+};
+use iceoryx2::prelude::ZeroCopySend;
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use rollo_interfaces::schema::{Message, idl, schema_name, to_cdr};
+use rollo_interfaces::{
+    ControlReference, Diagnostics, ImuSample, PositionFix, RotorCommand, StateEstimate,
+    TerrainAnswer, TrueState, WrenchRequest, topics,
+};
+use rollo_model::terrain::Terrain;
+use rollo_runtime::clock::{FixedRate, now_ns};
+use rollo_runtime::config::RunConfig;
+use rollo_runtime::ipc::{SetNode, Sub};
+use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::results::ServiceResult;
+use rollo_scene::{ArrowScale, Bounds, RobotState, Scene, Trail};
+
+/// Foxglove's own default address.
+pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
+
+/// What the live view is to do.
+#[derive(Debug, Clone)]
+pub struct LiveOptions {
+    /// Address to listen on, `host:port` (port 0: any free port).
+    pub listen: String,
+    /// Most messages per second per service channel.
+    pub raw_rate_hz: f64,
+    /// Scene updates per second.
+    pub scene_rate_hz: f64,
+    /// Per-client queue of the WebSocket server (messages); the oldest go
+    /// when a slow client lets it fill.
+    pub backlog: usize,
+}
+
+impl Default for LiveOptions {
+    fn default() -> Self {
+        Self {
+            listen: DEFAULT_ADDR.into(),
+            raw_rate_hz: 100.0,
+            scene_rate_hz: 20.0,
+            backlog: 1024,
+        }
+    }
+}
+
+/// One service, forwarded as its CDR bytes.
+struct Tap<T: Message + ZeroCopySend + std::fmt::Debug> {
+    sub: Sub<T>,
+    channel: Arc<RawChannel>,
+    min_gap_ns: u64,
+    last_sent_ns: HashMap<iceoryx2::identifiers::UniquePublisherId, u64>,
+    last_seq: HashMap<iceoryx2::identifiers::UniquePublisherId, u64>,
+    latest: Option<T>,
+    received: u64,
+    forwarded: u64,
+    decimated: u64,
+    missed: u64,
+}
+
+impl<T: Message + ZeroCopySend + std::fmt::Debug> Tap<T> {
+    fn open(node: &SetNode, ctx: &Arc<FoxContext>, topic: &str, rate_hz: f64) -> Result<Self> {
+        let channel = ChannelBuilder::new(format!("/{topic}"))
+            .context(ctx)
+            .message_encoding("cdr")
+            .schema(Schema::new(
+                schema_name::<T>(),
+                "omgidl",
+                idl::<T>().into_bytes(),
+            ))
+            .add_metadata("iceoryx2_type", T::TYPE_NAME)
+            .build_raw()
+            .map_err(|e| anyhow!("channel /{topic}: {e}"))?;
+        Ok(Self {
+            sub: node.recording_subscriber::<T>(topic)?,
+            channel,
+            min_gap_ns: (1e9 / rate_hz.max(1e-3)) as u64,
+            last_sent_ns: HashMap::new(),
+            last_seq: HashMap::new(),
+            latest: None,
+            received: 0,
+            forwarded: 0,
+            decimated: 0,
+            missed: 0,
+        })
+    }
+
+    /// Takes what the service holds and forwards, of each publisher, the
+    /// newest sample when that publisher's stream is due (and somebody
+    /// listens); returns those newest samples, oldest publisher first.
+    fn drain(&mut self, now: u64) -> Result<Vec<T>> {
+        let mut newest: Vec<(iceoryx2::identifiers::UniquePublisherId, T)> = Vec::new();
+        while let Some(s) = self.sub.receive().context("receiving")? {
+            let publisher = s.header().publisher_id();
+            let m = *s;
+            drop(s);
+            let seq = header_seq(&m);
+            if let Some(&prev) = self.last_seq.get(&publisher)
+                && seq > prev + 1
+            {
+                self.missed += seq - prev - 1;
+            }
+            self.last_seq.insert(publisher, seq);
+            self.received += 1;
+            match newest.iter_mut().find(|(p, _)| *p == publisher) {
+                Some(slot) => {
+                    self.decimated += 1;
+                    slot.1 = m;
+                }
+                None => newest.push((publisher, m)),
+            }
+        }
+        let listened = self.channel.has_sinks();
+        for (publisher, m) in &newest {
+            let last = self.last_sent_ns.entry(*publisher).or_insert(0);
+            if now.saturating_sub(*last) < self.min_gap_ns || !listened {
+                self.decimated += 1;
+                continue;
+            }
+            *last = now;
+            let bytes = to_cdr(m).context("a message not laid out as CDR")?;
+            self.channel.log(&bytes);
+            self.forwarded += 1;
+        }
+        if let Some((_, m)) = newest.last() {
+            self.latest = Some(*m);
+        }
+        Ok(newest.into_iter().map(|(_, m)| m).collect())
+    }
+}
+
+fn header_seq<T: Message>(m: &T) -> u64 {
+    to_cdr(m)
+        .and_then(|b| rollo_interfaces::schema::header_of(&b))
+        .map_or(0, |h| h.seq)
+}
+
+/// Counts the clients (the server's listener).
+#[derive(Default)]
+struct Clients {
+    connected: AtomicU64,
+    subscriptions: AtomicU64,
+}
+
+impl foxglove::websocket::ServerListener for Clients {
+    fn on_client_connect(&self) {
+        self.connected.fetch_add(1, Ordering::Relaxed);
+    }
+    fn on_subscribe(
+        &self,
+        _client: foxglove::websocket::Client,
+        _channel: foxglove::websocket::ChannelView,
+    ) {
+        self.subscriptions.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+fn point(p: [f64; 3]) -> Point3 {
+    Point3 {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    }
+}
+
+fn colour(c: rollo_scene::Rgba) -> Color {
+    Color {
+        r: c.0[0],
+        g: c.0[1],
+        b: c.0[2],
+        a: c.0[3],
+    }
+}
+
+fn pose(p: [f64; 3], q: [f64; 4]) -> Pose {
+    Pose {
+        position: Some(FVector3 {
+            x: p[0],
+            y: p[1],
+            z: p[2],
+        }),
+        orientation: Some(Quaternion {
+            w: q[0],
+            x: q[1],
+            y: q[2],
+            z: q[3],
+        }),
+    }
+}
+
+/// A scene as Foxglove's SceneUpdate: one entity per part, in frame `world`.
+pub fn scene_update(scene: &Scene) -> SceneUpdate {
+    let entity = |id: &str| SceneEntity {
+        frame_id: "world".into(),
+        id: id.into(),
+        ..SceneEntity::default()
+    };
+    let mut entities = Vec::new();
+    if let Some(m) = &scene.terrain {
+        let mut e = entity("terrain");
+        e.triangles.push(TriangleListPrimitive {
+            pose: Some(pose([0.0; 3], [1.0, 0.0, 0.0, 0.0])),
+            points: m.vertices.iter().copied().map(point).collect(),
+            color: None,
+            colors: m.colors.iter().copied().map(colour).collect(),
+            indices: m.triangles.iter().flatten().copied().collect(),
+        });
+        entities.push(e);
+    }
+    for l in &scene.lines {
+        let mut e = entity(l.id);
+        e.lines.push(LinePrimitive {
+            r#type: line_primitive::Type::LineStrip as i32,
+            pose: Some(pose([0.0; 3], [1.0, 0.0, 0.0, 0.0])),
+            thickness: l.width,
+            scale_invariant: false,
+            points: l.points.iter().copied().map(point).collect(),
+            color: Some(colour(l.color)),
+            colors: Vec::new(),
+            indices: Vec::new(),
+        });
+        entities.push(e);
+    }
+    for b in &scene.balls {
+        let mut e = entity(b.id);
+        e.spheres.push(SpherePrimitive {
+            pose: Some(pose(b.centre, b.orientation)),
+            size: Some(FVector3 {
+                x: 2.0 * b.radius,
+                y: 2.0 * b.radius,
+                z: 2.0 * b.radius,
+            }),
+            color: Some(colour(b.color)),
+        });
+        entities.push(e);
+    }
+    if !scene.arrows.is_empty() {
+        let mut e = entity("arrows");
+        for a in &scene.arrows {
+            let d = Vector3::from(a.to) - Vector3::from(a.from);
+            let len = d.norm();
+            // A Foxglove arrow points along its pose's +x.
+            let q = UnitQuaternion::rotation_between(&Vector3::x(), &d).unwrap_or_else(|| {
+                UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::PI)
+            });
+            let head = (0.25 * len).min(0.08);
+            e.arrows.push(ArrowPrimitive {
+                pose: Some(pose(a.from, [q.w, q.i, q.j, q.k])),
+                shaft_length: len - head,
+                shaft_diameter: 0.012,
+                head_length: head,
+                head_diameter: 0.03,
+                color: Some(colour(a.color)),
+            });
+        }
+        entities.push(e);
+    }
+    SceneUpdate {
+        deletions: Vec::new(),
+        entities,
+    }
+}
+
+/// The parts of the scene that do not move: the terrain mesh and the
+/// reference path.
+pub struct StaticScene {
+    /// The terrain mesh.
+    pub terrain: rollo_scene::Mesh,
+    /// The reference path on the terrain (none for an angular-velocity law).
+    pub reference: Option<rollo_scene::Polyline>,
+    /// Where the mesh is.
+    pub bounds: Bounds,
+}
+
+/// The terrain mesh over the reference path and the start (4 m around it),
+/// and the path itself, for `run`'s scenario on the terrain the set serves.
+pub fn static_scene(run: &RunConfig) -> Result<StaticScene> {
+    let scenario = run.scenario()?;
+    let terrain = rollo_terrain_map::served(run, &scenario.terrain)?;
+    let path = rollo_scene::reference_path(&scenario.law, scenario.duration, 0.02);
+    let mut around = path.clone().unwrap_or_default();
+    around.push(scenario.initial_contact);
+    let bounds = Bounds::around(&around, 2.0).expect("at least the start");
+    Ok(StaticScene {
+        terrain: rollo_scene::terrain_mesh(&terrain, bounds, 61),
+        reference: path.map(|p| rollo_scene::Polyline {
+            id: "reference-path",
+            points: rollo_scene::on_terrain(&terrain, &p, 0.01),
+            color: rollo_scene::Rgba([0.1, 0.2, 0.9, 1.0]),
+            width: 0.02,
+        }),
+        bounds,
+    })
+}
+
+/// The moving parts from the latest true state (the estimate without a
+/// plant) and rotor command.
+pub fn moving_scene(
+    run: &RunConfig,
+    terrain: &dyn Terrain,
+    truth: Option<&TrueState>,
+    estimate: Option<&StateEstimate>,
+    rotors: Option<&RotorCommand>,
+    trail: &mut Trail,
+) -> Result<Scene> {
+    let scenario = run.scenario()?;
+    let (centre, q, contact, normal_force) = match (truth, estimate) {
+        (Some(t), _) => (t.centre, t.orientation, t.contact, t.normal_force),
+        (None, Some(e)) => (e.centre, e.orientation, e.contact, f64::NAN),
+        (None, None) => return Ok(Scene::default()),
+    };
+    let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]));
+    let c = Vector3::from(contact);
+    let normal = terrain.jet(c.x, c.y).map_or(Vector3::z(), |j| {
+        Vector3::new(-j.hx, -j.hy, 1.0).normalize()
+    });
+    trail.push([c.x, c.y, c.z + 0.01]);
+    let state = RobotState {
+        centre: Vector3::from(centre),
+        orientation: q,
+        contact: c,
+        normal,
+        normal_force,
+        thrust: rotors.map_or([f64::NAN; 6], |r| r.thrust),
+    };
+    let (balls, arrows) = rollo_scene::robot(
+        &state,
+        scenario.body.radius,
+        &scenario.rotors,
+        ArrowScale {
+            metres_per_newton: 0.05,
+            axis_length: scenario.body.radius * 1.4,
+        },
+    );
+    Ok(Scene {
+        terrain: None,
+        lines: vec![rollo_scene::Polyline {
+            id: "actual-path",
+            points: trail.points(),
+            color: rollo_scene::Rgba([0.9, 0.15, 0.1, 1.0]),
+            width: 0.02,
+        }],
+        balls,
+        arrows,
+    })
+}
+
+fn json_channel(
+    ctx: &Arc<FoxContext>,
+    topic: &str,
+    name: &str,
+    schema: serde_json::Value,
+) -> Result<Arc<RawChannel>> {
+    ChannelBuilder::new(topic)
+        .context(ctx)
+        .message_encoding("json")
+        .schema(Schema::new(
+            name,
+            "jsonschema",
+            schema.to_string().into_bytes(),
+        ))
+        .build_raw()
+        .map_err(|e| anyhow!("channel {topic}: {e}"))
+}
+
+/// Serves the set of `run` live until terminated.
+pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
+    let started = now_ns();
+    let realtime = rollo_runtime::rt::apply(&run.deployment.plan("foxglove"));
+    // Below everything else on its core, as the recorder.
+    let _ = rustix::process::setpriority_process(None, 10);
+    let scenario = run.scenario()?;
+    let terrain = rollo_terrain_map::served(run, &scenario.terrain)?;
+    let fixed = static_scene(run)?;
+    let (host, port) = o
+        .listen
+        .rsplit_once(':')
+        .and_then(|(h, p)| {
+            Some((
+                h.trim_matches(['[', ']']).to_string(),
+                p.parse::<u16>().ok()?,
+            ))
+        })
+        .ok_or_else(|| anyhow!("--foxglove `{}`: expected HOST:PORT", o.listen))?;
+    let ctx = FoxContext::new();
+    let clients = Arc::new(Clients::default());
+    let server = WebSocketServer::new()
+        .name(format!("rollo {}", run.prefix))
+        .bind(host.clone(), port)
+        .context(&ctx)
+        .message_backlog_size(o.backlog)
+        .listener(clients.clone())
+        .start_blocking()
+        .map_err(|e| anyhow!("the Foxglove server on {}: {e}", o.listen))?;
+    let addr = format!("{host}:{}", server.port());
+    std::fs::write(run.out_dir.join("foxglove.addr"), &addr).context("writing foxglove.addr")?;
+    eprintln!("rollo foxglove: serving the set on ws://{addr}");
+    let node = SetNode::new(&run.prefix, "foxglove")?;
+    let rate = o.raw_rate_hz;
+    let mut imu = Tap::<ImuSample>::open(&node, &ctx, topics::IMU, rate)?;
+    let mut fix = Tap::<PositionFix>::open(&node, &ctx, topics::POSITION, rate)?;
+    let mut truth = Tap::<TrueState>::open(&node, &ctx, topics::TRUTH, rate)?;
+    let mut estimate = Tap::<StateEstimate>::open(&node, &ctx, topics::ESTIMATE, rate)?;
+    let mut reference = Tap::<ControlReference>::open(&node, &ctx, topics::REFERENCE, rate)?;
+    let mut wrench = Tap::<WrenchRequest>::open(&node, &ctx, topics::WRENCH, rate)?;
+    let mut rotors = Tap::<RotorCommand>::open(&node, &ctx, topics::ROTORS, rate)?;
+    let mut diagnostics = Tap::<Diagnostics>::open(&node, &ctx, topics::DIAGNOSTICS, rate)?;
+    let mut answers = Tap::<TerrainAnswer>::open(&node, &ctx, topics::TERRAIN_ANSWERS, rate)?;
+    let scene: Channel<SceneUpdate> = ChannelBuilder::new("/scene").context(&ctx).build();
+    let errors = json_channel(
+        &ctx,
+        "/errors",
+        "rollo.TrackingError",
+        serde_json::json!({
+            "type": "object",
+            "properties": {
+                "t": {"type": "number", "description": "sample time (s)"},
+                "e": {"type": "array", "items": {"type": "number"}, "description": "reference − actual: contact point x, y (m) and ψ (rad), or ω (rad/s, inertial)"},
+                "norm": {"type": "number", "description": "|e| of the tracked axes"}
+            }
+        }),
+    )?;
+    let latency = json_channel(
+        &ctx,
+        "/latency",
+        "rollo.Latency",
+        serde_json::json!({
+            "type": "object",
+            "properties": {
+                "process": {"type": "string"},
+                "p50_us": {"type": "number"}, "p99_us": {"type": "number"},
+                "p999_us": {"type": "number"}, "p9999_us": {"type": "number"},
+                "max_us": {"type": "number"}
+            }
+        }),
+    )?;
+    let epoch = ready_and_wait_for_start("foxglove")?;
+    let tick_ns = 10_000_000;
+    let scene_every = ((1.0 / o.scene_rate_hz.max(0.1)) / 1e-2).round().max(1.0) as u64;
+    let mut clock = FixedRate::new(epoch.max(now_ns()), tick_ns, 0, 0);
+    let mut trail = Trail::new(2000, 0.01);
+    let (mut scene_updates, mut ticks, mut last_static) = (0u64, 0u64, 0u64);
+    let mut last_scene = Scene::default();
+    while !terminating() {
+        let Some(tick) = clock.wait() else { break };
+        let now = tick.woke_ns;
+        imu.drain(now)?;
+        fix.drain(now)?;
+        truth.drain(now)?;
+        estimate.drain(now)?;
+        reference.drain(now)?;
+        wrench.drain(now)?;
+        rotors.drain(now)?;
+        let reports = diagnostics.drain(now)?;
+        answers.drain(now)?;
+        ticks += 1;
+        if latency.has_sinks() {
+            for d in &reports {
+                let name = String::from_utf8_lossy(&d.process)
+                    .trim_end_matches('\0')
+                    .to_string();
+                let l = d.latency_us;
+                latency.log(
+                    serde_json::json!({"process": name, "p50_us": l[0], "p99_us": l[1],
+                        "p999_us": l[2], "p9999_us": l[3], "max_us": l[4]})
+                    .to_string()
+                    .as_bytes(),
+                );
+            }
+        }
+        if let (Some(r), true) = (reference.latest.as_ref(), errors.has_sinks()) {
+            let actual = match (truth.latest.as_ref(), estimate.latest.as_ref(), r.mode) {
+                (Some(t), _, 1) => Some([t.contact[0], t.contact[1], t.psi]),
+                (None, Some(e), 1) => Some([e.contact[0], e.contact[1], e.psi]),
+                (Some(t), _, _) => Some(t.omega),
+                (None, Some(e), _) => Some(e.omega),
+                _ => None,
+            };
+            if let Some(a) = actual {
+                let e: Vec<f64> = (0..3).map(|k| r.value[k] - a[k]).collect();
+                let norm = if r.mode == 1 {
+                    Vector2::new(e[0], e[1]).norm()
+                } else {
+                    Vector3::new(e[0], e[1], e[2]).norm()
+                };
+                errors.log(
+                    serde_json::json!({"t": r.sample_time_s, "e": e, "norm": norm})
+                        .to_string()
+                        .as_bytes(),
+                );
+            }
+        }
+        if ticks % scene_every == 0 {
+            let mut s = moving_scene(
+                run,
+                &terrain,
+                truth.latest.as_ref(),
+                estimate.latest.as_ref(),
+                rotors.latest.as_ref(),
+                &mut trail,
+            )?;
+            // The terrain and the reference once a second, for clients
+            // that join late (the entities have no lifetime).
+            if now.saturating_sub(last_static) >= 1_000_000_000 {
+                last_static = now;
+                s.terrain = Some(fixed.terrain.clone());
+                if let Some(r) = &fixed.reference {
+                    s.lines.push(r.clone());
+                }
+            }
+            if scene.has_sinks() {
+                scene.log(&scene_update(&s));
+                scene_updates += 1;
+            }
+            last_scene = s;
+        }
+    }
+    // The last scene as a picture, with the terrain and the reference.
+    last_scene.terrain = Some(fixed.terrain.clone());
+    last_scene.lines.extend(fixed.reference.clone());
+    crate::plot::scene_svg(
+        &run.out_dir.join("scene.svg"),
+        &format!("{} — the scene the live view sends", run.scenario_name),
+        &last_scene,
+        fixed.bounds,
+    )?;
+    server.stop().wait_blocking();
+    let mut r = ServiceResult::new("foxglove", realtime);
+    let taps: [(&str, u64, u64, u64, u64); 9] = [
+        (
+            topics::IMU,
+            imu.received,
+            imu.forwarded,
+            imu.decimated,
+            imu.missed,
+        ),
+        (
+            topics::POSITION,
+            fix.received,
+            fix.forwarded,
+            fix.decimated,
+            fix.missed,
+        ),
+        (
+            topics::TRUTH,
+            truth.received,
+            truth.forwarded,
+            truth.decimated,
+            truth.missed,
+        ),
+        (
+            topics::ESTIMATE,
+            estimate.received,
+            estimate.forwarded,
+            estimate.decimated,
+            estimate.missed,
+        ),
+        (
+            topics::REFERENCE,
+            reference.received,
+            reference.forwarded,
+            reference.decimated,
+            reference.missed,
+        ),
+        (
+            topics::WRENCH,
+            wrench.received,
+            wrench.forwarded,
+            wrench.decimated,
+            wrench.missed,
+        ),
+        (
+            topics::ROTORS,
+            rotors.received,
+            rotors.forwarded,
+            rotors.decimated,
+            rotors.missed,
+        ),
+        (
+            topics::DIAGNOSTICS,
+            diagnostics.received,
+            diagnostics.forwarded,
+            diagnostics.decimated,
+            diagnostics.missed,
+        ),
+        (
+            topics::TERRAIN_ANSWERS,
+            answers.received,
+            answers.forwarded,
+            answers.decimated,
+            answers.missed,
+        ),
+    ];
+    let mut totals = [0u64; 4];
+    for (topic, rec, fwd, dec, mis) in taps {
+        let k = topic.replace('/', "_");
+        r.count(&format!("{k}.forwarded"), fwd);
+        r.count(&format!("{k}.missed"), mis);
+        for (t, v) in totals.iter_mut().zip([rec, fwd, dec, mis]) {
+            *t += v;
+        }
+    }
+    r.count("received", totals[0]);
+    r.count("forwarded", totals[1]);
+    r.count("decimated", totals[2]);
+    r.count("missed", totals[3]);
+    r.count("scene_updates", scene_updates);
+    r.count(
+        "clients_connected",
+        clients.connected.load(Ordering::Relaxed),
+    );
+    r.count(
+        "subscriptions",
+        clients.subscriptions.load(Ordering::Relaxed),
+    );
+    r.notes.push(format!("ws://{addr}"));
+    r.write(&run.out_dir, started)
+}
+
+/// The run folder's `foxglove.addr`, once the live view wrote it.
+pub fn addr_file(out: &std::path::Path) -> PathBuf {
+    out.join("foxglove.addr")
+}
