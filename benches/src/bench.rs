@@ -442,9 +442,13 @@ fn set_row(
     ))
 }
 
+/// The sweep's deployment at `rate`: the chain alone on core 1 (the
+/// simulated plant's RK4 on core 0), so the highest rate sustained is the
+/// chain's, not the simulation's.
 fn rate_overrides(rate: u64) -> Vec<String> {
     let period = 1_000_000 / rate;
     vec![
+        "processes.plant.core=0".to_string(),
         format!("period_us={period}"),
         format!("controller.phase_us={}", period / 4),
         format!("controller.estimate_deadline_us={}", period / 2),

@@ -25,6 +25,13 @@ fn bench_writes_its_table_histograms_and_plots() {
         "bare timer probe",
         "rollo set (iceoryx2)",
         "socket pipeline",
+        "rollo set, semaphore events",
+        "rollo set, phase-timed (trigger = timer)",
+        "wake chain (socket events)",
+        "wake chain (semaphore events)",
+        "each hop's wake-up",
+        "phase-timed / sensor-synchronous p50",
+        "semaphore events / socket events",
         "set wake p99.9 / probe wake p99.9",
         "sockets / iceoryx2",
         "% of one core",
@@ -34,8 +41,25 @@ fn bench_writes_its_table_histograms_and_plots() {
     let rows: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
     let rows = rows.as_array().unwrap();
-    assert_eq!(rows.len(), 6, "probe, set, sockets × idle, loaded");
+    assert_eq!(
+        rows.len(),
+        14,
+        "probe, set, set with semaphores, set phase-timed, sockets, two wake chains × idle, loaded"
+    );
     for r in rows {
+        let what = r["what"].as_str().unwrap();
+        if what.starts_with("rollo set") || what.starts_with("wake chain") {
+            let hops: Vec<&str> = r["hops"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|h| h[0].as_str().unwrap())
+                .collect();
+            assert_eq!(hops, ["imu", "estimate", "wrench"], "{what}");
+            for h in r["hops"].as_array().unwrap() {
+                assert!(h[1]["count"].as_u64().unwrap() > 1000, "{what}: {h}");
+            }
+        }
         assert!(
             r["wake"]["count"].as_u64().unwrap() > 1000,
             "{}: wake-ups recorded",
@@ -49,6 +73,8 @@ fn bench_writes_its_table_histograms_and_plots() {
         "idle/probe/wake.hgrm",
         "idle/set/cycle.hgrm",
         "loaded/sockets/end_to_end.hgrm",
+        "idle/wake-semaphore/end_to_end.hgrm",
+        "loaded/set-timer/cycle.hgrm",
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
