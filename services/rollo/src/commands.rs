@@ -174,6 +174,11 @@ pub fn record(a: &RecordArgs) -> Result<()> {
     rollo_runtime::lifecycle::follow_launcher();
     let (n, missed) = recording::record(&recording::RecorderOptions {
         prefix,
+        look_every_ms: if run_cfg.as_ref().is_some_and(|r| r.lockstep) {
+            1
+        } else {
+            5
+        },
         file: a.out.clone(),
         duration_s: a.duration,
         run_toml: a.run.as_deref().map(std::fs::read_to_string).transpose()?,

@@ -161,6 +161,11 @@ fn tap<T: Message + ZeroCopySend + std::fmt::Debug>(
 pub struct RecorderOptions {
     /// The set's prefix.
     pub prefix: String,
+    /// How often it takes what the services hold (ms): 5 in real time; a
+    /// lockstep set runs ten times faster than real time and more, and
+    /// the terrain answers (four a step) would fill the 256-sample buffers
+    /// between two looks, so 1 there.
+    pub look_every_ms: u64,
     /// The MCAP file.
     pub file: PathBuf,
     /// Stop after this long (s); default until SIGTERM/SIGINT.
@@ -205,7 +210,12 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
     .map_err(|e| anyhow!("writing metadata: {e}"))?;
     let epoch = ready_and_wait_for_start("recorder")?;
     let end = o.duration_s.map(|d| epoch.max(now_ns()) + (d * 1e9) as u64);
-    let mut clock = FixedRate::new(epoch.max(now_ns()), 5_000_000, 0, 0);
+    let mut clock = FixedRate::new(
+        epoch.max(now_ns()),
+        o.look_every_ms.max(1) * 1_000_000,
+        0,
+        0,
+    );
     while !terminating() && end.is_none_or(|e| now_ns() < e) {
         if clock.wait().is_none() {
             break;
