@@ -553,7 +553,10 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
     }
     // The last scene as a picture, with the terrain and the reference.
     last_scene.terrain = Some(fixed.terrain.clone());
-    last_scene.lines.extend(fixed.reference.clone());
+    // The reference under the actual path, which lies on it once tracked.
+    if let Some(r) = fixed.reference.clone() {
+        last_scene.lines.insert(0, r);
+    }
     crate::plot::scene_svg(
         &run.out_dir.join("scene.svg"),
         &format!("{} — the scene the live view sends", run.scenario_name),
@@ -656,4 +659,113 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
 /// The run folder's `foxglove.addr`, once the live view wrote it.
 pub fn addr_file(out: &std::path::Path) -> PathBuf {
     out.join("foxglove.addr")
+}
+
+/// The channels the live view advertises: every recorded service, then
+/// the scene and the JSON plots.
+pub fn channels() -> Vec<String> {
+    crate::recording::RECORDED
+        .iter()
+        .map(|t| format!("/{t}"))
+        .chain(["/scene", "/errors", "/latency"].map(String::from))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::recording::with_type;
+
+    /// The layout in `deploy/foxglove/` opens panels on channels the live
+    /// view advertises, and its plots name fields those channels have.
+    #[test]
+    fn the_layout_names_only_channels_and_fields_the_live_view_sends() {
+        let layout: serde_json::Value =
+            serde_json::from_str(include_str!("../../../deploy/foxglove/rollo-layout.json"))
+                .expect("the layout is JSON");
+        let panels = layout["configById"].as_object().unwrap();
+        let known = channels();
+        let mut checked = 0;
+        for (id, cfg) in panels {
+            let mut paths: Vec<String> = cfg["paths"]
+                .as_array()
+                .map(|a| {
+                    a.iter()
+                        .map(|p| p["value"].as_str().unwrap().to_string())
+                        .collect()
+                })
+                .unwrap_or_default();
+            paths.extend(cfg["topicPath"].as_str().map(String::from));
+            if let Some(t) = cfg["topics"].as_object() {
+                paths.extend(t.keys().cloned());
+            }
+            for p in paths {
+                // "/topic{filter}.field[k]" → topic and the field's name.
+                let end = p.find(['{', '.']).unwrap_or(p.len());
+                let topic = &p[..end];
+                assert!(
+                    known.iter().any(|k| k == topic),
+                    "{id}: {topic} is not sent"
+                );
+                let field = p[end..]
+                    .split_once('.')
+                    .map(|(_, f)| f.split(['[', '.']).next().unwrap().to_string());
+                if let Some(field) = field {
+                    let names: Vec<&str> = match topic {
+                        "/errors" => vec!["t", "e", "norm"],
+                        "/latency" => vec![
+                            "process", "p50_us", "p99_us", "p999_us", "p9999_us", "max_us",
+                        ],
+                        t => {
+                            macro_rules! names {
+                                ($t:ty) => {
+                                    <$t as Message>::fields().iter().map(|f| f.name).collect()
+                                };
+                            }
+                            with_type!(&t[1..], names, vec![])
+                        }
+                    };
+                    assert!(
+                        names.contains(&field.as_str()),
+                        "{id}: {topic} has no field {field}"
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert!(checked >= 10, "{checked} references");
+        assert!(panels.contains_key("3D!rollo-scene"));
+    }
+
+    #[test]
+    fn a_scene_becomes_one_entity_per_part_in_the_world_frame() {
+        let s = Scene {
+            terrain: Some(rollo_scene::Mesh {
+                vertices: vec![[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.5]],
+                triangles: vec![[0, 1, 2]],
+                colors: vec![rollo_scene::Rgba([1.0, 0.0, 0.0, 1.0]); 3],
+                grid: None,
+            }),
+            lines: vec![],
+            balls: vec![],
+            arrows: vec![rollo_scene::Arrow {
+                id: "a".into(),
+                from: [1.0, 2.0, 3.0],
+                to: [1.0, 2.0, 5.0],
+                color: rollo_scene::Rgba([0.0, 0.0, 1.0, 1.0]),
+            }],
+        };
+        let u = scene_update(&s);
+        assert_eq!(u.entities.len(), 2);
+        assert!(u.entities.iter().all(|e| e.frame_id == "world"));
+        let t = &u.entities[0].triangles[0];
+        assert_eq!(t.indices, vec![0, 1, 2]);
+        assert_eq!(t.points[2].z, 0.5);
+        // An arrow along +z: its pose turns +x onto +z, shaft and head add up.
+        let a = &u.entities[1].arrows[0];
+        let q = a.pose.unwrap().orientation.unwrap();
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z));
+        assert!((q * Vector3::x() - Vector3::z()).norm() < 1e-12);
+        assert!((a.shaft_length + a.head_length - 2.0).abs() < 1e-12);
+    }
 }
