@@ -255,7 +255,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let now = now_ns();
     rotor_pub
         .send_copy(RotorCommand {
-            header: Header::new(seq, now, now),
+            // Past the injector, numbered after what it sent (a drill's
+            // gaps shift the numbers): else the plant refuses it as a repeat.
+            header: Header::new(inject.sequence(seq), now, now),
             thrust: [rotors.thrust_min; 6],
             predicted_normal_force: f64::NAN,
             predicted_tangential_force: f64::NAN,

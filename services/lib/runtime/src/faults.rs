@@ -255,6 +255,13 @@ impl Injector {
         Some(a.kind)
     }
 
+    /// The number a message sent past the injector must carry: `seq` shifted
+    /// by the gaps injected so far, so the receiver does not take it for a
+    /// repeat.
+    pub fn sequence(&self, seq: u64) -> u64 {
+        seq + self.seq_offset
+    }
+
     /// Publishes `msg` on `p`, corrupted if a fault is due. The publisher's
     /// sequence numbers shift by the gaps injected so far.
     pub fn send<T: Corrupt>(&mut self, p: &Pub<T>, mut msg: T) -> Result<()> {
