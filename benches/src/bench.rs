@@ -242,10 +242,7 @@ fn probe_row(dep: &Deployment, o: &BenchOptions, load: &str, out: &Path, rate: u
         end_to_end: None,
         deadline_misses: p.counters.get("deadline_misses").copied().unwrap_or(0),
         cycles: p.counters.get("cycles").copied().unwrap_or(0),
-        cpu_percent: vec![(
-            "probe".into(),
-            100.0 * p.cpu_time_us as f64 / p.wall_time_us.max(1) as f64,
-        )],
+        cpu_percent: vec![("probe".into(), p.cpu_percent_of_one_core())],
         hops: Vec::new(),
     })
 }
@@ -305,12 +302,7 @@ fn wake_chain_row(
         cycles: res[3].counters.get("samples").copied().unwrap_or(0),
         cpu_percent: res
             .iter()
-            .map(|r| {
-                (
-                    r.name.clone(),
-                    100.0 * r.cpu_time_us as f64 / r.wall_time_us.max(1) as f64,
-                )
-            })
+            .map(|r| (r.name.clone(), r.cpu_percent_of_one_core()))
             .collect(),
         hops,
     })
@@ -373,12 +365,7 @@ fn socket_row(
         cycles: ctl.counters.get("cycles").copied().unwrap_or(0),
         cpu_percent: res
             .iter()
-            .map(|r| {
-                (
-                    r.name.clone(),
-                    100.0 * r.cpu_time_us as f64 / r.wall_time_us.max(1) as f64,
-                )
-            })
+            .map(|r| (r.name.clone(), r.cpu_percent_of_one_core()))
             .collect(),
         hops: Vec::new(),
     })

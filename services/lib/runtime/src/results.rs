@@ -70,6 +70,11 @@ impl ServiceResult {
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
     }
 
+    /// CPU time over wall time (% of one core).
+    pub fn cpu_percent_of_one_core(&self) -> f64 {
+        100.0 * self.cpu_time_us as f64 / self.wall_time_us.max(1) as f64
+    }
+
     /// A stored histogram (empty if absent).
     pub fn latency(&self, name: &str) -> Latency {
         self.histograms

@@ -379,7 +379,7 @@ pub(crate) fn make_report(
             memory_locked: r.realtime.memory_locked,
             refused: r.realtime.refused.clone(),
             cpu_time_us: r.cpu_time_us,
-            cpu_percent_of_one_core: 100.0 * r.cpu_time_us as f64 / (r.wall_time_us.max(1) as f64),
+            cpu_percent_of_one_core: r.cpu_percent_of_one_core(),
             counters: r.counters.clone(),
         })
         .collect();
