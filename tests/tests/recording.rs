@@ -18,25 +18,19 @@ fn prefix(test: &str) -> String {
     format!("r{}{test}", std::process::id())
 }
 
-/// A lockstep recording opens with the `mcap` library: an OMG IDL schema
-/// and a CDR channel per service, every message there (none missed), the
-/// counts the recorder reports; replaying its estimates, rotor commands and
-/// terrain answers into a fresh controller reproduces every recorded wrench
-/// request bit for bit; and `rollo plot` draws it.
-#[test]
-fn a_recording_opens_replays_bit_for_bit_and_plots() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+/// A 3 s lockstep run recorded to `run.mcap`, its output in `up/`, both in
+/// the returned folder, and its report, which says nothing was missed.
+fn lockstep_recording(tag: &str) -> (tempfile::TempDir, serde_json::Value) {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("run.mcap");
     let out = dir.path().join("up");
-    let p = prefix("rec");
     ok(&rollo(&[
         "up",
         "--lockstep",
         "--duration",
         "3",
         "--prefix",
-        &p,
+        &prefix(tag),
         "--record",
         file.to_str().unwrap(),
         "--out",
@@ -45,6 +39,20 @@ fn a_recording_opens_replays_bit_for_bit_and_plots() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["recording"]["missed"], 0, "{}", report["recording"]);
+    (dir, report)
+}
+
+/// A lockstep recording opens with the `mcap` library: an OMG IDL schema
+/// and a CDR channel per service, every message there (none missed), the
+/// counts the recorder reports; replaying its estimates, rotor commands and
+/// terrain answers into a fresh controller reproduces every recorded wrench
+/// request bit for bit; and `rollo plot` draws it.
+#[test]
+fn a_recording_opens_replays_bit_for_bit_and_plots() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let (dir, report) = lockstep_recording("rec");
+    let file = dir.path().join("run.mcap");
+    let p = prefix("rec");
 
     let buf = std::fs::read(&file).unwrap();
     let mut counts: BTreeMap<String, u64> = BTreeMap::new();
@@ -117,25 +125,8 @@ fn a_recording_opens_in_foxglove_s_own_readers() {
     let Some(npm) = common::node::foxglove_packages() else {
         return;
     };
-    let dir = tempfile::tempdir().unwrap();
-    let file = dir.path().join("run.mcap");
-    let out = dir.path().join("up");
-    let p = prefix("fox");
-    ok(&rollo(&[
-        "up",
-        "--lockstep",
-        "--duration",
-        "3",
-        "--prefix",
-        &p,
-        "--record",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-    assert_eq!(report["recording"]["missed"], 0, "{}", report["recording"]);
+    let (dir, report) = lockstep_recording("fox");
+    let (file, out) = (dir.path().join("run.mcap"), dir.path().join("up"));
     let o = Command::new("node")
         .arg(npm.join("read_mcap.mjs"))
         .arg(&file)
