@@ -76,6 +76,12 @@ pub mod topics {
     pub const TERRAIN_ANSWERS: &str = "terrain/answers";
     /// [`crate::Diagnostics`], 10 Hz, every process.
     pub const DIAGNOSTICS: &str = "diagnostics";
+    /// [`crate::PathCommand`], on demand, ground station (through the
+    /// gateway) → controller.
+    pub const PATH_COMMAND: &str = "control/path";
+    /// [`crate::MapUpdate`], on demand, gateway → terrain-map server: a new
+    /// fitted map to serve.
+    pub const MAP_UPDATE: &str = "terrain/map";
 }
 
 /// The full service name of `topic` under `prefix`.
@@ -445,6 +451,75 @@ message! {
         /// histogram (µs): cycle time for the controller, end-to-end for the allocator.
         pub latency_us: [f64; 5],
     }
+}
+
+/// Kinds of a [`PathCommand`] and the meaning of its `parameters`.
+pub mod path_kind {
+    /// Trajectory law: x = cx + r cos(ν s + φ), y = cy + r sin(ν s + φ),
+    /// ψ = 0, s the path's own time; parameters `[cx (m), cy (m), r (m),
+    /// ν (rad/s), φ (rad), 0]`.
+    pub const CIRCLE: u32 = 1;
+    /// Trajectory law: a lemniscate x = cx + a sin ν s, y = cy + (b/2) sin 2ν s;
+    /// parameters `[cx (m), cy (m), a (m), b (m), ν (rad/s), 0]`.
+    pub const FIGURE_EIGHT: u32 = 2;
+    /// Angular-velocity law: a constant ω_d; parameters `[ω_x, ω_y, ω_z
+    /// (rad/s, inertial), 0, 0, 0]`.
+    pub const CONSTANT_ANGULAR_VELOCITY: u32 = 3;
+}
+
+message! {
+    /// A new path for the controller (from a ground station, through the
+    /// gateway): taken at the first control cycle whose sample time is at or
+    /// after `start_time_s`, where the path's own time starts (s = t −
+    /// `start_time_s`). The controller keeps its gains and law; a kind the
+    /// law cannot follow is refused and counted.
+    #[type_name("rollo.PathCommand.v1")]
+    pub struct PathCommand {
+        /// Common header.
+        pub header: Header,
+        /// Scenario time at which the path starts (s).
+        pub start_time_s: f64,
+        /// [`path_kind`] code.
+        pub kind: u32,
+        /// The sender's number for this command (count), echoed in the
+        /// controller's report.
+        pub command_id: u32,
+        /// The kind's parameters ([`path_kind`]); unused ones zero.
+        pub parameters: [f64; 6],
+    }
+}
+
+message! {
+    /// A fitted map (`.rmap`) to serve from now on: written by the gateway
+    /// as `{run folder}/maps/map-{generation}.rmap` ([`map_file_name`]),
+    /// loaded by the terrain-map server off its answer path and swapped in
+    /// between two answers.
+    #[type_name("rollo.MapUpdate.v1")]
+    pub struct MapUpdate {
+        /// Common header.
+        pub header: Header,
+        /// The map's number, +1 per map sent (count).
+        pub generation: u64,
+        /// FNV-1a 64 of the file's bytes ([`fnv1a64`]), checked after reading it.
+        pub checksum: u64,
+        /// The file's size (bytes).
+        pub size_bytes: u64,
+    }
+}
+
+/// The file name of map `generation` in the run folder's `maps/`.
+pub fn map_file_name(generation: u64) -> String {
+    format!("map-{generation}.rmap")
+}
+
+/// FNV-1a 64 of `bytes`: the checksum of a [`MapUpdate`].
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
 }
 
 /// Writes `name` into a zero-padded 16-byte field (truncated).

@@ -19,8 +19,9 @@
 //! ```
 
 use crate::{
-    Header, ImuSample, PositionFix, RotorCommand, StateEstimate, TerrainAnswer, TerrainQuery,
-    WrenchRequest, coordinates, estimate_flags, rotor_flags, terrain_status, wrench_flags,
+    Header, ImuSample, MapUpdate, PathCommand, PositionFix, RotorCommand, StateEstimate,
+    TerrainAnswer, TerrainQuery, WrenchRequest, coordinates, estimate_flags, path_kind,
+    rotor_flags, terrain_status, wrench_flags,
 };
 
 /// The physical ranges of the contract. A value outside is not a
@@ -45,6 +46,9 @@ pub mod limits {
     pub const THRUST_N: f64 = 1.0e4;
     /// Largest scenario time (s): about 116 days.
     pub const SAMPLE_TIME_S: f64 = 1.0e7;
+    /// Largest size of a map file sent to the set (bytes): a 4000 × 4000
+    /// cell map.
+    pub const MAP_BYTES: u64 = 1 << 30;
     /// Largest sphere radius of a terrain query (m).
     pub const RADIUS_M: f64 = 100.0;
     /// Tolerance of the unit-norm check of a quaternion.
@@ -414,6 +418,53 @@ pub fn terrain_answer(m: &TerrainAnswer) -> Result<(), Reject> {
     Ok(())
 }
 
+/// A path command: a known kind with finite parameters inside the
+/// contract's ranges (a circle or a figure eight of positive size whose
+/// speed the contact point can have, an angular velocity the shell can
+/// have), unused parameters zero, a start time that is a sample time.
+pub fn path_command(m: &PathCommand, now_ns: u64) -> Result<(), Reject> {
+    finite(&m.parameters)?;
+    sample_time(m.start_time_s)?;
+    let p = &m.parameters;
+    let used = match m.kind {
+        path_kind::CIRCLE | path_kind::FIGURE_EIGHT => {
+            within(&p[..2], limits::POSITION_M)?;
+            let (size, rate) = if m.kind == path_kind::CIRCLE {
+                within(&[p[4]], 2.0 * std::f64::consts::PI)?;
+                (p[2].max(0.0), p[3])
+            } else {
+                (p[2].max(p[3]), p[4])
+            };
+            // Parameters are finite here.
+            if p[2] <= 0.0 || (m.kind == path_kind::FIGURE_EIGHT && p[3] <= 0.0) {
+                return Err(Reject::OutOfRange);
+            }
+            within(&[size], limits::POSITION_M)?;
+            within(&[rate], limits::OMEGA_RADPS)?;
+            // The lemniscate's top speed is √(a² + b²) ν; the circle's r ν.
+            within(&[2.0 * size * rate], limits::SPEED_MPS)?;
+            5
+        }
+        path_kind::CONSTANT_ANGULAR_VELOCITY => {
+            within(&p[..3], limits::OMEGA_RADPS)?;
+            3
+        }
+        _ => return Err(Reject::Malformed),
+    };
+    if p[used..].iter().any(|x| *x != 0.0) {
+        return Err(Reject::Malformed);
+    }
+    header(&m.header, now_ns)
+}
+
+/// A map update: a first generation or later, a size a map file can have.
+pub fn map_update(m: &MapUpdate, now_ns: u64) -> Result<(), Reject> {
+    if m.generation == 0 || m.size_bytes == 0 || m.size_bytes > limits::MAP_BYTES {
+        return Err(Reject::OutOfRange);
+    }
+    header(&m.header, now_ns)
+}
+
 /// Runs the checks on arbitrary bytes and panics where one admits what it
 /// must not: the body of the `messages` fuzz target (`fuzz/`) and of its
 /// regression test. Byte 0 picks the message type, bytes 1–8 the clock,
@@ -436,7 +487,7 @@ pub fn exercise(data: &[u8]) {
     let now = u64::from_le_bytes(now.try_into().expect("8 bytes"));
     let body = &rest[8..];
     let fin = |v: &[f64]| v.iter().all(|x| x.is_finite());
-    match which % 7 {
+    match which % 9 {
         0 => {
             if let Some(m) = load::<ImuSample>(body)
                 && imu(&m, now).is_ok()
@@ -488,6 +539,21 @@ pub fn exercise(data: &[u8]) {
                 assert!(fin(&m.jet));
             }
         }
+        7 => {
+            if let Some(m) = load::<PathCommand>(body)
+                && path_command(&m, now).is_ok()
+            {
+                assert!(fin(&m.parameters) && m.start_time_s.is_finite());
+                assert!((1..=3).contains(&m.kind));
+            }
+        }
+        8 => {
+            if let Some(m) = load::<MapUpdate>(body)
+                && map_update(&m, now).is_ok()
+            {
+                assert!(m.size_bytes > 0 && m.size_bytes <= limits::MAP_BYTES);
+            }
+        }
         _ => {
             let mut inbox = Inbox::default();
             let mut last: Vec<(u128, u64)> = Vec::new();
@@ -512,6 +578,79 @@ mod tests {
     use super::*;
 
     const NOW: u64 = 50_000_000_000;
+
+    fn circle(parameters: [f64; 6]) -> PathCommand {
+        PathCommand {
+            header: Header::new(1, NOW - 1000, NOW - 1000),
+            start_time_s: 2.0,
+            kind: path_kind::CIRCLE,
+            command_id: 1,
+            parameters,
+        }
+    }
+
+    #[test]
+    fn path_commands_are_checked_by_kind() {
+        assert_eq!(
+            path_command(&circle([0.0, 0.0, 3.0, 0.5, 0.0, 0.0]), NOW),
+            Ok(())
+        );
+        // Non-finite, zero radius, too fast, a parameter the kind does not use.
+        let bad = [
+            ([f64::NAN, 0.0, 3.0, 0.5, 0.0, 0.0], Reject::NonFinite),
+            ([0.0, 0.0, 0.0, 0.5, 0.0, 0.0], Reject::OutOfRange),
+            ([0.0, 0.0, 80.0, 1.0, 0.0, 0.0], Reject::OutOfRange),
+            ([0.0, 0.0, 3.0, 0.5, 0.0, 1.0], Reject::Malformed),
+        ];
+        for (p, why) in bad {
+            assert_eq!(path_command(&circle(p), NOW), Err(why), "{p:?}");
+        }
+        let mut unknown = circle([0.0, 0.0, 3.0, 0.5, 0.0, 0.0]);
+        unknown.kind = 9;
+        assert_eq!(path_command(&unknown, NOW), Err(Reject::Malformed));
+        let mut spin = circle([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]);
+        spin.kind = path_kind::CONSTANT_ANGULAR_VELOCITY;
+        assert_eq!(path_command(&spin, NOW), Ok(()));
+        spin.parameters[4] = 1.0;
+        assert_eq!(path_command(&spin, NOW), Err(Reject::Malformed));
+        let mut late = circle([0.0, 0.0, 3.0, 0.5, 0.0, 0.0]);
+        late.start_time_s = -1.0;
+        assert_eq!(path_command(&late, NOW), Err(Reject::OutOfRange));
+        let mut old = circle([0.0, 0.0, 3.0, 0.5, 0.0, 0.0]);
+        old.header.publish_ns = NOW - 2 * limits::MAX_AGE_NS;
+        assert_eq!(path_command(&old, NOW), Err(Reject::TooOld));
+    }
+
+    #[test]
+    fn map_updates_name_a_generation_and_a_size() {
+        let ok = MapUpdate {
+            header: Header::new(1, NOW, NOW),
+            generation: 1,
+            checksum: 7,
+            size_bytes: 1000,
+        };
+        assert_eq!(map_update(&ok, NOW), Ok(()));
+        assert_eq!(
+            map_update(
+                &MapUpdate {
+                    generation: 0,
+                    ..ok
+                },
+                NOW
+            ),
+            Err(Reject::OutOfRange)
+        );
+        assert_eq!(
+            map_update(
+                &MapUpdate {
+                    size_bytes: limits::MAP_BYTES + 1,
+                    ..ok
+                },
+                NOW
+            ),
+            Err(Reject::OutOfRange)
+        );
+    }
 
     fn good_estimate() -> StateEstimate {
         StateEstimate {

@@ -25,13 +25,18 @@
 
 use anyhow::{Context, Result};
 use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3, Vector6};
-use rollo_control::{Admission, EstimatorLock, Hold, HoldCounts, Integrator, TerrainChoice};
+use rollo_control::{
+    Admission, EstimatorLock, Hold, HoldCounts, Integrator, NewPath, NewReference, PathSwitch,
+    TerrainChoice,
+};
 use rollo_interfaces::validate::{self as contract, Inbox, limits};
 use rollo_interfaces::{
-    ControlReference, Diagnostics, Header, RotorCommand, StateEstimate, WrenchRequest, coordinates,
-    estimate_flags, process_name, rotor_flags, topics, wrench_flags,
+    ControlReference, Diagnostics, Header, PathCommand, RotorCommand, StateEstimate, WrenchRequest,
+    coordinates, estimate_flags, path_kind, process_name, rotor_flags, topics, wrench_flags,
 };
-use rollo_model::control::{ControlOutput, Law, LawInput, Target};
+use rollo_model::control::{
+    AngularVelocityReference, ControlOutput, Law, LawInput, Target, TrajectoryReference,
+};
 use rollo_model::dynamics::{Body, ContactForce, Coordinates};
 use rollo_model::geometry::ContactGeometry;
 use rollo_model::governor::{Governor, Measured};
@@ -66,6 +71,7 @@ struct Ports {
     reference: Pub<ControlReference>,
     diagnostics: Pub<Diagnostics>,
     rotors: rollo_runtime::ipc::Sub<RotorCommand>,
+    paths: rollo_runtime::ipc::Sub<PathCommand>,
 }
 
 struct Controller<'a> {
@@ -101,6 +107,12 @@ struct Controller<'a> {
     est_inbox: Inbox,
     /// Rotor commands (read for the saturation flag) admitted.
     rotor_inbox: Inbox,
+    /// Path commands admitted by the contract's checks.
+    path_inbox: Inbox,
+    /// Commanded paths, taken at cycle boundaries.
+    paths: PathSwitch,
+    /// Path commands refused because a governor sets the target.
+    paths_governed: u64,
     inject: Injector,
     /// What the law saw and did every 10 ms of sample time (`control.csv`):
     /// the tracking record of a set without a plant.
@@ -151,9 +163,37 @@ impl Controller<'_> {
         Ok(())
     }
 
+    /// Path commands: checked, offered to the switch, taken when due at
+    /// this cycle's boundary (the integral of the old path is dropped).
+    fn take_paths(&mut self, ports: &Ports, t: Option<f64>) -> Result<()> {
+        while let Some(s) = ports.paths.receive().context("receiving path command")? {
+            let m = *s;
+            let check = contract::path_command(&m, now_ns());
+            if !self.path_inbox.admit(origin(&s), m.header.seq, check) {
+                continue;
+            }
+            if self.governor.is_some() {
+                self.paths_governed += 1;
+                continue;
+            }
+            let _ = self.paths.offer(new_path(&m), &self.law);
+        }
+        if let Some(t) = t
+            && self.paths.at_cycle(t, &mut self.law)
+        {
+            self.integral = Integrator::default();
+            eprintln!(
+                "controller: path {} taken at t = {t:.3} s",
+                self.paths.active()
+            );
+        }
+        Ok(())
+    }
+
     /// One control cycle on estimate `e` (None: no estimate yet).
     fn cycle(&mut self, ports: &Ports, e: Option<StateEstimate>, now: u64) -> Result<()> {
         self.counts.cycles += 1;
+        self.take_paths(ports, e.as_ref().map(|e| e.sample_time_s))?;
         while let Some(s) = ports.rotors.receive().context("receiving rotor command")? {
             let r = *s;
             let check = contract::rotor(&r, -limits::THRUST_N, limits::THRUST_N, now_ns());
@@ -198,7 +238,7 @@ impl Controller<'_> {
                 self.governor_time.record_ns(now_ns() - t0);
                 target
             }
-            None => self.law.target_at(e.sample_time_s),
+            None => self.law.target_at(self.paths.path_time(e.sample_time_s)),
         };
         self.target = Some(target);
         let out = evaluate_on_estimate(
@@ -278,7 +318,10 @@ impl Controller<'_> {
             sample_time_s: t,
             ..ControlReference::default()
         };
-        match self.target.unwrap_or_else(|| self.law.target_at(t)) {
+        match self
+            .target
+            .unwrap_or_else(|| self.law.target_at(self.paths.path_time(t)))
+        {
             Target::AngularVelocity(tgt) => {
                 r.mode = 0;
                 r.value = tgt.omega.into();
@@ -386,6 +429,33 @@ pub fn wrench_request(
     }
 }
 
+/// The path a checked [`PathCommand`] asks for ([`path_kind`]).
+pub fn new_path(m: &PathCommand) -> NewPath {
+    let p = m.parameters;
+    let reference = match m.kind {
+        path_kind::CIRCLE => NewReference::Trajectory(TrajectoryReference::Circle {
+            centre: [p[0], p[1]],
+            radius: p[2],
+            rate: p[3],
+            phase: p[4],
+        }),
+        path_kind::FIGURE_EIGHT => NewReference::Trajectory(TrajectoryReference::FigureEight {
+            centre: [p[0], p[1]],
+            half_width: p[2],
+            height: p[3],
+            rate: p[4],
+        }),
+        _ => NewReference::AngularVelocity(AngularVelocityReference::Constant {
+            omega: [p[0], p[1], p[2]],
+        }),
+    };
+    NewPath {
+        start_time_s: m.start_time_s,
+        id: m.command_id,
+        reference,
+    }
+}
+
 /// Runs the controller until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
@@ -400,6 +470,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         reference: node.publisher::<ControlReference>(topics::REFERENCE)?,
         diagnostics: node.publisher::<Diagnostics>(topics::DIAGNOSTICS)?,
         rotors: node.subscriber::<RotorCommand>(topics::ROTORS)?,
+        paths: node.subscriber::<PathCommand>(topics::PATH_COMMAND)?,
     };
     let cc = &cfg.deployment.controller;
     let terrain = TerrainClient::open(
@@ -446,6 +517,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         terrain_query: Latency::new(),
         est_inbox: Inbox::default(),
         rotor_inbox: Inbox::default(),
+        path_inbox: Inbox::default(),
+        paths: PathSwitch::default(),
+        paths_governed: 0,
         inject: Injector::default(),
         rows: Vec::with_capacity(cfg.steps() as usize / 10 + 2),
     };
@@ -609,6 +683,12 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             u64::from(ctl.lock.active().unwrap_or(0)),
         ),
         ("period_ns", cfg.period_ns()),
+        ("paths_taken", ctl.paths.taken),
+        ("paths_refused_wrong_law", ctl.paths.wrong_law),
+        ("paths_refused_in_the_past", ctl.paths.in_the_past),
+        ("paths_superseded", ctl.paths.superseded),
+        ("paths_refused_governed", ctl.paths_governed),
+        ("active_path_id", u64::from(ctl.paths.active())),
     ] {
         r.count(k, v);
     }
@@ -616,6 +696,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         .est_inbox
         .counters("estimate")
         .chain(ctl.rotor_inbox.counters("rotors"))
+        .chain(ctl.path_inbox.counters("path_command"))
     {
         r.count(&k, v);
     }

@@ -8,10 +8,18 @@
 //! "map"`, a map fitted to a point cloud (`rollo terrain fit`), whose answers
 //! carry the fit's height uncertainty and say `NO_DATA` where the cloud had
 //! too few points.
+//!
+//! A new map can arrive while it runs (from another computer, through the
+//! gateway): a [`MapUpdate`] names a file of the run folder's `maps/`; a
+//! loader thread reads and checks it off the answer path ([`load_update`])
+//! and the server swaps it in between two answers. A map that fails its
+//! checks is refused and counted; the old one stays.
 
 use anyhow::{Context, Result};
 use rollo_cloud::spline::SplineMap;
-use rollo_interfaces::{Header, TerrainAnswer, TerrainQuery, terrain_status, topics};
+use rollo_interfaces::{
+    Header, MapUpdate, TerrainAnswer, TerrainQuery, fnv1a64, map_file_name, terrain_status, topics,
+};
 use rollo_model::geometry::{ContactGeometry, GeometryError};
 use rollo_model::terrain::{AnalyticTerrain, Jet, Terrain, TerrainError};
 use rollo_runtime::clock::now_ns;
@@ -94,11 +102,92 @@ pub fn served(cfg: &RunConfig, analytic: &AnalyticTerrain) -> Result<Served> {
     })
 }
 
+/// The map a [`MapUpdate`] names, read from `maps_dir` and checked: the
+/// contract's checks, the size and checksum it gives, and the map file's
+/// own checks. Errors name the file.
+pub fn load_update(maps_dir: &std::path::Path, m: &MapUpdate) -> Result<SplineMap> {
+    rollo_interfaces::validate::map_update(m, now_ns())
+        .map_err(|why| anyhow::anyhow!("map update {}: refused ({})", m.generation, why.name()))?;
+    let path = maps_dir.join(map_file_name(m.generation));
+    let bytes = std::fs::read(&path).with_context(|| format!("reading map {}", path.display()))?;
+    if bytes.len() as u64 != m.size_bytes {
+        anyhow::bail!(
+            "map {}: {} bytes where the update says {}",
+            path.display(),
+            bytes.len(),
+            m.size_bytes
+        );
+    }
+    if fnv1a64(&bytes) != m.checksum {
+        anyhow::bail!("map {}: checksum differs from the update's", path.display());
+    }
+    Ok(SplineMap::from_bytes(&path, &bytes)?)
+}
+
+/// A map loaded by the loader thread, waiting to be swapped in.
+struct Loaded {
+    generation: u64,
+    map: Result<SplineMap>,
+}
+
+/// The loader thread: waits on map updates (an event, or termination),
+/// loads each and hands it over; it never touches the answer path.
+fn spawn_loader(
+    prefix: String,
+    maps_dir: std::path::PathBuf,
+    ready: std::sync::mpsc::SyncSender<Result<()>>,
+    out: std::sync::mpsc::Sender<Loaded>,
+) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let ports = (|| -> Result<_> {
+            let node = SetNode::new(&prefix, "terrain-map-loader")?;
+            let sub = node.subscriber::<MapUpdate>(topics::MAP_UPDATE)?;
+            let listener = node.listener(topics::MAP_UPDATE)?;
+            Ok((node, sub, listener))
+        })();
+        let (_node, sub, listener) = match ports {
+            Ok(p) => {
+                let _ = ready.send(Ok(()));
+                p
+            }
+            Err(e) => {
+                let _ = ready.send(Err(e));
+                return;
+            }
+        };
+        let mut last = 0u64;
+        // A restarted server finds the last update in the service's history.
+        loop {
+            while let Ok(Some(s)) = sub.receive() {
+                let m = *s;
+                if m.generation <= last {
+                    continue;
+                }
+                last = m.generation;
+                let map = load_update(&maps_dir, &m);
+                if out
+                    .send(Loaded {
+                        generation: m.generation,
+                        map,
+                    })
+                    .is_err()
+                {
+                    return;
+                }
+            }
+            if terminating() {
+                return;
+            }
+            wait_event(&listener);
+        }
+    })
+}
+
 /// Runs the server until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
     let scenario = cfg.scenario()?;
-    let terrain = served(cfg, &scenario.terrain)?;
+    let mut terrain = served(cfg, &scenario.terrain)?;
     let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("terrain-map"));
     let node = SetNode::new(&cfg.prefix, "terrain-map")?;
     let service = node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
@@ -109,6 +198,18 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let requests = node.listener(topics::TERRAIN_REQUEST_EVENT)?;
     let answered = node.notifier(topics::TERRAIN_ANSWER_EVENT)?;
     let log = node.publisher::<TerrainAnswer>(topics::TERRAIN_ANSWERS)?;
+    let (ready_tx, ready_rx) = std::sync::mpsc::sync_channel(1);
+    let (maps_tx, maps_rx) = std::sync::mpsc::channel();
+    let loader = spawn_loader(
+        cfg.prefix.clone(),
+        cfg.out_dir.join("maps"),
+        ready_tx,
+        maps_tx,
+    );
+    ready_rx
+        .recv()
+        .context("the map loader thread ended before it was ready")??;
+    let (mut generation, mut maps_loaded, mut maps_refused) = (0u64, 0u64, 0u64);
     let _epoch = ready_and_wait_for_start("terrain-map")?;
     let mut seq = 0u64;
     let mut invalid = 0u64;
@@ -116,6 +217,21 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut compute = Latency::new();
     while !terminating() {
         wait_event(&requests);
+        // Between two batches of answers: swap in a map the loader read.
+        while let Ok(l) = maps_rx.try_recv() {
+            match l.map {
+                Ok(m) => {
+                    terrain = Served::Map(Box::new(m));
+                    generation = l.generation;
+                    maps_loaded += 1;
+                    eprintln!("terrain-map: serving map {generation}");
+                }
+                Err(e) => {
+                    maps_refused += 1;
+                    eprintln!("terrain-map: {e:#}");
+                }
+            }
+        }
         let mut any = false;
         while let Some(req) = server.receive().context("receiving terrain query")? {
             let t0 = now_ns();
@@ -137,8 +253,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             answered.notify().context("notifying terrain answer")?;
         }
     }
+    // The loader wakes on termination (its wait polls the termination fd).
+    let _ = loader.join();
     let mut r = ServiceResult::new("terrain-map", realtime);
     r.count("answers", seq);
+    r.count("maps_loaded", maps_loaded);
+    r.count("maps_refused", maps_refused);
+    r.count("map_generation", generation);
     r.count("invalid_queries", invalid);
     for (reason, v) in refused.named() {
         if reason != "sequence_gaps" {

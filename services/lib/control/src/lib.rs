@@ -3,11 +3,13 @@
 //! ([`EstimatorLock`]), whether an estimate may drive the law
 //! ([`Admission`]), which terrain jet the cycle uses ([`TerrainChoice`]),
 //! why a cycle holds ([`Hold`], [`HoldCounts`]), and the integral term that
-//! does not wind up while the rotors are saturated ([`Integrator`]). Plain
+//! does not wind up while the rotors are saturated ([`Integrator`]), and
+//! when a commanded path replaces the reference ([`PathSwitch`]). Plain
 //! types on plain values (ids, nanoseconds, nalgebra vectors); the
 //! controller process turns its messages into these calls.
 
 use nalgebra::Vector3;
+use rollo_model::control::{AngularVelocityReference, Law, TrajectoryReference};
 use rollo_model::terrain::{Jet, JetUnavailable};
 
 /// Why a cycle held (τ = 0, flag `HOLD`, the allocator's safe output).
@@ -241,6 +243,126 @@ impl Integrator {
     }
 }
 
+/// A path to follow from a start time on: what a path command asks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NewPath {
+    /// Scenario time at which the path starts (s); its own time is t − this.
+    pub start_time_s: f64,
+    /// The sender's number for it.
+    pub id: u32,
+    /// The reference, in the path's own time.
+    pub reference: NewReference,
+}
+
+/// The reference of a [`NewPath`]: one for each law.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NewReference {
+    /// For the trajectory law (eq 28).
+    Trajectory(TrajectoryReference),
+    /// For the angular-velocity law (eq 18).
+    AngularVelocity(AngularVelocityReference),
+}
+
+/// Why a path was not taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PathRefused {
+    /// Its reference is for the other law.
+    WrongLaw,
+    /// It starts before the path being followed started, or before the
+    /// last cycle: it cannot be taken at a cycle boundary any more.
+    InThePast,
+}
+
+/// Path commands, taken at a cycle boundary: a path offered is held until
+/// the first cycle at or after its start time, then it replaces the law's
+/// reference and its own time starts (the target is the reference at
+/// t − start). One path waits at a time: a newer offer replaces it.
+#[derive(Debug, Clone, Default)]
+pub struct PathSwitch {
+    pending: Option<NewPath>,
+    /// Scenario time the current path's own time starts at (s).
+    origin_s: f64,
+    /// The last cycle's time (s).
+    now_s: f64,
+    /// The id of the path being followed (0: the scenario's).
+    active: u32,
+    /// Paths taken (count).
+    pub taken: u64,
+    /// Offers refused: for the other law (count).
+    pub wrong_law: u64,
+    /// Offers refused: starting in the past (count).
+    pub in_the_past: u64,
+    /// Offers replaced by a newer one before they started (count).
+    pub superseded: u64,
+}
+
+impl PathSwitch {
+    /// Offers `path` for `law`; a refusal is counted.
+    pub fn offer(&mut self, path: NewPath, law: &Law) -> Result<(), PathRefused> {
+        let fits = matches!(
+            (&path.reference, law),
+            (NewReference::Trajectory(_), Law::Trajectory { .. })
+                | (
+                    NewReference::AngularVelocity(_),
+                    Law::AngularVelocity { .. }
+                )
+        );
+        if !fits {
+            self.wrong_law += 1;
+            return Err(PathRefused::WrongLaw);
+        }
+        if path.start_time_s < self.now_s || path.start_time_s < self.origin_s {
+            self.in_the_past += 1;
+            return Err(PathRefused::InThePast);
+        }
+        if self.pending.replace(path).is_some() {
+            self.superseded += 1;
+        }
+        Ok(())
+    }
+
+    /// At the start of the cycle at time `t` (s): takes the waiting path if
+    /// it has started, replacing `law`'s reference. True when it did (the
+    /// caller resets what belonged to the old path, e.g. the integral).
+    pub fn at_cycle(&mut self, t: f64, law: &mut Law) -> bool {
+        self.now_s = t;
+        let due = self.pending.as_ref().is_some_and(|p| t >= p.start_time_s);
+        if !due {
+            return false;
+        }
+        let Some(p) = self.pending.take() else {
+            return false;
+        };
+        match (p.reference, law) {
+            (NewReference::Trajectory(r), Law::Trajectory { reference, .. }) => *reference = r,
+            (NewReference::AngularVelocity(r), Law::AngularVelocity { reference, .. }) => {
+                *reference = r
+            }
+            // Checked by `offer`.
+            _ => return false,
+        }
+        self.origin_s = p.start_time_s;
+        self.active = p.id;
+        self.taken += 1;
+        true
+    }
+
+    /// The reference's own time at scenario time `t` (s).
+    pub fn path_time(&self, t: f64) -> f64 {
+        t - self.origin_s
+    }
+
+    /// The id of the path being followed (0: the scenario's own).
+    pub fn active(&self) -> u32 {
+        self.active
+    }
+
+    /// The start time of the path being followed (s; 0 for the scenario's).
+    pub fn origin_s(&self) -> f64 {
+        self.origin_s
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -397,5 +519,86 @@ mod tests {
         i.set_saturated(false);
         i.advance(&rate, 0.001);
         assert_eq!(i.value(), rate * 0.001 + rate * 0.001);
+    }
+
+    fn circle_law() -> Law {
+        Law::Trajectory {
+            gains: rollo_model::control::Gains {
+                kp: Vector3::repeat(4.0),
+                kv: Vector3::repeat(4.0),
+                ki: Vector3::zeros(),
+            },
+            reference: TrajectoryReference::paper_circle(),
+        }
+    }
+
+    fn small_circle(start: f64, id: u32) -> NewPath {
+        NewPath {
+            start_time_s: start,
+            id,
+            reference: NewReference::Trajectory(TrajectoryReference::Circle {
+                centre: [1.0, 2.0],
+                radius: 0.5,
+                rate: 2.0,
+                phase: 0.0,
+            }),
+        }
+    }
+
+    #[test]
+    fn a_path_starts_at_the_first_cycle_at_or_after_its_start_time() {
+        let mut law = circle_law();
+        let mut s = PathSwitch::default();
+        assert!(!s.at_cycle(0.999, &mut law));
+        s.offer(small_circle(1.5, 7), &law).unwrap();
+        assert!(!s.at_cycle(1.499, &mut law));
+        assert_eq!(law, circle_law(), "not before its start");
+        assert!(s.at_cycle(1.5, &mut law));
+        assert_eq!((s.active(), s.taken, s.origin_s()), (7, 1, 1.5));
+        // The path's own time starts at its start: at t = 1.5 the target is
+        // the new circle's point at s = 0, (1.5, 2).
+        let tgt = law.target_at(s.path_time(1.5));
+        let rollo_model::control::Target::Trajectory(t) = tgt else {
+            panic!("a trajectory law")
+        };
+        assert!((t.theta - Vector3::new(1.5, 2.0, 0.0)).norm() < 1e-12);
+        assert!((t.theta_dot - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12);
+        assert!(!s.at_cycle(1.501, &mut law), "taken once");
+    }
+
+    #[test]
+    fn offers_for_the_other_law_or_the_past_are_refused_and_counted() {
+        let mut law = circle_law();
+        let mut s = PathSwitch::default();
+        let spin = NewPath {
+            start_time_s: 3.0,
+            id: 1,
+            reference: NewReference::AngularVelocity(AngularVelocityReference::Constant {
+                omega: [0.0, 1.0, 0.0],
+            }),
+        };
+        assert_eq!(s.offer(spin, &law), Err(PathRefused::WrongLaw));
+        s.at_cycle(2.0, &mut law);
+        assert_eq!(
+            s.offer(small_circle(1.0, 2), &law),
+            Err(PathRefused::InThePast)
+        );
+        s.offer(small_circle(4.0, 3), &law).unwrap();
+        s.offer(small_circle(5.0, 4), &law).unwrap();
+        assert!(
+            !s.at_cycle(4.5, &mut law),
+            "the newer offer replaced the first"
+        );
+        assert!(s.at_cycle(5.0, &mut law));
+        assert_eq!(
+            (
+                s.wrong_law,
+                s.in_the_past,
+                s.superseded,
+                s.taken,
+                s.active()
+            ),
+            (1, 1, 1, 1, 4)
+        );
     }
 }

@@ -31,6 +31,10 @@ pub const PROCESSES: [&str; 5] = [
     "allocator",
 ];
 
+/// The processes that only watch or relay the set (started on request,
+/// stopped after it).
+pub const OBSERVERS: [&str; 3] = ["recorder", "foxglove", "gateway"];
+
 /// Plant settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -339,6 +343,84 @@ impl Default for TerrainMapConfig {
     }
 }
 
+/// The gateway (`rollo up --gateway`, `rollo-gateway`): the set's services
+/// relayed over Zenoh to other computers, by an allow-list.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GatewayConfig {
+    /// Zenoh endpoints to listen on (e.g. `tcp/127.0.0.1:7447`).
+    pub listen: Vec<String>,
+    /// Zenoh endpoints to connect to (another computer's gateway or router).
+    pub connect: Vec<String>,
+    /// The robot's name: key expressions are `rollo/{robot}/{topic}`.
+    pub robot: String,
+    /// Topics relayed out (the allow-list), from: `state/estimate`,
+    /// `control/reference`, `actuators/rotors`, `diagnostics`, `truth/state`,
+    /// `sensors/position`, `terrain/answers`.
+    pub out: Vec<String>,
+    /// Most messages per second per relayed topic (the newest is sent; the
+    /// others are counted as decimated).
+    pub out_rate_hz: f64,
+    /// What other computers may send in, from: `sensors/position` (pose
+    /// fixes), `control/path` (path commands), `terrain/map` (map files).
+    pub inbound: Vec<String>,
+    /// Answer terrain jets to other hosts (`rollo/{robot}/terrain/jet`).
+    pub terrain_queryable: bool,
+    /// Zenoh user/password authentication: a file of `user:password`
+    /// lines that peers must present one of (absent: no authentication).
+    /// Relative paths are taken from the working directory of `rollo up`.
+    pub credentials_file: Option<PathBuf>,
+    /// This gateway's own user name, when it connects to a peer that
+    /// authenticates.
+    pub user: Option<String>,
+    /// This gateway's own password (with `user`).
+    pub password: Option<String>,
+    /// Zenoh multicast scouting (off: peers are found by `listen`/`connect` only).
+    pub multicast_scouting: bool,
+}
+
+impl Default for GatewayConfig {
+    fn default() -> Self {
+        Self {
+            listen: vec!["tcp/127.0.0.1:7447".into()],
+            connect: Vec::new(),
+            robot: "rollo".into(),
+            out: [
+                "state/estimate",
+                "control/reference",
+                "actuators/rotors",
+                "diagnostics",
+                "truth/state",
+            ]
+            .map(String::from)
+            .to_vec(),
+            out_rate_hz: 50.0,
+            inbound: ["sensors/position", "control/path", "terrain/map"]
+                .map(String::from)
+                .to_vec(),
+            terrain_queryable: true,
+            credentials_file: None,
+            user: None,
+            password: None,
+            multicast_scouting: false,
+        }
+    }
+}
+
+/// Topics the gateway may relay out.
+pub const GATEWAY_OUT: [&str; 7] = [
+    "state/estimate",
+    "control/reference",
+    "actuators/rotors",
+    "diagnostics",
+    "truth/state",
+    "sensors/position",
+    "terrain/answers",
+];
+/// Topics the gateway may relay in. Never: wrench requests, rotor
+/// commands, IMU samples.
+pub const GATEWAY_IN: [&str; 3] = ["sensors/position", "control/path", "terrain/map"];
+
 /// The deployment: everything about the set except the scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -367,6 +449,8 @@ pub struct Deployment {
     pub supervisor: SupervisorConfig,
     /// Failure injection in the set's publishers (`[[faults]]`; none by default).
     pub faults: Vec<crate::faults::FaultSpec>,
+    /// The Zenoh gateway (`rollo up --gateway`).
+    pub gateway: GatewayConfig,
 }
 
 impl Default for Deployment {
@@ -383,6 +467,7 @@ impl Default for Deployment {
             rotors: None,
             supervisor: SupervisorConfig::default(),
             faults: Vec::new(),
+            gateway: GatewayConfig::default(),
         }
     }
 }
@@ -411,12 +496,50 @@ impl Deployment {
             );
         }
         for name in self.processes.keys() {
-            if !PROCESSES.contains(&name.as_str()) && name != "recorder" && name != "foxglove" {
+            if !PROCESSES.contains(&name.as_str()) && !OBSERVERS.contains(&name.as_str()) {
                 bail!(
-                    "key `processes.{name}`: no such process (known: {}, recorder, foxglove)",
-                    PROCESSES.join(", ")
+                    "key `processes.{name}`: no such process (known: {}, {})",
+                    PROCESSES.join(", "),
+                    OBSERVERS.join(", ")
                 );
             }
+        }
+        let g = &self.gateway;
+        for t in &g.out {
+            if !GATEWAY_OUT.contains(&t.as_str()) {
+                bail!(
+                    "key `gateway.out`: `{t}` may not be relayed out (allowed: {})",
+                    GATEWAY_OUT.join(", ")
+                );
+            }
+        }
+        for t in &g.inbound {
+            if !GATEWAY_IN.contains(&t.as_str()) {
+                bail!(
+                    "key `gateway.inbound`: `{t}` may not be relayed in (allowed: {}; never wrench requests, rotor commands or IMU samples)",
+                    GATEWAY_IN.join(", ")
+                );
+            }
+        }
+        if !(g.out_rate_hz.is_finite() && g.out_rate_hz > 0.0 && g.out_rate_hz <= 1000.0) {
+            bail!(
+                "key `gateway.out_rate_hz`: {} must be in (0, 1000]",
+                g.out_rate_hz
+            );
+        }
+        if g.robot.is_empty()
+            || !g
+                .robot
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            bail!(
+                "key `gateway.robot`: `{}` must be letters, digits, - or _ (it is a key-expression chunk)",
+                g.robot
+            );
+        }
+        if g.user.is_some() != g.password.is_some() {
+            bail!("keys `gateway.user` and `gateway.password`: give both or neither");
         }
         for (name, p) in &self.processes {
             if !(0..=99).contains(&p.priority) {
