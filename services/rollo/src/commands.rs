@@ -114,6 +114,7 @@ pub fn up(a: UpArgs) -> Result<()> {
         set,
         record: a.record.map(std::path::absolute).transpose()?,
         foxglove: a.foxglove,
+        gateway: a.gateway,
         quiet: false,
         kill: a
             .kill
@@ -160,6 +161,14 @@ pub fn foxglove(a: &crate::FoxgloveArgs) -> Result<()> {
             ..crate::live::LiveOptions::default()
         },
     )
+}
+
+/// `rollo gateway`: runs `rollo-gateway` (beside rollo) in this process's place.
+pub fn gateway(a: &crate::GatewayArgs) -> Result<()> {
+    use std::os::unix::process::CommandExt;
+    let exe = crate::launcher::gateway_executable()?;
+    let e = std::process::Command::new(&exe).args(&a.args).exec();
+    Err(anyhow::anyhow!("running {}: {e}", exe.display()))
 }
 
 /// `rollo record`.

@@ -44,6 +44,9 @@ pub enum Command {
     Record(RecordArgs),
     /// Serve a running set live to Foxglove (`rollo up --foxglove` starts it).
     Foxglove(FoxgloveArgs),
+    /// Relay a running set's services over Zenoh to other computers
+    /// (`rollo up --gateway` starts it; runs `rollo-gateway` beside rollo).
+    Gateway(GatewayArgs),
     /// Republish a recording's services on a prefix, or check a controller against it.
     Replay(ReplayArgs),
     /// The services of a running set, live: ports, rates, ages, latencies.
@@ -140,6 +143,12 @@ pub struct UpArgs {
     /// `foxglove.addr` in the run folder).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = live::DEFAULT_ADDR)]
     pub foxglove: Option<String>,
+    /// Relay the set over Zenoh by the deployment's `[gateway]` (listen
+    /// endpoint, robot name, allow-list, rates, credentials): telemetry out,
+    /// pose fixes, path commands and maps in, terrain queries answered (a
+    /// process of its own, `rollo-gateway`, off the chain's core).
+    #[arg(long)]
+    pub gateway: bool,
     /// `kill -9` a process of the set at a time after the start, e.g.
     /// `--kill controller@2.5` (repeatable; real time): the launcher
     /// detects the death, restarts it by the deployment's `[supervisor]`
@@ -222,6 +231,14 @@ pub struct ReplayArgs {
     /// Print the recording's channels and counts and exit.
     #[arg(long)]
     pub info: bool,
+}
+
+/// Arguments of `rollo gateway`: handed to `rollo-gateway` as they are.
+#[derive(Debug, Args)]
+pub struct GatewayArgs {
+    /// `rollo-gateway`'s arguments (`--run run.toml`; `--help` for all).
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub args: Vec<String>,
 }
 
 /// Arguments of `rollo top`.
@@ -307,6 +324,7 @@ pub fn run(command: Option<Command>) -> Result<()> {
         Some(Command::Service(a)) => c::service(&a),
         Some(Command::Record(a)) => c::record(&a),
         Some(Command::Foxglove(a)) => c::foxglove(&a),
+        Some(Command::Gateway(a)) => c::gateway(&a),
         Some(Command::Replay(a)) => c::replay(a),
         Some(Command::Top(a)) => c::top(&a),
         Some(Command::Echo(a)) => c::echo(&a),

@@ -90,33 +90,41 @@ pub fn encoding(type_name: &str) -> String {
     format!("application/cdr;{type_name}")
 }
 
-/// At most one message per `min_gap_ns`: the sampler offers the newest
-/// sample each time it looks; what it does not send is decimated.
+/// At most `rate_hz` messages per second on average, on a schedule: a
+/// message is due every `1/rate_hz` from the first one sent, so looks that
+/// come a little early or late keep the rate (a tenth of the gap early is
+/// on time); after a pause the schedule restarts rather than bursting.
+/// The sampler offers the newest sample each time it looks; what it does
+/// not send is decimated.
 #[derive(Debug, Clone, Copy)]
 pub struct Decimator {
-    min_gap_ns: u64,
-    last_sent_ns: Option<u64>,
+    gap_ns: u64,
+    next_ns: Option<u64>,
 }
 
 impl Decimator {
     /// At most `rate_hz` messages per second.
     pub fn new(rate_hz: f64) -> Self {
         Self {
-            min_gap_ns: (1e9 / rate_hz.max(1e-3)) as u64,
-            last_sent_ns: None,
+            gap_ns: (1e9 / rate_hz.max(1e-3)) as u64,
+            next_ns: None,
         }
     }
 
     /// Whether a sample offered at `now_ns` is to be sent (and, if so, it is
     /// taken as sent then).
     pub fn offer(&mut self, now_ns: u64) -> bool {
-        match self.last_sent_ns {
-            Some(t) if now_ns.saturating_sub(t) < self.min_gap_ns => false,
-            _ => {
-                self.last_sent_ns = Some(now_ns);
-                true
-            }
+        let slack = self.gap_ns / 10;
+        if let Some(n) = self.next_ns
+            && now_ns + slack < n
+        {
+            return false;
         }
+        self.next_ns = Some(match self.next_ns {
+            Some(n) if now_ns < n + self.gap_ns => n + self.gap_ns,
+            _ => now_ns + self.gap_ns,
+        });
+        true
     }
 }
 
@@ -373,9 +381,28 @@ mod tests {
     #[test]
     fn the_decimator_sends_at_most_its_rate() {
         let mut d = Decimator::new(50.0);
-        let sent = (0..1000u64).filter(|i| d.offer(i * 1_000_000)).count();
-        // 1 s of 1 kHz samples at 50 Hz: one every 20 ms.
-        assert_eq!(sent, 50);
+        let sent: Vec<u64> = (0..1000u64)
+            .map(|i| i * 1_000_000)
+            .filter(|t| d.offer(*t))
+            .collect();
+        // 1 s of 1 kHz samples at 50 Hz: one every 20 ms (the first at 0 and
+        // the schedule's slack of 2 ms make it 51 in [0, 1 s)), none closer
+        // than 90 % of the gap.
+        assert_eq!(sent.len(), 51);
+        assert!(sent.windows(2).all(|w| w[1] - w[0] >= 18_000_000));
+        // Looks every 10 ms, each up to 0.9 ms late or 0.5 ms early: still
+        // 50 a second, never two within 10 ms.
+        let mut d = Decimator::new(50.0);
+        let jitter = [900_000i64, -500_000, 300_000, 0, -200_000, 700_000];
+        let times: Vec<u64> = (1..=100)
+            .map(|k| (k * 10_000_000 + jitter[k as usize % 6]) as u64)
+            .collect();
+        let sent: Vec<u64> = times.iter().copied().filter(|t| d.offer(*t)).collect();
+        assert!((49..=51).contains(&sent.len()), "{}", sent.len());
+        assert!(sent.windows(2).all(|w| w[1] - w[0] > 10_000_000));
+        // After a pause, no burst.
+        assert!(d.offer(5_000_000_000));
+        assert!(!d.offer(5_010_000_000));
     }
 
     #[test]

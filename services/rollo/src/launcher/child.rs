@@ -47,7 +47,7 @@ impl Running {
             .append(append)
             .truncate(!append)
             .open(out.join(format!("{name}.log")))?;
-        let mut child = Command::new(exe)
+        let mut child = Command::new(super::executable(exe, name))
             .args(args)
             .env(LAUNCHER_PID_ENV, std::process::id().to_string())
             .stdin(Stdio::piped())

@@ -124,6 +124,19 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         );
         names.push("foxglove");
     }
+    if opts.gateway {
+        let exe = gateway_executable()?;
+        // Before the set, like the recorder: subscribed before anything is published.
+        children.insert(
+            0,
+            (
+                "gateway".into(),
+                vec!["--run".into(), run_path.display().to_string()],
+            ),
+        );
+        names.push("gateway");
+        eprintln!("rollo up: the gateway is {}", exe.display());
+    }
     let done_when = (opts.lockstep && names.contains(&"plant")).then_some("plant");
     // In lockstep there is no supervision node: make the node counter
     // owner-only before the processes open the domain all the same.
@@ -175,6 +188,34 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         print_report(&report);
     }
     Ok(report)
+}
+
+/// The executable of process `name` of the set, given rollo's own: the
+/// gateway is `rollo-gateway` beside it (its own crate, out of rollo's
+/// build: Zenoh is heavy); every other process is a subcommand of rollo.
+pub(crate) fn executable(rollo: &std::path::Path, name: &str) -> std::path::PathBuf {
+    if name == "gateway" {
+        rollo.with_file_name(GATEWAY_EXE)
+    } else {
+        rollo.to_path_buf()
+    }
+}
+
+/// The gateway's executable.
+pub const GATEWAY_EXE: &str = "rollo-gateway";
+
+/// `rollo-gateway` beside this executable, or an error saying how to build it.
+pub fn gateway_executable() -> Result<std::path::PathBuf> {
+    let me = std::env::current_exe().context("locating the rollo executable")?;
+    let exe = executable(&me, "gateway");
+    if !exe.is_file() {
+        bail!(
+            "the gateway needs {} beside rollo (not found: {}); build it with `cargo build --release -p rollo-gateway`",
+            GATEWAY_EXE,
+            exe.display()
+        );
+    }
+    Ok(exe)
 }
 
 /// iceoryx2 creates its node counter (`…node.…global_mgmt`, 16 bytes)

@@ -37,6 +37,8 @@ pub struct UpOptions {
     pub record: Option<PathBuf>,
     /// Serve the set live to Foxglove at this address.
     pub foxglove: Option<String>,
+    /// Start the Zenoh gateway (`rollo-gateway`) by the deployment's `[gateway]`.
+    pub gateway: bool,
     /// Print less.
     pub quiet: bool,
     /// `kill -9` of process `name` at `t` s after the start (real time).
@@ -56,6 +58,7 @@ impl UpOptions {
             without: vec![],
             record: None,
             foxglove: None,
+            gateway: false,
             out: None,
             prefix: None,
             params: vec![],

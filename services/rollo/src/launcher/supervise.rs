@@ -26,7 +26,7 @@ use super::child::{READY_WITHIN_NS, Running, wait};
 use super::deaths::{FaultRecord, attribute};
 
 /// Processes that only watch the set: stopped after it.
-const OBSERVERS: [&str; 1] = ["recorder"];
+const OBSERVERS: [&str; 2] = ["recorder", "gateway"];
 /// How long a process may take to stop after SIGTERM before SIGKILL.
 const STOP_WITHIN_NS: u64 = 5_000_000_000;
 

@@ -1,0 +1,734 @@
+//! The gateway: the set's services over Zenoh, to a ground station, a
+//! perception computer or a ROS 2 bridge, by the deployment's `[gateway]`.
+//!
+//! Shaped like iceoryx2's own Zenoh gateway (an allow-list, a relay per
+//! service, discovery by key), so that moving to it once it follows
+//! iceoryx2 0.10 stays a swap of this process:
+//!
+//! - **Out**: every allowed service is taken as the recorder takes it (a
+//!   subscriber with a 256-sample buffer, looked at every 10 ms: the chain
+//!   never waits on the gateway), decimated to `out_rate_hz` per publisher
+//!   (the newest sample each time), and put on `rollo/{robot}/{topic}` as
+//!   the recordings' CDR bytes with the encoding `application/cdr;{type}`.
+//!   A sender thread puts them with Zenoh's blocking congestion control,
+//!   so a slow or dead link fills the gateway's own bounded queue, whose
+//!   overflow is dropped and counted ([`rollo_relay::SendQueue`]).
+//! - **In**: pose fixes (`rollo/{robot}/in/sensors/position`), path
+//!   commands (`…/in/control/path`) and map files (`…/in/terrain/map`, the
+//!   `.rmap` bytes) are decoded, given this computer's header and checked
+//!   by the contract ([`rollo_relay::Inbound`]); a map is also checked as a
+//!   map, written into the run folder's `maps/` and announced to the
+//!   terrain-map server ([`rollo_interfaces::MapUpdate`]). Refusals are
+//!   counted. Wrench requests, rotor commands and IMU samples are never
+//!   relayed in (the deployment refuses to list them).
+//! - **Queries**: `rollo/{robot}/@schema/{type}` answers each type's OMG
+//!   IDL, `rollo/{robot}/@topics` the relay's description (JSON), and
+//!   `rollo/{robot}/terrain/jet` a [`TerrainQuery`] (CDR) with the
+//!   terrain-map server's [`TerrainAnswer`] (CDR).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::mpsc;
+
+use anyhow::{Context, Result, anyhow};
+use iceoryx2::prelude::ZeroCopySend;
+use rollo_interfaces::schema::{Message, idl, to_cdr};
+use rollo_interfaces::validate::{self as contract};
+use rollo_interfaces::{
+    ControlReference, Diagnostics, Header, MapUpdate, PathCommand, PositionFix, RotorCommand,
+    StateEstimate, TerrainAnswer, TerrainQuery, TrueState, fnv1a64, map_file_name, topics,
+};
+use rollo_relay::{Decimator, Inbound, KeySpace, SendQueue, SessionSettings, encoding};
+use rollo_runtime::clock::{FixedRate, now_ns};
+use rollo_runtime::config::{GatewayConfig, RunConfig};
+use rollo_runtime::ipc::{SetNode, Sub, origin, wait_event_until};
+use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::results::ServiceResult;
+use zenoh::Wait;
+
+/// How often the sampler looks at the allowed services (ns).
+const LOOK_EVERY_NS: u64 = 10_000_000;
+/// Messages the send queue holds before it drops (about 1 s at the
+/// default rates).
+const QUEUE: usize = 512;
+/// How long a remote terrain query waits for the terrain-map server (ns).
+const TERRAIN_DEADLINE_NS: u64 = 100_000_000;
+
+/// The Zenoh session of `g`: a router on the listen endpoints (other
+/// computers connect to it as clients or peers), connected where told,
+/// multicast scouting as told (off by default), user/password
+/// authentication when a credentials file is given (checked here first, so
+/// that a bad file is named with its line).
+pub fn open_session(g: &GatewayConfig) -> Result<zenoh::Session> {
+    let dictionary = match &g.credentials_file {
+        Some(f) => {
+            let text = std::fs::read_to_string(f).with_context(|| {
+                format!("key `gateway.credentials_file`: reading {}", f.display())
+            })?;
+            rollo_relay::parse_credentials(&text, &f.display().to_string())?;
+            Some(
+                std::fs::canonicalize(f)
+                    .unwrap_or_else(|_| f.clone())
+                    .display()
+                    .to_string(),
+            )
+        }
+        None => None,
+    };
+    let settings = SessionSettings {
+        mode: "router".into(),
+        listen: g.listen.clone(),
+        connect: g.connect.clone(),
+        multicast_scouting: g.multicast_scouting,
+        user: g.user.clone().zip(g.password.clone()),
+        dictionary_file: dictionary,
+    };
+    let json = rollo_relay::zenoh_config(&settings);
+    let config = zenoh::Config::from_json5(&json)
+        .map_err(|e| anyhow!("the gateway's Zenoh configuration: {e}"))?;
+    zenoh::open(config).wait().map_err(|e| {
+        anyhow!(
+            "opening the Zenoh session (listen {:?}, connect {:?}): {e}",
+            g.listen,
+            g.connect
+        )
+    })
+}
+
+/// One outbound service.
+trait OutTap {
+    /// Takes what the service holds; the messages to send now (CDR).
+    fn drain(&mut self, now: u64, out: &mut Vec<Vec<u8>>) -> Result<()>;
+    fn topic(&self) -> &'static str;
+    fn type_name(&self) -> &'static str;
+    fn counts(&self) -> [(&'static str, u64); 4];
+}
+
+struct Tap<T: Message + ZeroCopySend + std::fmt::Debug> {
+    topic: &'static str,
+    sub: Sub<T>,
+    rate_hz: f64,
+    /// Per publisher: its decimator, its newest sample not yet sent, its last sequence.
+    per: HashMap<u128, (Decimator, Option<T>, u64)>,
+    received: u64,
+    forwarded: u64,
+    decimated: u64,
+    missed: u64,
+}
+
+impl<T: Message + ZeroCopySend + std::fmt::Debug> Tap<T> {
+    fn open(node: &SetNode, topic: &'static str, rate_hz: f64) -> Result<Box<dyn OutTap>> {
+        Ok(Box::new(Self {
+            topic,
+            sub: node.recording_subscriber::<T>(topic)?,
+            rate_hz,
+            per: HashMap::new(),
+            received: 0,
+            forwarded: 0,
+            decimated: 0,
+            missed: 0,
+        }))
+    }
+}
+
+fn header_of<T: Message>(m: &T) -> Header {
+    let b = to_cdr(m).unwrap_or_default();
+    rollo_interfaces::schema::header_of(&b).unwrap_or_default()
+}
+
+impl<T: Message + ZeroCopySend + std::fmt::Debug> OutTap for Tap<T> {
+    fn drain(&mut self, now: u64, out: &mut Vec<Vec<u8>>) -> Result<()> {
+        while let Some(s) = self.sub.receive().context(self.topic)? {
+            let m = *s;
+            self.received += 1;
+            let seq = header_of(&m).seq;
+            let e = self
+                .per
+                .entry(origin(&s))
+                .or_insert((Decimator::new(self.rate_hz), None, 0));
+            if e.2 != 0 && seq > e.2 + 1 {
+                self.missed += seq - e.2 - 1;
+            }
+            e.2 = seq;
+            if e.1.replace(m).is_some() {
+                self.decimated += 1;
+            }
+        }
+        for (d, latest, _) in self.per.values_mut() {
+            if latest.is_some() && d.offer(now) {
+                let m = latest.take().expect("checked");
+                if let Some(b) = to_cdr(&m) {
+                    out.push(b);
+                    self.forwarded += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+    fn topic(&self) -> &'static str {
+        self.topic
+    }
+    fn type_name(&self) -> &'static str {
+        T::TYPE_NAME
+    }
+    fn counts(&self) -> [(&'static str, u64); 4] {
+        [
+            ("received", self.received),
+            ("forwarded", self.forwarded),
+            ("decimated", self.decimated),
+            ("missed", self.missed),
+        ]
+    }
+}
+
+fn open_tap(node: &SetNode, topic: &str, rate: f64) -> Result<Box<dyn OutTap>> {
+    match topic {
+        t if t == topics::ESTIMATE => Tap::<StateEstimate>::open(node, topics::ESTIMATE, rate),
+        t if t == topics::REFERENCE => Tap::<ControlReference>::open(node, topics::REFERENCE, rate),
+        t if t == topics::ROTORS => Tap::<RotorCommand>::open(node, topics::ROTORS, rate),
+        t if t == topics::DIAGNOSTICS => Tap::<Diagnostics>::open(node, topics::DIAGNOSTICS, rate),
+        t if t == topics::TRUTH => Tap::<TrueState>::open(node, topics::TRUTH, rate),
+        t if t == topics::POSITION => Tap::<PositionFix>::open(node, topics::POSITION, rate),
+        t if t == topics::TERRAIN_ANSWERS => {
+            Tap::<TerrainAnswer>::open(node, topics::TERRAIN_ANSWERS, rate)
+        }
+        other => Err(anyhow!(
+            "key `gateway.out`: `{other}` cannot be relayed out"
+        )),
+    }
+}
+
+/// The types the gateway answers schemas for: (type name, IDL).
+fn schemas() -> Vec<(&'static str, String)> {
+    fn s<T: Message>() -> (&'static str, String) {
+        (T::TYPE_NAME, idl::<T>())
+    }
+    vec![
+        s::<StateEstimate>(),
+        s::<ControlReference>(),
+        s::<RotorCommand>(),
+        s::<Diagnostics>(),
+        s::<TrueState>(),
+        s::<PositionFix>(),
+        s::<TerrainAnswer>(),
+        s::<TerrainQuery>(),
+        s::<PathCommand>(),
+    ]
+}
+
+/// The type name carried on an inbound topic.
+fn inbound_type(topic: &str) -> &'static str {
+    match topic {
+        t if t == topics::POSITION => PositionFix::TYPE_NAME,
+        t if t == topics::PATH_COMMAND => PathCommand::TYPE_NAME,
+        _ => "rollo.MapFile.v1",
+    }
+}
+
+/// The relay's description, answered at `rollo/{robot}/@topics`.
+pub fn description(g: &GatewayConfig, keys: &KeySpace, out_types: &[(&str, &str)]) -> String {
+    let out: Vec<_> = out_types
+        .iter()
+        .map(|(topic, ty)| {
+            serde_json::json!({"topic": topic, "key": keys.topic(topic), "type": ty,
+                "encoding": encoding(ty), "schema_key": keys.schema(ty), "rate_hz": g.out_rate_hz})
+        })
+        .collect();
+    let inbound: Vec<_> = g
+        .inbound
+        .iter()
+        .map(|topic| {
+            let ty = inbound_type(topic);
+            serde_json::json!({"topic": topic, "key": keys.inbound(topic), "type": ty,
+                "schema_key": keys.schema(ty)})
+        })
+        .collect();
+    serde_json::json!({
+        "robot": g.robot,
+        "out": out,
+        "in": inbound,
+        "terrain": g.terrain_queryable.then(|| serde_json::json!({
+            "key": keys.terrain(),
+            "query_type": TerrainQuery::TYPE_NAME,
+            "answer_type": TerrainAnswer::TYPE_NAME,
+        })),
+    })
+    .to_string()
+}
+
+/// What the inbound thread counted.
+#[derive(Debug, Default)]
+struct InCounts {
+    fixes: Inbound,
+    paths: Inbound,
+    maps_admitted: u64,
+    maps_refused: u64,
+    ended_with: Option<String>,
+}
+
+/// An inbound message: its topic and payload.
+type InMessage = (&'static str, Vec<u8>);
+
+/// The next map generation: after every map already in `dir`.
+fn next_generation(dir: &Path) -> u64 {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return 1;
+    };
+    rd.filter_map(|e| {
+        let n = e.ok()?.file_name().into_string().ok()?;
+        n.strip_prefix("map-")?
+            .strip_suffix(".rmap")?
+            .parse::<u64>()
+            .ok()
+    })
+    .max()
+    .map_or(1, |g| g + 1)
+}
+
+/// Checks a map file's bytes, writes them as `maps/map-{generation}.rmap`
+/// (written aside and renamed: the server never sees half a file) and
+/// returns the update that announces it.
+pub fn store_map(maps: &Path, generation: u64, bytes: &[u8]) -> Result<MapUpdate> {
+    let name = map_file_name(generation);
+    let path = maps.join(&name);
+    if bytes.len() as u64 > contract::limits::MAP_BYTES {
+        anyhow::bail!(
+            "map of {} bytes: larger than the contract's limit",
+            bytes.len()
+        );
+    }
+    rollo_cloud::spline::SplineMap::from_bytes(&path, bytes)?;
+    std::fs::create_dir_all(maps).with_context(|| format!("creating {}", maps.display()))?;
+    let tmp = maps.join(format!("{name}.part"));
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, &path).with_context(|| format!("renaming to {}", path.display()))?;
+    let now = now_ns();
+    Ok(MapUpdate {
+        header: Header::new(generation, now, now),
+        generation,
+        checksum: fnv1a64(bytes),
+        size_bytes: bytes.len() as u64,
+    })
+}
+
+fn inbound_thread(
+    prefix: String,
+    maps: PathBuf,
+    rx: mpsc::Receiver<InMessage>,
+    ready: mpsc::SyncSender<Result<()>>,
+) -> std::thread::JoinHandle<InCounts> {
+    std::thread::spawn(move || {
+        let mut c = InCounts::default();
+        let ports = (|| -> Result<_> {
+            let node = SetNode::new(&prefix, "gateway-in")?;
+            Ok((
+                node.publisher::<PositionFix>(topics::POSITION)?,
+                node.publisher::<PathCommand>(topics::PATH_COMMAND)?,
+                node.publisher::<MapUpdate>(topics::MAP_UPDATE)?,
+                node.notifier(topics::MAP_UPDATE)?,
+                node,
+            ))
+        })();
+        let (fix_pub, path_pub, map_pub, map_notify, _node) = match ports {
+            Ok(p) => {
+                let _ = ready.send(Ok(()));
+                p
+            }
+            Err(e) => {
+                let _ = ready.send(Err(e));
+                return c;
+            }
+        };
+        let mut generation = next_generation(&maps);
+        // Ends when the session is closed (the senders are dropped).
+        while let Ok((topic, payload)) = rx.recv() {
+            let now = now_ns();
+            let sent = if topic == topics::POSITION {
+                c.fixes
+                    .admit::<PositionFix>(&payload, now, |m| &mut m.header, contract::fix)
+                    .map(|m| fix_pub.send_copy(m).map(|_| ()))
+            } else if topic == topics::PATH_COMMAND {
+                c.paths
+                    .admit::<PathCommand>(&payload, now, |m| &mut m.header, contract::path_command)
+                    .map(|m| path_pub.send_copy(m).map(|_| ()))
+            } else {
+                match store_map(&maps, generation, &payload) {
+                    Ok(u) => {
+                        generation += 1;
+                        c.maps_admitted += 1;
+                        eprintln!(
+                            "rollo-gateway: map {} received ({} bytes)",
+                            u.generation, u.size_bytes
+                        );
+                        let r = map_pub.send_copy(u).map(|_| ());
+                        let _ = map_notify.notify();
+                        Some(r)
+                    }
+                    Err(e) => {
+                        c.maps_refused += 1;
+                        eprintln!("rollo-gateway: map refused: {e:#}");
+                        None
+                    }
+                }
+            };
+            if let Some(Err(e)) = sent {
+                c.ended_with = Some(format!("publishing {topic}: {e:?}"));
+                break;
+            }
+        }
+        c
+    })
+}
+
+/// What the terrain thread counted.
+#[derive(Debug, Default)]
+struct TerrainCounts {
+    answered: u64,
+    undecodable: u64,
+    late: u64,
+}
+
+fn terrain_thread(
+    prefix: String,
+    rx: mpsc::Receiver<zenoh::query::Query>,
+    ready: mpsc::SyncSender<Result<()>>,
+) -> std::thread::JoinHandle<TerrainCounts> {
+    std::thread::spawn(move || {
+        let mut c = TerrainCounts::default();
+        let ports = (|| -> Result<_> {
+            let node = SetNode::new(&prefix, "gateway-terrain")?;
+            let service =
+                node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
+            let client = service
+                .client_builder()
+                .create()
+                .map_err(|e| anyhow!("creating terrain client: {e:?}"))?;
+            Ok((
+                client,
+                node.notifier(topics::TERRAIN_REQUEST_EVENT)?,
+                node.listener(topics::TERRAIN_ANSWER_EVENT)?,
+                node,
+            ))
+        })();
+        let (client, ask, answered, _node) = match ports {
+            Ok(p) => {
+                let _ = ready.send(Ok(()));
+                p
+            }
+            Err(e) => {
+                let _ = ready.send(Err(e));
+                return c;
+            }
+        };
+        let mut seq = 0u64;
+        while let Ok(q) = rx.recv() {
+            let bytes = q
+                .payload()
+                .map(|p| p.to_bytes().into_owned())
+                .unwrap_or_default();
+            let Some(mut tq) = rollo_interfaces::schema::from_cdr::<TerrainQuery>(&bytes) else {
+                c.undecodable += 1;
+                let _ = q
+                    .reply_err(format!(
+                        "expected a CDR {} ({} bytes), got {} bytes",
+                        TerrainQuery::TYPE_NAME,
+                        4 + std::mem::size_of::<TerrainQuery>(),
+                        bytes.len()
+                    ))
+                    .wait();
+                continue;
+            };
+            seq += 1;
+            let now = now_ns();
+            tq.header = Header::new(seq, now, now);
+            let answer = (|| -> Option<TerrainAnswer> {
+                let pending = client.send_copy(tq).ok()?;
+                ask.notify().ok()?;
+                let deadline = now + TERRAIN_DEADLINE_NS;
+                loop {
+                    if let Ok(Some(r)) = pending.receive() {
+                        return Some(*r.payload());
+                    }
+                    if now_ns() >= deadline || terminating() {
+                        return None;
+                    }
+                    wait_event_until(&answered, deadline);
+                }
+            })();
+            match answer.and_then(|a| to_cdr(&a)) {
+                Some(b) => {
+                    c.answered += 1;
+                    let _ = q
+                        .reply(q.key_expr().clone(), b)
+                        .encoding(encoding(TerrainAnswer::TYPE_NAME))
+                        .wait();
+                }
+                None => {
+                    c.late += 1;
+                    let _ = q
+                        .reply_err(format!(
+                            "the terrain-map server did not answer within {} ms",
+                            TERRAIN_DEADLINE_NS / 1_000_000
+                        ))
+                        .wait();
+                }
+            }
+        }
+        c
+    })
+}
+
+/// Runs the gateway of `cfg`'s set until termination.
+pub fn run(cfg: &RunConfig) -> Result<()> {
+    let started = now_ns();
+    let g = cfg.deployment.gateway.clone();
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("gateway"));
+    // Below everything else on its core, as the recorder.
+    let _ = rustix::process::setpriority_process(None, 10);
+    let keys = KeySpace::new(&g.robot);
+    let node = SetNode::new(&cfg.prefix, "gateway")?;
+    let mut taps: Vec<Box<dyn OutTap>> = g
+        .out
+        .iter()
+        .map(|t| open_tap(&node, t, g.out_rate_hz))
+        .collect::<Result<_>>()?;
+    let session = open_session(&g)?;
+    eprintln!(
+        "rollo-gateway: robot `{}` on {:?}, Zenoh id {}",
+        g.robot,
+        g.listen,
+        session.zid()
+    );
+    // Out: one publisher per service, fed by the sender thread.
+    let mut publishers = Vec::new();
+    for t in &taps {
+        publishers.push(
+            session
+                .declare_publisher(keys.topic(t.topic()))
+                .encoding(encoding(t.type_name()))
+                .congestion_control(zenoh::qos::CongestionControl::Block)
+                .wait()
+                .map_err(|e| anyhow!("declaring the publisher of {}: {e}", t.topic()))?,
+        );
+    }
+    let queue = Arc::new(SendQueue::<(usize, Vec<u8>)>::new(QUEUE));
+    let sender = {
+        let queue = queue.clone();
+        std::thread::spawn(move || {
+            let mut errors = 0u64;
+            while let Some((i, bytes)) = queue.take() {
+                if publishers[i].put(bytes).wait().is_err() {
+                    errors += 1;
+                }
+            }
+            errors
+        })
+    };
+    // Discovery: the schemas and the relay's description.
+    let schema_list = Arc::new(schemas());
+    let out_types: Vec<(&str, &str)> = taps.iter().map(|t| (t.topic(), t.type_name())).collect();
+    let about = description(&g, &keys, &out_types);
+    let schema_keys = keys.clone();
+    let _schemas = session
+        .declare_queryable(keys.schemas())
+        .callback(move |q| {
+            for (ty, text) in schema_list.iter() {
+                let k = schema_keys.schema(ty);
+                let hit = zenoh::key_expr::KeyExpr::new(k.as_str())
+                    .map(|ke| ke.intersects(q.key_expr()))
+                    .unwrap_or(false);
+                if hit {
+                    let _ = q
+                        .reply(k, text.clone())
+                        .encoding("text/plain;omgidl")
+                        .wait();
+                }
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow!("declaring the schema queryable: {e}"))?;
+    let topics_key = keys.topics();
+    let _about = session
+        .declare_queryable(keys.topics())
+        .callback(move |q| {
+            let _ = q
+                .reply(topics_key.clone(), about.clone())
+                .encoding("application/json")
+                .wait();
+        })
+        .wait()
+        .map_err(|e| anyhow!("declaring the description queryable: {e}"))?;
+    // In: each allowed topic's subscriber hands its payloads to the inbound thread.
+    let (in_tx, in_rx) = mpsc::channel::<InMessage>();
+    let (ready_tx, ready_rx) = mpsc::sync_channel(2);
+    let inbound = inbound_thread(
+        cfg.prefix.clone(),
+        cfg.out_dir.join("maps"),
+        in_rx,
+        ready_tx.clone(),
+    );
+    let mut subscribers = Vec::new();
+    for t in &g.inbound {
+        let topic: &'static str = match t.as_str() {
+            x if x == topics::POSITION => topics::POSITION,
+            x if x == topics::PATH_COMMAND => topics::PATH_COMMAND,
+            _ => topics::MAP_UPDATE,
+        };
+        let tx = in_tx.clone();
+        subscribers.push(
+            session
+                .declare_subscriber(keys.inbound(t))
+                .callback(move |s| {
+                    let _ = tx.send((topic, s.payload().to_bytes().into_owned()));
+                })
+                .wait()
+                .map_err(|e| anyhow!("declaring the subscriber of {t}: {e}"))?,
+        );
+    }
+    drop(in_tx);
+    // Terrain queries answered by the terrain-map server.
+    let (q_tx, q_rx) = mpsc::channel::<zenoh::query::Query>();
+    let terrain = terrain_thread(cfg.prefix.clone(), q_rx, ready_tx);
+    let _terrain_queryable = if g.terrain_queryable {
+        let tx = q_tx.clone();
+        Some(
+            session
+                .declare_queryable(keys.terrain())
+                .callback(move |q| {
+                    let _ = tx.send(q);
+                })
+                .wait()
+                .map_err(|e| anyhow!("declaring the terrain queryable: {e}"))?,
+        )
+    } else {
+        None
+    };
+    drop(q_tx);
+    for _ in 0..2 {
+        ready_rx
+            .recv()
+            .context("a gateway thread ended before it was ready")??;
+    }
+    let epoch = ready_and_wait_for_start("gateway")?;
+    let mut clock = FixedRate::new(epoch.max(now_ns()), LOOK_EVERY_NS, 0, 0);
+    let mut batch = Vec::new();
+    let mut looks = 0u64;
+    while !terminating() {
+        let Some(tick) = clock.wait() else { break };
+        looks += 1;
+        for (i, t) in taps.iter_mut().enumerate() {
+            t.drain(tick.woke_ns, &mut batch)?;
+            for b in batch.drain(..) {
+                queue.offer((i, b));
+            }
+        }
+    }
+    queue.close();
+    let put_errors = sender
+        .join()
+        .map_err(|_| anyhow!("the sender thread panicked"))?;
+    drop(subscribers);
+    drop(_terrain_queryable);
+    let _ = session.close().wait();
+    let inc = inbound
+        .join()
+        .map_err(|_| anyhow!("the inbound thread panicked"))?;
+    let tc = terrain
+        .join()
+        .map_err(|_| anyhow!("the terrain thread panicked"))?;
+    if let Some(e) = &inc.ended_with {
+        eprintln!("rollo-gateway: the inbound relay stopped: {e}");
+    }
+    let mut r = ServiceResult::new("gateway", realtime);
+    r.count("looks", looks);
+    r.count("queue_dropped", queue.dropped());
+    r.count("put_errors", put_errors);
+    for t in &taps {
+        for (k, v) in t.counts() {
+            r.count(&format!("out.{}.{k}", t.topic()), v);
+        }
+    }
+    for (topic, i) in [
+        (topics::POSITION, &inc.fixes),
+        (topics::PATH_COMMAND, &inc.paths),
+    ] {
+        r.count(&format!("in.{topic}.admitted"), i.admitted);
+        r.count(&format!("in.{topic}.undecodable"), i.undecodable);
+        for (reason, v) in i.refused.named() {
+            if reason != "sequence_gaps" {
+                r.count(&format!("in.{topic}.refused.{reason}"), v);
+            }
+        }
+    }
+    r.count("in.terrain/map.admitted", inc.maps_admitted);
+    r.count("in.terrain/map.refused", inc.maps_refused);
+    r.count("terrain.answered", tc.answered);
+    r.count("terrain.undecodable", tc.undecodable);
+    r.count("terrain.late", tc.late);
+    r.write(&cfg.out_dir, started)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn maps_are_checked_then_stored_whole_and_numbered() {
+        let dir = tempfile::tempdir().unwrap();
+        let maps = dir.path().join("maps");
+        assert_eq!(next_generation(&maps), 1);
+        let e = store_map(&maps, 1, b"not a map").unwrap_err();
+        assert!(format!("{e:#}").contains("map-1.rmap"), "{e:#}");
+        assert!(!maps.join("map-1.rmap").exists(), "nothing stored");
+        let pts: Vec<[f64; 3]> = (0..400)
+            .map(|i| {
+                let (x, y) = ((i % 20) as f64 * 0.1, (i / 20) as f64 * 0.1);
+                [x, y, 0.1 * x * y]
+            })
+            .collect();
+        let (map, _) = rollo_cloud::spline::fit(
+            &pts,
+            &rollo_cloud::spline::FitOptions {
+                knot_spacing: Some(0.5),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let f = dir.path().join("m.rmap");
+        map.save(&f).unwrap();
+        let bytes = std::fs::read(&f).unwrap();
+        let u = store_map(&maps, 1, &bytes).unwrap();
+        assert_eq!(
+            (u.generation, u.size_bytes, u.checksum),
+            (1, bytes.len() as u64, fnv1a64(&bytes))
+        );
+        assert_eq!(std::fs::read(maps.join("map-1.rmap")).unwrap(), bytes);
+        assert_eq!(next_generation(&maps), 2);
+        assert!(!maps.join("map-1.rmap.part").exists());
+    }
+
+    #[test]
+    fn the_description_names_every_relayed_key_and_its_type() {
+        let g = GatewayConfig::default();
+        let k = KeySpace::new(&g.robot);
+        let d: serde_json::Value = serde_json::from_str(&description(
+            &g,
+            &k,
+            &[("state/estimate", StateEstimate::TYPE_NAME)],
+        ))
+        .unwrap();
+        assert_eq!(d["out"][0]["key"], "rollo/rollo/state/estimate");
+        assert_eq!(
+            d["out"][0]["schema_key"],
+            "rollo/rollo/@schema/rollo.StateEstimate.v2"
+        );
+        assert_eq!(d["in"][1]["key"], "rollo/rollo/in/control/path");
+        assert_eq!(d["terrain"]["key"], "rollo/rollo/terrain/jet");
+        assert!(
+            schemas()
+                .iter()
+                .any(|(t, idl)| *t == PathCommand::TYPE_NAME && idl.contains("start_time_s"))
+        );
+    }
+}
