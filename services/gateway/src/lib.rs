@@ -47,6 +47,37 @@ use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
 use zenoh::Wait;
 
+/// The command line of `rollo-gateway`.
+#[derive(Debug, clap::Parser)]
+#[command(
+    name = "rollo-gateway",
+    version,
+    about = "The set's Zenoh gateway: relays the deployment's `[gateway]` allow-list."
+)]
+pub struct Cli {
+    /// The run file written by `rollo up` (prefix, deployment, run folder).
+    #[arg(long)]
+    pub run: PathBuf,
+}
+
+/// Entry point of `rollo-gateway`: parse, run, map errors to an exit code.
+pub fn main_entry() -> std::process::ExitCode {
+    use clap::Parser;
+    let cli = Cli::parse();
+    let result = RunConfig::load(&cli.run).and_then(|run| {
+        rollo_runtime::lifecycle::install_signal_handlers();
+        rollo_runtime::lifecycle::follow_launcher();
+        self::run(&run)
+    });
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rollo-gateway: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 /// How often the sampler looks at the allowed services (ns).
 const LOOK_EVERY_NS: u64 = 10_000_000;
 /// Messages the send queue holds before it drops (about 1 s at the
@@ -60,19 +91,19 @@ const TERRAIN_DEADLINE_NS: u64 = 100_000_000;
 /// multicast scouting as told (off by default), user/password
 /// authentication when a credentials file is given (checked here first, so
 /// that a bad file is named with its line).
-pub fn open_session(g: &GatewayConfig) -> Result<zenoh::Session> {
+pub fn open_session(g: &GatewayConfig, run_dir: &Path) -> Result<zenoh::Session> {
     let dictionary = match &g.credentials_file {
         Some(f) => {
             let text = std::fs::read_to_string(f).with_context(|| {
                 format!("key `gateway.credentials_file`: reading {}", f.display())
             })?;
-            rollo_relay::parse_credentials(&text, &f.display().to_string())?;
-            Some(
-                std::fs::canonicalize(f)
-                    .unwrap_or_else(|_| f.clone())
-                    .display()
-                    .to_string(),
-            )
+            let users = rollo_relay::parse_credentials(&text, &f.display().to_string())?;
+            // Zenoh's own reader takes bare `user:password` lines only: it
+            // gets the parsed list, owner-only, in the run folder.
+            let clean = run_dir.join("gateway-credentials");
+            let body: String = users.iter().map(|(u, p)| format!("{u}:{p}\n")).collect();
+            write_private(&clean, body.as_bytes())?;
+            Some(clean.display().to_string())
         }
         None => None,
     };
@@ -94,6 +125,21 @@ pub fn open_session(g: &GatewayConfig) -> Result<zenoh::Session> {
             g.connect
         )
     })
+}
+
+/// Writes `bytes` to `path`, readable by its owner only.
+fn write_private(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    use std::os::unix::fs::OpenOptionsExt;
+    let _ = std::fs::remove_file(path);
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(path)
+        .with_context(|| format!("writing {}", path.display()))?;
+    f.write_all(bytes)
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// One outbound service.
@@ -487,13 +533,15 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     // Below everything else on its core, as the recorder.
     let _ = rustix::process::setpriority_process(None, 10);
     let keys = KeySpace::new(&g.robot);
+    // Zenoh first: bad credentials or endpoints end the gateway before it
+    // opens anything of the set.
+    let session = open_session(&g, &cfg.out_dir)?;
     let node = SetNode::new(&cfg.prefix, "gateway")?;
     let mut taps: Vec<Box<dyn OutTap>> = g
         .out
         .iter()
         .map(|t| open_tap(&node, t, g.out_rate_hz))
         .collect::<Result<_>>()?;
-    let session = open_session(&g)?;
     eprintln!(
         "rollo-gateway: robot `{}` on {:?}, Zenoh id {}",
         g.robot,

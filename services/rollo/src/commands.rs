@@ -77,10 +77,12 @@ fn parse_kill(k: &str) -> Result<(String, f64)> {
     let t: f64 = t
         .parse()
         .map_err(|_| anyhow!("--kill `{k}`: `{t}` is not a time in seconds"))?;
-    if !PROCESSES.contains(&n) || !t.is_finite() || t < 0.0 {
+    let observers = rollo_runtime::config::OBSERVERS;
+    if !(PROCESSES.contains(&n) || observers.contains(&n)) || !t.is_finite() || t < 0.0 {
         bail!(
-            "--kill `{k}`: expected one of {} and a time ≥ 0 s",
-            PROCESSES.join(", ")
+            "--kill `{k}`: expected one of {}, {} and a time ≥ 0 s",
+            PROCESSES.join(", "),
+            observers.join(", ")
         );
     }
     Ok((n.to_string(), t))

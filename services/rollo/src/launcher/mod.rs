@@ -192,10 +192,13 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
 
 /// The executable of process `name` of the set, given rollo's own: the
 /// gateway is `rollo-gateway` beside it (its own crate, out of rollo's
-/// build: Zenoh is heavy); every other process is a subcommand of rollo.
+/// build: Zenoh is heavy), or the one `ROLLO_GATEWAY` names; every other
+/// process is a subcommand of rollo.
 pub(crate) fn executable(rollo: &std::path::Path, name: &str) -> std::path::PathBuf {
     if name == "gateway" {
-        rollo.with_file_name(GATEWAY_EXE)
+        std::env::var_os(GATEWAY_ENV)
+            .map(std::path::PathBuf::from)
+            .unwrap_or_else(|| rollo.with_file_name(GATEWAY_EXE))
     } else {
         rollo.to_path_buf()
     }
@@ -203,6 +206,8 @@ pub(crate) fn executable(rollo: &std::path::Path, name: &str) -> std::path::Path
 
 /// The gateway's executable.
 pub const GATEWAY_EXE: &str = "rollo-gateway";
+/// The environment variable naming another gateway executable.
+pub const GATEWAY_ENV: &str = "ROLLO_GATEWAY";
 
 /// `rollo-gateway` beside this executable, or an error saying how to build it.
 pub fn gateway_executable() -> Result<std::path::PathBuf> {
