@@ -64,9 +64,11 @@ fn hex(s: &str) -> Vec<u8> {
         .collect()
 }
 
-/// The set (real time, 12 s, recorded, its gateway behind a password and
-/// killed with -9 at 7 s) and the far computer (10 s). What the far side
-/// saw is checked against the set's own records.
+/// The set (real time, 10 s, recorded, its gateway behind a password and
+/// killed with -9 at 1.5 s) and the far computer (9 s, acting from 2 s of
+/// robot time, after the restart, so that the restarted gateway's counts
+/// are the whole story). What the far side saw is checked against the set's
+/// own records.
 #[test]
 fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
     let _one = one_at_a_time();
@@ -86,7 +88,14 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
     let rec = dir.path().join("rec.mcap");
     let up = Command::new(ROLLO)
         .env("ROLLO_GATEWAY", GATEWAY)
-        .args(["up", "--gateway", "--duration", "12", "--kill", "gateway@7"])
+        .args([
+            "up",
+            "--gateway",
+            "--duration",
+            "10",
+            "--kill",
+            "gateway@1.5",
+        ])
         .args(["--prefix", &prefix, "--record"])
         .arg(&rec)
         .arg("--set")
@@ -100,6 +109,31 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
         .spawn()
         .unwrap();
     let far_json = dir.path().join("far.json");
+    // A map of the scenario's terrain for the far side to send, as a user
+    // makes one: a sampled cloud (0.1 m, 2 mm noise), fitted.
+    let cloud = dir.path().join("site.pcd");
+    let map_file = dir.path().join("site.rmap");
+    common::ok(&common::rollo(&[
+        "terrain",
+        "sample",
+        "--scenario",
+        "paper-trajectory",
+        "--spacing",
+        "0.1",
+        "--noise",
+        "0.002",
+        "--format",
+        "pcd-binary",
+        "--out",
+        cloud.to_str().unwrap(),
+    ]));
+    common::ok(&common::rollo(&[
+        "terrain",
+        "fit",
+        cloud.to_str().unwrap(),
+        "--out",
+        map_file.to_str().unwrap(),
+    ]));
     let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("zenoh/far_side.py");
     let mut cmd = Command::new("unshare");
@@ -117,8 +151,10 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
         ])
         .arg("--library")
         .arg(&examples)
-        .args(["--duration", "10", "--out"])
-        .arg(&far_json);
+        .args(["--duration", "9", "--out"])
+        .arg(&far_json)
+        .arg("--map")
+        .arg(&map_file);
     if let Some(p) = &py.path {
         cmd.env("PYTHONPATH", p);
     }
@@ -217,14 +253,29 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
         );
     }
 
-    // Link loss: the gateway killed with -9 at 7 s was restarted, and the
-    // telemetry came back (estimates after 8.5 s of robot time).
+    // Link loss: the gateway killed with -9 at 1.5 s was restarted, and the
+    // telemetry came back: estimates on both sides of the kill and to the
+    // end, the gap between them (detection, restart, and the far client's
+    // reconnection, which Zenoh retries after 1 s) under 3 s.
     assert_eq!(report["restarts"], 1, "{}", report["faults"]);
     assert_eq!(report["faults"][0]["process"], "gateway");
-    let last_t = f["estimate_rows"].as_array().unwrap().last().unwrap()[0]
-        .as_f64()
-        .unwrap();
-    assert!(last_t > 8.5, "telemetry stopped at {last_t} s");
+    let ts: Vec<f64> = f["estimate_rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r[0].as_f64().unwrap())
+        .collect();
+    let gap = ts.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    assert!(
+        ts[0] < 1.0 && *ts.last().unwrap() > 7.5,
+        "{:?}..{:?}",
+        ts.first(),
+        ts.last()
+    );
+    assert!(
+        gap > 0.1 && gap < 3.0,
+        "the largest gap in the telemetry: {gap} s"
+    );
 
     // The path command changed the controller's target: from its start
     // time the relayed reference is the new circle's, in the path's time.
@@ -270,11 +321,40 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
     );
     assert_eq!(est["counters"]["fixes_rejected"], 0);
 
-    // The restarted gateway's own counts (from 7 s on) show no refusals
-    // of good fixes; the NaN fix was sent before the kill (2.5 s), so the
-    // first gateway counted it: its log says nothing wrong either way.
-    let gw = json(&out.join("gateway.json"));
-    assert_eq!(gw["counters"]["queue_dropped"], 0);
+    // The restarted gateway counted everything the far side sent: every
+    // fix, the NaN fix refused, the path, the map and the non-map.
+    let gw = json(&out.join("gateway.json"))["counters"].clone();
+    assert_eq!(gw["in.sensors/position.admitted"], sent);
+    assert_eq!(gw["in.sensors/position.refused.non_finite"], 1);
+    assert_eq!(gw["in.control/path.admitted"], 1);
+    assert_eq!(gw["in.terrain/map.admitted"], 1);
+    assert_eq!(gw["in.terrain/map.refused"], 1);
+    assert_eq!(gw["terrain.answered"], 4);
+    assert_eq!(gw["terrain.undecodable"], 1);
+    assert_eq!(gw["queue_dropped"], 0);
+
+    // The map sent as a file was loaded between answers: the answer after
+    // it carries the fit's uncertainty (the analytic terrain's is 0) and
+    // matches the map file's own jet.
+    let tm = json(&out.join("terrain-map.json"))["counters"].clone();
+    assert_eq!(
+        (
+            &tm["maps_loaded"],
+            &tm["maps_refused"],
+            &tm["map_generation"]
+        ),
+        (&1.into(), &0.into(), &1.into())
+    );
+    let after = &f["terrain_after_map"];
+    let map = rollo_cloud::spline::SplineMap::load(&map_file).unwrap();
+    let jet: Vec<f64> = after["jet"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(jet, map.jet(1.0, 2.0).unwrap().to_array().to_vec());
+    assert!(after["height_std_m"].as_f64().unwrap() > 0.0, "{after}");
 
     // The terrain answered across the link is the set's terrain, bit for
     // bit; a query that is not one gets an error reply.

@@ -26,6 +26,7 @@ def main():
     p.add_argument("--library", required=True, help="folder of ground_station.py")
     p.add_argument("--duration", type=float, required=True, help="wall seconds to watch")
     p.add_argument("--out", required=True)
+    p.add_argument("--map", required=True, help="a fitted map (.rmap) to send at 5 s")
     a = p.parse_args()
     sys.path.insert(0, a.library)
     import ground_station as gs
@@ -137,20 +138,39 @@ def main():
                     session.put(f"{root}/{k}", rotor)
             result["forbidden_sent"] = 6 * 20
         if 4.0 <= t < 4.6 and "truth" in latest:
-            # 20 Hz, at the true centre, 1 cm standard deviation (a
-            # motion-capture computer's fixes).
+            # 20 Hz, at the true centre carried forward to the robot's time
+            # (the relayed truth is up to 20 ms old and the robot rolls at
+            # 5 m/s), 5 cm standard deviation: a slow remote pose source.
             if not fix_times or t - fix_times[-1] >= 0.05:
-                c = latest["truth"]["centre"]
+                tr = latest["truth"]
+                dt = t - tr["sample_time_s"]
+                c = tr["centre"]
+                v = tr["contact_velocity"]
                 session.put(robot.in_key("sensors/position"), fix_l.encode({
                     "sample_time_s": t,
-                    "position": list(c),
+                    "position": [c[0] + v[0] * dt, c[1] + v[1] * dt, c[2]],
                     "orientation": [1.0, 0.0, 0.0, 0.0],
-                    "position_std_m": 0.01,
+                    "position_std_m": 0.05,
                     "orientation_std_rad": 0.0,
                     "has_orientation": 0,
                 }))
                 fixes_sent += 1
                 fix_times.append(t)
+        if t >= 5.0 and "map" not in done:
+            done.add("map")
+            # Not a map first (refused), then the map.
+            session.put(robot.in_key("terrain/map"), b"RMAP but not really")
+            with open(a.map, "rb") as f:
+                session.put(robot.in_key("terrain/map"), f.read())
+        if t >= 6.0 and "terrain_after_map" not in done:
+            done.add("terrain_after_map")
+            q_l = robot.layout("rollo.TerrainQuery.v1")
+            a_l = robot.layout("rollo.TerrainAnswer.v1")
+            b = gs.query_one(session, f"{root}/terrain/jet",
+                             payload=q_l.encode({"x": 1.0, "y": 2.0, "radius": 0.25}))
+            ans = a_l.decode(b)
+            result["terrain_after_map"] = {"status": ans["status"], "jet": ans["jet"],
+                                           "height_std_m": ans["height_std_m"]}
         if "bad_fix" not in done and t >= 2.5:
             done.add("bad_fix")
             session.put(robot.in_key("sensors/position"), fix_l.encode({
