@@ -6,6 +6,7 @@
 //! the benchmark starts the set's processes from its own executable.
 
 pub mod bench;
+pub mod gateway;
 pub mod reference;
 pub mod soak;
 pub mod wake_chain;
@@ -34,6 +35,12 @@ pub enum Command {
     /// The set in real time for a long run (default an hour), sampling
     /// resident memory, file descriptors and /dev/shm entries.
     Soak(SoakArgs),
+    /// The gateway's cost to the chain: the set without the gateway, with
+    /// it and a far client, and with the far client stalled (the link
+    /// cut), alternated; with the telemetry latency across the link. Needs
+    /// `rollo-gateway` beside this executable (`cargo build --release -p
+    /// rollo-gateway`). (Not `gateway`: that is rollo's own command.)
+    GatewayCost(GatewayBenchArgs),
     /// Publish rotor commands on a set's prefix (the permission test's
     /// intruder): opens the rotor-command service as a publisher and sends
     /// `count` commands of `thrust` N on every rotor; fails if it may not.
@@ -101,6 +108,23 @@ pub struct BenchArgs {
     pub main_only: bool,
 }
 
+/// Arguments of `rollo-bench gateway-cost`.
+#[derive(Debug, Args)]
+pub struct GatewayBenchArgs {
+    /// Seconds per run (3 runs a round).
+    #[arg(long, default_value_t = 20.0)]
+    pub duration: f64,
+    /// Rounds.
+    #[arg(long, default_value_t = 2)]
+    pub rounds: u32,
+    /// Scenario.
+    #[arg(long, default_value = "paper-trajectory")]
+    pub scenario: String,
+    /// Output folder; default a fresh one under ./runs.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
 /// Arguments of `rollo-bench soak`.
 #[derive(Debug, Args)]
 pub struct SoakArgs {
@@ -162,6 +186,16 @@ pub fn run(command: Command) -> Result<()> {
                 out: a.out.unwrap_or_else(|| rollo::sim::fresh_out_dir("soak")),
             })?;
             soak::print(&r);
+            Ok(())
+        }
+        Command::GatewayCost(a) => {
+            let rows = gateway::gateway_bench(&gateway::GatewayBenchOptions {
+                duration: a.duration,
+                rounds: a.rounds,
+                scenario: a.scenario,
+                out: a.out.unwrap_or_else(|| rollo::sim::fresh_out_dir("gateway-bench")),
+            })?;
+            gateway::print(&rows);
             Ok(())
         }
         Command::PublishRotors(a) => publish_rotors(&a),

@@ -358,8 +358,9 @@ pub struct GatewayConfig {
     /// `control/reference`, `actuators/rotors`, `diagnostics`, `truth/state`,
     /// `sensors/position`, `terrain/answers`.
     pub out: Vec<String>,
-    /// Most messages per second per relayed topic (the newest is sent; the
-    /// others are counted as decimated).
+    /// Most messages per second per relayed topic and publisher, at most
+    /// 100 (the gateway looks every 10 ms; the newest is sent, the others
+    /// are counted as decimated).
     pub out_rate_hz: f64,
     /// What other computers may send in, from: `sensors/position` (pose
     /// fixes), `control/path` (path commands), `terrain/map` (map files).
@@ -521,9 +522,9 @@ impl Deployment {
                 );
             }
         }
-        if !(g.out_rate_hz.is_finite() && g.out_rate_hz > 0.0 && g.out_rate_hz <= 1000.0) {
+        if !(g.out_rate_hz.is_finite() && g.out_rate_hz > 0.0 && g.out_rate_hz <= 100.0) {
             bail!(
-                "key `gateway.out_rate_hz`: {} must be in (0, 1000]",
+                "key `gateway.out_rate_hz`: {} must be in (0, 100] (the gateway looks every 10 ms and sends the newest sample)",
                 g.out_rate_hz
             );
         }
