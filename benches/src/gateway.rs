@@ -54,6 +54,9 @@ pub struct GatewayRow {
     pub received: u64,
 }
 
+/// What the far client received: the latency histogram and the count.
+type Seen = (Latency, u64);
+
 /// The far client: a Zenoh client session on `endpoint` subscribed to the
 /// robot's estimates; with `stall`, its callback stops after the first
 /// sample until the run ends (the receiver no longer reads the link).
@@ -61,7 +64,7 @@ fn far_client(
     endpoint: &str,
     stall: bool,
     done: Arc<AtomicBool>,
-) -> Result<(zenoh::Session, Arc<Mutex<(Latency, u64)>>)> {
+) -> Result<(zenoh::Session, Arc<Mutex<Seen>>)> {
     let json = rollo_relay::zenoh_config(&rollo_relay::SessionSettings {
         mode: "client".into(),
         connect: vec![endpoint.to_string()],
@@ -103,17 +106,14 @@ fn far_client(
     Ok((session, seen))
 }
 
-fn run_one(
-    o: &GatewayBenchOptions,
-    what: &str,
-    round: u32,
-    out: &Path,
-) -> Result<GatewayRow> {
+fn run_one(o: &GatewayBenchOptions, what: &str, round: u32, out: &Path) -> Result<GatewayRow> {
     let mut opts = UpOptions::new(&o.scenario);
     opts.duration = Some(o.duration);
     opts.out = Some(out.to_path_buf());
     opts.quiet = true;
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let with_gateway = what != "without";
     if with_gateway {
@@ -155,7 +155,9 @@ fn run_one(
         cycle: report.latency_us.cycle,
         deadline_misses: report.deadline_misses,
         gateway_cpu_percent: gw.as_ref().map(ServiceResult::cpu_percent_of_one_core),
-        gateway_queue_dropped: gw.as_ref().and_then(|g| g.counters.get("queue_dropped").copied()),
+        gateway_queue_dropped: gw
+            .as_ref()
+            .and_then(|g| g.counters.get("queue_dropped").copied()),
         telemetry,
         received,
     })
@@ -169,7 +171,10 @@ pub fn gateway_bench(o: &GatewayBenchOptions) -> Result<Vec<GatewayRow>> {
     for round in 1..=o.rounds {
         for what in ["without", "with client", "link cut"] {
             let dir = o.out.join(format!("{}-{round}", what.replace(' ', "-")));
-            eprintln!("rollo-bench gateway-cost: {what}, round {round} ({} s)", o.duration);
+            eprintln!(
+                "rollo-bench gateway-cost: {what}, round {round} ({} s)",
+                o.duration
+            );
             rows.push(run_one(o, what, round, &dir)?);
         }
     }
@@ -185,8 +190,19 @@ pub fn gateway_bench(o: &GatewayBenchOptions) -> Result<Vec<GatewayRow>> {
 pub fn print(rows: &[GatewayRow]) {
     println!(
         "{:<12} {:>5} {:>9} {:>9} {:>9} {:>7} {:>7} {:>7} {:>6} {:>8} {:>8} {:>9} {:>9}",
-        "run", "round", "e2e p50", "e2e p99", "e2e p99.9", "×p50", "×p99", "cyc p50", "miss",
-        "gw cpu %", "dropped", "tel p50", "tel p99"
+        "run",
+        "round",
+        "e2e p50",
+        "e2e p99",
+        "e2e p99.9",
+        "×p50",
+        "×p99",
+        "cyc p50",
+        "miss",
+        "gw cpu %",
+        "dropped",
+        "tel p50",
+        "tel p99"
     );
     for r in rows {
         let base = rows
@@ -205,10 +221,14 @@ pub fn print(rows: &[GatewayRow]) {
             ratio(|s| s.p99_us),
             r.cycle.p50_us,
             r.deadline_misses,
-            r.gateway_cpu_percent.map_or("-".into(), |c| format!("{c:.2}")),
-            r.gateway_queue_dropped.map_or("-".into(), |c| c.to_string()),
-            r.telemetry.map_or("-".into(), |t| format!("{:.0}", t.p50_us)),
-            r.telemetry.map_or("-".into(), |t| format!("{:.0}", t.p99_us)),
+            r.gateway_cpu_percent
+                .map_or("-".into(), |c| format!("{c:.2}")),
+            r.gateway_queue_dropped
+                .map_or("-".into(), |c| c.to_string()),
+            r.telemetry
+                .map_or("-".into(), |t| format!("{:.0}", t.p50_us)),
+            r.telemetry
+                .map_or("-".into(), |t| format!("{:.0}", t.p99_us)),
         );
     }
 }

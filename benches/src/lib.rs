@@ -193,7 +193,9 @@ pub fn run(command: Command) -> Result<()> {
                 duration: a.duration,
                 rounds: a.rounds,
                 scenario: a.scenario,
-                out: a.out.unwrap_or_else(|| rollo::sim::fresh_out_dir("gateway-bench")),
+                out: a
+                    .out
+                    .unwrap_or_else(|| rollo::sim::fresh_out_dir("gateway-bench")),
             })?;
             gateway::print(&rows);
             Ok(())
