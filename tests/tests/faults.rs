@@ -423,11 +423,15 @@ fn another_user_cannot_publish_rotor_commands() {
         .spawn()
         .expect("rollo up");
     let started = Instant::now();
-    while pids(dir.path()).len() < 5 {
-        assert!(started.elapsed() < Duration::from_secs(30), "no pids file");
+    // Until the set has its START (every port is open by then).
+    while pids(dir.path()).len() < 5 || !dir.path().join("started").exists() {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "the set never started"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
-    std::thread::sleep(Duration::from_millis(1500));
+    std::thread::sleep(Duration::from_millis(500));
     // Every file of the set is its user's only.
     let files = rollo_runtime::ipc::leftover_files(&prefix);
     assert!(files.len() > 20, "{files:?}");
@@ -538,11 +542,17 @@ fn a_killed_launcher_takes_the_set_down_safely() {
         .spawn()
         .expect("rollo up");
     let started = Instant::now();
-    while pids(dir.path()).len() < 5 || !dir.path().join("run.toml").exists() {
-        assert!(started.elapsed() < Duration::from_secs(30), "no pids file");
+    // Until the set has its START (the launcher writes `started` then):
+    // killed before, the processes would end in their start-up, with no
+    // results to check. Under load, READY can take longer than a fixed wait.
+    while pids(dir.path()).len() < 5 || !dir.path().join("started").exists() {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "the set never started"
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
-    std::thread::sleep(Duration::from_millis(1500));
+    std::thread::sleep(Duration::from_millis(1000));
     let children = pids(dir.path());
     up.kill().expect("kill -9 the launcher");
     up.wait().expect("reap the launcher");

@@ -257,6 +257,9 @@ fn run(
     for r in &mut set.running {
         r.start(epoch)?;
     }
+    // Every process has its START: the run's epoch (CLOCK_MONOTONIC ns),
+    // for whoever waits on the set from outside.
+    let _ = std::fs::write(set.out.join("started"), format!("{epoch}\n"));
     let end_ns = epoch + (duration_s * 1e9) as u64 + 200_000_000;
     let mut kills: Vec<(String, u64)> = supervise
         .map(|s| {
