@@ -236,7 +236,7 @@ pub struct ReplayArgs {
 /// Arguments of `rollo gateway`: handed to `rollo-gateway` as they are.
 #[derive(Debug, Args)]
 pub struct GatewayArgs {
-    /// `rollo-gateway`'s arguments (`--run run.toml`; `--help` for all).
+    /// `rollo-gateway`'s arguments (`--run run.toml`; `rollo-gateway --help` for all).
     #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
     pub args: Vec<String>,
 }
