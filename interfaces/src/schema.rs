@@ -181,6 +181,12 @@ pub fn header_of(data: &[u8]) -> Option<crate::Header> {
     Some(crate::Header::new(u(0)?, u(1)?, u(2)?))
 }
 
+/// The common header of message `m` (every message but [`crate::Header`]
+/// itself starts with one), read from its encoding.
+pub fn message_header<T: Message>(m: &T) -> Option<crate::Header> {
+    header_of(&to_cdr(m)?)
+}
+
 /// Declares a message: the struct (`#[repr(C)]`, plain data, the usual
 /// derives, its iceoryx2 type name) and its [`Message`] field list.
 #[macro_export]

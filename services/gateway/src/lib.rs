@@ -178,17 +178,12 @@ impl<T: Message + ZeroCopySend + std::fmt::Debug> Tap<T> {
     }
 }
 
-fn header_of<T: Message>(m: &T) -> Header {
-    let b = to_cdr(m).unwrap_or_default();
-    rollo_interfaces::schema::header_of(&b).unwrap_or_default()
-}
-
 impl<T: Message + ZeroCopySend + std::fmt::Debug> OutTap for Tap<T> {
     fn drain(&mut self, now: u64, out: &mut Vec<Vec<u8>>) -> Result<()> {
         while let Some(s) = self.sub.receive().context(self.topic)? {
             let m = *s;
             self.received += 1;
-            let seq = header_of(&m).seq;
+            let seq = rollo_interfaces::schema::message_header(&m).map_or(0, |h| h.seq);
             let e = self
                 .per
                 .entry(origin(&s))

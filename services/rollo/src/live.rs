@@ -166,9 +166,7 @@ impl<T: Message + ZeroCopySend + std::fmt::Debug> Tap<T> {
 }
 
 fn header_seq<T: Message>(m: &T) -> u64 {
-    to_cdr(m)
-        .and_then(|b| rollo_interfaces::schema::header_of(&b))
-        .map_or(0, |h| h.seq)
+    rollo_interfaces::schema::message_header(m).map_or(0, |h| h.seq)
 }
 
 /// Counts the clients (the server's listener).
