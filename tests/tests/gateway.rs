@@ -309,17 +309,20 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
     }
     assert!(before > 50 && after > 200, "{before} before, {after} after");
 
-    // The remote pose fixes were fused (not the sample's own: asynchronous)
-    // and none rejected by the filter's gate; a NaN fix was refused at the
-    // gateway, counted.
-    let est = json(&out.join("estimator.json"));
+    // The remote pose fixes were fused (not the sample's own: asynchronous;
+    // a sample with its own fix leaves them for the next) and none rejected
+    // by the filter's gate; one the estimator did not fuse is counted
+    // (superseded by a newer one when the estimator stalled a fix period,
+    // expired, evicted). A NaN fix was refused at the gateway, counted.
+    let est = json(&out.join("estimator.json"))["counters"].clone();
+    let n = |k: &str| est[k].as_u64().unwrap();
     let sent = f["fixes_sent"].as_u64().unwrap();
-    let fused = est["counters"]["async_fixes_fused"].as_u64().unwrap();
-    assert!(
-        sent >= 8 && fused + 1 >= sent && fused <= sent,
-        "{fused} of {sent} fused"
-    );
-    assert_eq!(est["counters"]["fixes_rejected"], 0);
+    let fused = n("async_fixes_fused");
+    let lost = n("fixes_superseded") + n("fixes_expired") + n("fixes_evicted");
+    assert!(sent >= 8, "{sent} fixes sent");
+    assert_eq!(fused + lost, sent, "{fused} of {sent} fused, {est}");
+    assert!(2 * fused >= sent, "{fused} of {sent} fused, {est}");
+    assert_eq!(est["fixes_rejected"], 0);
 
     // The restarted gateway counted everything the far side sent: every
     // fix, the NaN fix refused, the path, the map and the non-map.

@@ -9,7 +9,7 @@
 use anyhow::{Context, Result};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rollo_estimation::{
-    Complementary, Eskf, EskfParams, Estimate, EstimationError, ImuMeasurement, PoseFix,
+    Complementary, Eskf, EskfParams, Estimate, EstimationError, FixQueue, ImuMeasurement, PoseFix,
 };
 use rollo_interfaces::validate::{self as contract, Inbox};
 use rollo_interfaces::{Header, ImuSample, PositionFix, StateEstimate, estimate_flags, topics};
@@ -173,30 +173,6 @@ pub fn eskf_params(cfg: &RunConfig, body: &rollo_model::dynamics::Body, margin: 
     }
 }
 
-/// How long after its time a fix that is not a sample's own (an
-/// asynchronous one, e.g. another computer's through the gateway) may
-/// still be fused (ns).
-pub const ASYNC_FIX_WINDOW_NS: u64 = 100_000_000;
-
-/// The fix to fuse with the IMU sample taken at `origin_ns`: the sample's
-/// own (same origin, the plant's or a synchronous driver's), else the newest
-/// asynchronous one taken at or before the sample, after the last fix fused
-/// (`last_fused`) and at most [`ASYNC_FIX_WINDOW_NS`] before the sample. It
-/// is fused as if taken at the sample: its age is part of its error.
-pub fn pick_fix(fixes: &[PositionFix], origin_ns: u64, last_fused: u64) -> Option<PositionFix> {
-    if let Some(f) = fixes.iter().rev().find(|f| f.header.origin_ns == origin_ns) {
-        return Some(*f);
-    }
-    fixes
-        .iter()
-        .rev()
-        .find(|f| {
-            let o = f.header.origin_ns;
-            o <= origin_ns && o > last_fused && origin_ns - o <= ASYNC_FIX_WINDOW_NS
-        })
-        .copied()
-}
-
 /// Runs the estimator process until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
@@ -253,11 +229,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         ..StateEstimate::default()
     };
     let mut last_failure: Option<String> = None;
-    let mut fixes: Vec<PositionFix> = Vec::with_capacity(8);
-    // The origin of the last fix fused, and how many fused fixes were not
-    // the sample's own (asynchronous: another computer's, via the gateway).
-    let mut last_fix_origin = 0u64;
-    let mut async_fixes = 0u64;
+    // The fixes not yet fused: the plant's own and asynchronous ones
+    // (another computer's, via the gateway).
+    let mut fixes: FixQueue<PositionFix> = FixQueue::new(8);
     let mut compute = Latency::new();
     let (mut hop, mut stage) = (Latency::new(), Latency::new());
     // The estimates at the plant's record times (every 10 ms), for the report.
@@ -282,10 +256,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 if !fix_inbox.admit(origin(&f), fx.header.seq, contract::fix(&fx, now_ns())) {
                     continue;
                 }
-                if fixes.len() == fixes.capacity() {
-                    fixes.remove(0);
-                }
-                fixes.push(fx);
+                fixes.push(fx.header.origin_ns, fx);
             }
             let t0 = now_ns();
             // A sample the filter cannot use still gets an answer: an
@@ -304,16 +275,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 Ok(())
             };
             if !imu_inbox.admit(origin(&s), imu.header.seq, contract::imu(&imu, t0)) {
+                fixes.drop_for(imu.header.origin_ns);
                 answer_invalid(estimate_flags::SAMPLE_REFUSED)?;
                 continue;
             }
-            let fix = pick_fix(&fixes, imu.header.origin_ns, last_fix_origin);
-            if let Some(f) = &fix {
-                last_fix_origin = f.header.origin_ns;
-                if f.header.origin_ns != imu.header.origin_ns {
-                    async_fixes += 1;
-                }
-            }
+            let fix = fixes.take_for(imu.header.origin_ns);
             let out =
                 match filter.update(&imu_measurement(&imu), fix.as_ref().map(pose_fix).as_ref()) {
                     Ok(Some(o)) => o,
@@ -386,7 +352,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     r.count("faults_injected", inject.injected);
     r.count("samples_before_first_fix", waiting);
-    r.count("async_fixes_fused", async_fixes);
+    let fc = fixes.counts();
+    r.count("own_fixes_fused", fc.own_fused);
+    r.count("async_fixes_fused", fc.async_fused);
+    r.count("fixes_superseded", fc.superseded);
+    r.count("fixes_expired", fc.expired);
+    r.count("fixes_evicted", fc.evicted);
+    r.count("fixes_orphaned", fc.orphaned);
     r.count("update_failures", failures);
     r.count("invalid_estimates_published", invalid_published);
     r.histogram("update_compute", &compute);
@@ -416,37 +388,4 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     rollo_runtime::record::write_poses(&cfg.out_dir.join("estimates.csv"), &rows)?;
     r.write(&cfg.out_dir, started)?;
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn fix_at(origin: u64) -> PositionFix {
-        PositionFix {
-            header: Header::new(origin, origin, origin),
-            ..PositionFix::default()
-        }
-    }
-
-    #[test]
-    fn a_sample_s_own_fix_comes_first_then_the_newest_unfused_asynchronous_one() {
-        let ms = 1_000_000;
-        let fixes = [fix_at(10 * ms), fix_at(12 * ms), fix_at(15 * ms)];
-        // Its own.
-        assert_eq!(
-            pick_fix(&fixes, 12 * ms, 0).unwrap().header.origin_ns,
-            12 * ms
-        );
-        // None its own: the newest at or before it, after the last fused.
-        assert_eq!(
-            pick_fix(&fixes, 14 * ms, 0).unwrap().header.origin_ns,
-            12 * ms
-        );
-        assert!(pick_fix(&fixes, 14 * ms, 12 * ms).is_none(), "fused once");
-        // Not one from after the sample, nor one older than the window.
-        assert!(pick_fix(&fixes[2..], 14 * ms, 0).is_none());
-        let late = 15 * ms + ASYNC_FIX_WINDOW_NS + 1;
-        assert!(pick_fix(&fixes[2..], late, 0).is_none());
-    }
 }

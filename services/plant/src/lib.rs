@@ -440,6 +440,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     rollo_runtime::record::write_poses(&out.join("truth.csv"), &truth)?;
     let mut r = ServiceResult::new("plant", realtime);
     r.count("steps", p.robot.step);
+    r.count("fixes_published", p.fix_seq);
     r.count("rejected_rotor_commands", p.robot.rejected);
     let c = p.robot.contact;
     r.count("contact_checks", c.checks);

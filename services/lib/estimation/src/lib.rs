@@ -31,9 +31,11 @@
 
 pub mod complementary;
 pub mod eskf;
+pub mod fixes;
 
 pub use complementary::Complementary;
 pub use eskf::{Eskf, EskfCounts, EskfParams};
+pub use fixes::{ASYNC_FIX_WINDOW_NS, FixCounts, FixQueue};
 
 use nalgebra::{Matrix2, Matrix3x2, SMatrix, UnitQuaternion, Vector2, Vector3};
 use rollo_model::geometry::{ContactGeometry, GeometryError};
