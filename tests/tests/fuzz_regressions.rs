@@ -69,3 +69,19 @@ fn scenario_inputs() {
 fn message_inputs() {
     each("messages", 9, rollo_interfaces::validate::exercise);
 }
+
+#[test]
+fn survey_inputs() {
+    each("survey", 6, |data| {
+        let _ = rollo_cloud::survey::exercise(data);
+    });
+    // The seeds are the readers' fixtures (laspy, GDAL): each parses.
+    for (path, data) in inputs("survey").iter().filter(|(p, _)| {
+        p.file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with("seed-"))
+    }) {
+        let c = rollo_cloud::survey::exercise(data)
+            .unwrap_or_else(|| panic!("{} did not parse", path.display()));
+        assert!(c.points.len() > 100, "{}", path.display());
+    }
+}

@@ -1,10 +1,12 @@
-//! Terrain from point clouds: reading clouds ([`read`]), fitting the
+//! Terrain from point clouds: reading clouds ([`read`]) and surveys
+//! ([`survey`]: LAS/LAZ, GeoTIFF), fitting the
 //! smoothing spline map the terrain-map server serves ([`spline`]), and the
 //! two tools around them: sampling a cloud from an analytic terrain and
 //! checking a map against one.
 
 pub mod read;
 pub mod spline;
+pub mod survey;
 
 use rollo_model::noise::Gaussian;
 use rollo_model::terrain::{Terrain, TerrainError};

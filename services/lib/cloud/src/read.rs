@@ -12,13 +12,21 @@
 
 use std::path::{Path, PathBuf};
 
-/// A cloud: points (m) in the inertial frame, in file order.
+/// A cloud: points (m) in the source's coordinates (the inertial frame for
+/// PLY, PCD and XYZ; the survey's CRS for LAS/LAZ and GeoTIFF), in file
+/// order.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Cloud {
     /// The points [x, y, z] (m).
     pub points: Vec<[f64; 3]>,
-    /// Points dropped for a non-finite coordinate.
+    /// Points dropped for a non-finite coordinate (or a GeoTIFF's nodata).
     pub non_finite: usize,
+    /// LAS points dropped for their class.
+    pub other_class: usize,
+    /// LAS points dropped as withheld.
+    pub withheld: usize,
+    /// The coordinates' CRS (OGC WKT or `EPSG:{code}`) when the file says.
+    pub crs: Option<String>,
 }
 
 /// Why a cloud could not be read.
@@ -52,8 +60,19 @@ pub enum ReadError {
         /// What is wrong.
         message: String,
     },
+    /// The content is wrong (a survey format's decoder said what).
+    #[error("{path}: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// The format is not known from the extension.
-    #[error("{path}: unknown point-cloud format (expected .ply, .pcd, .xyz, .csv or .txt)")]
+    #[error(
+        "{path}: unknown point-cloud format (expected .ply, .pcd, .xyz, .csv, .txt, .las, .laz, \
+         .tif or .tiff)"
+    )]
     UnknownFormat {
         /// The file.
         path: PathBuf,
@@ -61,8 +80,12 @@ pub enum ReadError {
 }
 
 /// Reads a cloud, the format chosen by the extension (`.ply`, `.pcd`,
-/// `.xyz`/`.csv`/`.txt`).
+/// `.xyz`/`.csv`/`.txt`, and the survey formats `.las`/`.laz`/`.tif`/`.tiff`
+/// with [`crate::survey`]'s default classes).
 pub fn read_cloud(path: &Path) -> Result<Cloud, ReadError> {
+    if crate::survey::is_survey(path) {
+        return crate::survey::read(path, &crate::survey::SurveyOptions::default());
+    }
     let bytes = std::fs::read(path).map_err(|cause| ReadError::Io {
         path: path.to_path_buf(),
         cause,
@@ -81,6 +104,9 @@ pub fn parse_cloud(path: &Path, bytes: &[u8]) -> Result<Cloud, ReadError> {
         Some("ply") => parse_ply(path, bytes),
         Some("pcd") => parse_pcd(path, bytes),
         Some("xyz" | "csv" | "txt") => parse_xyz(path, bytes),
+        Some("las" | "laz" | "tif" | "tiff") => {
+            crate::survey::parse(path, bytes, &crate::survey::SurveyOptions::default())
+        }
         _ => Err(ReadError::UnknownFormat {
             path: path.to_path_buf(),
         }),
@@ -331,7 +357,7 @@ fn parse_ply(path: &Path, bytes: &[u8]) -> Result<Cloud, ReadError> {
     let axes = [index("x")?, index("y")?, index("z")?];
     let mut cloud = Cloud {
         points: Vec::with_capacity(v.count.min(bytes.len() / 3 + 1)),
-        non_finite: 0,
+        ..Cloud::default()
     };
     match format {
         None => {
@@ -523,7 +549,7 @@ fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<Cloud, ReadError> {
     let axes = [col("x")?, col("y")?, col("z")?];
     let mut cloud = Cloud {
         points: Vec::with_capacity(npoints.min(bytes.len() / 3 + 1)),
-        non_finite: 0,
+        ..Cloud::default()
     };
     match data {
         "ascii" => {
@@ -837,7 +863,7 @@ mod tests {
                 b"FIELDS x y z\nSIZE 4 4\nTYPE F F F\nPOINTS 1\nDATA ascii\n1 2 3\n",
                 "a.pcd: line 5: FIELDS (3), SIZE (2), TYPE (3) and COUNT (3) differ in length",
             ),
-            ("a.las", b"", "a.las: unknown point-cloud format"),
+            ("a.e57", b"", "a.e57: unknown point-cloud format"),
         ];
         for (name, body, want) in cases {
             let e = read_str(name, body).unwrap_err().to_string();
