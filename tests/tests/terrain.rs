@@ -141,3 +141,151 @@ fn bad_clouds_and_maps_are_named() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("missing.rmap"), "{err}");
 }
+
+/// The paper's circle on a map fitted from a LAZ survey of the paper's bowl
+/// in UTM-like coordinates (x + 500 000 m, y + 4 100 000 m, z + 1000 m,
+/// EPSG:32611; 2 mm noise, 1 % outliers in the ground class, 10 % points of
+/// vegetation above the ground): the map keeps the survey's CRS and its own
+/// local origin, the deployment puts the inertial frame at the survey
+/// coordinates of the bowl's origin, and the set tracks the circle as on
+/// the analytic bowl: the contact paths and the tracking errors within
+/// 5 mm over the whole run.
+#[test]
+fn the_paper_circle_on_a_map_fitted_from_a_laz_survey_in_utm_coordinates() {
+    let dir = tempfile::tempdir().unwrap();
+    let laz = dir.path().join("site.laz");
+    let map = dir.path().join("site.rmap");
+    let shift = [500_000.0, 4_100_000.0, 1000.0];
+    ok(&rollo(&[
+        "terrain",
+        "sample",
+        "--scenario",
+        "paper-trajectory",
+        "--spacing",
+        "0.05",
+        "--noise",
+        "0.002",
+        "--outliers",
+        "0.01",
+        "--non-ground",
+        "0.1",
+        "--shift=500000,4100000,1000",
+        "--epsg",
+        "32611",
+        "--format",
+        "laz",
+        "--out",
+        laz.to_str().unwrap(),
+    ]));
+    let fit = ok(&rollo(&[
+        "terrain",
+        "fit",
+        laz.to_str().unwrap(),
+        "--out",
+        map.to_str().unwrap(),
+    ]));
+    // The vegetation was left out by class, the outliers by the fit; the
+    // map's frame: the survey's CRS, a local origin at the survey's corner.
+    assert!(fit.contains("of another class"), "{fit}");
+    let m = rollo_cloud::spline::SplineMap::load(&map).unwrap();
+    assert_eq!(m.crs.as_deref(), Some("EPSG:32611"), "{fit}");
+    assert!(
+        m.origin[0] > 499_990.0 && m.origin[0] < 500_000.0 && m.origin[2] == 0.0,
+        "{:?}",
+        m.origin
+    );
+    assert!(fit.contains("frame local: origin x 4999"), "{fit}");
+    // A query in the survey's coordinates and in the local frame: one jet.
+    let [ox, oy, _] = m.origin;
+    let q_src = ok(&rollo(&[
+        "terrain",
+        "query",
+        map.to_str().unwrap(),
+        "500003",
+        "4100006",
+        "--source-coordinates",
+    ]));
+    let (lx, ly) = (
+        format!("{}", 500_003.0 - ox),
+        format!("{}", 4_100_006.0 - oy),
+    );
+    let q_local = ok(&rollo(&[
+        "terrain",
+        "query",
+        map.to_str().unwrap(),
+        &lx,
+        &ly,
+    ]));
+    assert!(q_src.contains("EPSG:32611"), "{q_src}");
+    let h = |q: &str| {
+        q.lines()
+            .find_map(|l| l.strip_prefix("h "))
+            .and_then(|l| l.split_whitespace().next())
+            .unwrap()
+            .parse::<f64>()
+            .unwrap()
+    };
+    assert_eq!(h(&q_src), h(&q_local), "{q_src}\n{q_local}");
+    let bowl = rollo_model::terrain::AnalyticTerrain::paper_bowl();
+    let truth = rollo_model::terrain::Terrain::jet(&bowl, 3.0, 6.0)
+        .unwrap()
+        .h
+        + shift[2];
+    assert!(
+        (h(&q_src) - truth).abs() < 5e-3,
+        "{q_src}: the bowl is at {truth} m"
+    );
+
+    let mut paths = Vec::new();
+    let origin = format!(
+        "terrain_map.inertial_origin=[{:.1}, {:.1}, {:.1}]",
+        shift[0], shift[1], shift[2]
+    );
+    for tag in ["analytic", "survey"] {
+        let out = dir.path().join(tag);
+        let p = format!("tls{}{tag}", std::process::id());
+        let mut args = vec![
+            "up",
+            "--lockstep",
+            "--ideal-sensors",
+            "--scenario",
+            "paper-trajectory",
+            "--prefix",
+            &p,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if tag == "survey" {
+            args.extend(["--terrain-map", map.to_str().unwrap(), "--set", &origin]);
+        }
+        ok(&rollo(&args));
+        if tag == "survey" {
+            let tm: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(out.join("terrain-map.json")).unwrap(),
+            )
+            .unwrap();
+            let notes = tm["notes"].to_string();
+            assert!(notes.contains("EPSG:32611"), "{notes}");
+            assert_eq!(tm["counters"]["invalid_queries"], 0, "{tm}");
+        }
+        paths.push(rows(&out.join("trajectory.csv")));
+    }
+    assert_eq!(paths[0].len(), paths[1].len());
+    // Contact point (x_c, y_c, z_c: columns 1-3) and tracking error
+    // (e_1, e_2: columns 15-16).
+    let worst = |cols: &[usize]| {
+        paths[0]
+            .iter()
+            .zip(&paths[1])
+            .map(|(a, b)| {
+                cols.iter()
+                    .map(|&i| (a[i] - b[i]).abs())
+                    .fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max)
+    };
+    let (path_d, error_d) = (worst(&[1, 2, 3]), worst(&[15, 16]));
+    assert!(path_d < 5e-3, "contact paths differ by {path_d} m");
+    assert!(error_d < 5e-3, "tracking errors differ by {error_d} m");
+    eprintln!("survey map vs analytic: paths {path_d:.2e} m, tracking errors {error_d:.2e} m");
+}

@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use rollo_cloud::read::{CloudFormat, read_cloud, write_cloud};
-use rollo_cloud::spline::{FitOptions, SplineMap, fit};
+use rollo_cloud::spline::{FitOptions, SplineMap, fit, fit_stream};
+use rollo_cloud::survey;
 use rollo_cloud::{CheckReport, SampleOptions, check, sample};
 use rollo_model::simulation::{ControlMode, Scenario};
 use rollo_model::terrain::{AnalyticTerrain, Terrain};
@@ -17,18 +18,24 @@ use rollo_runtime::scenario::ScenarioConfig;
 pub enum TerrainCommand {
     /// Write a cloud sampled from a scenario's analytic terrain.
     Sample(SampleArgs),
-    /// Fit a map to a cloud (PLY, PCD, XYZ/CSV) and save it (.rmap).
+    /// Fit a map to a cloud (PLY, PCD, XYZ/CSV) or a survey (LAS, LAZ,
+    /// GeoTIFF) and save it (.rmap).
     Fit(FitArgs),
-    /// Print the jet of a map at a point.
+    /// Print the jet of a map at a point, and the frame it answers in.
     Query {
         /// The map (.rmap).
         map: PathBuf,
-        /// x (m).
+        /// x (m, the map's local frame; the source's coordinates with
+        /// `--source-coordinates`).
         #[arg(allow_negative_numbers = true)]
         x: f64,
-        /// y (m).
+        /// y (m, likewise).
         #[arg(allow_negative_numbers = true)]
         y: f64,
+        /// x and y are in the source's coordinates (e.g. UTM), not the
+        /// map's local frame.
+        #[arg(long)]
+        source_coordinates: bool,
     },
     /// Compare a map with a scenario's analytic terrain on held-out points.
     Check(CheckArgs),
@@ -80,9 +87,20 @@ pub struct SampleArgs {
     /// Seed.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// ply, ply-binary, pcd, pcd-binary or xyz.
+    /// ply, ply-binary, pcd, pcd-binary, xyz, las or laz.
     #[arg(long, default_value = "ply-binary")]
     pub format: String,
+    /// las/laz: survey coordinates of the terrain's origin, added to every
+    /// point, as `--shift=500000,4100000,1000` (m).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    pub shift: Option<Vec<f64>>,
+    /// las/laz: the EPSG code of the projected CRS to declare.
+    #[arg(long)]
+    pub epsg: Option<u16>,
+    /// las/laz: fraction of extra points off the ground (class 5, high
+    /// vegetation, 0.2 to 2 m up); the ground points are class 2.
+    #[arg(long, default_value_t = 0.0)]
+    pub non_ground: f64,
     /// The cloud file.
     #[arg(long)]
     pub out: PathBuf,
@@ -105,10 +123,20 @@ pub struct FitArgs {
     /// Points needed around a query for it to have data.
     #[arg(long, default_value_t = 6)]
     pub min_points: u32,
-    /// x_min,x_max,y_min,y_max (m), as `--extent=-2,2,-2.5,2`; default the
-    /// cloud's bounding box.
+    /// x_min,x_max,y_min,y_max (m, the cloud's coordinates), as
+    /// `--extent=-2,2,-2.5,2`; default the cloud's bounding box.
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     pub extent: Option<Vec<f64>>,
+    /// The map's local origin in the cloud's coordinates, as
+    /// `--origin=500000,4100000,1000` (m); default 0, or for a survey (a
+    /// CRS, or coordinates past 100 km) the extent's lower corner rounded
+    /// down to the metre at height 0.
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    pub origin: Option<Vec<f64>>,
+    /// LAS/LAZ classes to fit, as `--classes 2,9`; default the ground
+    /// (class 2) when the file is classified, else every point.
+    #[arg(long, value_delimiter = ',')]
+    pub classes: Option<Vec<u8>>,
 }
 
 /// Arguments of `rollo terrain check`.
@@ -185,19 +213,36 @@ pub fn run(cmd: &TerrainCommand) -> Result<()> {
     match cmd {
         TerrainCommand::Sample(a) => run_sample(a),
         TerrainCommand::Fit(a) => run_fit(a),
-        TerrainCommand::Query { map, x, y } => run_query(map, *x, *y),
+        TerrainCommand::Query {
+            map,
+            x,
+            y,
+            source_coordinates,
+        } => run_query(map, *x, *y, *source_coordinates),
         TerrainCommand::Check(a) => run_check(a),
     }
 }
 
 fn run_sample(a: &SampleArgs) -> Result<()> {
     let s = scenario(&a.source)?;
-    let format = CloudFormat::from_name(&a.format).with_context(|| {
-        format!(
-            "--format `{}`: choose ply, ply-binary, pcd, pcd-binary or xyz",
+    let survey = matches!(a.format.as_str(), "las" | "laz");
+    let format = match CloudFormat::from_name(&a.format) {
+        Some(f) => Some(f),
+        None if survey => None,
+        None => bail!(
+            "--format `{}`: choose ply, ply-binary, pcd, pcd-binary, xyz, las or laz",
             a.format
-        )
-    })?;
+        ),
+    };
+    if !survey && (a.shift.is_some() || a.epsg.is_some() || a.non_ground != 0.0) {
+        bail!("--shift, --epsg and --non-ground are for --format las or laz");
+    }
+    if !(0.0..=1.0).contains(&a.non_ground) {
+        bail!(
+            "--non-ground must be a fraction in [0, 1], got {}",
+            a.non_ground
+        );
+    }
     if !(a.spacing.is_finite() && a.spacing > 0.0) {
         bail!(
             "--spacing must be a positive number of metres, got {}",
@@ -228,8 +273,34 @@ fn run_sample(a: &SampleArgs) -> Result<()> {
         duplicate_fraction: a.duplicates,
         seed: a.seed,
     };
-    let pts = sample(&s.terrain, &opts)?;
-    write_cloud(&a.out, &pts, format).with_context(|| format!("writing {}", a.out.display()))?;
+    let mut pts = sample(&s.terrain, &opts)?;
+    match format {
+        Some(f) => {
+            write_cloud(&a.out, &pts, f).with_context(|| format!("writing {}", a.out.display()))?
+        }
+        None => {
+            let shift = match a.shift.as_deref() {
+                None => [0.0; 3],
+                Some([x, y, z]) if [x, y, z].iter().all(|v| v.is_finite()) => [*x, *y, *z],
+                Some(other) => bail!("--shift wants x,y,z in metres, got {other:?}"),
+            };
+            // Ground points (class 2), then the vegetation above random ones.
+            let mut classes = vec![rollo_cloud::survey::GROUND; pts.len()];
+            let extra = (a.non_ground * pts.len() as f64).round() as usize;
+            let mut rng = rollo_model::noise::Gaussian::new(a.seed ^ 0x7E6E, 1.0);
+            for _ in 0..extra {
+                let p = pts[(rng.uniform() * pts.len() as f64) as usize % pts.len()];
+                pts.push([p[0], p[1], p[2] + 0.2 + 1.8 * rng.uniform()]);
+                classes.push(5);
+            }
+            let w = rollo_cloud::survey::LasWrite {
+                shift,
+                epsg: a.epsg,
+                classes: Some(classes),
+            };
+            rollo_cloud::survey::write_las(&a.out, &pts, &w)?;
+        }
+    }
     println!(
         "rollo terrain sample: {} points of {}'s terrain over [{}, {}] × [{}, {}] m, spacing {} m, noise {} m → {}",
         pts.len(),
@@ -247,26 +318,52 @@ fn run_sample(a: &SampleArgs) -> Result<()> {
 
 fn run_fit(a: &FitArgs) -> Result<()> {
     let t0 = std::time::Instant::now();
-    let cloud = read_cloud(&a.cloud)?;
-    let t_read = t0.elapsed().as_secs_f64();
+    let origin = match a.origin.as_deref() {
+        None => None,
+        Some([x, y, z]) => Some([*x, *y, *z]),
+        Some(other) => bail!("--origin wants x,y,z in metres, got {other:?}"),
+    };
     let opts = FitOptions {
         knot_spacing: a.knot_spacing,
         smoothing: a.smoothing,
         min_points: a.min_points,
         extent: extent_arg(&a.extent)?,
+        origin,
     };
-    let (map, r) =
-        fit(&cloud.points, &opts).with_context(|| format!("fitting {}", a.cloud.display()))?;
+    let context = || format!("fitting {}", a.cloud.display());
+    let (map, r, t_read, dropped) = if survey::is_survey(&a.cloud) {
+        // Streamed: passes over the file, memory by the map's size.
+        let so = survey::SurveyOptions {
+            classes: a.classes.clone(),
+        };
+        let mut src = survey::open(&a.cloud, &so)?;
+        let t_read = t0.elapsed().as_secs_f64();
+        let (map, r) = fit_stream(src.as_mut(), &opts).with_context(context)?;
+        let c = src.pass(&mut |_| {})?;
+        let dropped = format!(
+            "{} of another class, {} withheld, {} nodata",
+            c.other_class, c.withheld, c.no_data
+        );
+        (map, r, t_read, dropped)
+    } else {
+        if a.classes.is_some() {
+            bail!("--classes is for LAS/LAZ files");
+        }
+        let cloud = read_cloud(&a.cloud)?;
+        let t_read = t0.elapsed().as_secs_f64();
+        let (map, r) = fit(&cloud.points, &opts).with_context(context)?;
+        (map, r, t_read, format!("{} non-finite", cloud.non_finite))
+    };
     let t_fit = t0.elapsed().as_secs_f64() - t_read;
     map.save(&a.out)?;
     println!(
-        "rollo terrain fit: {} points ({} non-finite dropped, {} outside, {} outliers) from {}",
+        "rollo terrain fit: {} points ({dropped} dropped, {} outside, {} outliers) from {}",
         r.points,
-        cloud.non_finite,
         r.outside,
         r.outliers,
         a.cloud.display()
     );
+    println!("  frame {}", map.frame());
     println!(
         "  grid {} × {} cells at {} m ({} with data), smoothing λ {:.3e}, noise σ̂ {:.3e} m, residual rms {:.3e} m",
         r.cells[0],
@@ -278,16 +375,28 @@ fn run_fit(a: &FitArgs) -> Result<()> {
         r.residual_rms
     );
     println!(
-        "  read {t_read:.3} s, fit {t_fit:.2} s ({} factorizations), peak RSS {:.1} MiB → {}",
+        "  read {t_read:.3} s, fit {t_fit:.2} s ({} factorizations, {} passes), peak RSS {:.1} MiB → {}",
         r.factorizations,
+        r.passes,
         rollo_runtime::rt::peak_rss_bytes() as f64 / (1024.0 * 1024.0),
         a.out.display()
     );
     Ok(())
 }
 
-fn run_query(path: &Path, x: f64, y: f64) -> Result<()> {
+fn run_query(path: &Path, x: f64, y: f64, source_coordinates: bool) -> Result<()> {
     let map = SplineMap::load(path)?;
+    let (x, y) = if source_coordinates {
+        (x - map.origin[0], y - map.origin[1])
+    } else {
+        (x, y)
+    };
+    println!("frame {}", map.frame());
+    println!(
+        "at ({x:.6}, {y:.6}) m local = ({:.6}, {:.6}) m in the source's coordinates",
+        x + map.origin[0],
+        y + map.origin[1]
+    );
     let j = map.jet(x, y)?;
     println!("h {:.9} m  σ_h {:.3e} m", j.h, map.height_std(x, y));
     println!("h_x {:.9}  h_y {:.9}", j.hx, j.hy);

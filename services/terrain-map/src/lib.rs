@@ -21,7 +21,7 @@ use rollo_interfaces::{
     Header, MapUpdate, TerrainAnswer, TerrainQuery, fnv1a64, map_file_name, terrain_status, topics,
 };
 use rollo_model::geometry::{ContactGeometry, GeometryError};
-use rollo_model::terrain::{AnalyticTerrain, Jet, Terrain, TerrainError};
+use rollo_model::terrain::{AnalyticTerrain, Jet, Shifted, Terrain, TerrainError};
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::config::TerrainMapSource;
@@ -67,8 +67,43 @@ pub fn answer<T: Terrain>(terrain: &T, q: &TerrainQuery, margin: f64, seq: u64) 
 pub enum Served {
     /// The scenario's analytic terrain.
     Analytic(AnalyticTerrain),
-    /// A fitted map.
-    Map(Box<SplineMap>),
+    /// A fitted map, seen from the robot's inertial frame.
+    Map(Box<Shifted<SplineMap>>),
+}
+
+/// A map seen from the inertial frame whose origin the deployment puts at
+/// `inertial_origin` (the map's source coordinates; `None`: the map's own
+/// local origin).
+pub fn in_inertial_frame(map: SplineMap, inertial_origin: Option<[f64; 3]>) -> Shifted<SplineMap> {
+    let offset = match inertial_origin {
+        None => [0.0; 3],
+        Some(o) => [
+            o[0] - map.origin[0],
+            o[1] - map.origin[1],
+            o[2] - map.origin[2],
+        ],
+    };
+    Shifted {
+        terrain: map,
+        offset,
+    }
+}
+
+impl Served {
+    /// What the server serves, in words (its log line and report note).
+    pub fn frame(&self) -> String {
+        match self {
+            Served::Analytic(_) => "the scenario's analytic terrain, in the inertial frame".into(),
+            Served::Map(m) => format!(
+                "a map in the inertial frame, whose origin is at [{:.3}, {:.3}, {:.3}] m in the \
+                 map's frame ({})",
+                m.offset[0],
+                m.offset[1],
+                m.offset[2],
+                m.terrain.frame()
+            ),
+        }
+    }
 }
 
 impl Terrain for Served {
@@ -93,9 +128,10 @@ pub fn served(cfg: &RunConfig, analytic: &AnalyticTerrain) -> Result<Served> {
     let tm = &cfg.deployment.terrain_map;
     Ok(match (tm.source, &tm.map_file) {
         (TerrainMapSource::Analytic, _) => Served::Analytic(analytic.clone()),
-        (TerrainMapSource::Map, Some(path)) => Served::Map(Box::new(
+        (TerrainMapSource::Map, Some(path)) => Served::Map(Box::new(in_inertial_frame(
             SplineMap::load(path).context("key `terrain_map.map_file`")?,
-        )),
+            tm.inertial_origin,
+        ))),
         (TerrainMapSource::Map, None) => {
             anyhow::bail!("key `terrain_map.map_file`: needed when `terrain_map.source = \"map\"`")
         }
@@ -188,6 +224,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
     let scenario = cfg.scenario()?;
     let mut terrain = served(cfg, &scenario.terrain)?;
+    eprintln!("terrain-map: serving {}", terrain.frame());
     let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("terrain-map"));
     let node = SetNode::new(&cfg.prefix, "terrain-map")?;
     let service = node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
@@ -221,10 +258,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         while let Ok(l) = maps_rx.try_recv() {
             match l.map {
                 Ok(m) => {
-                    terrain = Served::Map(Box::new(m));
+                    terrain = Served::Map(Box::new(in_inertial_frame(
+                        m,
+                        cfg.deployment.terrain_map.inertial_origin,
+                    )));
                     generation = l.generation;
                     maps_loaded += 1;
-                    eprintln!("terrain-map: serving map {generation}");
+                    eprintln!("terrain-map: serving map {generation}: {}", terrain.frame());
                 }
                 Err(e) => {
                     maps_refused += 1;
@@ -256,6 +296,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     // The loader wakes on termination (its wait polls the termination fd).
     let _ = loader.join();
     let mut r = ServiceResult::new("terrain-map", realtime);
+    r.notes.push(format!("serving {}", terrain.frame()));
     r.count("answers", seq);
     r.count("maps_loaded", maps_loaded);
     r.count("maps_refused", maps_refused);

@@ -173,6 +173,57 @@ pub trait Terrain {
     }
 }
 
+/// A terrain seen from a translated frame: the robot's inertial frame
+/// whose origin sits at `offset` in the terrain's own frame (a map's local
+/// frame). The jet at (x, y) is the terrain's at (x + dx, y + dy), its
+/// height less dz; the derivatives are the same. Errors give the point and
+/// the domain in the translated frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shifted<T> {
+    /// The terrain, in its own frame.
+    pub terrain: T,
+    /// The translated frame's origin in the terrain's frame (m).
+    pub offset: [f64; 3],
+}
+
+impl<T: Terrain> Terrain for Shifted<T> {
+    fn jet(&self, x: f64, y: f64) -> Result<Jet, TerrainError> {
+        let [dx, dy, dz] = self.offset;
+        match self.terrain.jet(x + dx, y + dy) {
+            Ok(mut j) => {
+                j.h -= dz;
+                Ok(j)
+            }
+            Err(TerrainError::OutsideDomain {
+                x_min,
+                x_max,
+                y_min,
+                y_max,
+                ..
+            }) => Err(TerrainError::OutsideDomain {
+                x,
+                y,
+                x_min: x_min - dx,
+                x_max: x_max - dx,
+                y_min: y_min - dy,
+                y_max: y_max - dy,
+            }),
+            Err(TerrainError::NonFinite { .. }) => Err(TerrainError::NonFinite { x, y }),
+            Err(TerrainError::NoData { points, needed, .. }) => Err(TerrainError::NoData {
+                x,
+                y,
+                points,
+                needed,
+            }),
+        }
+    }
+
+    fn height_std(&self, x: f64, y: f64) -> f64 {
+        self.terrain
+            .height_std(x + self.offset[0], y + self.offset[1])
+    }
+}
+
 /// Why a [`JetSource`] gave no jet.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum JetUnavailable {
@@ -462,6 +513,37 @@ impl<T: Terrain> Terrain for Bounded<T> {
 mod tests {
     use super::*;
     use num_dual::{DualNum, HyperHyperDual64};
+
+    #[test]
+    fn a_shifted_terrain_is_the_terrain_translated() {
+        let bowl = AnalyticTerrain::paper_bowl();
+        // The bowl moved to survey coordinates: the map's frame has it at
+        // (x + 500 000, y + 4 100 000), 1000 m up; the robot's frame sits
+        // at that offset.
+        let offset = [500_000.0, 4_100_000.0, 1000.0];
+        let moved = Shifted {
+            terrain: Shifted {
+                terrain: bowl.clone(),
+                offset: [-offset[0], -offset[1], -offset[2]],
+            },
+            offset,
+        };
+        for (x, y) in [(0.3, -1.2), (2.0, 0.5)] {
+            let (a, b) = (bowl.jet(x, y).unwrap(), moved.jet(x, y).unwrap());
+            // Equal but for the rounding of x + 500 000 (1e-10 m).
+            assert!((a.h - b.h).abs() < 1e-9, "{a:?} {b:?}");
+            assert!((a.hxy - b.hxy).abs() < 1e-9 && (a.hxxx - b.hxxx).abs() < 1e-9);
+        }
+        let plane = Shifted {
+            terrain: AnalyticTerrain::Plane { height: 2.0 },
+            offset: [1.0, 2.0, 0.5],
+        };
+        assert_eq!(plane.jet(0.0, 0.0).unwrap().h, 1.5);
+        assert!(matches!(
+            plane.jet(f64::NAN, 0.0),
+            Err(TerrainError::NonFinite { .. })
+        ));
+    }
 
     /// Height of each terrain written once, generically, for the AD oracle.
     fn height<D: DualNum<Primitive = f64> + Copy>(t: &AnalyticTerrain, x: D, y: D) -> D {

@@ -332,6 +332,12 @@ pub struct TerrainMapConfig {
     /// The fitted map (`.rmap`) when `source = "map"`; relative paths are
     /// taken from the working directory of `rollo up`.
     pub map_file: Option<PathBuf>,
+    /// Where the robot's inertial frame has its origin, in the map's
+    /// source coordinates [x, y, z] (m; a survey's UTM easting, northing
+    /// and height of the start, say); default the map's own local origin
+    /// (the inertial frame is the map's local frame). The server answers in
+    /// the inertial frame.
+    pub inertial_origin: Option<[f64; 3]>,
 }
 
 impl Default for TerrainMapConfig {
@@ -339,6 +345,7 @@ impl Default for TerrainMapConfig {
         Self {
             source: TerrainMapSource::Analytic,
             map_file: None,
+            inertial_origin: None,
         }
     }
 }
@@ -627,6 +634,16 @@ impl Deployment {
         }
         if let Some(r) = &self.rotors {
             r.geometry()?;
+        }
+        if let Some(o) = self.terrain_map.inertial_origin
+            && !o.iter().all(|v| v.is_finite())
+        {
+            bail!("key `terrain_map.inertial_origin`: {o:?} is not a finite point (m)");
+        }
+        if self.terrain_map.inertial_origin.is_some()
+            && self.terrain_map.source != TerrainMapSource::Map
+        {
+            bail!("key `terrain_map.inertial_origin`: only for `terrain_map.source = \"map\"`");
         }
         if self.terrain_map.source == TerrainMapSource::Map && self.terrain_map.map_file.is_none() {
             bail!("key `terrain_map.map_file`: needed when `terrain_map.source = \"map\"`");

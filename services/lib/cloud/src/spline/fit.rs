@@ -1,0 +1,720 @@
+//! The fit: the normal equations summed over a stream of points, the
+//! penalty, the banded solve, the outlier rounds and the choice of λ.
+
+use std::path::PathBuf;
+
+use super::{
+    FitError, FitOptions, FitReport, LAMBDA_MAX, LAMBDA_MIN, LAMBDA_PILOT, MAX_DEFAULT_CELLS,
+    NOISELESS_STD, SplineMap, basis,
+};
+use crate::survey::{InMemory, PointStream};
+
+/// A symmetric matrix on the coefficient grid whose entries couple only
+/// coefficients at most 3 apart in x and y (a cubic B-spline's normal
+/// matrix, and the second-difference penalty): 25 upper-triangle slots per
+/// row, offsets (dx, dy) with dy = 0, dx = 0..=3, or dy = 1..=3, dx = −3..=3.
+struct Stencil {
+    n: usize,
+    stride: usize,
+    v: Vec<f64>,
+}
+
+const SLOTS: usize = 25;
+
+impl Stencil {
+    fn new(n: usize, stride: usize) -> Self {
+        Self {
+            n,
+            stride,
+            v: vec![0.0; n * SLOTS],
+        }
+    }
+
+    /// The slot of j relative to i (j ≥ i, within 3 in x and y).
+    #[inline]
+    fn slot(&self, i: usize, j: usize) -> usize {
+        let d = j - i;
+        let (dy, r) = ((d + 3) / self.stride, (d + 3) % self.stride);
+        if dy == 0 { d } else { 4 + (dy - 1) * 7 + r }
+    }
+
+    /// The offset j − i of a slot.
+    fn offset(&self, s: usize) -> usize {
+        if s < 4 {
+            s
+        } else {
+            let dy = (s - 4) / 7 + 1;
+            dy * self.stride + (s - 4) % 7 - 3
+        }
+    }
+
+    #[inline]
+    fn add(&mut self, i: usize, j: usize, v: f64) {
+        let (i, j) = if i <= j { (i, j) } else { (j, i) };
+        let s = self.slot(i, j);
+        self.v[i * SLOTS + s] += v;
+    }
+
+    fn diag(&self, i: usize) -> f64 {
+        self.v[i * SLOTS]
+    }
+
+    /// y = A x.
+    fn mul(&self, x: &[f64]) -> Vec<f64> {
+        let offsets: Vec<usize> = (0..SLOTS).map(|s| self.offset(s)).collect();
+        let mut y = vec![0.0; self.n];
+        for i in 0..self.n {
+            let row = &self.v[i * SLOTS..(i + 1) * SLOTS];
+            y[i] += row[0] * x[i];
+            for (s, &d) in offsets.iter().enumerate().skip(1) {
+                if i + d < self.n && row[s] != 0.0 {
+                    y[i] += row[s] * x[i + d];
+                    y[i + d] += row[s] * x[i];
+                }
+            }
+        }
+        y
+    }
+
+    /// Solves (self + lambda · pen) c = b by banded Cholesky (right-looking,
+    /// rows contiguous, half-bandwidth 3 · stride + 3). `None` if not
+    /// positive definite.
+    fn solve_with(&self, pen: &Stencil, lambda: f64, b: &[f64]) -> Option<Vec<f64>> {
+        let n = self.n;
+        let w = 3 * self.stride + 4;
+        let mut u = vec![0.0; n * w];
+        for i in 0..n {
+            for s in 0..SLOTS {
+                let d = self.offset(s);
+                if i + d < n {
+                    u[i * w + d] = self.v[i * SLOTS + s] + lambda * pen.v[i * SLOTS + s];
+                }
+            }
+        }
+        for k in 0..n {
+            let pivot = u[k * w];
+            if pivot.is_nan() || pivot <= 0.0 || !pivot.is_finite() {
+                return None;
+            }
+            let r = pivot.sqrt();
+            let top = (n - k).min(w);
+            u[k * w] = r;
+            for d in 1..top {
+                u[k * w + d] /= r;
+            }
+            let (head, tail) = u.split_at_mut((k + 1) * w);
+            let uk = &head[k * w..k * w + top];
+            for di in 1..top {
+                let f = uk[di];
+                if f == 0.0 {
+                    continue;
+                }
+                let i = k + di;
+                let row = &mut tail[(i - k - 1) * w..(i - k - 1) * w + (top - di)];
+                for (x, &v) in row.iter_mut().zip(&uk[di..top]) {
+                    *x -= f * v;
+                }
+            }
+        }
+        // Uᵀ y = b, then U c = y.
+        let mut y = b.to_vec();
+        for k in 0..n {
+            y[k] /= u[k * w];
+            let top = (n - k).min(w);
+            let yk = y[k];
+            for d in 1..top {
+                y[k + d] -= u[k * w + d] * yk;
+            }
+        }
+        for k in (0..n).rev() {
+            let top = (n - k).min(w);
+            let mut s = y[k];
+            for d in 1..top {
+                s -= u[k * w + d] * y[k + d];
+            }
+            y[k] = s / u[k * w];
+        }
+        Some(y)
+    }
+}
+
+/// The grid of a fit.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    x0: f64,
+    y0: f64,
+    h: f64,
+    nx: usize,
+    ny: usize,
+}
+
+impl Grid {
+    fn stride(&self) -> usize {
+        self.nx + 3
+    }
+    fn coefficients(&self) -> usize {
+        (self.nx + 3) * (self.ny + 3)
+    }
+    /// Cell, offsets, and the 16 (index, weight) pairs of a point.
+    fn weights(&self, x: f64, y: f64) -> (usize, [(usize, f64); 16]) {
+        let u = ((x - self.x0) / self.h).clamp(0.0, self.nx as f64);
+        let v = ((y - self.y0) / self.h).clamp(0.0, self.ny as f64);
+        let i = (u.floor() as usize).min(self.nx - 1);
+        let j = (v.floor() as usize).min(self.ny - 1);
+        let bu = basis(u - i as f64)[0];
+        let bv = basis(v - j as f64)[0];
+        let mut out = [(0, 0.0); 16];
+        for jy in 0..4 {
+            for ix in 0..4 {
+                out[jy * 4 + ix] = ((j + jy) * self.stride() + i + ix, bu[ix] * bv[jy]);
+            }
+        }
+        (j * self.nx + i, out)
+    }
+}
+
+/// The second-difference penalty DᵀD (xx, 2·xy, yy) on the coefficients.
+fn penalty(grid: &Grid) -> Stencil {
+    let (sx, sy) = (grid.nx + 3, grid.ny + 3);
+    let mut p = Stencil::new(sx * sy, sx);
+    let idx = |i: usize, j: usize| j * sx + i;
+    let add_row = |p: &mut Stencil, row: &[(usize, f64)], scale: f64| {
+        for &(a, va) in row {
+            for &(b, vb) in row {
+                if a <= b {
+                    p.add(a, b, scale * va * vb);
+                }
+            }
+        }
+    };
+    for j in 0..sy {
+        for i in 0..sx {
+            if i + 2 < sx {
+                add_row(
+                    &mut p,
+                    &[
+                        (idx(i, j), 1.0),
+                        (idx(i + 1, j), -2.0),
+                        (idx(i + 2, j), 1.0),
+                    ],
+                    1.0,
+                );
+            }
+            if j + 2 < sy {
+                add_row(
+                    &mut p,
+                    &[
+                        (idx(i, j), 1.0),
+                        (idx(i, j + 1), -2.0),
+                        (idx(i, j + 2), 1.0),
+                    ],
+                    1.0,
+                );
+            }
+            if i + 1 < sx && j + 1 < sy {
+                add_row(
+                    &mut p,
+                    &[
+                        (idx(i, j), 1.0),
+                        (idx(i + 1, j), -1.0),
+                        (idx(i, j + 1), -1.0),
+                        (idx(i + 1, j + 1), 1.0),
+                    ],
+                    2.0,
+                );
+            }
+        }
+    }
+    p
+}
+
+/// RSS of coefficients c: zᵀz − 2cᵀb + cᵀGc.
+fn rss(nrm: &Normal, c: &[f64]) -> f64 {
+    let gc = nrm.g.mul(c);
+    let cgc: f64 = c.iter().zip(&gc).map(|(a, b)| a * b).sum();
+    let cb: f64 = c.iter().zip(&nrm.b).map(|(a, b)| a * b).sum();
+    (nrm.zz - 2.0 * cb + cgc).max(0.0)
+}
+
+struct Solver {
+    pen: Stencil,
+    wbar: f64,
+    factorizations: usize,
+}
+
+impl Solver {
+    fn solve(&mut self, nrm: &Normal, lambda: f64) -> Result<Vec<f64>, FitError> {
+        self.factorizations += 1;
+        nrm.g
+            .solve_with(&self.pen, lambda * self.wbar, &nrm.b)
+            .ok_or(FitError::Singular)
+    }
+}
+
+/// Normal equations of the data: G = BᵀB, b = Bᵀz, zᵀz.
+struct Normal {
+    g: Stencil,
+    b: Vec<f64>,
+    zz: f64,
+    n: usize,
+}
+
+impl Normal {
+    fn new(grid: &Grid) -> Self {
+        let n = grid.coefficients();
+        Self {
+            g: Stencil::new(n, grid.stride()),
+            b: vec![0.0; n],
+            zz: 0.0,
+            n: 0,
+        }
+    }
+
+    /// Adds a point (local coordinates) with its 16 basis weights.
+    #[inline]
+    fn add(&mut self, slots: &PatchSlots, z: f64, w: &[(usize, f64); 16]) {
+        self.n += 1;
+        self.zz += z * z;
+        for (a, &(ia, wa)) in w.iter().enumerate() {
+            self.b[ia] += wa * z;
+            let row = &mut self.g.v[ia * SLOTS..(ia + 1) * SLOTS];
+            for (b, &(_, wb)) in w.iter().enumerate().skip(a) {
+                row[usize::from(slots.0[a][b])] += wa * wb;
+            }
+        }
+    }
+}
+
+/// The stencil slot of each pair (a ≤ b) of a point's 16 coefficients: the
+/// offsets between them are the same for every point of a grid.
+struct PatchSlots([[u8; 16]; 16]);
+
+impl PatchSlots {
+    fn new(grid: &Grid) -> Self {
+        let st = Stencil::new(0, grid.stride());
+        let idx = |k: usize| (k / 4) * grid.stride() + k % 4;
+        let mut s = [[0u8; 16]; 16];
+        for (a, row) in s.iter_mut().enumerate() {
+            for (b, v) in row.iter_mut().enumerate().skip(a) {
+                *v = st.slot(idx(a), idx(b)) as u8;
+            }
+        }
+        Self(s)
+    }
+}
+
+/// Which points a round keeps: all, or those within `limit` of a pilot.
+enum Keep {
+    All,
+    Within { pilot: Vec<f64>, limit: f64 },
+}
+
+impl Keep {
+    fn keeps(&self, z: f64, w: &[(usize, f64); 16]) -> bool {
+        match self {
+            Keep::All => true,
+            Keep::Within { pilot, limit } => (z - value(pilot, w)).abs() <= *limit,
+        }
+    }
+}
+
+#[inline]
+fn value(c: &[f64], w: &[(usize, f64); 16]) -> f64 {
+    w.iter().map(|&(i, v)| c[i] * v).sum()
+}
+
+/// A histogram of |r| on a log scale (1000 bins a decade from 1 nm to
+/// 1 km): the median of a pass's residuals to 0.12 %, in constant memory.
+struct AbsHistogram {
+    bins: Vec<u64>,
+    n: u64,
+}
+
+impl AbsHistogram {
+    const PER_DECADE: f64 = 1000.0;
+    const LOW: f64 = -9.0;
+    const DECADES: f64 = 12.0;
+
+    fn new() -> Self {
+        Self {
+            bins: vec![0; (Self::PER_DECADE * Self::DECADES) as usize + 1],
+            n: 0,
+        }
+    }
+
+    fn add(&mut self, r: f64) {
+        let k = ((r.abs().log10() - Self::LOW) * Self::PER_DECADE)
+            .clamp(0.0, (self.bins.len() - 1) as f64);
+        self.bins[k as usize] += 1;
+        self.n += 1;
+    }
+
+    /// The median (the geometric centre of its bin; 0 if below 1 nm).
+    fn median(&self) -> f64 {
+        let half = self.n.div_ceil(2).max(1);
+        let mut seen = 0;
+        for (k, &c) in self.bins.iter().enumerate() {
+            seen += c;
+            if seen >= half {
+                return if k == 0 {
+                    0.0
+                } else {
+                    10f64.powf(Self::LOW + (k as f64 + 0.5) / Self::PER_DECADE)
+                };
+            }
+        }
+        0.0
+    }
+}
+
+/// The points of a stream, in the fit's local frame, inside the extent.
+struct Points<'a> {
+    src: &'a mut dyn PointStream,
+    origin: [f64; 3],
+    extent: [f64; 4],
+    passes: usize,
+}
+
+impl Points<'_> {
+    /// One pass: `f(local point)` for every finite point inside the extent.
+    fn each(&mut self, f: &mut dyn FnMut([f64; 3])) -> Result<(), FitError> {
+        self.passes += 1;
+        let [ox, oy, oz] = self.origin;
+        let [x0, x1, y0, y1] = self.extent;
+        self.src.pass(&mut |batch| {
+            for p in batch {
+                if p.iter().all(|v| v.is_finite())
+                    && p[0] >= x0
+                    && p[0] <= x1
+                    && p[1] >= y0
+                    && p[1] <= y1
+                {
+                    f([p[0] - ox, p[1] - oy, p[2] - oz]);
+                }
+            }
+        })?;
+        Ok(())
+    }
+}
+
+fn assemble(
+    grid: &Grid,
+    slots: &PatchSlots,
+    pts: &mut Points,
+    keep: &Keep,
+) -> Result<Normal, FitError> {
+    let mut nrm = Normal::new(grid);
+    pts.each(&mut |p| {
+        let (_, w) = grid.weights(p[0], p[1]);
+        if keep.keeps(p[2], &w) {
+            nrm.add(slots, p[2], &w);
+        }
+    })?;
+    Ok(nrm)
+}
+
+/// Fits a map to `points` (m; no CRS: see [`fit_stream`] for a survey).
+pub fn fit(points: &[[f64; 3]], opts: &FitOptions) -> Result<(SplineMap, FitReport), FitError> {
+    let mut src = InMemory {
+        points,
+        crs: None,
+        name: PathBuf::from("points"),
+    };
+    fit_stream(&mut src, opts)
+}
+
+/// Fits a map to the points of a stream, in passes: memory grows with the
+/// cells, not the points. The map's frame is local (see
+/// [`FitOptions::origin`]); it keeps the stream's CRS.
+pub fn fit_stream(
+    src: &mut dyn PointStream,
+    opts: &FitOptions,
+) -> Result<(SplineMap, FitReport), FitError> {
+    let crs = src.crs().map(str::to_string);
+    // Pass 1: how many points, where.
+    let mut bbox = [
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    let (mut given, mut finite) = (0usize, 0usize);
+    src.pass(&mut |batch| {
+        given += batch.len();
+        for p in batch.iter().filter(|p| p.iter().all(|v| v.is_finite())) {
+            finite += 1;
+            bbox[0] = bbox[0].min(p[0]);
+            bbox[1] = bbox[1].max(p[0]);
+            bbox[2] = bbox[2].min(p[1]);
+            bbox[3] = bbox[3].max(p[1]);
+        }
+    })?;
+    let extent = opts.extent.unwrap_or(bbox);
+    let [x_min, x_max, y_min, y_max] = extent;
+    let far = extent.iter().any(|v| v.abs() > 1e5);
+    let origin = match opts.origin {
+        Some(o) if o.iter().all(|v| v.is_finite()) => o,
+        Some(o) => return Err(FitError::Setting(format!("origin {o:?} m"))),
+        None if (crs.is_some() || far) && x_min.is_finite() && y_min.is_finite() => {
+            [x_min.floor(), y_min.floor(), 0.0]
+        }
+        None => [0.0; 3],
+    };
+    let mut pts = Points {
+        src,
+        origin,
+        extent,
+        passes: 1,
+    };
+    let mut inside = 0usize;
+    if opts.extent.is_some() {
+        pts.each(&mut |_| inside += 1)?;
+    } else {
+        inside = finite;
+    }
+    if inside < 16 {
+        return Err(FitError::TooFewPoints(inside));
+    }
+    let (wx, wy) = (x_max - x_min, y_max - y_min);
+    if !(wx > 0.0 && wy > 0.0) {
+        return Err(FitError::Setting(format!(
+            "the extent [{x_min}, {x_max}] × [{y_min}, {y_max}] m is empty"
+        )));
+    }
+    let h = match opts.knot_spacing {
+        Some(h) if h.is_finite() && h > 0.0 => h,
+        Some(h) => return Err(FitError::Setting(format!("knot spacing {h} m"))),
+        None => {
+            let spacing = (wx * wy / inside as f64).sqrt();
+            (2.0 * spacing).max(wx.max(wy) / MAX_DEFAULT_CELLS as f64)
+        }
+    };
+    let grid = Grid {
+        x0: x_min - origin[0],
+        y0: y_min - origin[1],
+        h,
+        // At least 4 cells a side, so the 25 slots of a row are distinct;
+        // a width a whole number of cells but for rounding (a survey's
+        // coordinates less its origin) gets that number, not one more.
+        nx: ((wx / h - 1e-6).ceil() as usize).max(4),
+        ny: ((wy / h - 1e-6).ceil() as usize).max(4),
+    };
+    if grid.coefficients() > 4_000_000 {
+        return Err(FitError::Setting(format!(
+            "{} × {} cells at {h} m: too many; use a larger knot spacing",
+            grid.nx, grid.ny
+        )));
+    }
+    let slots = PatchSlots::new(&grid);
+    let pen = penalty(&grid);
+    let mut keep = Keep::All;
+    let mut nrm = assemble(&grid, &slots, &mut pts, &keep)?;
+    let wbar = (0..nrm.g.n).map(|i| nrm.g.diag(i)).sum::<f64>() / nrm.g.n as f64;
+    let mut solver = Solver {
+        pen,
+        wbar: wbar.max(1e-12),
+        factorizations: 0,
+    };
+    // Pilot fits: drop the points beyond max(5σ̂, 5 mm) of the fit made
+    // without the points dropped so far, re-admitting those that an outlier
+    // had pulled the previous fit towards; until nothing changes (≤ 4
+    // rounds). σ̂ = 1.4826 · the median |r| of the points kept, from a
+    // histogram (one pass), then the next round's normal equations and the
+    // points whose keeping changed (another pass).
+    let pilot_lambda = opts.smoothing.unwrap_or(LAMBDA_PILOT);
+    for _ in 0..4 {
+        let pilot = solver.solve(&nrm, pilot_lambda)?;
+        let mut hist = AbsHistogram::new();
+        pts.each(&mut |p| {
+            let (_, w) = grid.weights(p[0], p[1]);
+            if keep.keeps(p[2], &w) {
+                hist.add(p[2] - value(&pilot, &w));
+            }
+        })?;
+        let limit = (5.0 * 1.4826 * hist.median()).max(0.005);
+        let next = Keep::Within { pilot, limit };
+        let mut next_nrm = Normal::new(&grid);
+        let mut changed = 0usize;
+        pts.each(&mut |p| {
+            let (_, w) = grid.weights(p[0], p[1]);
+            let k = next.keeps(p[2], &w);
+            if k != keep.keeps(p[2], &w) {
+                changed += 1;
+            }
+            if k {
+                next_nrm.add(&slots, p[2], &w);
+            }
+        })?;
+        if changed == 0 {
+            break;
+        }
+        keep = next;
+        nrm = next_nrm;
+    }
+    let used = nrm.n;
+    let outliers = inside - used;
+    let data_coefficients = (0..nrm.g.n).filter(|&i| nrm.g.diag(i) > 1e-9).count();
+    let (lambda, coef, noise) = match opts.smoothing {
+        Some(l) if l.is_finite() && l >= 0.0 => {
+            let c = solver.solve(&nrm, l)?;
+            let dof = used.saturating_sub(data_coefficients).max(1);
+            let noise = (rss(&nrm, &c) / dof as f64).sqrt();
+            (l, c, noise)
+        }
+        Some(l) => return Err(FitError::Setting(format!("smoothing {l}"))),
+        None => {
+            let c0 = solver.solve(&nrm, LAMBDA_MIN)?;
+            let rss0 = rss(&nrm, &c0);
+            let enough = used as f64 > 1.5 * data_coefficients as f64;
+            let noise = if enough {
+                (rss0 / (used - data_coefficients) as f64).sqrt()
+            } else {
+                0.0
+            };
+            if noise < NOISELESS_STD {
+                (LAMBDA_MIN, c0, noise)
+            } else {
+                let target = used as f64 * noise * noise;
+                let (mut lo, mut hi) = (LAMBDA_MIN.ln(), LAMBDA_MAX.ln());
+                let mut best = (LAMBDA_MIN, c0);
+                for _ in 0..7 {
+                    let mid = 0.5 * (lo + hi);
+                    let c = solver.solve(&nrm, mid.exp())?;
+                    if rss(&nrm, &c) <= target {
+                        lo = mid;
+                        best = (mid.exp(), c);
+                    } else {
+                        hi = mid;
+                    }
+                }
+                (best.0, best.1, noise)
+            }
+        }
+    };
+    let cells = grid.nx * grid.ny;
+    let mut support = vec![0u32; cells];
+    let mut residual_ss = vec![0f64; cells];
+    let mut total_ss = 0.0;
+    pts.each(&mut |p| {
+        let (cell, w) = grid.weights(p[0], p[1]);
+        if keep.keeps(p[2], &w) {
+            let r = p[2] - value(&coef, &w);
+            support[cell] += 1;
+            residual_ss[cell] += r * r;
+            total_ss += r * r;
+        }
+    })?;
+    let residual_ss = residual_ss.into_iter().map(|v| v as f32).collect();
+    let report = FitReport {
+        points: given,
+        outside: finite - inside,
+        outliers,
+        knot_spacing: h,
+        cells: [grid.nx, grid.ny],
+        smoothing: lambda,
+        noise_std: noise,
+        residual_rms: (total_ss / used.max(1) as f64).sqrt(),
+        cells_with_data: support.iter().filter(|&&n| n > 0).count(),
+        factorizations: solver.factorizations,
+        passes: pts.passes,
+        origin,
+    };
+    Ok((
+        SplineMap {
+            origin,
+            crs,
+            x0: grid.x0,
+            y0: grid.y0,
+            h,
+            nx: grid.nx,
+            ny: grid.ny,
+            coef,
+            support,
+            residual_ss,
+            min_points: opts.min_points,
+            smoothing: lambda,
+            noise_std: noise,
+        },
+        report,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::survey::InMemory;
+    use rollo_model::terrain::{AnalyticTerrain, Terrain};
+
+    fn bowl_points(shift: [f64; 3]) -> Vec<[f64; 3]> {
+        let bowl = AnalyticTerrain::paper_bowl();
+        let mut g = rollo_model::noise::Gaussian::new(3, 0.002);
+        let mut pts = Vec::new();
+        for i in 0..60 {
+            for j in 0..60 {
+                let (x, y) = (f64::from(i) * 0.05, f64::from(j) * 0.05);
+                let z = bowl.jet(x, y).unwrap().h + g.sample();
+                pts.push([x + shift[0], y + shift[1], z + shift[2]]);
+            }
+        }
+        pts
+    }
+
+    #[test]
+    fn a_survey_far_from_zero_is_fitted_in_its_local_frame_as_if_it_were_at_zero() {
+        let (near, _) = fit(&bowl_points([0.0; 3]), &FitOptions::default()).unwrap();
+        let shift = [500_000.0, 4_100_000.0, 1000.0];
+        let pts = bowl_points(shift);
+        let mut src = InMemory {
+            points: &pts,
+            crs: Some("EPSG:32611".into()),
+            name: "survey".into(),
+        };
+        let opts = FitOptions {
+            origin: Some(shift),
+            ..FitOptions::default()
+        };
+        let (far, r) = fit_stream(&mut src, &opts).unwrap();
+        assert_eq!(far.origin, shift);
+        assert_eq!(far.crs.as_deref(), Some("EPSG:32611"));
+        assert_eq!(r.outliers, 0);
+        assert_eq!(
+            (near.nx, near.ny, near.smoothing),
+            (far.nx, far.ny, far.smoothing)
+        );
+        let bowl = AnalyticTerrain::paper_bowl();
+        for (x, y) in [(0.5, 0.5), (1.3, 2.2), (2.9, 0.1)] {
+            let (a, b) = (near.jet(x, y).unwrap(), far.jet(x, y).unwrap());
+            // The same fit but for the rounding of the shifted input (6e-11 m).
+            assert!((a.h - b.h).abs() < 1e-8, "{a:?} {b:?}");
+            assert!((a.hx - b.hx).abs() < 1e-7 && (a.hxy - b.hxy).abs() < 1e-6);
+            let t = bowl.jet(x, y).unwrap();
+            assert!(
+                (b.h - t.h).abs() < 3e-3 && (b.hx - t.hx).abs() < 2e-2,
+                "{b:?} {t:?}"
+            );
+        }
+        // Without an origin given: the lower corner to the metre, height 0.
+        let mut src = InMemory {
+            points: &pts,
+            crs: None,
+            name: "survey".into(),
+        };
+        let (auto, _) = fit_stream(&mut src, &FitOptions::default()).unwrap();
+        assert_eq!(auto.origin, [500_000.0, 4_100_000.0, 0.0]);
+        let j = auto.jet(1.3, 2.2).unwrap();
+        assert!((j.h - 1000.0 - near.jet(1.3, 2.2).unwrap().h).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_histogram_median_is_within_its_bin() {
+        let mut h = AbsHistogram::new();
+        for k in 1..=1001 {
+            h.add(f64::from(k) * 1e-4 * if k % 2 == 0 { 1.0 } else { -1.0 });
+        }
+        let m = h.median();
+        assert!((m / 0.0501 - 1.0).abs() < 0.0012, "{m}");
+        let mut z = AbsHistogram::new();
+        z.add(0.0);
+        assert_eq!(z.median(), 0.0);
+    }
+}
