@@ -339,7 +339,10 @@ fn run_fit(a: &FitArgs) -> Result<()> {
         let mut src = survey::open(&a.cloud, &so)?;
         let t_read = t0.elapsed().as_secs_f64();
         let (map, r) = fit_stream(src.as_mut(), &opts).with_context(context)?;
+        // One more pass for the counts: the read time, the fit's baseline.
+        let t_pass = std::time::Instant::now();
         let c = src.pass(&mut |_| {})?;
+        let t_read = t_read + t_pass.elapsed().as_secs_f64();
         let dropped = format!(
             "{} of another class, {} withheld, {} nodata",
             c.other_class, c.withheld, c.no_data
@@ -355,6 +358,7 @@ fn run_fit(a: &FitArgs) -> Result<()> {
         (map, r, t_read, format!("{} non-finite", cloud.non_finite))
     };
     let t_fit = t0.elapsed().as_secs_f64() - t_read;
+    let rss_mib = rollo_runtime::rt::peak_rss_bytes() as f64 / (1024.0 * 1024.0);
     map.save(&a.out)?;
     println!(
         "rollo terrain fit: {} points ({dropped} dropped, {} outside, {} outliers) from {}",
@@ -378,7 +382,7 @@ fn run_fit(a: &FitArgs) -> Result<()> {
         "  read {t_read:.3} s, fit {t_fit:.2} s ({} factorizations, {} passes), peak RSS {:.1} MiB → {}",
         r.factorizations,
         r.passes,
-        rollo_runtime::rt::peak_rss_bytes() as f64 / (1024.0 * 1024.0),
+        rss_mib,
         a.out.display()
     );
     Ok(())

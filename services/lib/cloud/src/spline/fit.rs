@@ -91,30 +91,8 @@ impl Stencil {
                 }
             }
         }
-        for k in 0..n {
-            let pivot = u[k * w];
-            if pivot.is_nan() || pivot <= 0.0 || !pivot.is_finite() {
-                return None;
-            }
-            let r = pivot.sqrt();
-            let top = (n - k).min(w);
-            u[k * w] = r;
-            for d in 1..top {
-                u[k * w + d] /= r;
-            }
-            let (head, tail) = u.split_at_mut((k + 1) * w);
-            let uk = &head[k * w..k * w + top];
-            for di in 1..top {
-                let f = uk[di];
-                if f == 0.0 {
-                    continue;
-                }
-                let i = k + di;
-                let row = &mut tail[(i - k - 1) * w..(i - k - 1) * w + (top - di)];
-                for (x, &v) in row.iter_mut().zip(&uk[di..top]) {
-                    *x -= f * v;
-                }
-            }
+        if !factor(&mut u, n, w) {
+            return None;
         }
         // Uᵀ y = b, then U c = y.
         let mut y = b.to_vec();
@@ -135,6 +113,199 @@ impl Stencil {
             y[k] = s / u[k * w];
         }
         Some(y)
+    }
+}
+
+/// Factors the band in place (U of A = UᵀU, rows contiguous, half-bandwidth
+/// `w`); false if not positive definite.
+///
+/// Blocked by [`NB`] pivots: a block's pivots update their own rows at
+/// once, then the rows below them that they reach, each row once per block
+/// while it is in L1 and the block's rows in L2 (the unblocked update swept
+/// the whole w × w band triangle from memory for every pivot). Those rows
+/// are independent: split between the processor's cores (the fit is an
+/// offline tool, not a process of the set). The row updates run with AVX2
+/// and FMA when the processor has them (detected once), else the
+/// compiler's baseline.
+fn factor(u: &mut [f64], n: usize, w: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    let fma =
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    let fma = false;
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |t| t.get())
+        .min(8);
+    let mut k0 = 0;
+    while k0 < n {
+        let k1 = (k0 + NB).min(n);
+        for k in k0..k1 {
+            let pivot = u[k * w];
+            if pivot.is_nan() || pivot <= 0.0 || !pivot.is_finite() {
+                return false;
+            }
+            let r = pivot.sqrt();
+            let top = (n - k).min(w);
+            u[k * w] = r;
+            for d in 1..top {
+                u[k * w + d] /= r;
+            }
+            let (head, tail) = u.split_at_mut((k + 1) * w);
+            let uk = &head[k * w..k * w + top];
+            for i in k + 1..k1.min(k + top) {
+                let di = i - k;
+                let row = &mut tail[(i - k - 1) * w..(i - k - 1) * w + (top - di)];
+                for (x, &v) in row.iter_mut().zip(&uk[di..top]) {
+                    *x -= uk[di] * v;
+                }
+            }
+        }
+        // The rows past the block that its pivots reach, split by core
+        // when there are enough of them to pay for a thread.
+        let (head, tail) = u.split_at_mut(k1 * w);
+        let last = (k1 - 1 + w).min(n);
+        let rows = last.saturating_sub(k1);
+        let head = &*head;
+        if threads > 1 && rows >= 128 {
+            // A row's work falls off about linearly past the block (fewer
+            // pivots reach it, over shorter spans): equal shares of that
+            // triangle end at rows · (1 − √(1 − m/t)).
+            std::thread::scope(|sc| {
+                let mut rest = &mut tail[..rows * w];
+                let mut done = 0;
+                for m in 1..=threads {
+                    let end = if m == threads {
+                        rows
+                    } else {
+                        let f = 1.0 - (1.0 - m as f64 / threads as f64).sqrt();
+                        ((rows as f64 * f).round() as usize).clamp(done, rows)
+                    };
+                    let (mine, others) = std::mem::take(&mut rest).split_at_mut((end - done) * w);
+                    rest = others;
+                    let start = k1 + done;
+                    sc.spawn(move || trailing(fma, head, mine, start, k0, k1, n, w));
+                    done = end;
+                }
+            });
+        } else {
+            trailing(fma, head, &mut tail[..rows * w], k1, k0, k1, n, w);
+        }
+        k0 = k1;
+    }
+    true
+}
+
+/// Pivots per block of the factorization.
+const NB: usize = 24;
+
+/// Rows `first..` (`rows`, contiguous, `w` each) less the products of the
+/// block's pivots `k0..k1` (their rows in `head`).
+#[allow(clippy::too_many_arguments)]
+fn trailing(
+    fma: bool,
+    head: &[f64],
+    rows: &mut [f64],
+    first: usize,
+    k0: usize,
+    k1: usize,
+    n: usize,
+    w: usize,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if fma {
+        // SAFETY: `fma` is true only when the processor has AVX2 and FMA,
+        // all that calling a function compiled for them needs.
+        #[allow(unsafe_code)]
+        unsafe {
+            trailing_fma(head, rows, first, k0, k1, n, w)
+        };
+        return;
+    }
+    let _ = fma;
+    trailing_body(head, rows, first, k0, k1, n, w);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn trailing_fma(
+    head: &[f64],
+    rows: &mut [f64],
+    first: usize,
+    k0: usize,
+    k1: usize,
+    n: usize,
+    w: usize,
+) {
+    trailing_body(head, rows, first, k0, k1, n, w);
+}
+
+#[inline(always)]
+fn trailing_body(
+    head: &[f64],
+    rows: &mut [f64],
+    first: usize,
+    k0: usize,
+    k1: usize,
+    n: usize,
+    w: usize,
+) {
+    let reach = |k: usize| (n - k).min(w);
+    for (r, row_i) in rows.chunks_exact_mut(w).enumerate() {
+        let i = first + r;
+        // Row i's entries from column i on, less U(k, i) U(k, ·) for the
+        // block's pivots k that reach it: four pivots at a time (one load
+        // and store of the row per four products), then singly.
+        let mut k = k0.max((i + 1).saturating_sub(w));
+        while k < k1 {
+            if k + 4 <= k1 && (0..4).all(|q| i - (k + q) < reach(k + q)) {
+                let part = |q: usize| {
+                    let r = &head[(k + q) * w + (i - k - q)..(k + q) * w + reach(k + q)];
+                    (r[0], r)
+                };
+                let (p0, p1, p2, p3) = (part(0), part(1), part(2), part(3));
+                let common = p0.1.len().min(p1.1.len()).min(p2.1.len()).min(p3.1.len());
+                axpy4_inline(
+                    &mut row_i[..common],
+                    [-p0.0, -p1.0, -p2.0, -p3.0],
+                    [
+                        &p0.1[..common],
+                        &p1.1[..common],
+                        &p2.1[..common],
+                        &p3.1[..common],
+                    ],
+                );
+                for (f, r) in [p0, p1, p2, p3] {
+                    axpy_inline(&mut row_i[common..r.len()], -f, &r[common..]);
+                }
+                k += 4;
+                continue;
+            }
+            let top = reach(k);
+            let di = i - k;
+            if di < top {
+                let uk = &head[k * w..k * w + top];
+                axpy_inline(&mut row_i[..top - di], -uk[di], &uk[di..top]);
+            }
+            k += 1;
+        }
+    }
+}
+
+/// y += a x (inlined into each compilation of the row updates).
+#[inline(always)]
+fn axpy_inline(y: &mut [f64], a: f64, x: &[f64]) {
+    for (y, &x) in y.iter_mut().zip(x) {
+        *y += a * x;
+    }
+}
+
+/// y += a₀x₀ + a₁x₁ + a₂x₂ + a₃x₃ (the slices of one length).
+#[inline(always)]
+fn axpy4_inline(y: &mut [f64], a: [f64; 4], x: [&[f64]; 4]) {
+    let n = y.len();
+    let (x0, x1, x2, x3) = (&x[0][..n], &x[1][..n], &x[2][..n], &x[3][..n]);
+    for j in 0..n {
+        y[j] += (a[0] * x0[j] + a[1] * x1[j]) + (a[2] * x2[j] + a[3] * x3[j]);
     }
 }
 
@@ -413,6 +584,30 @@ fn assemble(
     Ok(nrm)
 }
 
+/// The largest λ whose fit leaves RSS(λ) ≤ `target` (the discrepancy
+/// principle): bisection in ln λ over [λ_min, λ_max], 7 solves. (Regula
+/// falsi on ln RSS took more: RSS is flat near the crossing.)
+fn discrepancy(
+    solver: &mut Solver,
+    nrm: &Normal,
+    target: f64,
+    c0: Vec<f64>,
+) -> Result<(Vec<f64>, f64), FitError> {
+    let (mut lo, mut hi) = (LAMBDA_MIN.ln(), LAMBDA_MAX.ln());
+    let mut best = (c0, LAMBDA_MIN);
+    for _ in 0..7 {
+        let mid = 0.5 * (lo + hi);
+        let c = solver.solve(nrm, mid.exp())?;
+        if rss(nrm, &c) <= target {
+            lo = mid;
+            best = (c, mid.exp());
+        } else {
+            hi = mid;
+        }
+    }
+    Ok(best)
+}
+
 /// Fits a map to `points` (m; no CRS: see [`fit_stream`] for a survey).
 pub fn fit(points: &[[f64; 3]], opts: &FitOptions) -> Result<(SplineMap, FitReport), FitError> {
     let mut src = InMemory {
@@ -575,19 +770,8 @@ pub fn fit_stream(
                 (LAMBDA_MIN, c0, noise)
             } else {
                 let target = used as f64 * noise * noise;
-                let (mut lo, mut hi) = (LAMBDA_MIN.ln(), LAMBDA_MAX.ln());
-                let mut best = (LAMBDA_MIN, c0);
-                for _ in 0..7 {
-                    let mid = 0.5 * (lo + hi);
-                    let c = solver.solve(&nrm, mid.exp())?;
-                    if rss(&nrm, &c) <= target {
-                        lo = mid;
-                        best = (mid.exp(), c);
-                    } else {
-                        hi = mid;
-                    }
-                }
-                (best.0, best.1, noise)
+                let (c, lambda) = discrepancy(&mut solver, &nrm, target, c0)?;
+                (lambda, c, noise)
             }
         }
     };
