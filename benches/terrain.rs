@@ -4,8 +4,10 @@
 //!    against the analytic crater (the baseline), per query (p50, p99 of
 //!    batches of 100).
 //! 2. Fit time and peak memory for 10⁵, 10⁶ and 10⁷ points (2 mm noise,
-//!    default knots), each `rollo terrain fit` its own process so its peak
-//!    RSS is its own; the read time is the baseline.
+//!    default knots) streamed from LAS files, and 10⁶ from LAZ and from an
+//!    in-memory binary PLY (the readers before surveys), each `rollo terrain
+//!    fit` its own process so its peak RSS is its own; the time of one pass
+//!    over the file (one read) is the baseline.
 //! 3. The terrain-map server in the set, 10 s real time, every cycle asking
 //!    and waiting (`controller.terrain_query = "exact"`): the answer's compute
 //!    time in the server and the round trip through iceoryx2 (query sent →
@@ -122,8 +124,18 @@ fn main() {
     let dir = tempfile::tempdir().unwrap();
     let mut fits = Vec::new();
     println!("fit (2 mm noise, default knots; each fit its own process):");
-    for n in [1e5, 1e6, 1e7].into_iter().filter(|&n| n <= max) {
-        let c = dir.path().join(format!("c{n}.ply"));
+    for (n, format) in [
+        (1e5, "las"),
+        (1e6, "las"),
+        (1e6, "laz"),
+        (1e6, "ply-binary"),
+        (1e7, "las"),
+    ]
+    .into_iter()
+    .filter(|&(n, _)| n <= max)
+    {
+        let ext = format.trim_end_matches("-binary");
+        let c = dir.path().join(format!("c{n}.{ext}"));
         let m = dir.path().join(format!("m{n}.rmap"));
         let o = cloud(n, 0.002);
         let spacing = o.spacing.to_string();
@@ -142,7 +154,7 @@ fn main() {
             "--noise",
             "0.002",
             "--format",
-            "ply-binary",
+            format,
             "--out",
             c.to_str().unwrap(),
         ]);
@@ -166,11 +178,11 @@ fn main() {
             .trim()
             .to_string();
         println!(
-            "  {points:>10.0} points: read {read:6.2} s, fit {fit_s:7.2} s ({:.0}× the read), peak RSS {rss:7.1} MiB, wall {wall:.1} s; {cells}",
+            "  {points:>10.0} points {ext:>4}: read {read:6.2} s, fit {fit_s:7.2} s ({:.0}× the read), peak RSS {rss:7.1} MiB, wall {wall:.1} s; {cells}",
             fit_s / read.max(1e-3)
         );
         fits.push(serde_json::json!({
-            "points": points, "read_s": read, "fit_s": fit_s, "peak_rss_mib": rss, "grid": cells,
+            "points": points, "format": ext, "read_s": read, "fit_s": fit_s, "peak_rss_mib": rss, "grid": cells,
         }));
     }
     report.insert("fit".into(), serde_json::Value::Array(fits));
