@@ -4,6 +4,7 @@
 //! two tools around them: sampling a cloud from an analytic terrain and
 //! checking a map against one.
 
+pub mod cloud;
 pub mod read;
 pub mod spline;
 pub mod survey;

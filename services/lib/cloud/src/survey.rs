@@ -24,7 +24,7 @@
 use std::io::{Read, Seek};
 use std::path::{Path, PathBuf};
 
-use crate::read::{Cloud, ReadError};
+use crate::cloud::{Cloud, ReadError};
 
 /// The LAS class of ground points.
 pub const GROUND: u8 = 2;

@@ -51,7 +51,7 @@ pub use fit::{fit, fit_stream};
 
 use rollo_model::terrain::{Jet, Terrain, TerrainError};
 
-use crate::read::ReadError;
+use crate::cloud::ReadError;
 #[cfg(doc)]
 use crate::survey::PointStream;
 
