@@ -222,7 +222,7 @@ fn trailing(
         return;
     }
     let _ = fma;
-    trailing_body(head, rows, first, k0, k1, n, w);
+    trailing_body::<false>(head, rows, first, k0, k1, n, w);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -236,11 +236,13 @@ fn trailing_fma(
     n: usize,
     w: usize,
 ) {
-    trailing_body(head, rows, first, k0, k1, n, w);
+    trailing_body::<true>(head, rows, first, k0, k1, n, w);
 }
 
+/// The row updates; `FUSED`: with fused multiply-adds (only where the
+/// processor has them: elsewhere `mul_add` is a slow library call).
 #[inline(always)]
-fn trailing_body(
+fn trailing_body<const FUSED: bool>(
     head: &[f64],
     rows: &mut [f64],
     first: usize,
@@ -264,7 +266,7 @@ fn trailing_body(
                 };
                 let (p0, p1, p2, p3) = (part(0), part(1), part(2), part(3));
                 let common = p0.1.len().min(p1.1.len()).min(p2.1.len()).min(p3.1.len());
-                axpy4_inline(
+                axpy4_inline::<FUSED>(
                     &mut row_i[..common],
                     [-p0.0, -p1.0, -p2.0, -p3.0],
                     [
@@ -275,7 +277,7 @@ fn trailing_body(
                     ],
                 );
                 for (f, r) in [p0, p1, p2, p3] {
-                    axpy_inline(&mut row_i[common..r.len()], -f, &r[common..]);
+                    axpy_inline::<FUSED>(&mut row_i[common..r.len()], -f, &r[common..]);
                 }
                 k += 4;
                 continue;
@@ -284,7 +286,7 @@ fn trailing_body(
             let di = i - k;
             if di < top {
                 let uk = &head[k * w..k * w + top];
-                axpy_inline(&mut row_i[..top - di], -uk[di], &uk[di..top]);
+                axpy_inline::<FUSED>(&mut row_i[..top - di], -uk[di], &uk[di..top]);
             }
             k += 1;
         }
@@ -293,19 +295,27 @@ fn trailing_body(
 
 /// y += a x (inlined into each compilation of the row updates).
 #[inline(always)]
-fn axpy_inline(y: &mut [f64], a: f64, x: &[f64]) {
+fn axpy_inline<const FUSED: bool>(y: &mut [f64], a: f64, x: &[f64]) {
     for (y, &x) in y.iter_mut().zip(x) {
-        *y += a * x;
+        *y = if FUSED { a.mul_add(x, *y) } else { *y + a * x };
     }
 }
 
 /// y += a₀x₀ + a₁x₁ + a₂x₂ + a₃x₃ (the slices of one length).
 #[inline(always)]
-fn axpy4_inline(y: &mut [f64], a: [f64; 4], x: [&[f64]; 4]) {
+fn axpy4_inline<const FUSED: bool>(y: &mut [f64], a: [f64; 4], x: [&[f64]; 4]) {
     let n = y.len();
     let (x0, x1, x2, x3) = (&x[0][..n], &x[1][..n], &x[2][..n], &x[3][..n]);
     for j in 0..n {
-        y[j] += (a[0] * x0[j] + a[1] * x1[j]) + (a[2] * x2[j] + a[3] * x3[j]);
+        y[j] = if FUSED {
+            // Two chains of two, so the latency of one does not wait on
+            // the other.
+            let p = a[1].mul_add(x1[j], a[0] * x0[j]);
+            let q = a[3].mul_add(x3[j], a[2].mul_add(x2[j], y[j]));
+            p + q
+        } else {
+            y[j] + (a[0] * x0[j] + a[1] * x1[j]) + (a[2] * x2[j] + a[3] * x3[j])
+        };
     }
 }
 
