@@ -289,7 +289,7 @@ pub mod terrain_status {
 
 message! {
     /// The answer to a [`TerrainQuery`].
-    #[type_name("rollo.TerrainAnswer.v1")]
+    #[type_name("rollo.TerrainAnswer.v2")]
     pub struct TerrainAnswer {
         /// Common header; `origin_ns` copies the query's.
         pub header: Header,
@@ -309,6 +309,11 @@ message! {
         pub status: u32,
         /// Padding (zero).
         pub reserved: u32,
+        /// The frame of x, y and the jet: where the robot's inertial frame
+        /// has its origin in the served map's source coordinates [x, y, z]
+        /// (m; a survey's UTM easting, northing, height). 0 for an analytic
+        /// terrain, and for a map fitted in the inertial frame itself.
+        pub frame_origin: [f64; 3],
     }
 }
 

@@ -410,6 +410,7 @@ pub fn terrain_answer(m: &TerrainAnswer) -> Result<(), Reject> {
     if m.status > terrain_status::NO_DATA {
         return Err(Reject::Malformed);
     }
+    finite(&m.frame_origin)?;
     if m.status == terrain_status::OK {
         finite(&m.jet)?;
         finite(&[m.x, m.y])?;

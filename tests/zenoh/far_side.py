@@ -106,7 +106,7 @@ def main():
         if t >= 2.0 and "terrain" not in done:
             done.add("terrain")
             q_l = robot.layout("rollo.TerrainQuery.v1")
-            a_l = robot.layout("rollo.TerrainAnswer.v1")
+            a_l = robot.layout("rollo.TerrainAnswer.v2")
             for x, y in [(-0.5, -0.5), (1.0, 2.0), (3.0, -1.5)]:
                 b = gs.query_one(session, f"{root}/terrain/jet",
                                  payload=q_l.encode({"x": x, "y": y, "radius": 0.25}))
@@ -165,7 +165,7 @@ def main():
         if t >= 6.0 and "terrain_after_map" not in done:
             done.add("terrain_after_map")
             q_l = robot.layout("rollo.TerrainQuery.v1")
-            a_l = robot.layout("rollo.TerrainAnswer.v1")
+            a_l = robot.layout("rollo.TerrainAnswer.v2")
             b = gs.query_one(session, f"{root}/terrain/jet",
                              payload=q_l.encode({"x": 1.0, "y": 2.0, "radius": 0.25}))
             ans = a_l.decode(b)

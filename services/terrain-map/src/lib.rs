@@ -90,6 +90,18 @@ pub fn in_inertial_frame(map: SplineMap, inertial_origin: Option<[f64; 3]>) -> S
 }
 
 impl Served {
+    /// Where the inertial frame has its origin in the served terrain's
+    /// source coordinates (m): what every answer carries.
+    pub fn frame_origin(&self) -> [f64; 3] {
+        match self {
+            Served::Analytic(_) => [0.0; 3],
+            Served::Map(m) => {
+                let (o, d) = (m.terrain.origin, m.offset);
+                [o[0] + d[0], o[1] + d[1], o[2] + d[2]]
+            }
+        }
+    }
+
     /// What the server serves, in words (its log line and report note).
     pub fn frame(&self) -> String {
         match self {
@@ -280,6 +292,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 refused.record(why);
             }
             let mut a = answer(&terrain, req.payload(), scenario.concavity_margin, seq);
+            a.frame_origin = terrain.frame_origin();
             if a.status == terrain_status::INVALID_QUERY {
                 invalid += 1;
             }
@@ -353,5 +366,43 @@ mod tests {
             answer(&bounded, &q(2.0, 0.0), 0.05, 4).status,
             terrain_status::OUTSIDE_MAP
         );
+    }
+
+    #[test]
+    fn a_map_is_served_in_the_inertial_frame_the_deployment_places() {
+        // A plane map at 1012 m in survey coordinates, its local origin at
+        // (500 000, 4 100 000, 0); the inertial frame at (500 010,
+        // 4 100 020, 1000).
+        let pts: Vec<[f64; 3]> = (0..900)
+            .map(|k| {
+                [
+                    500_000.0 + f64::from(k % 30),
+                    4_100_000.0 + f64::from(k / 30),
+                    1012.0,
+                ]
+            })
+            .collect();
+        let mut src = rollo_cloud::survey::InMemory {
+            points: &pts,
+            crs: Some("EPSG:32611".into()),
+            name: "plane".into(),
+        };
+        let (map, _) = rollo_cloud::spline::fit_stream(&mut src, &Default::default()).unwrap();
+        assert_eq!(map.origin, [500_000.0, 4_100_000.0, 0.0]);
+        let served = Served::Map(Box::new(in_inertial_frame(
+            map,
+            Some([500_010.0, 4_100_020.0, 1000.0]),
+        )));
+        assert_eq!(served.frame_origin(), [500_010.0, 4_100_020.0, 1000.0]);
+        assert!(served.frame().contains("EPSG:32611"), "{}", served.frame());
+        // The inertial origin is 12 m under the plane, 10 m and 20 m into it.
+        let j = served.jet(0.0, 0.0).unwrap();
+        assert!((j.h - 12.0).abs() < 1e-6, "{j:?}");
+        assert!(
+            served.jet(-11.0, 0.0).is_err(),
+            "outside: x < 500 000 in the survey"
+        );
+        let a = AnalyticTerrain::paper_crater();
+        assert_eq!(Served::Analytic(a).frame_origin(), [0.0; 3]);
     }
 }
