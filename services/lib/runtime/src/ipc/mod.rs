@@ -40,7 +40,11 @@ pub type Client<Q, A> = iceoryx2::port::client::Client<Svc, Q, (), A, ()>;
 /// A request awaiting its answers.
 pub type Pending<Q, A> = iceoryx2::pending_response::PendingResponse<Svc, Q, (), A, ()>;
 
-/// The set's iceoryx2 configuration for `prefix`.
+/// How long a process waits for a service another process is creating.
+pub const CREATION_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
+/// The iceoryx2 configuration of the set under `prefix`: its own file-name
+/// prefix (so sets never meet) and [`CREATION_TIMEOUT`].
 pub fn config_for(prefix: &str) -> Result<Config> {
     // The built-in defaults, not `Config::global_config()`: that looks for a
     // config file and warns on every start when there is none; the set's
@@ -49,6 +53,13 @@ pub fn config_for(prefix: &str) -> Result<Config> {
     let domain = format!("{}_", sanitize(prefix));
     config.global.prefix = FileName::new(domain.as_bytes())
         .map_err(|e| anyhow!("prefix `{prefix}` is not usable as a file name: {e:?}"))?;
+    // The set's processes start together and open or create the same
+    // services; iceoryx2 gives up on one another process is still creating
+    // after `creation_timeout` (default 1 s), counted from before its first
+    // try. On a loaded 2-core machine one round took longer than that, and a
+    // plant failed to start with `DoesNotExist` (CI, lockstep test). A
+    // creator that died mid-creation is still reported, later.
+    config.global.creation_timeout = CREATION_TIMEOUT;
     Ok(config)
 }
 
