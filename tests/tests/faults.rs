@@ -415,8 +415,12 @@ fn another_user_cannot_publish_rotor_commands() {
     let _g = lock();
     let dir = tempfile::tempdir().expect("tempdir");
     let prefix = format!("rollo-perm-{}", std::process::id());
+    // Long enough that the owner's publisher below still finds the set
+    // running after the intruder gave up: refused access looks to iceoryx2
+    // like a service being created, so the intruder retries until the
+    // set's creation timeout (rollo_runtime::ipc::CREATION_TIMEOUT, 10 s).
     let up = Command::new(ROLLO)
-        .args(["up", "--duration", "5", "--prefix", &prefix, "--out"])
+        .args(["up", "--duration", "20", "--prefix", &prefix, "--out"])
         .arg(dir.path())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
