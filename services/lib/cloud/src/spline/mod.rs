@@ -43,6 +43,7 @@
 //! sums, the outlier rounds' residual scale a histogram, so the memory
 //! grows with the cells, not the points.
 
+mod band;
 mod file;
 mod fit;
 
