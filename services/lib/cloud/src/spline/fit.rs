@@ -502,7 +502,6 @@ pub fn fit_stream(
         cells_with_data: support.iter().filter(|&&n| n > 0).count(),
         factorizations: solver.factorizations,
         passes: pts.passes,
-        origin,
     };
     Ok((
         SplineMap {

@@ -155,8 +155,6 @@ pub struct FitReport {
     pub factorizations: usize,
     /// Passes over the points.
     pub passes: usize,
-    /// The local frame's origin chosen (m, source coordinates).
-    pub origin: [f64; 3],
 }
 
 /// Why a fit failed.
