@@ -5,9 +5,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
+use rollo_cloud::map::Map;
 use rollo_cloud::read::{CloudFormat, read_cloud, write_cloud};
-use rollo_cloud::spline::{FitOptions, SplineMap, fit, fit_stream};
+use rollo_cloud::spline::{FitOptions, fit, fit_stream};
 use rollo_cloud::survey;
+use rollo_cloud::tiles::{self, TiledFitOptions, fit_tiled};
 use rollo_cloud::{CheckReport, SampleOptions, check, sample};
 use rollo_model::simulation::{ControlMode, Scenario};
 use rollo_model::terrain::{AnalyticTerrain, Terrain};
@@ -19,11 +21,11 @@ pub enum TerrainCommand {
     /// Write a cloud sampled from a scenario's analytic terrain.
     Sample(SampleArgs),
     /// Fit a map to a cloud (PLY, PCD, XYZ/CSV) or a survey (LAS, LAZ,
-    /// GeoTIFF) and save it (.rmap).
+    /// GeoTIFF) and save it (.rmap, or a tiled .rtiles for a large site).
     Fit(FitArgs),
     /// Print the jet of a map at a point, and the frame it answers in.
     Query {
-        /// The map (.rmap).
+        /// The map (.rmap or .rtiles).
         map: PathBuf,
         /// x (m, the map's local frame; the source's coordinates with
         /// `--source-coordinates`).
@@ -111,10 +113,19 @@ pub struct SampleArgs {
 pub struct FitArgs {
     /// The cloud.
     pub cloud: PathBuf,
-    /// The map file to write (.rmap).
+    /// The map file to write: `.rmap` (one tile, at most 200 cells a side
+    /// by default), or `.rtiles` (tiled, any size).
     #[arg(long)]
     pub out: PathBuf,
-    /// Knot spacing (m); default twice the mean point spacing.
+    /// Fit a tiled map with tiles of this many cells a side (default 64
+    /// when `--out` ends in `.rtiles`).
+    #[arg(long)]
+    pub tile: Option<usize>,
+    /// Tiled fit: cells of overlap around each tile's own.
+    #[arg(long, default_value_t = 12)]
+    pub margin: usize,
+    /// Knot spacing (m); default twice the mean point spacing (for one
+    /// tile, at most 200 cells a side).
     #[arg(long)]
     pub knot_spacing: Option<f64>,
     /// Relative smoothing λ; default chosen from the noise (discrepancy principle).
@@ -142,7 +153,7 @@ pub struct FitArgs {
 /// Arguments of `rollo terrain check`.
 #[derive(Debug, Args)]
 pub struct CheckArgs {
-    /// The map (.rmap).
+    /// The map (.rmap or .rtiles).
     pub map: PathBuf,
     /// The analytic terrain to compare with.
     #[command(flatten)]
@@ -331,6 +342,10 @@ fn run_fit(a: &FitArgs) -> Result<()> {
         origin,
     };
     let context = || format!("fitting {}", a.cloud.display());
+    let tiled = a.tile.is_some() || a.out.extension().is_some_and(|e| e == "rtiles");
+    if tiled {
+        return run_fit_tiled(a, opts);
+    }
     let (map, r, t_read, dropped) = if survey::is_survey(&a.cloud) {
         // Streamed: passes over the file, memory by the map's size.
         let so = survey::SurveyOptions {
@@ -388,18 +403,86 @@ fn run_fit(a: &FitArgs) -> Result<()> {
     Ok(())
 }
 
+/// `rollo terrain fit` to a tiled map.
+fn run_fit_tiled(a: &FitArgs, fit: FitOptions) -> Result<()> {
+    let t0 = std::time::Instant::now();
+    let opts = TiledFitOptions {
+        fit,
+        tile: a.tile.unwrap_or(tiles::DEFAULT_TILE),
+        margin: a.margin,
+        ..TiledFitOptions::default()
+    };
+    let context = || format!("fitting {}", a.cloud.display());
+    let (header, r) = if survey::is_survey(&a.cloud) {
+        let so = survey::SurveyOptions {
+            classes: a.classes.clone(),
+        };
+        let mut src = survey::open(&a.cloud, &so)?;
+        fit_tiled(src.as_mut(), &opts, &a.out).with_context(context)?
+    } else {
+        if a.classes.is_some() {
+            bail!("--classes is for LAS/LAZ files");
+        }
+        let cloud = read_cloud(&a.cloud)?;
+        let mut src = survey::InMemory {
+            points: &cloud.points,
+            crs: None,
+            name: a.cloud.clone(),
+        };
+        fit_tiled(&mut src, &opts, &a.out).with_context(context)?
+    };
+    let rss_mib = rollo_runtime::rt::peak_rss_bytes() as f64 / (1024.0 * 1024.0);
+    println!(
+        "rollo terrain fit: {} points ({} outside, {} outliers) from {}",
+        r.points,
+        r.outside,
+        r.outliers,
+        a.cloud.display()
+    );
+    println!(
+        "  frame {}",
+        rollo_cloud::tiles::TiledMap::open(&a.out)?.frame()
+    );
+    println!(
+        "  grid {} × {} cells at {} m ({} with data) in {} × {} tiles of {} ({} empty), smoothing λ {:.3e}, noise σ̂ {:.3e} m, residual rms {:.3e} m",
+        r.cells[0],
+        r.cells[1],
+        r.knot_spacing,
+        r.cells_with_data,
+        r.tiles[0],
+        r.tiles[1],
+        header.tile,
+        r.empty_tiles,
+        r.smoothing,
+        r.noise_std,
+        r.residual_rms
+    );
+    println!(
+        "  {:.2} s ({} factorizations, {} passes, {} points bucketed), peak RSS {:.1} MiB → {} ({:.1} MiB)",
+        t0.elapsed().as_secs_f64(),
+        r.factorizations,
+        r.passes,
+        r.bucketed,
+        rss_mib,
+        a.out.display(),
+        header.file_bytes() as f64 / (1024.0 * 1024.0)
+    );
+    Ok(())
+}
+
 fn run_query(path: &Path, x: f64, y: f64, source_coordinates: bool) -> Result<()> {
-    let map = SplineMap::load(path)?;
+    let map = Map::open(path)?;
+    let o = map.origin();
     let (x, y) = if source_coordinates {
-        (x - map.origin[0], y - map.origin[1])
+        (x - o[0], y - o[1])
     } else {
         (x, y)
     };
     println!("frame {}", map.frame());
     println!(
         "at ({x:.6}, {y:.6}) m local = ({:.6}, {:.6}) m in the source's coordinates",
-        x + map.origin[0],
-        y + map.origin[1]
+        x + o[0],
+        y + o[1]
     );
     let j = map.jet(x, y)?;
     println!("h {:.9} m  σ_h {:.3e} m", j.h, map.height_std(x, y));
@@ -416,12 +499,12 @@ fn run_query(path: &Path, x: f64, y: f64, source_coordinates: bool) -> Result<()
 }
 
 /// The check of a map against an analytic terrain (what `rollo terrain check` prints).
-pub fn check_map(map: &SplineMap, truth: &AnalyticTerrain, a: &CheckArgs) -> Result<CheckReport> {
+pub fn check_map(map: &Map, truth: &AnalyticTerrain, a: &CheckArgs) -> Result<CheckReport> {
     Ok(check(map, truth, map.extent(), a.inset, a.points, a.seed)?)
 }
 
 fn run_check(a: &CheckArgs) -> Result<()> {
-    let map = SplineMap::load(&a.map)?;
+    let map = Map::open(&a.map)?;
     let s = scenario(&a.source)?;
     let r = check_map(&map, &s.terrain, a)?;
     if a.json {
@@ -433,7 +516,8 @@ fn run_check(a: &CheckArgs) -> Result<()> {
                 "height_m": row(&r.height), "gradient": row(&r.gradient),
                 "hessian_per_m": row(&r.hessian), "third_per_m2": row(&r.third),
                 "mean_height_std_m": r.mean_height_std,
-                "knot_spacing_m": map.h, "smoothing": map.smoothing, "noise_std_m": map.noise_std,
+                "knot_spacing_m": map.fit_settings().0, "smoothing": map.fit_settings().1,
+                "noise_std_m": map.fit_settings().2,
             })
         );
         return Ok(());

@@ -16,6 +16,9 @@
 //! checks is refused and counted; the old one stays.
 
 use anyhow::{Context, Result};
+use std::sync::Arc;
+
+use rollo_cloud::map::Map;
 use rollo_cloud::spline::SplineMap;
 use rollo_interfaces::{
     Header, MapUpdate, TerrainAnswer, TerrainQuery, fnv1a64, map_file_name, terrain_status, topics,
@@ -67,21 +70,18 @@ pub fn answer<T: Terrain>(terrain: &T, q: &TerrainQuery, margin: f64, seq: u64) 
 pub enum Served {
     /// The scenario's analytic terrain.
     Analytic(AnalyticTerrain),
-    /// A fitted map, seen from the robot's inertial frame.
-    Map(Box<Shifted<SplineMap>>),
+    /// A fitted map, whole or tiled, seen from the robot's inertial frame.
+    Map(Arc<Shifted<Map>>),
 }
 
 /// A map seen from the inertial frame whose origin the deployment puts at
 /// `inertial_origin` (the map's source coordinates; `None`: the map's own
 /// local origin).
-pub fn in_inertial_frame(map: SplineMap, inertial_origin: Option<[f64; 3]>) -> Shifted<SplineMap> {
+pub fn in_inertial_frame(map: Map, inertial_origin: Option<[f64; 3]>) -> Shifted<Map> {
+    let m = map.origin();
     let offset = match inertial_origin {
         None => [0.0; 3],
-        Some(o) => [
-            o[0] - map.origin[0],
-            o[1] - map.origin[1],
-            o[2] - map.origin[2],
-        ],
+        Some(o) => [o[0] - m[0], o[1] - m[1], o[2] - m[2]],
     };
     Shifted {
         terrain: map,
@@ -96,7 +96,7 @@ impl Served {
         match self {
             Served::Analytic(_) => [0.0; 3],
             Served::Map(m) => {
-                let (o, d) = (m.terrain.origin, m.offset);
+                let (o, d) = (m.terrain.origin(), m.offset);
                 [o[0] + d[0], o[1] + d[1], o[2] + d[2]]
             }
         }
@@ -140,8 +140,8 @@ pub fn served(cfg: &RunConfig, analytic: &AnalyticTerrain) -> Result<Served> {
     let tm = &cfg.deployment.terrain_map;
     Ok(match (tm.source, &tm.map_file) {
         (TerrainMapSource::Analytic, _) => Served::Analytic(analytic.clone()),
-        (TerrainMapSource::Map, Some(path)) => Served::Map(Box::new(in_inertial_frame(
-            SplineMap::load(path).context("key `terrain_map.map_file`")?,
+        (TerrainMapSource::Map, Some(path)) => Served::Map(Arc::new(in_inertial_frame(
+            Map::open(path).context("key `terrain_map.map_file`")?,
             tm.inertial_origin,
         ))),
         (TerrainMapSource::Map, None) => {
@@ -231,13 +231,163 @@ fn spawn_loader(
     })
 }
 
+/// What the prefetch thread did with a tiled map's tiles.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TileCounts {
+    /// Tiles brought in.
+    pub loaded: u64,
+    /// Of those, locked in memory (the rest were read page by page).
+    pub locked: u64,
+    /// Tiles let go.
+    pub released: u64,
+    /// Tiles refused for a non-finite coefficient (they answer no data:
+    /// their jets are non-finite and refused as invalid).
+    pub bad: u64,
+    /// Most tiles kept at once.
+    pub resident_max: u64,
+}
+
+impl TileCounts {
+    fn record(self, into: &mut TileCounts) {
+        into.loaded += self.loaded;
+        into.locked += self.locked;
+        into.released += self.released;
+        into.bad += self.bad;
+        into.resident_max = into.resident_max.max(self.resident_max);
+    }
+}
+
+/// Where the robot is, for the prefetch thread.
+#[derive(Default)]
+struct Wanted {
+    tile: Option<[usize; 2]>,
+    stop: bool,
+}
+
+/// The prefetch thread of a tiled map: told the tile of each answer when it
+/// changes, it brings in the tiles around it and lets go of those left
+/// behind ([`NearTiles`](rollo_cloud::tiles::NearTiles)), off the answer
+/// path. It sleeps on a condition variable between moves.
+struct Prefetch {
+    map: Arc<Shifted<Map>>,
+    shared: Arc<(std::sync::Mutex<Wanted>, std::sync::Condvar)>,
+    last: Option<[usize; 2]>,
+    thread: std::thread::JoinHandle<TileCounts>,
+}
+
+impl Prefetch {
+    /// Starts the thread for a tiled map (`None` for any other terrain).
+    fn start(terrain: &Served, radius: usize) -> Option<Self> {
+        let Served::Map(map) = terrain else {
+            return None;
+        };
+        let Map::Tiled(tiled) = &map.terrain else {
+            return None;
+        };
+        let shared = Arc::new((
+            std::sync::Mutex::new(Wanted::default()),
+            std::sync::Condvar::new(),
+        ));
+        let (m, s) = (Arc::clone(map), Arc::clone(&shared));
+        let mut near = rollo_cloud::tiles::NearTiles::new(tiled.tiles(), radius);
+        let thread = std::thread::spawn(move || {
+            let Map::Tiled(tiled) = &m.terrain else {
+                unreachable!("started for a tiled map")
+            };
+            let mut counts = TileCounts::default();
+            loop {
+                let tile = {
+                    let (lock, cv) = &*s;
+                    let mut w = lock.lock().expect("never poisoned: no panic holds it");
+                    while w.tile.is_none() && !w.stop {
+                        w = cv.wait(w).expect("never poisoned");
+                    }
+                    // The last move asked for is made before stopping.
+                    match w.tile.take() {
+                        Some(t) => t,
+                        None => return counts,
+                    }
+                };
+                let (load, release) = near.move_to(tile);
+                for t in release {
+                    tiled.release_tile(t);
+                    counts.released += 1;
+                }
+                for t in load {
+                    counts.loaded += 1;
+                    match tiled.load_tile(t) {
+                        Ok(rollo_cloud::tiles::Residence::Locked) => counts.locked += 1,
+                        Ok(rollo_cloud::tiles::Residence::Touched) => {}
+                        Err(e) => {
+                            counts.bad += 1;
+                            eprintln!("terrain-map: {e}");
+                        }
+                    }
+                }
+                counts.resident_max = counts.resident_max.max(near.kept() as u64);
+            }
+        });
+        Some(Self {
+            map: Arc::clone(map),
+            shared,
+            last: None,
+            thread,
+        })
+    }
+
+    /// An answer was at inertial (x, y): tell the thread if its tile changed.
+    fn near(&mut self, x: f64, y: f64) {
+        let Map::Tiled(tiled) = &self.map.terrain else {
+            return;
+        };
+        let [dx, dy, _] = self.map.offset;
+        let Some(t) = tiled.tile_of(x + dx, y + dy) else {
+            return;
+        };
+        if self.last == Some(t) {
+            return;
+        }
+        self.last = Some(t);
+        let (lock, cv) = &*self.shared;
+        lock.lock().expect("never poisoned").tile = Some(t);
+        cv.notify_one();
+    }
+
+    /// Stops the thread; what it did.
+    fn stop(self) -> TileCounts {
+        let (lock, cv) = &*self.shared;
+        lock.lock().expect("never poisoned").stop = true;
+        cv.notify_one();
+        self.thread.join().unwrap_or_default()
+    }
+}
+
 /// Runs the server until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
     let scenario = cfg.scenario()?;
-    let mut terrain = served(cfg, &scenario.terrain)?;
+    let plan = cfg.deployment.plan("terrain-map");
+    let tm = &cfg.deployment.terrain_map;
+    let tiled = match (tm.source, &tm.map_file) {
+        (TerrainMapSource::Map, Some(p)) => rollo_cloud::map::is_tiled(p).unwrap_or(false),
+        _ => false,
+    };
+    // A tiled map is mapped, not read: with memory locked it is locked a
+    // page at a time as its tiles are brought in, never whole.
+    let (mut terrain, realtime) = if tiled {
+        let rt = rollo_runtime::rt::apply_with(&plan, rollo_runtime::rt::LockMode::OnFault);
+        (served(cfg, &scenario.terrain)?, rt)
+    } else {
+        let t = served(cfg, &scenario.terrain)?;
+        (t, rollo_runtime::rt::apply(&plan))
+    };
     eprintln!("terrain-map: serving {}", terrain.frame());
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("terrain-map"));
+    let mut tile_counts = TileCounts::default();
+    let mut prefetch = Prefetch::start(&terrain, tm.tile_radius);
+    if let Some(p) = prefetch.as_mut() {
+        let c = scenario.initial_contact;
+        p.near(c.x, c.y);
+    }
     let node = SetNode::new(&cfg.prefix, "terrain-map")?;
     let service = node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
     let server = service
@@ -270,8 +420,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         while let Ok(l) = maps_rx.try_recv() {
             match l.map {
                 Ok(m) => {
-                    terrain = Served::Map(Box::new(in_inertial_frame(
-                        m,
+                    if let Some(p) = prefetch.take() {
+                        p.stop().record(&mut tile_counts);
+                    }
+                    terrain = Served::Map(Arc::new(in_inertial_frame(
+                        Map::Whole(m),
                         cfg.deployment.terrain_map.inertial_origin,
                     )));
                     generation = l.generation;
@@ -292,6 +445,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 refused.record(why);
             }
             let mut a = answer(&terrain, req.payload(), scenario.concavity_margin, seq);
+            if let Some(p) = prefetch.as_mut() {
+                p.near(a.x, a.y);
+            }
             a.frame_origin = terrain.frame_origin();
             if a.status == terrain_status::INVALID_QUERY {
                 invalid += 1;
@@ -308,6 +464,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     // The loader wakes on termination (its wait polls the termination fd).
     let _ = loader.join();
+    if let Some(p) = prefetch.take() {
+        p.stop().record(&mut tile_counts);
+    }
     let mut r = ServiceResult::new("terrain-map", realtime);
     r.notes.push(format!("serving {}", terrain.frame()));
     r.count("answers", seq);
@@ -319,6 +478,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         if reason != "sequence_gaps" {
             r.count(&format!("input.terrain_query.{reason}"), v);
         }
+    }
+    if tiled {
+        r.count("tiles_loaded", tile_counts.loaded);
+        r.count("tiles_locked", tile_counts.locked);
+        r.count("tiles_released", tile_counts.released);
+        r.count("tiles_bad", tile_counts.bad);
+        r.count("tiles_resident_max", tile_counts.resident_max);
     }
     r.histogram("answer_compute", &compute);
     r.write(&cfg.out_dir, started)
@@ -389,8 +555,8 @@ mod tests {
         };
         let (map, _) = rollo_cloud::spline::fit_stream(&mut src, &Default::default()).unwrap();
         assert_eq!(map.origin, [500_000.0, 4_100_000.0, 0.0]);
-        let served = Served::Map(Box::new(in_inertial_frame(
-            map,
+        let served = Served::Map(Arc::new(in_inertial_frame(
+            Map::Whole(map),
             Some([500_010.0, 4_100_020.0, 1000.0]),
         )));
         assert_eq!(served.frame_origin(), [500_010.0, 4_100_020.0, 1000.0]);
@@ -404,5 +570,44 @@ mod tests {
         );
         let a = AnalyticTerrain::paper_crater();
         assert_eq!(Served::Analytic(a).frame_origin(), [0.0; 3]);
+    }
+
+    #[test]
+    fn a_tiled_map_is_served_as_the_whole_map_with_its_tiles_brought_in_around_the_robot() {
+        let pts: Vec<[f64; 3]> = (0..100 * 100)
+            .map(|k| {
+                let (x, y) = (f64::from(k % 100) * 0.1, f64::from(k / 100) * 0.1);
+                [x, y, 0.05 * x * x - 0.03 * x * y + 0.1 * y]
+            })
+            .collect();
+        let opts = rollo_cloud::spline::FitOptions {
+            knot_spacing: Some(0.2),
+            ..Default::default()
+        };
+        let (whole, _) = rollo_cloud::spline::fit(&pts, &opts).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("plane.rtiles");
+        whole.save_tiled(&path, 8).unwrap();
+        let tiled = Served::Map(Arc::new(in_inertial_frame(Map::open(&path).unwrap(), None)));
+        let whole = Served::Map(Arc::new(in_inertial_frame(Map::Whole(whole), None)));
+        let mut p = Prefetch::start(&tiled, 1).expect("a tiled map");
+        assert!(Prefetch::start(&whole, 1).is_none());
+        // Tile (3, 3) of 7 × 7 holds (5, 5): its 3 × 3 square comes in.
+        p.near(5.0, 5.0);
+        let c = p.stop();
+        assert_eq!((c.loaded, c.released, c.bad, c.resident_max), (9, 0, 0, 9));
+        let q = |x: f64, y: f64| TerrainQuery {
+            header: Header::new(1, 0, 0),
+            x,
+            y,
+            radius: 0.2,
+        };
+        for (x, y) in [(5.0, 5.0), (1.55, 8.3), (9.8, 0.1), (3.2, 3.2), (11.0, 1.0)] {
+            let (a, b) = (
+                answer(&whole, &q(x, y), 0.0, 1),
+                answer(&tiled, &q(x, y), 0.0, 1),
+            );
+            assert_eq!((a.status, a.jet), (b.status, b.jet), "at ({x}, {y})");
+        }
     }
 }

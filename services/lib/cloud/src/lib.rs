@@ -5,9 +5,11 @@
 //! checking a map against one.
 
 pub mod cloud;
+pub mod map;
 pub mod read;
 pub mod spline;
 pub mod survey;
+pub mod tiles;
 
 use rollo_model::noise::Gaussian;
 use rollo_model::terrain::{Terrain, TerrainError};

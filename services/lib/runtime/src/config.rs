@@ -329,8 +329,9 @@ pub enum TerrainMapSource {
 pub struct TerrainMapConfig {
     /// What to serve.
     pub source: TerrainMapSource,
-    /// The fitted map (`.rmap`) when `source = "map"`; relative paths are
-    /// taken from the working directory of `rollo up`.
+    /// The fitted map (`.rmap`, or a tiled `.rtiles`) when `source =
+    /// "map"`; relative paths are taken from the working directory of
+    /// `rollo up`.
     pub map_file: Option<PathBuf>,
     /// Where the robot's inertial frame has its origin, in the map's
     /// source coordinates [x, y, z] (m; a survey's UTM easting, northing
@@ -338,6 +339,9 @@ pub struct TerrainMapConfig {
     /// (the inertial frame is the map's local frame). The server answers in
     /// the inertial frame.
     pub inertial_origin: Option<[f64; 3]>,
+    /// A tiled map: the tiles kept in memory around the robot's, this many
+    /// tiles each way (default 2: a 5 × 5 square).
+    pub tile_radius: usize,
 }
 
 impl Default for TerrainMapConfig {
@@ -346,6 +350,7 @@ impl Default for TerrainMapConfig {
             source: TerrainMapSource::Analytic,
             map_file: None,
             inertial_origin: None,
+            tile_radius: 2,
         }
     }
 }

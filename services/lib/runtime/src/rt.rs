@@ -29,8 +29,25 @@ pub struct RealtimeReport {
     pub refused: Vec<String>,
 }
 
+/// When locked memory is brought in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LockMode {
+    /// Every mapping now and at its creation (the chain's processes: no page
+    /// fault after start-up).
+    Now,
+    /// Each page when first touched (`MCL_ONFAULT`): for a process that maps
+    /// a file larger than it will read, such as a tiled map, whose tiles are
+    /// brought in around the robot.
+    OnFault,
+}
+
 /// Applies `plan` to the calling thread (and, for mlockall, the process).
 pub fn apply(plan: &RealtimePlan) -> RealtimeReport {
+    apply_with(plan, LockMode::Now)
+}
+
+/// [`apply`], with the memory locked as `mode` says.
+pub fn apply_with(plan: &RealtimePlan, mode: LockMode) -> RealtimeReport {
     let mut report = RealtimeReport::default();
     if let Some(core) = plan.core {
         let ids = core_affinity::get_core_ids().unwrap_or_default();
@@ -65,7 +82,11 @@ pub fn apply(plan: &RealtimePlan) -> RealtimeReport {
     }
     if plan.lock_memory {
         use rustix::mm::MlockAllFlags;
-        match rustix::mm::mlockall(MlockAllFlags::CURRENT | MlockAllFlags::FUTURE) {
+        let mut flags = MlockAllFlags::CURRENT | MlockAllFlags::FUTURE;
+        if mode == LockMode::OnFault {
+            flags |= MlockAllFlags::ONFAULT;
+        }
+        match rustix::mm::mlockall(flags) {
             Ok(()) => report.memory_locked = true,
             Err(e) => report.refused.push(format!("mlockall refused: {e}")),
         }

@@ -12,23 +12,23 @@ use crate::survey::{InMemory, PointStream};
 
 /// The grid of a fit.
 #[derive(Debug, Clone, Copy)]
-struct Grid {
-    x0: f64,
-    y0: f64,
-    h: f64,
-    nx: usize,
-    ny: usize,
+pub(crate) struct Grid {
+    pub x0: f64,
+    pub y0: f64,
+    pub h: f64,
+    pub nx: usize,
+    pub ny: usize,
 }
 
 impl Grid {
     fn stride(&self) -> usize {
         self.nx + 3
     }
-    fn coefficients(&self) -> usize {
+    pub(crate) fn coefficients(&self) -> usize {
         (self.nx + 3) * (self.ny + 3)
     }
     /// Cell, offsets, and the 16 (index, weight) pairs of a point.
-    fn weights(&self, x: f64, y: f64) -> (usize, [(usize, f64); 16]) {
+    pub(crate) fn weights(&self, x: f64, y: f64) -> (usize, [(usize, f64); 16]) {
         let u = ((x - self.x0) / self.h).clamp(0.0, self.nx as f64);
         let v = ((y - self.y0) / self.h).clamp(0.0, self.ny as f64);
         let i = (u.floor() as usize).min(self.nx - 1);
@@ -326,6 +326,40 @@ pub fn fit_stream(
     src: &mut dyn PointStream,
     opts: &FitOptions,
 ) -> Result<(SplineMap, FitReport), FitError> {
+    let plan = plan(src, opts, Some(MAX_DEFAULT_CELLS))?;
+    if plan.grid.coefficients() > 4_000_000 {
+        return Err(FitError::Setting(format!(
+            "{} × {} cells at {} m: too many for one tile; use a larger knot spacing or \
+             a tiled map (`rollo terrain fit --tile`)",
+            plan.grid.nx, plan.grid.ny, plan.grid.h
+        )));
+    }
+    fit_planned(src, opts, &plan, &Tuning::default())
+}
+
+/// What the first pass learned and the grid it chose.
+#[derive(Debug, Clone)]
+pub(crate) struct Plan {
+    pub crs: Option<String>,
+    /// Points given, and those with finite coordinates.
+    pub given: usize,
+    pub finite: usize,
+    /// Points inside the extent.
+    pub inside: usize,
+    /// [x_min, x_max, y_min, y_max] (m, source coordinates).
+    pub extent: [f64; 4],
+    pub origin: [f64; 3],
+    pub grid: Grid,
+}
+
+/// Pass 1 (and, with an explicit extent, a count inside it): the extent,
+/// the local origin and the grid. The default knot spacing is twice the
+/// mean point spacing, and with `max_cells` at most that many cells a side.
+pub(crate) fn plan(
+    src: &mut dyn PointStream,
+    opts: &FitOptions,
+    max_cells: Option<usize>,
+) -> Result<Plan, FitError> {
     let crs = src.crs().map(str::to_string);
     // Pass 1: how many points, where.
     let mut bbox = [
@@ -356,14 +390,14 @@ pub fn fit_stream(
         }
         None => [0.0; 3],
     };
-    let mut pts = Points {
-        src,
-        origin,
-        extent,
-        passes: 1,
-    };
     let mut inside = 0usize;
     if opts.extent.is_some() {
+        let mut pts = Points {
+            src,
+            origin,
+            extent,
+            passes: 0,
+        };
         pts.each(&mut |_| inside += 1)?;
     } else {
         inside = finite;
@@ -382,7 +416,8 @@ pub fn fit_stream(
         Some(h) => return Err(FitError::Setting(format!("knot spacing {h} m"))),
         None => {
             let spacing = (wx * wy / inside as f64).sqrt();
-            (2.0 * spacing).max(wx.max(wy) / MAX_DEFAULT_CELLS as f64)
+            let cap = max_cells.map_or(0.0, |m| wx.max(wy) / m as f64);
+            (2.0 * spacing).max(cap)
         }
     };
     let grid = Grid {
@@ -395,12 +430,51 @@ pub fn fit_stream(
         nx: ((wx / h - 1e-6).ceil() as usize).max(4),
         ny: ((wy / h - 1e-6).ceil() as usize).max(4),
     };
-    if grid.coefficients() > 4_000_000 {
-        return Err(FitError::Setting(format!(
-            "{} × {} cells at {h} m: too many; use a larger knot spacing",
-            grid.nx, grid.ny
-        )));
-    }
+    Ok(Plan {
+        crs,
+        given,
+        finite,
+        inside,
+        extent,
+        origin,
+        grid,
+    })
+}
+
+/// What a fit may take from outside its own points: a tile of a tiled fit
+/// takes the whole map's pilot smoothing and data weight, so every tile
+/// penalizes alike.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Tuning {
+    /// The pilot fits' λ (default [`LAMBDA_PILOT`], or the given smoothing).
+    pub pilot: Option<f64>,
+    /// The mean data weight per coefficient w̄ (default this fit's own).
+    pub wbar: Option<f64>,
+}
+
+/// The fit on a planned grid (passes 2 and on).
+pub(crate) fn fit_planned(
+    src: &mut dyn PointStream,
+    opts: &FitOptions,
+    plan: &Plan,
+    tuning: &Tuning,
+) -> Result<(SplineMap, FitReport), FitError> {
+    let Plan {
+        crs,
+        given,
+        finite,
+        inside,
+        extent,
+        origin,
+        grid,
+    } = plan.clone();
+    let h = grid.h;
+    let mut pts = Points {
+        src,
+        origin,
+        extent,
+        passes: 1 + usize::from(opts.extent.is_some()),
+    };
     let slots = PatchSlots::new(&grid);
     let pen = penalty(&grid);
     let mut keep = Keep::All;
@@ -408,7 +482,7 @@ pub fn fit_stream(
     let wbar = (0..nrm.g.n).map(|i| nrm.g.diag(i)).sum::<f64>() / nrm.g.n as f64;
     let mut solver = Solver {
         pen,
-        wbar: wbar.max(1e-12),
+        wbar: tuning.wbar.unwrap_or(wbar).max(1e-12),
         factorizations: 0,
     };
     // Pilot fits: drop the points beyond max(5σ̂, 5 mm) of the fit made
@@ -417,7 +491,7 @@ pub fn fit_stream(
     // rounds). σ̂ = 1.4826 · the median |r| of the points kept, from a
     // histogram (one pass), then the next round's normal equations and the
     // points whose keeping changed (another pass).
-    let pilot_lambda = opts.smoothing.unwrap_or(LAMBDA_PILOT);
+    let pilot_lambda = tuning.pilot.or(opts.smoothing).unwrap_or(LAMBDA_PILOT);
     for _ in 0..4 {
         let pilot = solver.solve(&nrm, pilot_lambda)?;
         let mut hist = AbsHistogram::new();

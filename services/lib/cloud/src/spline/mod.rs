@@ -45,9 +45,9 @@
 
 mod band;
 mod file;
-mod fit;
+pub(crate) mod fit;
 
-pub use file::MapFileError;
+pub use file::{MAX_CRS_BYTES, MapFileError};
 pub use fit::{fit, fit_stream};
 
 use rollo_model::terrain::{Jet, Terrain, TerrainError};
@@ -203,21 +203,7 @@ impl SplineMap {
 
     /// The cell of (x, y) and the offsets in it; `None` outside.
     fn locate(&self, x: f64, y: f64) -> Option<(usize, usize, f64, f64)> {
-        let u = (x - self.x0) / self.h;
-        let v = (y - self.y0) / self.h;
-        // The fit may leave the extent up to 1e-6 of a cell past the grid.
-        let eps = 1e-6;
-        if !(u >= -eps && v >= -eps && u <= self.nx as f64 + eps && v <= self.ny as f64 + eps) {
-            return None;
-        }
-        let i = (u.floor().max(0.0) as usize).min(self.nx - 1);
-        let j = (v.floor().max(0.0) as usize).min(self.ny - 1);
-        Some((
-            i,
-            j,
-            (u - i as f64).clamp(0.0, 1.0),
-            (v - j as f64).clamp(0.0, 1.0),
-        ))
+        locate(self.x0, self.y0, self.h, self.nx, self.ny, x, y)
     }
 
     /// Points and squared residuals in the 3 × 3 cells around cell (i, j).
@@ -236,17 +222,7 @@ impl SplineMap {
     /// The frame the map serves, in words: its origin in the source's
     /// coordinates and the source's CRS.
     pub fn frame(&self) -> String {
-        let [x, y, z] = self.origin;
-        let crs = match &self.crs {
-            None => "no CRS given".to_string(),
-            Some(c) if c.starts_with("EPSG:") => c.clone(),
-            Some(wkt) => crs_name(wkt),
-        };
-        if self.origin == [0.0; 3] && self.crs.is_none() {
-            "the source's own coordinates (origin 0, no CRS given)".into()
-        } else {
-            format!("local: origin x {x:.3} m, y {y:.3} m, z {z:.3} m in {crs}")
-        }
+        frame_words(self.origin, self.crs.as_deref())
     }
 
     /// The extent [x_min, x_max, y_min, y_max] (m, local).
@@ -285,36 +261,7 @@ impl Terrain for SplineMap {
                 needed: self.min_points,
             });
         }
-        let bu = basis(tu);
-        let bv = basis(tv);
-        // d[a][b] = Σ c ∂ᵃ_u ∂ᵇ_v for a + b ≤ 3.
-        let mut d = [[0.0; 4]; 4];
-        let stride = self.stride();
-        for (jy, row) in (0..4).map(|jy| (jy, (j + jy) * stride + i)) {
-            let c = &self.coef[row..row + 4];
-            let mut along = [0.0; 4];
-            for (a, ba) in bu.iter().enumerate() {
-                along[a] = c[0] * ba[0] + c[1] * ba[1] + c[2] * ba[2] + c[3] * ba[3];
-            }
-            for (a, da) in d.iter_mut().enumerate() {
-                for (b, dab) in da.iter_mut().enumerate().take(4 - a) {
-                    *dab += along[a] * bv[b][jy];
-                }
-            }
-        }
-        let (h1, h2, h3) = (1.0 / self.h, 1.0 / (self.h * self.h), 1.0 / self.h.powi(3));
-        Ok(Jet {
-            h: d[0][0],
-            hx: d[1][0] * h1,
-            hy: d[0][1] * h1,
-            hxx: d[2][0] * h2,
-            hxy: d[1][1] * h2,
-            hyy: d[0][2] * h2,
-            hxxx: d[3][0] * h3,
-            hxxy: d[2][1] * h3,
-            hxyy: d[1][2] * h3,
-            hyyy: d[0][3] * h3,
-        })
+        Ok(patch_jet(&self.coef, self.stride(), i, j, tu, tv, self.h))
     }
 
     fn height_std(&self, x: f64, y: f64) -> f64 {
@@ -322,12 +269,107 @@ impl Terrain for SplineMap {
             return f64::INFINITY;
         };
         let (n, ss) = self.neighbourhood(i, j);
-        if n == 0 {
-            return f64::INFINITY;
-        }
-        let n = f64::from(n);
-        (ss / n * (16.0 / n).min(1.0)).sqrt()
+        local_height_std(n, ss)
     }
+}
+
+/// The cell (i, j) of local (x, y) on a grid of `nx` × `ny` cells of `h`
+/// from (x0, y0), and the offsets in it; `None` outside.
+#[inline]
+pub(crate) fn locate(
+    x0: f64,
+    y0: f64,
+    h: f64,
+    nx: usize,
+    ny: usize,
+    x: f64,
+    y: f64,
+) -> Option<(usize, usize, f64, f64)> {
+    let u = (x - x0) / h;
+    let v = (y - y0) / h;
+    // The fit may leave the extent up to 1e-6 of a cell past the grid.
+    let eps = 1e-6;
+    if !(u >= -eps && v >= -eps && u <= nx as f64 + eps && v <= ny as f64 + eps) {
+        return None;
+    }
+    let i = (u.floor().max(0.0) as usize).min(nx - 1);
+    let j = (v.floor().max(0.0) as usize).min(ny - 1);
+    Some((
+        i,
+        j,
+        (u - i as f64).clamp(0.0, 1.0),
+        (v - j as f64).clamp(0.0, 1.0),
+    ))
+}
+
+/// A map's frame in words: its origin in the source's coordinates and the
+/// source's CRS.
+pub(crate) fn frame_words(origin: [f64; 3], crs: Option<&str>) -> String {
+    let [x, y, z] = origin;
+    let name = match crs {
+        None => "no CRS given".to_string(),
+        Some(c) if c.starts_with("EPSG:") => c.to_string(),
+        Some(wkt) => crs_name(wkt),
+    };
+    if origin == [0.0; 3] && crs.is_none() {
+        "the source's own coordinates (origin 0, no CRS given)".into()
+    } else {
+        format!("local: origin x {x:.3} m, y {y:.3} m, z {z:.3} m in {name}")
+    }
+}
+
+/// The jet of the cubic B-spline at offsets (tu, tv) ∈ [0, 1]² of the cell
+/// whose 4 × 4 coefficients start at `coef[j · stride + i]` (x fastest),
+/// knot spacing `h` (m): the one evaluation both map kinds use.
+#[inline]
+pub(crate) fn patch_jet(
+    coef: &[f64],
+    stride: usize,
+    i: usize,
+    j: usize,
+    tu: f64,
+    tv: f64,
+    h: f64,
+) -> Jet {
+    let bu = basis(tu);
+    let bv = basis(tv);
+    // d[a][b] = Σ c ∂ᵃ_u ∂ᵇ_v for a + b ≤ 3.
+    let mut d = [[0.0; 4]; 4];
+    for (jy, row) in (0..4).map(|jy| (jy, (j + jy) * stride + i)) {
+        let c = &coef[row..row + 4];
+        let mut along = [0.0; 4];
+        for (a, ba) in bu.iter().enumerate() {
+            along[a] = c[0] * ba[0] + c[1] * ba[1] + c[2] * ba[2] + c[3] * ba[3];
+        }
+        for (a, da) in d.iter_mut().enumerate() {
+            for (b, dab) in da.iter_mut().enumerate().take(4 - a) {
+                *dab += along[a] * bv[b][jy];
+            }
+        }
+    }
+    let (h1, h2, h3) = (1.0 / h, 1.0 / (h * h), 1.0 / h.powi(3));
+    Jet {
+        h: d[0][0],
+        hx: d[1][0] * h1,
+        hy: d[0][1] * h1,
+        hxx: d[2][0] * h2,
+        hxy: d[1][1] * h2,
+        hyy: d[0][2] * h2,
+        hxxx: d[3][0] * h3,
+        hxxy: d[2][1] * h3,
+        hxyy: d[1][2] * h3,
+        hyyy: d[0][3] * h3,
+    }
+}
+
+/// The local standard error of the height from the points `n` and squared
+/// residuals `ss` (m²) of the 3 × 3 cells around (see the module docs).
+pub(crate) fn local_height_std(n: u32, ss: f64) -> f64 {
+    if n == 0 {
+        return f64::INFINITY;
+    }
+    let n = f64::from(n);
+    (ss / n * (16.0 / n).min(1.0)).sqrt()
 }
 
 /// A WKT's name and authority code (`PROJCRS["WGS 84 / UTM zone 11N", …

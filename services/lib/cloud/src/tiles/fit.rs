@@ -1,0 +1,702 @@
+//! The tiled fit: one smoothing spline over a grid of any size, solved tile
+//! by tile.
+//!
+//! **Method** (overlapping domain decomposition). One pass over the stream
+//! sorts the points into buckets, one per tile, each holding the points of
+//! its tile and of a margin of `margin` cells around it (a scratch file, so
+//! the memory does not grow with the points). Each tile is then fitted on
+//! its own bucket by the single-tile fit ([`crate::spline`]) on its own
+//! stretch of the one knot grid, and keeps the coefficients it owns (its
+//! cells' lower-left ones; the last tiles also the 3 past the edge). The
+//! whole map is then one coefficient grid, so one C² surface
+//! ([`super`]). A smoothing spline's coefficients depend on the data with
+//! an influence that decays geometrically with distance, so with a margin
+//! of a few cells a tile's own coefficients are those of the whole fit to
+//! well below the noise (tested against the single fit).
+//!
+//! **The same fit everywhere.** Every tile uses the whole map's mean data
+//! weight per coefficient w̄ and one λ: the given smoothing, or the
+//! discrepancy principle's on the tile with the most points (the probe).
+//! Outliers are found per tile, against that tile's pilot.
+//!
+//! **No data.** A tile whose bucket has fewer than 16 points, or whose fit
+//! is singular, gets zero coefficients, and every cell whose surface
+//! depends on one of them has no support: it answers "no data".
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use super::{DEFAULT_TILE, MAX_TILE, TiledHeader, write};
+use crate::spline::fit::{Grid, Plan, Tuning, fit_planned, plan};
+use crate::spline::{FitError, FitOptions, basis};
+use crate::survey::{InMemory, PointStream};
+
+/// Settings of a tiled fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TiledFitOptions {
+    /// The fit's settings (the knot spacing is not capped: the default is
+    /// twice the mean point spacing however many cells that makes).
+    pub fit: FitOptions,
+    /// Cells a tile side (default [`DEFAULT_TILE`]).
+    pub tile: usize,
+    /// Cells of overlap around each tile's own (default 12; at least 4).
+    pub margin: usize,
+    /// Where the point buckets are written (default the output's folder).
+    pub scratch: Option<PathBuf>,
+    /// Tiles fitted at once (default the available cores).
+    pub threads: Option<usize>,
+}
+
+impl Default for TiledFitOptions {
+    fn default() -> Self {
+        Self {
+            fit: FitOptions::default(),
+            tile: DEFAULT_TILE,
+            margin: 12,
+            scratch: None,
+            threads: None,
+        }
+    }
+}
+
+/// What the tiled fit did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TiledFitReport {
+    /// Points given.
+    pub points: usize,
+    /// Points outside the extent (ignored).
+    pub outside: usize,
+    /// Points in the fit's cells that no tile kept (outliers).
+    pub outliers: usize,
+    /// Knot spacing (m).
+    pub knot_spacing: f64,
+    /// Cells along x and y.
+    pub cells: [usize; 2],
+    /// Tiles along x and y.
+    pub tiles: [usize; 2],
+    /// Tiles without enough points (zero coefficients, no data).
+    pub empty_tiles: usize,
+    /// Relative smoothing λ used.
+    pub smoothing: f64,
+    /// Noise estimate σ̂ of the probe tile (m).
+    pub noise_std: f64,
+    /// RMS residual of the points kept (m).
+    pub residual_rms: f64,
+    /// Cells with at least one point.
+    pub cells_with_data: usize,
+    /// Cholesky factorizations made, over all tiles.
+    pub factorizations: usize,
+    /// Passes over the source.
+    pub passes: usize,
+    /// Points written to the buckets (a point near a border goes to each
+    /// tile whose margin holds it).
+    pub bucketed: usize,
+}
+
+/// One tile's stretch of the knot grid: cells [i0, i1) × [j0, j1).
+#[derive(Debug, Clone, Copy)]
+struct Stretch {
+    i0: usize,
+    i1: usize,
+    j0: usize,
+    j1: usize,
+}
+
+/// The tiles of a grid, with their margins.
+struct Tiling {
+    grid: Grid,
+    tile: usize,
+    margin: usize,
+    tiles: [usize; 2],
+}
+
+impl Tiling {
+    fn count(&self) -> usize {
+        self.tiles[0] * self.tiles[1]
+    }
+
+    /// Tile t's cells with its margin, clipped to the grid.
+    fn extended(&self, t: usize) -> Stretch {
+        let (ti, tj) = (t % self.tiles[0], t / self.tiles[0]);
+        let (t_, m) = (self.tile, self.margin);
+        Stretch {
+            i0: (ti * t_).saturating_sub(m),
+            i1: ((ti + 1) * t_ + m).min(self.grid.nx),
+            j0: (tj * t_).saturating_sub(m),
+            j1: ((tj + 1) * t_ + m).min(self.grid.ny),
+        }
+    }
+
+    /// The coefficients tile t owns along one axis: [k·T, (k+1)·T), the
+    /// last tile also up to the grid's n + 3.
+    fn owned(&self, k: usize, tiles: usize, n: usize) -> std::ops::Range<usize> {
+        let a = k * self.tile;
+        if k + 1 == tiles {
+            a..n + 3
+        } else {
+            a..a + self.tile
+        }
+    }
+
+    /// Tiles along one axis whose extended stretch holds cell `c`.
+    fn along(&self, c: usize, tiles: usize) -> std::ops::RangeInclusive<usize> {
+        let (t, m) = (self.tile, self.margin);
+        // Tile k holds c when k·T − m ≤ c < (k+1)·T + m.
+        let lo = (c + 1).saturating_sub(t + m).div_ceil(t).min(tiles - 1);
+        let hi = ((c + m) / t).min(tiles - 1);
+        lo..=hi
+    }
+}
+
+/// Point buckets in a scratch file: each tile's points in chunks.
+struct Buckets {
+    file: std::fs::File,
+    pending: Vec<Vec<[f64; 3]>>,
+    chunks: Vec<Vec<(u64, usize)>>,
+    at: u64,
+    chunk: usize,
+    written: usize,
+}
+
+impl Buckets {
+    fn new(dir: &Path, tiles: usize) -> Result<Self, FitError> {
+        let file = tempfile::tempfile_in(dir)
+            .map_err(|e| FitError::Setting(format!("scratch file in {}: {e}", dir.display())))?;
+        // 64 MiB of pending points over all tiles, 256 to 64 Ki a chunk.
+        let chunk = ((64 << 20) / 24 / tiles.max(1)).clamp(256, 65_536);
+        Ok(Self {
+            file,
+            pending: vec![Vec::new(); tiles],
+            chunks: vec![Vec::new(); tiles],
+            at: 0,
+            chunk,
+            written: 0,
+        })
+    }
+
+    fn push(&mut self, t: usize, p: [f64; 3]) -> std::io::Result<()> {
+        self.written += 1;
+        let b = &mut self.pending[t];
+        if b.capacity() == 0 {
+            b.reserve_exact(self.chunk);
+        }
+        b.push(p);
+        if b.len() == self.chunk {
+            self.flush(t)?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self, t: usize) -> std::io::Result<()> {
+        let b = &mut self.pending[t];
+        if b.is_empty() {
+            return Ok(());
+        }
+        let bytes: Vec<u8> = b.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
+        self.file.write_all(&bytes)?;
+        self.chunks[t].push((self.at, b.len()));
+        self.at += bytes.len() as u64;
+        b.clear();
+        Ok(())
+    }
+
+    fn finish(&mut self) -> std::io::Result<()> {
+        for t in 0..self.pending.len() {
+            self.flush(t)?;
+            self.pending[t] = Vec::new();
+        }
+        self.file.flush()
+    }
+
+    fn len(&self, t: usize) -> usize {
+        self.chunks[t].iter().map(|c| c.1).sum()
+    }
+
+    /// Tile t's points.
+    fn read(&self, t: usize) -> std::io::Result<Vec<[f64; 3]>> {
+        use std::os::unix::fs::FileExt;
+        let mut out = Vec::with_capacity(self.len(t));
+        let mut buf = Vec::new();
+        for &(at, n) in &self.chunks[t] {
+            buf.resize(n * 24, 0);
+            self.file.read_exact_at(&mut buf, at)?;
+            out.extend(buf.chunks_exact(24).map(|c| {
+                let f = |k: usize| f64::from_le_bytes(c[8 * k..8 * k + 8].try_into().expect("8"));
+                [f(0), f(1), f(2)]
+            }));
+        }
+        Ok(out)
+    }
+}
+
+/// The whole map's coefficients and cell support, filled tile by tile.
+struct Whole {
+    coef: Vec<f64>,
+    support: Vec<u32>,
+    ss: Vec<f32>,
+    /// Coefficients of tiles that could not be fitted.
+    bad: Vec<bool>,
+}
+
+/// One tile's result.
+struct TileFit {
+    map: crate::spline::SplineMap,
+    report: crate::spline::FitReport,
+}
+
+/// Fits a tiled map to the points of a stream and writes it to `out`
+/// (`.rtiles`). See the module docs for the method.
+pub fn fit_tiled(
+    src: &mut dyn PointStream,
+    opts: &TiledFitOptions,
+    out: &Path,
+) -> Result<(TiledHeader, TiledFitReport), FitError> {
+    if !(4..=MAX_TILE).contains(&opts.tile) {
+        return Err(FitError::Setting(format!(
+            "tiles of {} cells: 4 to {MAX_TILE}",
+            opts.tile
+        )));
+    }
+    if !(4..=opts.tile).contains(&opts.margin) {
+        return Err(FitError::Setting(format!(
+            "a margin of {} cells: 4 to the tile's {}",
+            opts.margin, opts.tile
+        )));
+    }
+    let plan0 = plan(src, &opts.fit, None)?;
+    let grid = plan0.grid;
+    let tiling = Tiling {
+        grid,
+        tile: opts.tile,
+        margin: opts.margin,
+        tiles: [grid.nx.div_ceil(opts.tile), grid.ny.div_ceil(opts.tile)],
+    };
+    let cells = grid.nx * grid.ny;
+    if cells > 400_000_000 {
+        return Err(FitError::Setting(format!(
+            "{} × {} cells at {} m: more than 4·10⁸",
+            grid.nx, grid.ny, grid.h
+        )));
+    }
+    // Pass: the buckets, and Σ of the squared basis weights (w̄).
+    let scratch = match &opts.scratch {
+        Some(d) => d.clone(),
+        None => out
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
+    };
+    let mut buckets = Buckets::new(&scratch, tiling.count())?;
+    let [ox, oy, _] = plan0.origin;
+    let [x0, x1, y0, y1] = plan0.extent;
+    let mut diag = 0.0;
+    let mut io_error = None;
+    src.pass(&mut |batch| {
+        for p in batch {
+            if !(p.iter().all(|v| v.is_finite())
+                && p[0] >= x0
+                && p[0] <= x1
+                && p[1] >= y0
+                && p[1] <= y1)
+            {
+                continue;
+            }
+            let u = ((p[0] - ox - grid.x0) / grid.h).clamp(0.0, grid.nx as f64);
+            let v = ((p[1] - oy - grid.y0) / grid.h).clamp(0.0, grid.ny as f64);
+            let i = (u.floor() as usize).min(grid.nx - 1);
+            let j = (v.floor() as usize).min(grid.ny - 1);
+            let sq = |w: [f64; 4]| w.iter().map(|a| a * a).sum::<f64>();
+            diag += sq(basis(u - i as f64)[0]) * sq(basis(v - j as f64)[0]);
+            for tj in tiling.along(j, tiling.tiles[1]) {
+                for ti in tiling.along(i, tiling.tiles[0]) {
+                    if let Err(e) = buckets.push(tj * tiling.tiles[0] + ti, *p) {
+                        io_error.get_or_insert(e);
+                    }
+                }
+            }
+        }
+    })?;
+    if let Some(e) = io_error.take().or_else(|| buckets.finish().err()) {
+        return Err(FitError::Setting(format!(
+            "writing the point buckets in {}: {e}",
+            scratch.display()
+        )));
+    }
+    let wbar = (diag / grid.coefficients() as f64).max(1e-12);
+    let tile_fit = |t: usize, smoothing: Option<f64>| -> Result<Option<TileFit>, FitError> {
+        let points = buckets.read(t).map_err(|e| {
+            FitError::Setting(format!(
+                "reading the point buckets in {}: {e}",
+                scratch.display()
+            ))
+        })?;
+        if points.len() < 16 {
+            return Ok(None);
+        }
+        let s = tiling.extended(t);
+        let h = grid.h;
+        let tile_grid = Grid {
+            x0: grid.x0 + s.i0 as f64 * h,
+            y0: grid.y0 + s.j0 as f64 * h,
+            h,
+            nx: s.i1 - s.i0,
+            ny: s.j1 - s.j0,
+        };
+        let tile_opts = FitOptions {
+            smoothing,
+            extent: Some([
+                ox + tile_grid.x0,
+                ox + tile_grid.x0 + tile_grid.nx as f64 * h,
+                oy + tile_grid.y0,
+                oy + tile_grid.y0 + tile_grid.ny as f64 * h,
+            ]),
+            ..opts.fit
+        };
+        let tile_plan = Plan {
+            crs: None,
+            given: points.len(),
+            finite: points.len(),
+            inside: points.len(),
+            extent: tile_opts.extent.expect("set"),
+            origin: plan0.origin,
+            grid: tile_grid,
+        };
+        let mut stream = InMemory {
+            points: &points,
+            crs: None,
+            name: PathBuf::from("tile"),
+        };
+        let tuning = Tuning {
+            pilot: Some(opts.fit.smoothing.unwrap_or(crate::spline::LAMBDA_PILOT)),
+            wbar: Some(wbar),
+        };
+        match fit_planned(&mut stream, &tile_opts, &tile_plan, &tuning) {
+            Ok((map, report)) => Ok(Some(TileFit { map, report })),
+            Err(FitError::Singular) => Ok(None),
+            Err(e) => Err(e),
+        }
+    };
+    // λ: given, or the probe tile's discrepancy principle.
+    let probe = (0..tiling.count())
+        .max_by_key(|&t| buckets.len(t))
+        .expect("at least one tile");
+    let (smoothing, noise_std, probe_fit) = match opts.fit.smoothing {
+        Some(l) => (l, f64::NAN, None),
+        None => match tile_fit(probe, None)? {
+            Some(f) => (f.map.smoothing, f.map.noise_std, Some(f)),
+            None => return Err(FitError::TooFewPoints(buckets.len(probe))),
+        },
+    };
+    let whole = Mutex::new(Whole {
+        coef: vec![0.0; grid.coefficients()],
+        support: vec![0; cells],
+        ss: vec![0.0; cells],
+        bad: vec![false; grid.coefficients()],
+    });
+    let keep = |t: usize, f: Option<&TileFit>| {
+        let (ti, tj) = (t % tiling.tiles[0], t / tiling.tiles[0]);
+        let oi = tiling.owned(ti, tiling.tiles[0], grid.nx);
+        let oj = tiling.owned(tj, tiling.tiles[1], grid.ny);
+        let s = tiling.extended(t);
+        let stride = grid.nx + 3;
+        let mut w = whole.lock().expect("no tile panicked holding it");
+        for j in oj.clone() {
+            for i in oi.clone() {
+                match f {
+                    Some(f) => {
+                        let ls = f.map.nx + 3;
+                        w.coef[j * stride + i] = f.map.coef[(j - s.j0) * ls + (i - s.i0)];
+                    }
+                    None => w.bad[j * stride + i] = true,
+                }
+                if let Some(f) = f
+                    && i < grid.nx
+                    && j < grid.ny
+                {
+                    let lk = (j - s.j0) * f.map.nx + (i - s.i0);
+                    w.support[j * grid.nx + i] = f.map.support[lk];
+                    w.ss[j * grid.nx + i] = f.map.residual_ss[lk];
+                }
+            }
+        }
+    };
+    let next = AtomicUsize::new(0);
+    let factorizations = AtomicUsize::new(0);
+    let empty = AtomicUsize::new(0);
+    if let Some(f) = &probe_fit {
+        keep(probe, Some(f));
+        factorizations.fetch_add(f.report.factorizations, Ordering::Relaxed);
+    }
+    let threads = opts
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .clamp(1, 64);
+    let first_error: Mutex<Option<FitError>> = Mutex::new(None);
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| {
+                loop {
+                    let t = next.fetch_add(1, Ordering::Relaxed);
+                    if t >= tiling.count() {
+                        return;
+                    }
+                    if probe_fit.is_some() && t == probe {
+                        continue;
+                    }
+                    match tile_fit(t, Some(smoothing)) {
+                        Ok(f) => {
+                            if let Some(f) = &f {
+                                factorizations
+                                    .fetch_add(f.report.factorizations, Ordering::Relaxed);
+                            } else {
+                                empty.fetch_add(1, Ordering::Relaxed);
+                            }
+                            keep(t, f.as_ref());
+                        }
+                        Err(e) => {
+                            first_error.lock().expect("held briefly").get_or_insert(e);
+                            next.store(usize::MAX / 2, Ordering::Relaxed);
+                            return;
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().expect("threads ended") {
+        return Err(e);
+    }
+    let mut whole = whole.into_inner().expect("threads ended");
+    // A cell whose surface depends on a coefficient of a tile that could
+    // not be fitted has no support.
+    let stride = grid.nx + 3;
+    for j in 0..grid.ny {
+        for i in 0..grid.nx {
+            let depends_on_bad =
+                (0..4).any(|b| (0..4).any(|a| whole.bad[(j + b) * stride + i + a]));
+            if depends_on_bad {
+                whole.support[j * grid.nx + i] = 0;
+                whole.ss[j * grid.nx + i] = 0.0;
+            }
+        }
+    }
+    let header = TiledHeader {
+        origin: plan0.origin,
+        crs: plan0.crs.clone(),
+        x0: grid.x0,
+        y0: grid.y0,
+        h: grid.h,
+        nx: grid.nx,
+        ny: grid.ny,
+        tile: opts.tile,
+        min_points: opts.fit.min_points,
+        smoothing,
+        noise_std,
+    };
+    write(
+        out,
+        &header,
+        &mut |i, j| whole.coef[j * stride + i],
+        &mut |i, j| (whole.support[j * grid.nx + i], whole.ss[j * grid.nx + i]),
+    )
+    .map_err(|e| FitError::Setting(e.to_string()))?;
+    let used: u64 = whole.support.iter().map(|&n| u64::from(n)).sum();
+    let total_ss: f64 = whole.ss.iter().map(|&v| f64::from(v)).sum();
+    let report = TiledFitReport {
+        points: plan0.given,
+        outside: plan0.finite - plan0.inside,
+        outliers: plan0.inside.saturating_sub(used as usize),
+        knot_spacing: grid.h,
+        cells: [grid.nx, grid.ny],
+        tiles: tiling.tiles,
+        empty_tiles: empty.into_inner(),
+        smoothing,
+        noise_std,
+        residual_rms: (total_ss / used.max(1) as f64).sqrt(),
+        cells_with_data: whole.support.iter().filter(|&&n| n > 0).count(),
+        factorizations: factorizations.into_inner(),
+        passes: 2 + usize::from(opts.fit.extent.is_some()),
+        bucketed: buckets.written,
+    };
+    Ok((header, report))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tiles::TiledMap;
+    use rollo_model::terrain::{AnalyticTerrain, Terrain};
+
+    #[test]
+    fn a_tile_holds_the_cells_of_its_margin() {
+        let tiling = Tiling {
+            grid: Grid {
+                x0: 0.0,
+                y0: 0.0,
+                h: 1.0,
+                nx: 100,
+                ny: 100,
+            },
+            tile: 10,
+            margin: 4,
+            tiles: [10, 10],
+        };
+        for c in 0..100 {
+            let want: Vec<usize> = (0..10)
+                .filter(|&k| c + 4 >= k * 10 && c < (k + 1) * 10 + 4)
+                .collect();
+            let got: Vec<usize> = tiling.along(c, 10).collect();
+            assert_eq!(got, want, "cell {c}");
+        }
+        assert_eq!(tiling.owned(9, 10, 100), 90..103);
+        assert_eq!(tiling.owned(3, 10, 100), 30..40);
+    }
+
+    /// The paper's bowl sampled on 6 × 6 m (3600 points a m²... 400), noise
+    /// 2 mm, 1 % outliers of 0.3 m.
+    fn survey() -> Vec<[f64; 3]> {
+        survey_with(0.01)
+    }
+
+    fn survey_with(outlier_fraction: f64) -> Vec<[f64; 3]> {
+        let bowl = AnalyticTerrain::paper_bowl();
+        crate::sample(
+            &bowl,
+            &crate::SampleOptions {
+                spacing: 0.05,
+                extent: [0.0, 6.0, 0.0, 6.0],
+                noise_std: 0.002,
+                holes: vec![[4.5, 1.5, 0.6]],
+                outlier_fraction,
+                outlier_offset: 0.3,
+                duplicate_fraction: 0.0,
+                seed: 7,
+            },
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn the_tiled_fit_is_the_whole_fit_to_well_below_the_noise() {
+        // Without outliers: with them, a point near the 5 σ̂ limit may be
+        // kept by one tile's pilot and dropped by the whole fit's.
+        let pts = survey_with(0.0);
+        let fit_opts = FitOptions {
+            knot_spacing: Some(0.1),
+            smoothing: Some(1e-3),
+            ..FitOptions::default()
+        };
+        let (whole, wr) = crate::spline::fit(&pts, &fit_opts).unwrap();
+        assert_eq!((whole.nx, whole.ny), (60, 60));
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("bowl.rtiles");
+        let opts = TiledFitOptions {
+            fit: fit_opts,
+            tile: 16,
+            margin: 12,
+            ..TiledFitOptions::default()
+        };
+        let mut src = InMemory {
+            points: &pts,
+            crs: None,
+            name: "survey".into(),
+        };
+        let (header, r) = fit_tiled(&mut src, &opts, &out).unwrap();
+        assert_eq!(r.tiles, [4, 4]);
+        assert_eq!((header.nx, header.ny), (60, 60));
+        assert_eq!(r.empty_tiles, 0);
+        assert_eq!((r.outliers, wr.outliers), (0, 0));
+        let tiled = TiledMap::open(&out).unwrap();
+        let bowl = AnalyticTerrain::paper_bowl();
+        let (mut worst_h, mut worst_g, mut worst_truth) = (0f64, 0f64, 0f64);
+        let (mut worst_void, mut worst_void_g) = (0f64, 0f64);
+        let mut worst_whole_truth = 0f64;
+        for a in 0..=120 {
+            for b in 0..=120 {
+                let (x, y) = (f64::from(a) * 0.05, f64::from(b) * 0.05);
+                match (whole.jet(x, y), tiled.jet(x, y)) {
+                    (Ok(w), Ok(t)) => {
+                        let g = (w.hx - t.hx).abs().max((w.hy - t.hy).abs());
+                        if (x - 4.5).hypot(y - 1.5) > 0.9 {
+                            worst_h = worst_h.max((w.h - t.h).abs());
+                            worst_g = worst_g.max(g);
+                        }
+                        worst_void = worst_void.max((w.h - t.h).abs());
+                        worst_void_g = worst_void_g.max(g);
+                        let b = bowl.jet(x, y).unwrap().h;
+                        worst_truth = worst_truth.max((t.h - b).abs());
+                        worst_whole_truth = worst_whole_truth.max((w.h - b).abs());
+                    }
+                    (Err(_), Err(_)) => {}
+                    (w, t) => panic!("at ({x}, {y}): {w:?} against {t:?}"),
+                }
+            }
+        }
+        // Noise 2 mm: the tiled surface is the whole one to 10 µm where
+        // there are points; at the rim of the hole, where the surface is
+        // the penalty's extrapolation (whose reach is longer), to 0.1 mm.
+        assert!(worst_h < 1e-5, "height differs by {worst_h} m");
+        assert!(
+            worst_void < 1e-4,
+            "height differs by {worst_void} m by the hole"
+        );
+        assert!(worst_g < 1e-4, "slope differs by {worst_g}");
+        assert!(
+            worst_void_g < 1e-3,
+            "slope differs by {worst_void_g} by the hole"
+        );
+        // And as far from the bowl as the whole fit is.
+        assert!(
+            worst_truth <= worst_whole_truth + 1e-5,
+            "{worst_truth} m from the bowl, the whole fit {worst_whole_truth} m"
+        );
+    }
+
+    #[test]
+    fn an_automatic_tiled_fit_chooses_the_smoothing_on_its_fullest_tile() {
+        let pts = survey();
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("bowl.rtiles");
+        let opts = TiledFitOptions {
+            fit: FitOptions {
+                knot_spacing: Some(0.1),
+                ..FitOptions::default()
+            },
+            tile: 20,
+            margin: 8,
+            threads: Some(2),
+            ..TiledFitOptions::default()
+        };
+        let mut src = InMemory {
+            points: &pts,
+            crs: None,
+            name: "survey".into(),
+        };
+        let (header, r) = fit_tiled(&mut src, &opts, &out).unwrap();
+        assert!(r.smoothing > crate::spline::LAMBDA_MIN, "{r:?}");
+        assert!((r.noise_std - 0.002).abs() < 5e-4, "{r:?}");
+        assert_eq!(header.smoothing, r.smoothing);
+        let tiled = TiledMap::open(&out).unwrap();
+        // The hole answers no data; elsewhere the bowl to a few mm.
+        assert!(tiled.jet(4.5, 1.5).is_err());
+        let bowl = AnalyticTerrain::paper_bowl();
+        for (x, y) in [(1.0, 1.0), (3.0, 3.0), (2.0, 4.0), (5.5, 5.5), (3.99, 2.0)] {
+            let (t, b) = (tiled.jet(x, y).unwrap(), bowl.jet(x, y).unwrap());
+            assert!((t.h - b.h).abs() < 3e-3, "({x}, {y}): {t:?} {b:?}");
+        }
+        // A tile size out of range is refused by name.
+        let bad = TiledFitOptions {
+            tile: 2,
+            ..opts.clone()
+        };
+        let mut src = InMemory {
+            points: &pts,
+            crs: None,
+            name: "survey".into(),
+        };
+        let e = fit_tiled(&mut src, &bad, &out).unwrap_err().to_string();
+        assert!(e.contains("tiles of 2 cells"), "{e}");
+    }
+}
