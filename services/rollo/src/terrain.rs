@@ -121,9 +121,10 @@ pub struct FitArgs {
     /// when `--out` ends in `.rtiles`).
     #[arg(long)]
     pub tile: Option<usize>,
-    /// Tiled fit: cells of overlap around each tile's own.
-    #[arg(long, default_value_t = 12)]
-    pub margin: usize,
+    /// Tiled fit: cells of overlap around each tile's own (default
+    /// automatic: 12, widened to what the chosen smoothing needs).
+    #[arg(long)]
+    pub margin: Option<usize>,
     /// Knot spacing (m); default twice the mean point spacing (for one
     /// tile, at most 200 cells a side).
     #[arg(long)]
@@ -444,7 +445,7 @@ fn run_fit_tiled(a: &FitArgs, fit: FitOptions) -> Result<()> {
         rollo_cloud::tiles::TiledMap::open(&a.out)?.frame()
     );
     println!(
-        "  grid {} × {} cells at {} m ({} with data) in {} × {} tiles of {} ({} empty), smoothing λ {:.3e}, noise σ̂ {:.3e} m, residual rms {:.3e} m",
+        "  grid {} × {} cells at {} m ({} with data) in {} × {} tiles of {} (margin {}, {} empty), smoothing λ {:.3e}, noise σ̂ {:.3e} m, residual rms {:.3e} m",
         r.cells[0],
         r.cells[1],
         r.knot_spacing,
@@ -452,6 +453,7 @@ fn run_fit_tiled(a: &FitArgs, fit: FitOptions) -> Result<()> {
         r.tiles[0],
         r.tiles[1],
         header.tile,
+        r.margin,
         r.empty_tiles,
         r.smoothing,
         r.noise_std,

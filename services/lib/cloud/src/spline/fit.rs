@@ -285,23 +285,35 @@ fn assemble(
     Ok(nrm)
 }
 
-/// The largest λ whose fit leaves RSS(λ) ≤ `target` (the discrepancy
-/// principle): bisection in ln λ over [λ_min, λ_max], 7 solves. (Regula
-/// falsi on ln RSS took more: RSS is flat near the crossing.)
-fn discrepancy(
-    solver: &mut Solver,
-    nrm: &Normal,
+/// The largest λ whose fits leave their summed RSS(λ) ≤ `target` (the
+/// discrepancy principle, over one fit or several tiles at once, each
+/// counting only the points in its `within` cells when given):
+/// bisection in ln λ over [λ_min, λ_max], 7 solves each; `c0` are the fits'
+/// coefficients at λ_min. (Regula falsi on ln RSS took more: RSS is flat
+/// near the crossing.)
+pub(crate) fn discrepancy(
+    fits: &mut [&mut Prepared],
     target: f64,
-    c0: Vec<f64>,
-) -> Result<(Vec<f64>, f64), FitError> {
+    c0: Vec<Vec<f64>>,
+    within: Option<&[[[usize; 4]; 2]]>,
+) -> Result<(Vec<Vec<f64>>, f64), FitError> {
     let (mut lo, mut hi) = (LAMBDA_MIN.ln(), LAMBDA_MAX.ln());
     let mut best = (c0, LAMBDA_MIN);
     for _ in 0..7 {
         let mid = 0.5 * (lo + hi);
-        let c = solver.solve(nrm, mid.exp())?;
-        if rss(nrm, &c) <= target {
+        let mut cs = Vec::with_capacity(fits.len());
+        let mut total = 0.0;
+        for (k, f) in fits.iter_mut().enumerate() {
+            let (c, r) = f.solve(mid.exp())?;
+            total += match within {
+                Some(own) => f.rss_in(&c, own[k][0], own[k][1])?.0,
+                None => r,
+            };
+            cs.push(c);
+        }
+        if total <= target {
             lo = mid;
-            best = (c, mid.exp());
+            best = (cs, mid.exp());
         } else {
             hi = mid;
         }
@@ -459,142 +471,232 @@ pub(crate) fn fit_planned(
     plan: &Plan,
     tuning: &Tuning,
 ) -> Result<(SplineMap, FitReport), FitError> {
-    let Plan {
-        crs,
-        given,
-        finite,
-        inside,
-        extent,
-        origin,
-        grid,
-    } = plan.clone();
-    let h = grid.h;
-    let mut pts = Points {
-        src,
-        origin,
-        extent,
-        passes: 1 + usize::from(opts.extent.is_some()),
-    };
-    let slots = PatchSlots::new(&grid);
-    let pen = penalty(&grid);
-    let mut keep = Keep::All;
-    let mut nrm = assemble(&grid, &slots, &mut pts, &keep)?;
-    let wbar = (0..nrm.g.n).map(|i| nrm.g.diag(i)).sum::<f64>() / nrm.g.n as f64;
-    let mut solver = Solver {
-        pen,
-        wbar: tuning.wbar.unwrap_or(wbar).max(1e-12),
-        factorizations: 0,
-    };
-    // Pilot fits: drop the points beyond max(5σ̂, 5 mm) of the fit made
-    // without the points dropped so far, re-admitting those that an outlier
-    // had pulled the previous fit towards; until nothing changes (≤ 4
-    // rounds). σ̂ = 1.4826 · the median |r| of the points kept, from a
-    // histogram (one pass), then the next round's normal equations and the
-    // points whose keeping changed (another pass).
-    let pilot_lambda = tuning.pilot.or(opts.smoothing).unwrap_or(LAMBDA_PILOT);
-    for _ in 0..4 {
-        let pilot = solver.solve(&nrm, pilot_lambda)?;
-        let mut hist = AbsHistogram::new();
-        pts.each(&mut |p| {
-            let (_, w) = grid.weights(p[0], p[1]);
-            if keep.keeps(p[2], &w) {
-                hist.add(p[2] - value(&pilot, &w));
-            }
-        })?;
-        let limit = (5.0 * 1.4826 * hist.median()).max(0.005);
-        let next = Keep::Within { pilot, limit };
-        let mut next_nrm = Normal::new(&grid);
-        let mut changed = 0usize;
-        pts.each(&mut |p| {
-            let (_, w) = grid.weights(p[0], p[1]);
-            let k = next.keeps(p[2], &w);
-            if k != keep.keeps(p[2], &w) {
-                changed += 1;
-            }
-            if k {
-                next_nrm.add(&slots, p[2], &w);
-            }
-        })?;
-        if changed == 0 {
-            break;
-        }
-        keep = next;
-        nrm = next_nrm;
-    }
-    let used = nrm.n;
-    let outliers = inside - used;
-    let data_coefficients = (0..nrm.g.n).filter(|&i| nrm.g.diag(i) > 1e-9).count();
+    let mut p = Prepared::new(src, opts, plan, tuning)?;
     let (lambda, coef, noise) = match opts.smoothing {
         Some(l) if l.is_finite() && l >= 0.0 => {
-            let c = solver.solve(&nrm, l)?;
-            let dof = used.saturating_sub(data_coefficients).max(1);
-            let noise = (rss(&nrm, &c) / dof as f64).sqrt();
-            (l, c, noise)
+            let (c, rss) = p.solve(l)?;
+            let dof = p.used.saturating_sub(p.data_coefficients).max(1);
+            (l, c, (rss / dof as f64).sqrt())
         }
         Some(l) => return Err(FitError::Setting(format!("smoothing {l}"))),
         None => {
-            let c0 = solver.solve(&nrm, LAMBDA_MIN)?;
-            let rss0 = rss(&nrm, &c0);
-            let enough = used as f64 > 1.5 * data_coefficients as f64;
-            let noise = if enough {
-                (rss0 / (used - data_coefficients) as f64).sqrt()
-            } else {
-                0.0
-            };
+            let (c0, rss0) = p.solve(LAMBDA_MIN)?;
+            let noise = p.noise_from(rss0);
             if noise < NOISELESS_STD {
                 (LAMBDA_MIN, c0, noise)
             } else {
-                let target = used as f64 * noise * noise;
-                let (c, lambda) = discrepancy(&mut solver, &nrm, target, c0)?;
-                (lambda, c, noise)
+                let target = p.used as f64 * noise * noise;
+                let mut fits = [&mut p];
+                let (mut cs, lambda) = discrepancy(&mut fits, target, vec![c0], None)?;
+                (lambda, cs.pop().expect("one fit"), noise)
             }
         }
     };
-    let cells = grid.nx * grid.ny;
-    let mut support = vec![0u32; cells];
-    let mut residual_ss = vec![0f64; cells];
-    let mut total_ss = 0.0;
-    pts.each(&mut |p| {
-        let (cell, w) = grid.weights(p[0], p[1]);
-        if keep.keeps(p[2], &w) {
-            let r = p[2] - value(&coef, &w);
-            support[cell] += 1;
-            residual_ss[cell] += r * r;
-            total_ss += r * r;
+    p.finish(coef, lambda, noise)
+}
+
+/// A fit with its normal equations made and its outliers found: it can be
+/// solved for any λ, then finished into a map.
+pub(crate) struct Prepared<'a> {
+    plan: Plan,
+    min_points: u32,
+    pts: Points<'a>,
+    keep: Keep,
+    nrm: Normal,
+    solver: Solver,
+    /// Points kept.
+    pub used: usize,
+    /// Coefficients with data.
+    pub data_coefficients: usize,
+}
+
+impl<'a> Prepared<'a> {
+    /// Assembles the normal equations and makes the pilot rounds.
+    pub(crate) fn new(
+        src: &'a mut dyn PointStream,
+        opts: &FitOptions,
+        plan: &Plan,
+        tuning: &Tuning,
+    ) -> Result<Self, FitError> {
+        let grid = plan.grid;
+        let mut pts = Points {
+            src,
+            origin: plan.origin,
+            extent: plan.extent,
+            passes: 1 + usize::from(opts.extent.is_some()),
+        };
+        let slots = PatchSlots::new(&grid);
+        let pen = penalty(&grid);
+        let mut keep = Keep::All;
+        let mut nrm = assemble(&grid, &slots, &mut pts, &keep)?;
+        let wbar = (0..nrm.g.n).map(|i| nrm.g.diag(i)).sum::<f64>() / nrm.g.n as f64;
+        let mut solver = Solver {
+            pen,
+            wbar: tuning.wbar.unwrap_or(wbar).max(1e-12),
+            factorizations: 0,
+        };
+        // Pilot fits: drop the points beyond max(5σ̂, 5 mm) of the fit made
+        // without the points dropped so far, re-admitting those that an
+        // outlier had pulled the previous fit towards; until nothing changes
+        // (≤ 4 rounds). σ̂ = 1.4826 · the median |r| of the points kept,
+        // from a histogram (one pass), then the next round's normal
+        // equations and the points whose keeping changed (another pass).
+        let pilot_lambda = tuning.pilot.or(opts.smoothing).unwrap_or(LAMBDA_PILOT);
+        for _ in 0..4 {
+            let pilot = solver.solve(&nrm, pilot_lambda)?;
+            let mut hist = AbsHistogram::new();
+            pts.each(&mut |p| {
+                let (_, w) = grid.weights(p[0], p[1]);
+                if keep.keeps(p[2], &w) {
+                    hist.add(p[2] - value(&pilot, &w));
+                }
+            })?;
+            let limit = (5.0 * 1.4826 * hist.median()).max(0.005);
+            let next = Keep::Within { pilot, limit };
+            let mut next_nrm = Normal::new(&grid);
+            let mut changed = 0usize;
+            pts.each(&mut |p| {
+                let (_, w) = grid.weights(p[0], p[1]);
+                let k = next.keeps(p[2], &w);
+                if k != keep.keeps(p[2], &w) {
+                    changed += 1;
+                }
+                if k {
+                    next_nrm.add(&slots, p[2], &w);
+                }
+            })?;
+            if changed == 0 {
+                break;
+            }
+            keep = next;
+            nrm = next_nrm;
         }
-    })?;
-    let residual_ss = residual_ss.into_iter().map(|v| v as f32).collect();
-    let report = FitReport {
-        points: given,
-        outside: finite - inside,
-        outliers,
-        knot_spacing: h,
-        cells: [grid.nx, grid.ny],
-        smoothing: lambda,
-        noise_std: noise,
-        residual_rms: (total_ss / used.max(1) as f64).sqrt(),
-        cells_with_data: support.iter().filter(|&&n| n > 0).count(),
-        factorizations: solver.factorizations,
-        passes: pts.passes,
-    };
-    Ok((
-        SplineMap {
-            origin,
-            crs,
-            x0: grid.x0,
-            y0: grid.y0,
-            h,
-            nx: grid.nx,
-            ny: grid.ny,
-            coef,
-            support,
-            residual_ss,
+        let used = nrm.n;
+        let data_coefficients = (0..nrm.g.n).filter(|&i| nrm.g.diag(i) > 1e-9).count();
+        Ok(Self {
+            plan: plan.clone(),
             min_points: opts.min_points,
+            pts,
+            keep,
+            nrm,
+            solver,
+            used,
+            data_coefficients,
+        })
+    }
+
+    /// The coefficients for λ and their RSS (m²).
+    pub(crate) fn solve(&mut self, lambda: f64) -> Result<(Vec<f64>, f64), FitError> {
+        let c = self.solver.solve(&self.nrm, lambda)?;
+        let r = rss(&self.nrm, &c);
+        Ok((c, r))
+    }
+
+    /// The RSS (m²) and the number of the points kept in local cells
+    /// `cells` ([i0, i1) × [j0, j1)) for coefficients `c` (one pass), and
+    /// how many of the local coefficients `coefs` (the same form) have data.
+    pub(crate) fn rss_in(
+        &mut self,
+        c: &[f64],
+        cells: [usize; 4],
+        coefs: [usize; 4],
+    ) -> Result<(f64, usize, usize), FitError> {
+        let [i0, i1, j0, j1] = cells;
+        let grid = self.plan.grid;
+        let (mut r2, mut n) = (0.0, 0usize);
+        let keep = &self.keep;
+        self.pts.each(&mut |p| {
+            let (cell, w) = grid.weights(p[0], p[1]);
+            let (i, j) = (cell % grid.nx, cell / grid.nx);
+            if (i0..i1).contains(&i) && (j0..j1).contains(&j) && keep.keeps(p[2], &w) {
+                let r = p[2] - value(c, &w);
+                r2 += r * r;
+                n += 1;
+            }
+        })?;
+        let stride = grid.stride();
+        let [a0, a1, b0, b1] = coefs;
+        let owned = (b0..b1)
+            .flat_map(|j| (a0..a1).map(move |i| j * stride + i))
+            .filter(|&k| self.nrm.g.diag(k) > 1e-9)
+            .count();
+        Ok((r2, n, owned))
+    }
+
+    /// The noise estimate σ̂ (m) from the least-smoothed fit's RSS (0 when
+    /// there are too few points past the coefficients to tell).
+    pub(crate) fn noise_from(&self, rss0: f64) -> f64 {
+        if self.used as f64 > 1.5 * self.data_coefficients as f64 {
+            (rss0 / (self.used - self.data_coefficients) as f64).sqrt()
+        } else {
+            0.0
+        }
+    }
+
+    /// The map of coefficients `coef` (a last pass for the support and
+    /// residuals).
+    pub(crate) fn finish(
+        mut self,
+        coef: Vec<f64>,
+        lambda: f64,
+        noise: f64,
+    ) -> Result<(SplineMap, FitReport), FitError> {
+        let Plan {
+            crs,
+            given,
+            finite,
+            inside,
+            origin,
+            grid,
+            ..
+        } = self.plan.clone();
+        let cells = grid.nx * grid.ny;
+        let mut support = vec![0u32; cells];
+        let mut residual_ss = vec![0f64; cells];
+        let mut total_ss = 0.0;
+        let keep = &self.keep;
+        self.pts.each(&mut |p| {
+            let (cell, w) = grid.weights(p[0], p[1]);
+            if keep.keeps(p[2], &w) {
+                let r = p[2] - value(&coef, &w);
+                support[cell] += 1;
+                residual_ss[cell] += r * r;
+                total_ss += r * r;
+            }
+        })?;
+        let residual_ss = residual_ss.into_iter().map(|v| v as f32).collect();
+        let report = FitReport {
+            points: given,
+            outside: finite - inside,
+            outliers: inside - self.used,
+            knot_spacing: grid.h,
+            cells: [grid.nx, grid.ny],
             smoothing: lambda,
             noise_std: noise,
-        },
-        report,
-    ))
+            residual_rms: (total_ss / self.used.max(1) as f64).sqrt(),
+            cells_with_data: support.iter().filter(|&&n| n > 0).count(),
+            factorizations: self.solver.factorizations,
+            passes: self.pts.passes,
+        };
+        Ok((
+            SplineMap {
+                origin,
+                crs,
+                x0: grid.x0,
+                y0: grid.y0,
+                h: grid.h,
+                nx: grid.nx,
+                ny: grid.ny,
+                coef,
+                support,
+                residual_ss,
+                min_points: self.min_points,
+                smoothing: lambda,
+                noise_std: noise,
+            },
+            report,
+        ))
+    }
 }
 
 #[cfg(test)]

@@ -16,8 +16,12 @@
 //!
 //! **The same fit everywhere.** Every tile uses the whole map's mean data
 //! weight per coefficient w̄ and one λ: the given smoothing, or the
-//! discrepancy principle's on the tile with the most points (the probe).
-//! Outliers are found per tile, against that tile's pilot.
+//! discrepancy principle's over up to 9 probe tiles at once (the fullest
+//! tile of each ninth of the map, while they hold at most
+//! [`PROBE_POINTS`]: their summed RSS against their points times the noise
+//! estimated from all of them, each counting only its own cells, where its
+//! surface is the whole fit's). Outliers are found per tile, against that
+//! tile's pilot.
 //!
 //! **No data.** A tile whose bucket has fewer than 16 points, or whose fit
 //! is singular, gets zero coefficients, and every cell whose surface
@@ -29,7 +33,7 @@ use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use super::{DEFAULT_TILE, MAX_TILE, TiledHeader, write};
-use crate::spline::fit::{Grid, Plan, Tuning, fit_planned, plan};
+use crate::spline::fit::{Grid, Plan, Prepared, Tuning, discrepancy, fit_planned, plan};
 use crate::spline::{FitError, FitOptions, basis};
 use crate::survey::{InMemory, PointStream};
 
@@ -41,8 +45,10 @@ pub struct TiledFitOptions {
     pub fit: FitOptions,
     /// Cells a tile side (default [`DEFAULT_TILE`]).
     pub tile: usize,
-    /// Cells of overlap around each tile's own (default 12; at least 4).
-    pub margin: usize,
+    /// Cells of overlap around each tile's own, 4 to the tile; default
+    /// automatic: [`DEFAULT_MARGIN`], widened to [`margin_for`] the chosen
+    /// λ (one more pass).
+    pub margin: Option<usize>,
     /// Where the point buckets are written (default the output's folder).
     pub scratch: Option<PathBuf>,
     /// Tiles fitted at once (default the available cores).
@@ -54,7 +60,7 @@ impl Default for TiledFitOptions {
         Self {
             fit: FitOptions::default(),
             tile: DEFAULT_TILE,
-            margin: 12,
+            margin: None,
             scratch: None,
             threads: None,
         }
@@ -93,6 +99,9 @@ pub struct TiledFitReport {
     /// Points written to the buckets (a point near a border goes to each
     /// tile whose margin holds it).
     pub bucketed: usize,
+    /// Cells of margin used (an automatic margin grows to
+    /// [`margin_for`] the chosen λ, at most the tile).
+    pub margin: usize,
 }
 
 /// One tile's stretch of the knot grid: cells [i0, i1) × [j0, j1).
@@ -138,6 +147,29 @@ impl Tiling {
         } else {
             a..a + self.tile
         }
+    }
+
+    /// Tile t's own cells and own coefficients in its extended stretch's
+    /// local indices, each [i0, i1, j0, j1).
+    fn own(&self, t: usize) -> [[usize; 4]; 2] {
+        let (ti, tj) = (t % self.tiles[0], t / self.tiles[0]);
+        let s = self.extended(t);
+        let (i0, j0) = (ti * self.tile, tj * self.tile);
+        let (i1, j1) = (
+            ((ti + 1) * self.tile).min(self.grid.nx),
+            ((tj + 1) * self.tile).min(self.grid.ny),
+        );
+        let ci = self.owned(ti, self.tiles[0], self.grid.nx);
+        let cj = self.owned(tj, self.tiles[1], self.grid.ny);
+        [
+            [i0 - s.i0, i1 - s.i0, j0 - s.j0, j1 - s.j0],
+            [
+                ci.start - s.i0,
+                ci.end - s.i0,
+                cj.start - s.j0,
+                cj.end - s.j0,
+            ],
+        ]
     }
 
     /// Tiles along one axis whose extended stretch holds cell `c`.
@@ -246,6 +278,39 @@ struct TileFit {
     report: crate::spline::FitReport,
 }
 
+/// Most points the probe tiles hold together (they are in memory at once):
+/// the fullest tile is always a probe, and others join while there is room.
+pub const PROBE_POINTS: usize = 4_000_000;
+
+/// The probe tiles: the fullest tile (at least 16 points) of each of the
+/// 3 × 3 parts of the tile grid, fullest first, while they hold at most
+/// [`PROBE_POINTS`] together (the first always).
+fn probe_tiles(tiling: &Tiling, points: impl Fn(usize) -> usize) -> Vec<usize> {
+    let [tx, ty] = tiling.tiles;
+    let part = |k: usize, n: usize| (k * n / 3)..((k + 1) * n / 3).max(k * n / 3 + 1).min(n);
+    let mut out = Vec::new();
+    for b in 0..3 {
+        for a in 0..3 {
+            let best = part(b, ty)
+                .flat_map(|y| part(a, tx).map(move |x| y * tx + x))
+                .filter(|&t| points(t) >= 16)
+                .max_by_key(|&t| points(t));
+            if let Some(t) = best
+                && !out.contains(&t)
+            {
+                out.push(t);
+            }
+        }
+    }
+    out.sort_by_key(|&t| std::cmp::Reverse(points(t)));
+    let mut total = 0;
+    out.retain(|&t| {
+        total += points(t);
+        total == points(t) || total <= PROBE_POINTS
+    });
+    out
+}
+
 /// Fits a tiled map to the points of a stream and writes it to `out`
 /// (`.rtiles`). See the module docs for the method.
 pub fn fit_tiled(
@@ -259,18 +324,75 @@ pub fn fit_tiled(
             opts.tile
         )));
     }
-    if !(4..=opts.tile).contains(&opts.margin) {
+    let given = opts.margin;
+    if let Some(m) = given
+        && !(4..=opts.tile).contains(&m)
+    {
         return Err(FitError::Setting(format!(
-            "a margin of {} cells: 4 to the tile's {}",
-            opts.margin, opts.tile
+            "a margin of {m} cells: 4 to the tile's {}",
+            opts.tile
         )));
     }
     let plan0 = plan(src, &opts.fit, None)?;
+    let mut margin = given.unwrap_or(DEFAULT_MARGIN).min(opts.tile);
+    let (mut extra_passes, mut chosen) = (0, None);
+    loop {
+        match fit_with_margin(src, opts, &plan0, margin, chosen, out)? {
+            Attempt::Done(done) => {
+                let (header, mut report) = *done;
+                report.passes += extra_passes;
+                report.margin = margin;
+                return Ok((header, report));
+            }
+            Attempt::NeedsMargin {
+                margin: m,
+                smoothing,
+                noise_std,
+            } => {
+                margin = m;
+                chosen = Some((smoothing, noise_std));
+                extra_passes += 1;
+            }
+        }
+    }
+}
+
+/// Cells of margin a smoothing λ needs for a tile's own coefficients to be
+/// the whole fit's: the fit's influence decays over about λ^¼ cells (the
+/// second-difference penalty against the data weight), so 7 of those
+/// lengths leave it below 10⁻³.
+pub fn margin_for(lambda: f64) -> usize {
+    ((7.0 * lambda.max(0.0).powf(0.25)).ceil() as usize).max(4)
+}
+
+/// The margin a tiled fit starts with when none is given.
+pub const DEFAULT_MARGIN: usize = 12;
+
+enum Attempt {
+    Done(Box<(TiledHeader, TiledFitReport)>),
+    /// The chosen λ needs a wider margin than was used: fit again with it,
+    /// and that λ (the probes count their own cells only, so their λ does
+    /// not depend on the margin).
+    NeedsMargin {
+        margin: usize,
+        smoothing: f64,
+        noise_std: f64,
+    },
+}
+
+fn fit_with_margin(
+    src: &mut dyn PointStream,
+    opts: &TiledFitOptions,
+    plan0: &Plan,
+    margin: usize,
+    chosen: Option<(f64, f64)>,
+    out: &Path,
+) -> Result<Attempt, FitError> {
     let grid = plan0.grid;
     let tiling = Tiling {
         grid,
         tile: opts.tile,
-        margin: opts.margin,
+        margin,
         tiles: [grid.nx.div_ceil(opts.tile), grid.ny.div_ceil(opts.tile)],
     };
     let cells = grid.nx * grid.ny;
@@ -325,18 +447,9 @@ pub fn fit_tiled(
         )));
     }
     let wbar = (diag / grid.coefficients() as f64).max(1e-12);
-    let tile_fit = |t: usize, smoothing: Option<f64>| -> Result<Option<TileFit>, FitError> {
-        let points = buckets.read(t).map_err(|e| {
-            FitError::Setting(format!(
-                "reading the point buckets in {}: {e}",
-                scratch.display()
-            ))
-        })?;
-        if points.len() < 16 {
-            return Ok(None);
-        }
+    let h = grid.h;
+    let tile_plan = |t: usize, n: usize, smoothing: Option<f64>| {
         let s = tiling.extended(t);
-        let h = grid.h;
         let tile_grid = Grid {
             x0: grid.x0 + s.i0 as f64 * h,
             y0: grid.y0 + s.j0 as f64 * h,
@@ -344,51 +457,126 @@ pub fn fit_tiled(
             nx: s.i1 - s.i0,
             ny: s.j1 - s.j0,
         };
+        let extent = [
+            ox + tile_grid.x0,
+            ox + tile_grid.x0 + tile_grid.nx as f64 * h,
+            oy + tile_grid.y0,
+            oy + tile_grid.y0 + tile_grid.ny as f64 * h,
+        ];
         let tile_opts = FitOptions {
             smoothing,
-            extent: Some([
-                ox + tile_grid.x0,
-                ox + tile_grid.x0 + tile_grid.nx as f64 * h,
-                oy + tile_grid.y0,
-                oy + tile_grid.y0 + tile_grid.ny as f64 * h,
-            ]),
+            extent: Some(extent),
             ..opts.fit
         };
-        let tile_plan = Plan {
+        let plan = Plan {
             crs: None,
-            given: points.len(),
-            finite: points.len(),
-            inside: points.len(),
-            extent: tile_opts.extent.expect("set"),
+            given: n,
+            finite: n,
+            inside: n,
+            extent,
             origin: plan0.origin,
             grid: tile_grid,
         };
+        (tile_opts, plan)
+    };
+    let tuning = Tuning {
+        pilot: Some(opts.fit.smoothing.unwrap_or(crate::spline::LAMBDA_PILOT)),
+        wbar: Some(wbar),
+    };
+    let read = |t: usize| {
+        buckets.read(t).map_err(|e| {
+            FitError::Setting(format!(
+                "reading the point buckets in {}: {e}",
+                scratch.display()
+            ))
+        })
+    };
+    let tile_fit = |t: usize, smoothing: f64| -> Result<Option<TileFit>, FitError> {
+        let points = read(t)?;
+        if points.len() < 16 {
+            return Ok(None);
+        }
+        let (tile_opts, plan) = tile_plan(t, points.len(), Some(smoothing));
         let mut stream = InMemory {
             points: &points,
             crs: None,
             name: PathBuf::from("tile"),
         };
-        let tuning = Tuning {
-            pilot: Some(opts.fit.smoothing.unwrap_or(crate::spline::LAMBDA_PILOT)),
-            wbar: Some(wbar),
-        };
-        match fit_planned(&mut stream, &tile_opts, &tile_plan, &tuning) {
+        match fit_planned(&mut stream, &tile_opts, &plan, &tuning) {
             Ok((map, report)) => Ok(Some(TileFit { map, report })),
             Err(FitError::Singular) => Ok(None),
             Err(e) => Err(e),
         }
     };
-    // λ: given, or the probe tile's discrepancy principle.
-    let probe = (0..tiling.count())
-        .max_by_key(|&t| buckets.len(t))
-        .expect("at least one tile");
-    let (smoothing, noise_std, probe_fit) = match opts.fit.smoothing {
-        Some(l) => (l, f64::NAN, None),
-        None => match tile_fit(probe, None)? {
-            Some(f) => (f.map.smoothing, f.map.noise_std, Some(f)),
-            None => return Err(FitError::TooFewPoints(buckets.len(probe))),
-        },
+    // λ: given, or the discrepancy principle over probe tiles at once: the
+    // fullest tile of each ninth of the map (up to 9).
+    let probes = probe_tiles(&tiling, |t| buckets.len(t));
+    if probes.is_empty() {
+        return Err(FitError::TooFewPoints(plan0.inside));
+    }
+    let (smoothing, noise_std, probe_fits) = match (opts.fit.smoothing, chosen) {
+        (Some(l), _) => (l, f64::NAN, Vec::new()),
+        (None, Some((l, noise))) => (l, noise, Vec::new()),
+        (None, None) => {
+            let points: Vec<Vec<[f64; 3]>> =
+                probes.iter().map(|&t| read(t)).collect::<Result<_, _>>()?;
+            let mut streams: Vec<InMemory> = points
+                .iter()
+                .map(|p| InMemory {
+                    points: p,
+                    crs: None,
+                    name: PathBuf::from("tile"),
+                })
+                .collect();
+            let mut prepared = Vec::with_capacity(probes.len());
+            for ((&t, stream), p) in probes.iter().zip(streams.iter_mut()).zip(&points) {
+                let (tile_opts, plan) = tile_plan(t, p.len(), None);
+                prepared.push(Prepared::new(stream, &tile_opts, &plan, &tuning)?);
+            }
+            // Each probe counts the points of its own cells only: there its
+            // surface is the whole map's (at its margins' free edges it is
+            // not, and it would fit the noise there).
+            let own: Vec<[[usize; 4]; 2]> = probes.iter().map(|&t| tiling.own(t)).collect();
+            let (mut c0, mut rss0, mut dof, mut used) = (Vec::new(), 0.0, 0usize, 0usize);
+            for (p, [cells, coefs]) in prepared.iter_mut().zip(&own) {
+                let (c, _) = p.solve(crate::spline::LAMBDA_MIN)?;
+                let (r, n, owned) = p.rss_in(&c, *cells, *coefs)?;
+                c0.push(c);
+                if n as f64 > 1.5 * owned as f64 {
+                    rss0 += r;
+                    dof += n - owned;
+                }
+                used += n;
+            }
+            let noise = if dof > 0 {
+                (rss0 / dof as f64).sqrt()
+            } else {
+                0.0
+            };
+            let (cs, lambda) = if noise < crate::spline::NOISELESS_STD {
+                (c0, crate::spline::LAMBDA_MIN)
+            } else {
+                let mut refs: Vec<&mut Prepared> = prepared.iter_mut().collect();
+                discrepancy(&mut refs, used as f64 * noise * noise, c0, Some(&own))?
+            };
+            let mut fits = Vec::with_capacity(probes.len());
+            for ((p, c), &t) in prepared.into_iter().zip(cs).zip(&probes) {
+                let (map, report) = p.finish(c, lambda, noise)?;
+                fits.push((t, TileFit { map, report }));
+            }
+            (lambda, noise, fits)
+        }
     };
+    // A λ the margin is too narrow for (an automatic margin) is chosen
+    // again, with its points bucketed for the margin it needs.
+    let needed = margin_for(smoothing).min(opts.tile);
+    if opts.margin.is_none() && needed > margin {
+        return Ok(Attempt::NeedsMargin {
+            margin: needed,
+            smoothing,
+            noise_std,
+        });
+    }
     let whole = Mutex::new(Whole {
         coef: vec![0.0; grid.coefficients()],
         support: vec![0; cells],
@@ -425,8 +613,8 @@ pub fn fit_tiled(
     let next = AtomicUsize::new(0);
     let factorizations = AtomicUsize::new(0);
     let empty = AtomicUsize::new(0);
-    if let Some(f) = &probe_fit {
-        keep(probe, Some(f));
+    for (t, f) in &probe_fits {
+        keep(*t, Some(f));
         factorizations.fetch_add(f.report.factorizations, Ordering::Relaxed);
     }
     let threads = opts
@@ -442,10 +630,10 @@ pub fn fit_tiled(
                     if t >= tiling.count() {
                         return;
                     }
-                    if probe_fit.is_some() && t == probe {
+                    if probe_fits.iter().any(|(p, _)| *p == t) {
                         continue;
                     }
-                    match tile_fit(t, Some(smoothing)) {
+                    match tile_fit(t, smoothing) {
                         Ok(f) => {
                             if let Some(f) = &f {
                                 factorizations
@@ -519,8 +707,9 @@ pub fn fit_tiled(
         factorizations: factorizations.into_inner(),
         passes: 2 + usize::from(opts.fit.extent.is_some()),
         bucketed: buckets.written,
+        margin,
     };
-    Ok((header, report))
+    Ok(Attempt::Done(Box::new((header, report))))
 }
 
 #[cfg(test)]
@@ -595,7 +784,7 @@ mod tests {
         let opts = TiledFitOptions {
             fit: fit_opts,
             tile: 16,
-            margin: 12,
+            margin: Some(12),
             ..TiledFitOptions::default()
         };
         let mut src = InMemory {
@@ -655,7 +844,7 @@ mod tests {
     }
 
     #[test]
-    fn an_automatic_tiled_fit_chooses_the_smoothing_on_its_fullest_tile() {
+    fn an_automatic_tiled_fit_chooses_the_whole_fits_smoothing_on_its_probe_tiles() {
         let pts = survey();
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("bowl.rtiles");
@@ -665,7 +854,6 @@ mod tests {
                 ..FitOptions::default()
             },
             tile: 20,
-            margin: 8,
             threads: Some(2),
             ..TiledFitOptions::default()
         };
@@ -676,6 +864,15 @@ mod tests {
         };
         let (header, r) = fit_tiled(&mut src, &opts, &out).unwrap();
         assert!(r.smoothing > crate::spline::LAMBDA_MIN, "{r:?}");
+        // The probes' own cells choose the whole fit's λ (to the
+        // bisection's step).
+        let (_, wr) = crate::spline::fit(&pts, &opts.fit).unwrap();
+        assert!(
+            (r.smoothing / wr.smoothing).ln().abs() < 0.4,
+            "λ {} tiled against {} whole",
+            r.smoothing,
+            wr.smoothing
+        );
         assert!((r.noise_std - 0.002).abs() < 5e-4, "{r:?}");
         assert_eq!(header.smoothing, r.smoothing);
         let tiled = TiledMap::open(&out).unwrap();

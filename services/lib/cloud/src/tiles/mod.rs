@@ -32,7 +32,9 @@
 
 mod fit;
 
-pub use fit::{TiledFitOptions, TiledFitReport, fit_tiled};
+pub use fit::{
+    DEFAULT_MARGIN, PROBE_POINTS, TiledFitOptions, TiledFitReport, fit_tiled, margin_for,
+};
 
 use std::path::{Path, PathBuf};
 
