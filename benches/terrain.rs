@@ -13,14 +13,26 @@
 //!    time in the server and the round trip through iceoryx2 (query sent →
 //!    answer in the controller's hands), map against analytic terrain.
 //!
+//! 4. Tiled: the 10⁶ and 10⁷ LAS clouds fitted as tiled maps (`--out
+//!    x.rtiles`, tiles of 64) on the same knot grid as the whole fits of
+//!    section 2, against those whole fits (time, memory, λ); and a 1 km ×
+//!    1 km site at 0.1 m cells (10⁸ cells, a 1.7 GB tiled map of the
+//!    crater's height field, made by the cubic B-spline quasi-interpolant,
+//!    not fitted), served memory-mapped: its jets in process near the robot
+//!    (the first touch of each tile and afterwards) against the small
+//!    map's, and in the set against the analytic terrain and the small map
+//!    (section 3's runs, the same run).
+//!
 //! `ROLLO_BENCH_TERRAIN_MAX_POINTS` caps the fit sizes (default 1e7);
-//! results go to `target/rollo-bench/terrain.json`.
+//! `ROLLO_BENCH_TERRAIN_SITE_CELLS` the site's cells a side (default
+//! 10 000); results go to `target/rollo-bench/terrain.json`.
 
 use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
 use rollo_cloud::spline::{FitOptions, fit};
+use rollo_cloud::tiles::{TiledHeader, TiledMap, write as write_tiled};
 use rollo_cloud::{SampleOptions, sample};
 use rollo_model::noise::Gaussian;
 use rollo_model::terrain::{AnalyticTerrain, Terrain};
@@ -65,6 +77,53 @@ fn query_times<T: Terrain>(t: &T) -> (f64, f64) {
     batches.sort_by(f64::total_cmp);
     let at = |q: f64| batches[((batches.len() - 1) as f64 * q).round() as usize];
     (at(0.5), at(0.99))
+}
+
+/// A tiled map of the crater's height field over n × n cells of `h` (m)
+/// centred on the origin, tiles of 64: the cubic B-spline quasi-interpolant
+/// c = (1 − δ²ₓ/6)(1 − δ²ᵧ/6) f of the heights at the knots (exact for
+/// cubics, O(h⁴) otherwise), every cell with 100 points and no residual.
+fn crater_site(crater: &AnalyticTerrain, path: &Path, n: usize, h: f64) -> TiledHeader {
+    let header = TiledHeader {
+        origin: [0.0; 3],
+        crs: None,
+        x0: -(n as f64) * h / 2.0,
+        y0: -(n as f64) * h / 2.0,
+        h,
+        nx: n,
+        ny: n,
+        tile: 64,
+        min_points: 6,
+        smoothing: 0.0,
+        noise_std: 0.0,
+    };
+    let side = header.tile + 3;
+    let (x0, y0) = (header.x0, header.y0);
+    // Heights at the knots of a row of coefficients, columns −1 ..= n + 3
+    // (coefficient k sits at knot k − 1), kept for two strips of tiles.
+    let mut rows: std::collections::BTreeMap<isize, Vec<f64>> = Default::default();
+    let mut coef = |i: usize, j: usize| {
+        let j = j as isize;
+        for l in [j - 1, j, j + 1] {
+            if !rows.contains_key(&l) {
+                let y = y0 + (l - 1) as f64 * h;
+                let r = (-1..=(n as isize + 3))
+                    .map(|k| crater.jet(x0 + (k - 1) as f64 * h, y).unwrap().h)
+                    .collect();
+                rows.insert(l, r);
+                if rows.len() > 2 * side + 4 {
+                    rows.pop_first();
+                }
+            }
+        }
+        let qx = |l: isize| {
+            let (r, k) = (&rows[&l], i + 1);
+            r[k] - (r[k - 1] - 2.0 * r[k] + r[k + 1]) / 6.0
+        };
+        qx(j) - (qx(j - 1) - 2.0 * qx(j) + qx(j + 1)) / 6.0
+    };
+    write_tiled(path, &header, &mut coef, &mut |_, _| (100, 0.0)).unwrap();
+    header
 }
 
 fn run(args: &[&str]) -> String {
@@ -184,8 +243,111 @@ fn main() {
         fits.push(serde_json::json!({
             "points": points, "format": ext, "read_s": read, "fit_s": fit_s, "peak_rss_mib": rss, "grid": cells,
         }));
+        if ext == "las" && n >= 1e6 {
+            // The same cloud, tiled, on the same knot grid.
+            let h = number_after(&cells, "cells at ");
+            let t = dir.path().join(format!("m{n}.rtiles"));
+            let text = run(&[
+                "terrain",
+                "fit",
+                c.to_str().unwrap(),
+                "--out",
+                t.to_str().unwrap(),
+                "--knot-spacing",
+                &h.to_string(),
+            ]);
+            let tiled_s = number_after(&text, "  fit ");
+            let rss_t = number_after(&text, "peak RSS ");
+            let lambda_w = number_after(&cells, "smoothing λ ");
+            let grid_t = text
+                .lines()
+                .find(|l| l.contains("grid"))
+                .unwrap_or_default()
+                .trim()
+                .to_string();
+            let lambda_t = number_after(&grid_t, "smoothing λ ");
+            println!(
+                "  {points:>10.0} points  tiled: {tiled_s:7.2} s ({:.2}× the whole fit's time), peak RSS {rss_t:7.1} MiB, λ {lambda_t:.3e} (whole {lambda_w:.3e}); {grid_t}",
+                tiled_s / fit_s
+            );
+            fits.push(serde_json::json!({
+                "points": points, "format": "las, tiled", "fit_s": tiled_s, "peak_rss_mib": rss_t,
+                "whole_fit_s": fit_s, "smoothing": lambda_t, "whole_smoothing": lambda_w, "grid": grid_t,
+            }));
+        }
     }
     report.insert("fit".into(), serde_json::Value::Array(fits));
+
+    // 4. The 1 km site, served memory-mapped (before 3, so the set serves
+    // it too).
+    let site_cells: usize = std::env::var("ROLLO_BENCH_TERRAIN_SITE_CELLS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10_000);
+    let site = dir.path().join("site.rtiles");
+    let t0 = Instant::now();
+    let header = crater_site(&crater, &site, site_cells, 0.1);
+    let built = t0.elapsed().as_secs_f64();
+    // Cold: the site's pages dropped from the page cache, so the first
+    // touch of a tile reads it from the disk.
+    let evict = |p: &Path| {
+        let f = std::fs::File::open(p).unwrap();
+        f.sync_all().unwrap();
+        rustix::fs::fadvise(&f, 0, None, rustix::fs::Advice::DontNeed).unwrap();
+    };
+    evict(&site);
+    let tiled = TiledMap::open(&site).unwrap();
+    let t0 = Instant::now();
+    let mut sink = 0.0;
+    for k in 0..100 {
+        let a = f64::from(k) * 0.06;
+        sink += tiled.jet(1.5 * a.cos(), 1.5 * a.sin()).unwrap().h;
+    }
+    std::hint::black_box(sink);
+    let cold_first = t0.elapsed().as_nanos() as f64 / 100.0;
+    let (c50, c99) = query_times(&tiled);
+    let (w50, w99) = query_times(&tiled);
+    let (s50, s99) = query_times(&map);
+    let mut worst = 0f64;
+    let mut rng = Gaussian::new(5, 1.0);
+    for _ in 0..10_000 {
+        let (x, y) = (-1.7 + 3.4 * rng.uniform(), -2.2 + 3.9 * rng.uniform());
+        worst = worst.max((tiled.jet(x, y).unwrap().h - crater.jet(x, y).unwrap().h).abs());
+    }
+    let [ex0, ex1, ey0, ey1] = header.extent();
+    println!(
+        "site: {} × {} cells at {} m ({:.0} × {:.0} m) in {} × {} tiles of {}, {:.2} GB, made in {built:.1} s; within {worst:.1e} m of the crater",
+        header.nx,
+        header.ny,
+        header.h,
+        ex1 - ex0,
+        ey1 - ey0,
+        header.tiles()[0],
+        header.tiles()[1],
+        header.tile,
+        header.file_bytes() as f64 / 1e9
+    );
+    println!("  jet in process (ns, p50 / p99 of batches of 100):");
+    println!(
+        "  site, the first 100 queries from the disk (its pages evicted): {cold_first:.0} ns each"
+    );
+    println!("  site, first pass  {c50:8.1} / {c99:8.1}");
+    println!("  site, afterwards  {w50:8.1} / {w99:8.1}");
+    println!(
+        "  small map        {s50:8.1} / {s99:8.1}   (baseline, same run; site / small at p99: {:.2})",
+        w99 / s99
+    );
+    report.insert(
+        "site".into(),
+        serde_json::json!({
+            "cells": [header.nx, header.ny], "knot_spacing_m": header.h, "tile": header.tile,
+            "file_bytes": header.file_bytes(), "build_s": built, "max_height_error_m": worst,
+            "jet_ns": {"cold_first_100_mean": cold_first, "first_pass": {"p50": c50, "p99": c99}, "warm": {"p50": w50, "p99": w99},
+                       "small_map": {"p50": s50, "p99": s99}},
+        }),
+    );
+    drop(tiled);
+    evict(&site);
 
     // 3. The server in the set.
     let map_file = dir.path().join("crater.rmap");
@@ -195,6 +357,7 @@ fn main() {
     for (tag, extra) in [
         ("analytic", None),
         ("map", Some(map_file.to_str().unwrap())),
+        ("site", Some(site.to_str().unwrap())),
     ] {
         let run_dir = out.join(format!("terrain-{tag}"));
         let prefix = format!("tb{}{tag}", std::process::id());
@@ -230,9 +393,19 @@ fn main() {
             "  {tag:<9} answer compute p50 {:.2} µs p99 {:.2} µs | round trip p50 {:.1} µs p99 {:.1} µs p99.9 {:.1} µs",
             compute.p50_us, compute.p99_us, rt["p50"], rt["p99"], rt["p999"]
         );
+        let tiles = &server["counters"];
+        if tag == "site" {
+            println!(
+                "            tiles brought in {}, let go {}, locked {}, most at once {}",
+                tiles["tiles_loaded"],
+                tiles["tiles_released"],
+                tiles["tiles_locked"],
+                tiles["tiles_resident_max"]
+            );
+        }
         served.insert(
             tag.into(),
-            serde_json::json!({"answer_compute_us": compute, "round_trip_us": rt}),
+            serde_json::json!({"answer_compute_us": compute, "round_trip_us": rt, "counts": tiles}),
         );
     }
     report.insert("server".into(), serde_json::Value::Object(served));

@@ -460,7 +460,7 @@ fn run_fit_tiled(a: &FitArgs, fit: FitOptions) -> Result<()> {
         r.residual_rms
     );
     println!(
-        "  {:.2} s ({} factorizations, {} passes, {} points bucketed), peak RSS {:.1} MiB → {} ({:.1} MiB)",
+        "  fit {:.2} s ({} factorizations, {} passes, {} points bucketed), peak RSS {:.1} MiB → {} ({:.1} MiB)",
         t0.elapsed().as_secs_f64(),
         r.factorizations,
         r.passes,
