@@ -236,12 +236,31 @@ fn the_paper_circle_on_a_map_fitted_from_a_laz_survey_in_utm_coordinates() {
         "{q_src}: the bowl is at {truth} m"
     );
 
+    // The same survey as a tiled map of 1.6 m tiles on the same knots, so
+    // the circle crosses tile borders and tiles come and go around it.
+    let tiled = dir.path().join("site.rtiles");
+    let fit_t = ok(&rollo(&[
+        "terrain",
+        "fit",
+        laz.to_str().unwrap(),
+        "--out",
+        tiled.to_str().unwrap(),
+        "--tile",
+        "16",
+        "--knot-spacing",
+        &m.h.to_string(),
+    ]));
+    assert!(
+        fit_t.contains("EPSG:32611") && fit_t.contains("tiles of 16"),
+        "{fit_t}"
+    );
+
     let mut paths = Vec::new();
     let origin = format!(
         "terrain_map.inertial_origin=[{:.1}, {:.1}, {:.1}]",
         shift[0], shift[1], shift[2]
     );
-    for tag in ["analytic", "survey"] {
+    for tag in ["analytic", "survey", "tiled"] {
         let out = dir.path().join(tag);
         let p = format!("tls{}{tag}", std::process::id());
         let mut args = vec![
@@ -258,7 +277,31 @@ fn the_paper_circle_on_a_map_fitted_from_a_laz_survey_in_utm_coordinates() {
         if tag == "survey" {
             args.extend(["--terrain-map", map.to_str().unwrap(), "--set", &origin]);
         }
+        if tag == "tiled" {
+            args.extend([
+                "--terrain-map",
+                tiled.to_str().unwrap(),
+                "--set",
+                &origin,
+                "--set",
+                "terrain_map.tile_radius=1",
+            ]);
+        }
         ok(&rollo(&args));
+        if tag == "tiled" {
+            let tm: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(out.join("terrain-map.json")).unwrap(),
+            )
+            .unwrap();
+            let c = &tm["counters"];
+            assert_eq!(c["invalid_queries"], 0, "{tm}");
+            assert_eq!(c["tiles_bad"], 0, "{tm}");
+            // Around the circle: brought in and let go, never more than the
+            // 3 × 3 square at once.
+            assert!(c["tiles_released"].as_u64().unwrap() > 0, "{tm}");
+            assert!(c["tiles_loaded"].as_u64().unwrap() > 9, "{tm}");
+            assert!(c["tiles_resident_max"].as_u64().unwrap() <= 9, "{tm}");
+        }
         if tag == "survey" {
             let tm: serde_json::Value = serde_json::from_str(
                 &std::fs::read_to_string(out.join("terrain-map.json")).unwrap(),
@@ -271,12 +314,13 @@ fn the_paper_circle_on_a_map_fitted_from_a_laz_survey_in_utm_coordinates() {
         paths.push(rows(&out.join("trajectory.csv")));
     }
     assert_eq!(paths[0].len(), paths[1].len());
+    assert_eq!(paths[0].len(), paths[2].len());
     // Contact point (x_c, y_c, z_c: columns 1-3) and tracking error
     // (e_1, e_2: columns 15-16).
-    let worst = |cols: &[usize]| {
-        paths[0]
+    let differ = |a: usize, b: usize, cols: &[usize]| {
+        paths[a]
             .iter()
-            .zip(&paths[1])
+            .zip(&paths[b])
             .map(|(a, b)| {
                 cols.iter()
                     .map(|&i| (a[i] - b[i]).abs())
@@ -284,8 +328,18 @@ fn the_paper_circle_on_a_map_fitted_from_a_laz_survey_in_utm_coordinates() {
             })
             .fold(0.0, f64::max)
     };
-    let (path_d, error_d) = (worst(&[1, 2, 3]), worst(&[15, 16]));
+    let (path_d, error_d) = (differ(0, 1, &[1, 2, 3]), differ(0, 1, &[15, 16]));
     assert!(path_d < 5e-3, "contact paths differ by {path_d} m");
     assert!(error_d < 5e-3, "tracking errors differ by {error_d} m");
     eprintln!("survey map vs analytic: paths {path_d:.2e} m, tracking errors {error_d:.2e} m");
+    let (path_t, error_t) = (differ(0, 2, &[1, 2, 3]), differ(0, 2, &[15, 16]));
+    assert!(path_t < 5e-3, "tiled: contact paths differ by {path_t} m");
+    assert!(
+        error_t < 5e-3,
+        "tiled: tracking errors differ by {error_t} m"
+    );
+    let (path_w, error_w) = (differ(1, 2, &[1, 2, 3]), differ(1, 2, &[15, 16]));
+    eprintln!(
+        "tiled map vs analytic: paths {path_t:.2e} m, tracking errors {error_t:.2e} m; vs the whole map {path_w:.2e} m, {error_w:.2e} m"
+    );
 }
