@@ -792,4 +792,46 @@ mod tests {
         assert!(e.contains("tile 0: coefficient 5 is not finite"), "{e}");
         assert!(t.load_tile(1).is_ok());
     }
+
+    #[test]
+    fn every_damaged_header_byte_and_truncation_is_an_error_or_a_map_that_answers() {
+        let m = bowl_map();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.rtiles");
+        m.save_tiled(&p, 16).unwrap();
+        let good = std::fs::read(&p).unwrap();
+        let q = dir.path().join("bad.rtiles");
+        let try_open = |b: &[u8]| {
+            std::fs::write(&q, b).unwrap();
+            if let Ok(t) = TiledMap::open(&q) {
+                let [x0, x1, y0, y1] = t.extent();
+                for (x, y) in [
+                    (0.5 * (x0 + x1), 0.5 * (y0 + y1)),
+                    (x0, y0),
+                    (x1, y1),
+                    (x1 + 1.0, y0),
+                ] {
+                    let _ = t.jet(x, y);
+                    let _ = t.height_std(x, y);
+                }
+                for k in 0..t.tiles()[0] * t.tiles()[1] {
+                    let _ = t.load_tile(k);
+                }
+            }
+        };
+        for at in 0..FIXED_HEADER {
+            for flip in [0x01u8, 0x80, 0xff] {
+                let mut b = good.clone();
+                b[at] ^= flip;
+                try_open(&b);
+            }
+        }
+        for len in [0, 7, 64, 127, 4096, 4097, good.len() / 2, good.len() - 1] {
+            try_open(&good[..len]);
+            assert!(
+                TiledMap::open(&q).is_err(),
+                "a file cut at {len} bytes was taken"
+            );
+        }
+    }
 }
