@@ -31,6 +31,8 @@ pub const GROUND: u8 = 2;
 
 /// Points per batch of a pass.
 pub const BATCH: usize = 1 << 16;
+/// Points a fill from a LAZ file (its chunks decompressed in parallel).
+pub const LAZ_BATCH: usize = 1 << 19;
 
 /// How to read a survey.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -65,7 +67,8 @@ pub trait PointStream {
     /// coordinates) if known without a pass (a LAS header's); a bound, not
     /// necessarily tight once classes are filtered.
     fn bounds(&self) -> Option<[f64; 4]>;
-    /// One pass: `f` on every used point, in batches of at most [`BATCH`].
+    /// One pass: `f` on every used point, in batches of at most
+    /// [`LAZ_BATCH`] ([`BATCH`] but from LAZ).
     fn pass(&mut self, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<PassCounts, ReadError>;
 }
 
@@ -326,12 +329,19 @@ impl LasStream {
         guarded(&path, || {
             let mut pd = las::PointDataBuilder::new().for_header(r.header()).build();
             let mut read = 0u64;
-            let mut pts = Vec::with_capacity(BATCH);
-            let mut cls = Vec::with_capacity(BATCH);
-            let mut wh = Vec::with_capacity(BATCH);
+            // LAZ: enough points a fill for its chunks (50 000 points by
+            // default) to be decompressed on every core at once.
+            let fill = if r.header().point_format().is_compressed {
+                LAZ_BATCH
+            } else {
+                BATCH
+            };
+            let mut pts = Vec::with_capacity(fill);
+            let mut cls = Vec::with_capacity(fill);
+            let mut wh = Vec::with_capacity(fill);
             loop {
                 let n = r
-                    .fill_points(BATCH as u64, &mut pd)
+                    .fill_points(fill as u64, &mut pd)
                     .map_err(|e| las_err(&path, e))?;
                 if n == 0 {
                     break;
