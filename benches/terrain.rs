@@ -105,12 +105,13 @@ fn crater_site(crater: &AnalyticTerrain, path: &Path, n: usize, h: f64) -> Tiled
     let mut coef = |i: usize, j: usize| {
         let j = j as isize;
         for l in [j - 1, j, j + 1] {
-            if !rows.contains_key(&l) {
+            if let std::collections::btree_map::Entry::Vacant(e) = rows.entry(l) {
                 let y = y0 + (l - 1) as f64 * h;
-                let r = (-1..=(n as isize + 3))
-                    .map(|k| crater.jet(x0 + (k - 1) as f64 * h, y).unwrap().h)
-                    .collect();
-                rows.insert(l, r);
+                e.insert(
+                    (-1..=(n as isize + 3))
+                        .map(|k| crater.jet(x0 + (k - 1) as f64 * h, y).unwrap().h)
+                        .collect(),
+                );
                 if rows.len() > 2 * side + 4 {
                     rows.pop_first();
                 }

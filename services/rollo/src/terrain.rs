@@ -445,7 +445,7 @@ fn run_fit_tiled(a: &FitArgs, fit: FitOptions) -> Result<()> {
         rollo_cloud::tiles::TiledMap::open(&a.out)?.frame()
     );
     println!(
-        "  grid {} × {} cells at {} m ({} with data) in {} × {} tiles of {} (margin {}, {} empty), smoothing λ {:.3e}, noise σ̂ {:.3e} m, residual rms {:.3e} m",
+        "  grid {} × {} cells at {} m ({} with data) in {} × {} tiles of {} (margin {}{}, {} empty), smoothing λ {:.3e}, noise σ̂ {:.3e} m, residual rms {:.3e} m",
         r.cells[0],
         r.cells[1],
         r.knot_spacing,
@@ -454,10 +454,19 @@ fn run_fit_tiled(a: &FitArgs, fit: FitOptions) -> Result<()> {
         r.tiles[1],
         header.tile,
         r.margin,
+        if r.margin_wanted > r.margin {
+            format!(", λ would want {}", r.margin_wanted)
+        } else {
+            String::new()
+        },
         r.empty_tiles,
         r.smoothing,
         r.noise_std,
         r.residual_rms
+    );
+    let [s1, s2, s3, s4, s5] = r.seconds;
+    println!(
+        "  phases: first pass {s1:.1} s, buckets {s2:.1} s, probes (λ) {s3:.1} s, tiles {s4:.1} s, writing {s5:.1} s"
     );
     println!(
         "  fit {:.2} s ({} factorizations, {} passes, {} points bucketed), peak RSS {:.1} MiB → {} ({:.1} MiB)",

@@ -47,7 +47,7 @@ pub struct TiledFitOptions {
     pub tile: usize,
     /// Cells of overlap around each tile's own, 4 to the tile; default
     /// automatic: [`DEFAULT_MARGIN`], widened to [`margin_for`] the chosen
-    /// λ (one more pass).
+    /// λ (one more pass), at most [`MAX_AUTO_MARGIN`].
     pub margin: Option<usize>,
     /// Where the point buckets are written (default the output's folder).
     pub scratch: Option<PathBuf>,
@@ -100,8 +100,15 @@ pub struct TiledFitReport {
     /// tile whose margin holds it).
     pub bucketed: usize,
     /// Cells of margin used (an automatic margin grows to
-    /// [`margin_for`] the chosen λ, at most the tile).
+    /// [`margin_for`] the chosen λ, at most the tile and
+    /// [`MAX_AUTO_MARGIN`]).
     pub margin: usize,
+    /// The margin the chosen λ wants ([`margin_for`]).
+    pub margin_wanted: usize,
+    /// Wall time (s) of the first pass (extent and count), the bucket
+    /// passes, the probes (λ), the other tiles and the writing (the bucket
+    /// pass and probes of an attempt at a narrower margin included).
+    pub seconds: [f64; 5],
 }
 
 /// One tile's stretch of the knot grid: cells [i0, i1) × [j0, j1).
@@ -333,22 +340,30 @@ pub fn fit_tiled(
             opts.tile
         )));
     }
+    let t0 = std::time::Instant::now();
     let plan0 = plan(src, &opts.fit, None)?;
+    let plan_s = t0.elapsed().as_secs_f64();
     let mut margin = given.unwrap_or(DEFAULT_MARGIN).min(opts.tile);
-    let (mut extra_passes, mut chosen) = (0, None);
+    let (mut extra_passes, mut chosen, mut earlier) = (0, None, [0.0; 2]);
     loop {
         match fit_with_margin(src, opts, &plan0, margin, chosen, out)? {
             Attempt::Done(done) => {
                 let (header, mut report) = *done;
                 report.passes += extra_passes;
                 report.margin = margin;
+                report.margin_wanted = margin_for(report.smoothing);
+                report.seconds[0] += plan_s;
+                report.seconds[1] += earlier[0];
+                report.seconds[2] += earlier[1];
                 return Ok((header, report));
             }
             Attempt::NeedsMargin {
                 margin: m,
                 smoothing,
                 noise_std,
+                seconds,
             } => {
+                earlier = [earlier[0] + seconds[0], earlier[1] + seconds[1]];
                 margin = m;
                 chosen = Some((smoothing, noise_std));
                 extra_passes += 1;
@@ -368,6 +383,13 @@ pub fn margin_for(lambda: f64) -> usize {
 /// The margin a tiled fit starts with when none is given.
 pub const DEFAULT_MARGIN: usize = 12;
 
+/// The widest margin an automatic margin grows to. A very smooth fit (a
+/// flat, noisy site: λ near its largest, 10⁴, would want 70 cells) is
+/// left at this: each point would otherwise go to up to 9 tiles, and what
+/// the narrower margin changes is the fit's response to the noise beyond
+/// it, which so much smoothing has averaged away.
+pub const MAX_AUTO_MARGIN: usize = 24;
+
 enum Attempt {
     Done(Box<(TiledHeader, TiledFitReport)>),
     /// The chosen λ needs a wider margin than was used: fit again with it,
@@ -377,6 +399,8 @@ enum Attempt {
         margin: usize,
         smoothing: f64,
         noise_std: f64,
+        /// The attempt's bucket and probe time (s).
+        seconds: [f64; 2],
     },
 }
 
@@ -409,6 +433,12 @@ fn fit_with_margin(
             .parent()
             .filter(|p| !p.as_os_str().is_empty())
             .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
+    };
+    let mut clock = std::time::Instant::now();
+    let mut lap = || {
+        let s = clock.elapsed().as_secs_f64();
+        clock = std::time::Instant::now();
+        s
     };
     let mut buckets = Buckets::new(&scratch, tiling.count())?;
     let [ox, oy, _] = plan0.origin;
@@ -510,6 +540,7 @@ fn fit_with_margin(
     };
     // λ: given, or the discrepancy principle over probe tiles at once: the
     // fullest tile of each ninth of the map (up to 9).
+    let bucket_s = lap();
     let probes = probe_tiles(&tiling, |t| buckets.len(t));
     if probes.is_empty() {
         return Err(FitError::TooFewPoints(plan0.inside));
@@ -567,14 +598,16 @@ fn fit_with_margin(
             (lambda, noise, fits)
         }
     };
+    let probe_s = lap();
     // A λ the margin is too narrow for (an automatic margin) is chosen
     // again, with its points bucketed for the margin it needs.
-    let needed = margin_for(smoothing).min(opts.tile);
+    let needed = margin_for(smoothing).min(opts.tile).min(MAX_AUTO_MARGIN);
     if opts.margin.is_none() && needed > margin {
         return Ok(Attempt::NeedsMargin {
             margin: needed,
             smoothing,
             noise_std,
+            seconds: [bucket_s, probe_s],
         });
     }
     let whole = Mutex::new(Whole {
@@ -656,6 +689,7 @@ fn fit_with_margin(
     if let Some(e) = first_error.into_inner().expect("threads ended") {
         return Err(e);
     }
+    let tiles_s = lap();
     let mut whole = whole.into_inner().expect("threads ended");
     // A cell whose surface depends on a coefficient of a tile that could
     // not be fitted has no support.
@@ -690,6 +724,7 @@ fn fit_with_margin(
         &mut |i, j| (whole.support[j * grid.nx + i], whole.ss[j * grid.nx + i]),
     )
     .map_err(|e| FitError::Setting(e.to_string()))?;
+    let write_s = lap();
     let used: u64 = whole.support.iter().map(|&n| u64::from(n)).sum();
     let total_ss: f64 = whole.ss.iter().map(|&v| f64::from(v)).sum();
     let report = TiledFitReport {
@@ -708,6 +743,8 @@ fn fit_with_margin(
         passes: 2 + usize::from(opts.fit.extent.is_some()),
         bucketed: buckets.written,
         margin,
+        margin_wanted: 0,
+        seconds: [0.0, bucket_s, probe_s, tiles_s, write_s],
     };
     Ok(Attempt::Done(Box::new((header, report))))
 }

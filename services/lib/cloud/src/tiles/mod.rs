@@ -33,7 +33,8 @@
 mod fit;
 
 pub use fit::{
-    DEFAULT_MARGIN, PROBE_POINTS, TiledFitOptions, TiledFitReport, fit_tiled, margin_for,
+    DEFAULT_MARGIN, MAX_AUTO_MARGIN, PROBE_POINTS, TiledFitOptions, TiledFitReport, fit_tiled,
+    margin_for,
 };
 
 use std::path::{Path, PathBuf};
