@@ -267,7 +267,8 @@ struct Wanted {
 /// The prefetch thread of a tiled map: told the tile of each answer when it
 /// changes, it brings in the tiles around it and lets go of those left
 /// behind ([`NearTiles`](rollo_cloud::tiles::NearTiles)), off the answer
-/// path. It sleeps on a condition variable between moves.
+/// path, under the normal scheduler. It sleeps on a condition variable
+/// between moves.
 struct Prefetch {
     map: Arc<Shifted<Map>>,
     shared: Arc<(std::sync::Mutex<Wanted>, std::sync::Condvar)>,
@@ -291,6 +292,12 @@ impl Prefetch {
         let (m, s) = (Arc::clone(map), Arc::clone(&shared));
         let mut near = rollo_cloud::tiles::NearTiles::new(tiled.tiles(), radius);
         let thread = std::thread::spawn(move || {
+            // Started from the answer thread, it would inherit its
+            // SCHED_FIFO priority: tiles are brought in under the normal
+            // scheduler, below every stage of the chain and the plant.
+            if let Err(e) = rollo_runtime::rt::normal_scheduler_for_this_thread() {
+                eprintln!("terrain-map: prefetch thread: {e}");
+            }
             let Map::Tiled(tiled) = &m.terrain else {
                 unreachable!("started for a tiled map")
             };

@@ -94,6 +94,24 @@ pub fn apply_with(plan: &RealtimePlan, mode: LockMode) -> RealtimeReport {
     report
 }
 
+/// Puts the calling thread under the normal scheduler (a helper thread
+/// started by a SCHED_FIFO one inherits its priority, and must not compete
+/// with the chain). `Err` says why it was refused.
+pub fn normal_scheduler_for_this_thread() -> Result<(), String> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: sched_setscheduler on the calling thread (pid 0) with a valid param.
+    #[allow(unsafe_code)]
+    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(format!(
+            "SCHED_OTHER refused: {}",
+            std::io::Error::last_os_error()
+        ))
+    }
+}
+
 /// CPU time this process has used so far (user + system, µs).
 pub fn process_cpu_time_us() -> u64 {
     let ts = rustix::time::clock_gettime(rustix::time::ClockId::ProcessCPUTime);
