@@ -27,11 +27,11 @@
 //! is singular, gets zero coefficients, and every cell whose surface
 //! depends on one of them has no support: it answers "no data".
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use super::tiling::{Buckets, Tiling};
 use super::{DEFAULT_TILE, MAX_TILE, TiledHeader, write};
 use crate::spline::fit::{Grid, Plan, Prepared, Tuning, discrepancy, fit_planned, plan};
 use crate::spline::{FitError, FitOptions, basis};
@@ -109,165 +109,6 @@ pub struct TiledFitReport {
     /// passes, the probes (λ), the other tiles and the writing (the bucket
     /// pass and probes of an attempt at a narrower margin included).
     pub seconds: [f64; 5],
-}
-
-/// One tile's stretch of the knot grid: cells [i0, i1) × [j0, j1).
-#[derive(Debug, Clone, Copy)]
-struct Stretch {
-    i0: usize,
-    i1: usize,
-    j0: usize,
-    j1: usize,
-}
-
-/// The tiles of a grid, with their margins.
-struct Tiling {
-    grid: Grid,
-    tile: usize,
-    margin: usize,
-    tiles: [usize; 2],
-}
-
-impl Tiling {
-    fn count(&self) -> usize {
-        self.tiles[0] * self.tiles[1]
-    }
-
-    /// Tile t's cells with its margin, clipped to the grid.
-    fn extended(&self, t: usize) -> Stretch {
-        let (ti, tj) = (t % self.tiles[0], t / self.tiles[0]);
-        let (t_, m) = (self.tile, self.margin);
-        Stretch {
-            i0: (ti * t_).saturating_sub(m),
-            i1: ((ti + 1) * t_ + m).min(self.grid.nx),
-            j0: (tj * t_).saturating_sub(m),
-            j1: ((tj + 1) * t_ + m).min(self.grid.ny),
-        }
-    }
-
-    /// The coefficients tile t owns along one axis: [k·T, (k+1)·T), the
-    /// last tile also up to the grid's n + 3.
-    fn owned(&self, k: usize, tiles: usize, n: usize) -> std::ops::Range<usize> {
-        let a = k * self.tile;
-        if k + 1 == tiles {
-            a..n + 3
-        } else {
-            a..a + self.tile
-        }
-    }
-
-    /// Tile t's own cells and own coefficients in its extended stretch's
-    /// local indices, each [i0, i1, j0, j1).
-    fn own(&self, t: usize) -> [[usize; 4]; 2] {
-        let (ti, tj) = (t % self.tiles[0], t / self.tiles[0]);
-        let s = self.extended(t);
-        let (i0, j0) = (ti * self.tile, tj * self.tile);
-        let (i1, j1) = (
-            ((ti + 1) * self.tile).min(self.grid.nx),
-            ((tj + 1) * self.tile).min(self.grid.ny),
-        );
-        let ci = self.owned(ti, self.tiles[0], self.grid.nx);
-        let cj = self.owned(tj, self.tiles[1], self.grid.ny);
-        [
-            [i0 - s.i0, i1 - s.i0, j0 - s.j0, j1 - s.j0],
-            [
-                ci.start - s.i0,
-                ci.end - s.i0,
-                cj.start - s.j0,
-                cj.end - s.j0,
-            ],
-        ]
-    }
-
-    /// Tiles along one axis whose extended stretch holds cell `c`.
-    fn along(&self, c: usize, tiles: usize) -> std::ops::RangeInclusive<usize> {
-        let (t, m) = (self.tile, self.margin);
-        // Tile k holds c when k·T − m ≤ c < (k+1)·T + m.
-        let lo = (c + 1).saturating_sub(t + m).div_ceil(t).min(tiles - 1);
-        let hi = ((c + m) / t).min(tiles - 1);
-        lo..=hi
-    }
-}
-
-/// Point buckets in a scratch file: each tile's points in chunks.
-struct Buckets {
-    file: std::fs::File,
-    pending: Vec<Vec<[f64; 3]>>,
-    chunks: Vec<Vec<(u64, usize)>>,
-    at: u64,
-    chunk: usize,
-    written: usize,
-}
-
-impl Buckets {
-    fn new(dir: &Path, tiles: usize) -> Result<Self, FitError> {
-        let file = tempfile::tempfile_in(dir)
-            .map_err(|e| FitError::Setting(format!("scratch file in {}: {e}", dir.display())))?;
-        // 64 MiB of pending points over all tiles, 256 to 64 Ki a chunk.
-        let chunk = ((64 << 20) / 24 / tiles.max(1)).clamp(256, 65_536);
-        Ok(Self {
-            file,
-            pending: vec![Vec::new(); tiles],
-            chunks: vec![Vec::new(); tiles],
-            at: 0,
-            chunk,
-            written: 0,
-        })
-    }
-
-    fn push(&mut self, t: usize, p: [f64; 3]) -> std::io::Result<()> {
-        self.written += 1;
-        let b = &mut self.pending[t];
-        if b.capacity() == 0 {
-            b.reserve_exact(self.chunk);
-        }
-        b.push(p);
-        if b.len() == self.chunk {
-            self.flush(t)?;
-        }
-        Ok(())
-    }
-
-    fn flush(&mut self, t: usize) -> std::io::Result<()> {
-        let b = &mut self.pending[t];
-        if b.is_empty() {
-            return Ok(());
-        }
-        let bytes: Vec<u8> = b.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
-        self.file.write_all(&bytes)?;
-        self.chunks[t].push((self.at, b.len()));
-        self.at += bytes.len() as u64;
-        b.clear();
-        Ok(())
-    }
-
-    fn finish(&mut self) -> std::io::Result<()> {
-        for t in 0..self.pending.len() {
-            self.flush(t)?;
-            self.pending[t] = Vec::new();
-        }
-        self.file.flush()
-    }
-
-    fn len(&self, t: usize) -> usize {
-        self.chunks[t].iter().map(|c| c.1).sum()
-    }
-
-    /// Tile t's points.
-    fn read(&self, t: usize) -> std::io::Result<Vec<[f64; 3]>> {
-        use std::os::unix::fs::FileExt;
-        let mut out = Vec::with_capacity(self.len(t));
-        let mut buf = Vec::new();
-        for &(at, n) in &self.chunks[t] {
-            buf.resize(n * 24, 0);
-            self.file.read_exact_at(&mut buf, at)?;
-            out.extend(buf.chunks_exact(24).map(|c| {
-                let f = |k: usize| f64::from_le_bytes(c[8 * k..8 * k + 8].try_into().expect("8"));
-                [f(0), f(1), f(2)]
-            }));
-        }
-        Ok(out)
-    }
 }
 
 /// The whole map's coefficients and cell support, filled tile by tile.
@@ -755,33 +596,8 @@ mod tests {
     use crate::tiles::TiledMap;
     use rollo_model::terrain::{AnalyticTerrain, Terrain};
 
-    #[test]
-    fn a_tile_holds_the_cells_of_its_margin() {
-        let tiling = Tiling {
-            grid: Grid {
-                x0: 0.0,
-                y0: 0.0,
-                h: 1.0,
-                nx: 100,
-                ny: 100,
-            },
-            tile: 10,
-            margin: 4,
-            tiles: [10, 10],
-        };
-        for c in 0..100 {
-            let want: Vec<usize> = (0..10)
-                .filter(|&k| c + 4 >= k * 10 && c < (k + 1) * 10 + 4)
-                .collect();
-            let got: Vec<usize> = tiling.along(c, 10).collect();
-            assert_eq!(got, want, "cell {c}");
-        }
-        assert_eq!(tiling.owned(9, 10, 100), 90..103);
-        assert_eq!(tiling.owned(3, 10, 100), 30..40);
-    }
-
-    /// The paper's bowl sampled on 6 × 6 m (3600 points a m²... 400), noise
-    /// 2 mm, 1 % outliers of 0.3 m.
+    /// The paper's bowl sampled on 6 × 6 m (400 points a m²), noise 2 mm,
+    /// 1 % outliers of 0.3 m.
     fn survey() -> Vec<[f64; 3]> {
         survey_with(0.01)
     }

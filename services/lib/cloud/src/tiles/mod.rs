@@ -31,6 +31,7 @@
 //! on a thread of its own, off the answer path.
 
 mod fit;
+mod tiling;
 
 pub use fit::{
     DEFAULT_MARGIN, MAX_AUTO_MARGIN, PROBE_POINTS, TiledFitOptions, TiledFitReport, fit_tiled,
