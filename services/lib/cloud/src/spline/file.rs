@@ -36,6 +36,49 @@ pub enum MapFileError {
     },
 }
 
+/// The little-endian fields of a map file's bytes: each read names the
+/// file and the byte when it fails (both map kinds' readers).
+pub(crate) struct Fields<'a> {
+    pub path: &'a Path,
+    pub b: &'a [u8],
+}
+
+impl Fields<'_> {
+    /// An error at byte `offset`.
+    pub fn bad(&self, offset: usize, message: String) -> MapFileError {
+        MapFileError::Bad {
+            path: self.path.to_path_buf(),
+            offset,
+            message,
+        }
+    }
+
+    /// `n` bytes at `at`, or an error where the file ends.
+    pub fn take(&self, at: usize, n: usize) -> Result<&[u8], MapFileError> {
+        self.b.get(at..at + n).ok_or_else(|| {
+            self.bad(
+                self.b.len(),
+                format!("the file ends; {n} more bytes expected"),
+            )
+        })
+    }
+
+    pub fn u32_at(&self, at: usize) -> Result<u32, MapFileError> {
+        self.take(at, 4)
+            .map(|s| u32::from_le_bytes(s.try_into().expect("4")))
+    }
+
+    pub fn u64_at(&self, at: usize) -> Result<u64, MapFileError> {
+        self.take(at, 8)
+            .map(|s| u64::from_le_bytes(s.try_into().expect("8")))
+    }
+
+    pub fn f64_at(&self, at: usize) -> Result<f64, MapFileError> {
+        self.take(at, 8)
+            .map(|s| f64::from_le_bytes(s.try_into().expect("8")))
+    }
+}
+
 impl SplineMap {
     /// Writes the map in its binary form (`.rmap`: little endian, loads
     /// with one read and no parsing).
@@ -104,57 +147,40 @@ impl SplineMap {
 
     /// Parses the bytes of a map file (`path` is named in the errors).
     pub fn from_bytes(path: &Path, b: &[u8]) -> Result<Self, MapFileError> {
-        let bad = |offset: usize, message: String| MapFileError::Bad {
-            path: path.to_path_buf(),
-            offset,
-            message,
-        };
-        let take = |at: usize, n: usize| -> Result<&[u8], MapFileError> {
-            b.get(at..at + n)
-                .ok_or_else(|| bad(b.len(), format!("the file ends; {n} more bytes expected")))
-        };
-        if take(0, 8)? != MAGIC {
-            return Err(bad(0, "not a rollo map (magic `ROLLOMAP`)".into()));
+        let f = Fields { path, b };
+        if f.take(0, 8)? != MAGIC {
+            return Err(f.bad(0, "not a rollo map (magic `ROLLOMAP`)".into()));
         }
-        let u32_at = |at| take(at, 4).map(|s| u32::from_le_bytes(s.try_into().expect("4")));
-        let u64_at = |at| take(at, 8).map(|s| u64::from_le_bytes(s.try_into().expect("8")));
-        let f64_at = |at| take(at, 8).map(|s| f64::from_le_bytes(s.try_into().expect("8")));
-        let version = u32_at(8)?;
+        let version = f.u32_at(8)?;
         if version != 1 && version != VERSION {
-            return Err(bad(
+            return Err(f.bad(
                 8,
                 format!("version {version}, this build reads 1 and {VERSION}"),
             ));
         }
-        let min_points = u32_at(12)?;
-        let (x0, y0, h) = (f64_at(16)?, f64_at(24)?, f64_at(32)?);
-        let (nx, ny) = (u64_at(40)? as usize, u64_at(48)? as usize);
-        let (smoothing, noise_std) = (f64_at(56)?, f64_at(64)?);
+        let min_points = f.u32_at(12)?;
+        let (x0, y0, h) = (f.f64_at(16)?, f.f64_at(24)?, f.f64_at(32)?);
+        let (nx, ny) = (f.u64_at(40)? as usize, f.u64_at(48)? as usize);
+        let (smoothing, noise_std) = (f.f64_at(56)?, f.f64_at(64)?);
         if !(x0.is_finite() && y0.is_finite() && h.is_finite() && h > 0.0) {
-            return Err(bad(
-                16,
-                format!("grid origin ({x0}, {y0}) m, spacing {h} m"),
-            ));
+            return Err(f.bad(16, format!("grid origin ({x0}, {y0}) m, spacing {h} m")));
         }
         if nx == 0 || ny == 0 || nx > 100_000 || ny > 100_000 {
-            return Err(bad(40, format!("{nx} × {ny} cells")));
+            return Err(f.bad(40, format!("{nx} × {ny} cells")));
         }
         let (origin, crs, start) = if version == 1 {
             ([0.0; 3], None, 72)
         } else {
-            let origin = [f64_at(72)?, f64_at(80)?, f64_at(88)?];
+            let origin = [f.f64_at(72)?, f.f64_at(80)?, f.f64_at(88)?];
             if !origin.iter().all(|v| v.is_finite()) {
-                return Err(bad(72, format!("frame origin {origin:?} m")));
+                return Err(f.bad(72, format!("frame origin {origin:?} m")));
             }
-            let len = u32_at(96)? as usize;
+            let len = f.u32_at(96)? as usize;
             if len > MAX_CRS_BYTES {
-                return Err(bad(
-                    96,
-                    format!("a CRS of {len} bytes, at most {MAX_CRS_BYTES}"),
-                ));
+                return Err(f.bad(96, format!("a CRS of {len} bytes, at most {MAX_CRS_BYTES}")));
             }
-            let text = std::str::from_utf8(take(104, len)?)
-                .map_err(|e| bad(104 + e.valid_up_to(), "the CRS is not UTF-8".into()))?;
+            let text = std::str::from_utf8(f.take(104, len)?)
+                .map_err(|e| f.bad(104 + e.valid_up_to(), "the CRS is not UTF-8".into()))?;
             let crs = (!text.is_empty()).then(|| text.to_string());
             (origin, crs, (104 + len).next_multiple_of(8))
         };
@@ -162,7 +188,7 @@ impl SplineMap {
         let cells = nx * ny;
         let end = start + nc * 8 + cells * 8;
         if b.len() != end {
-            return Err(bad(
+            return Err(f.bad(
                 b.len().min(end),
                 format!("{} bytes, a {nx} × {ny} map has {end}", b.len()),
             ));
@@ -172,7 +198,7 @@ impl SplineMap {
             .map(|s| f64::from_le_bytes(s.try_into().expect("8")))
             .collect();
         if let Some(k) = coef.iter().position(|c| !c.is_finite()) {
-            return Err(bad(start + 8 * k, format!("coefficient {k} is not finite")));
+            return Err(f.bad(start + 8 * k, format!("coefficient {k} is not finite")));
         }
         let s0 = start + nc * 8;
         let support = b[s0..s0 + cells * 4]

@@ -44,7 +44,7 @@
 //! grows with the cells, not the points.
 
 mod band;
-mod file;
+pub(crate) mod file;
 pub(crate) mod fit;
 
 pub use file::{MAX_CRS_BYTES, MapFileError};

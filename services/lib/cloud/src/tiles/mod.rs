@@ -42,6 +42,7 @@ use std::path::{Path, PathBuf};
 
 use rollo_model::terrain::{Jet, Terrain, TerrainError};
 
+use crate::spline::file::Fields;
 use crate::spline::{MapFileError, SplineMap, local_height_std, locate, patch_jet};
 
 #[cfg(target_endian = "big")]
@@ -150,52 +151,35 @@ impl TiledHeader {
     }
 
     fn decode(path: &Path, b: &[u8]) -> Result<Self, MapFileError> {
-        let bad = |offset: usize, message: String| MapFileError::Bad {
-            path: path.to_path_buf(),
-            offset,
-            message,
-        };
-        let take = |at: usize, n: usize| -> Result<&[u8], MapFileError> {
-            b.get(at..at + n)
-                .ok_or_else(|| bad(b.len(), format!("the file ends; {n} more bytes expected")))
-        };
-        if take(0, 8)? != MAGIC {
-            return Err(bad(0, "not a rollo tiled map (magic `ROLLOTIL`)".into()));
+        let f = Fields { path, b };
+        if f.take(0, 8)? != MAGIC {
+            return Err(f.bad(0, "not a rollo tiled map (magic `ROLLOTIL`)".into()));
         }
-        let u32_at = |at| take(at, 4).map(|s| u32::from_le_bytes(s.try_into().expect("4")));
-        let u64_at = |at| take(at, 8).map(|s| u64::from_le_bytes(s.try_into().expect("8")));
-        let f64_at = |at| take(at, 8).map(|s| f64::from_le_bytes(s.try_into().expect("8")));
-        let version = u32_at(8)?;
+        let version = f.u32_at(8)?;
         if version != VERSION {
-            return Err(bad(
-                8,
-                format!("version {version}, this build reads {VERSION}"),
-            ));
+            return Err(f.bad(8, format!("version {version}, this build reads {VERSION}")));
         }
-        let (x0, y0, h) = (f64_at(16)?, f64_at(24)?, f64_at(32)?);
+        let (x0, y0, h) = (f.f64_at(16)?, f.f64_at(24)?, f.f64_at(32)?);
         if !(x0.is_finite() && y0.is_finite() && h.is_finite() && h > 0.0) {
-            return Err(bad(
-                16,
-                format!("grid origin ({x0}, {y0}) m, spacing {h} m"),
-            ));
+            return Err(f.bad(16, format!("grid origin ({x0}, {y0}) m, spacing {h} m")));
         }
-        let (nx, ny, tile) = (u64_at(40)?, u64_at(48)?, u64_at(56)?);
+        let (nx, ny, tile) = (f.u64_at(40)?, f.u64_at(48)?, f.u64_at(56)?);
         if nx == 0 || ny == 0 || nx > 10_000_000 || ny > 10_000_000 {
-            return Err(bad(40, format!("{nx} × {ny} cells")));
+            return Err(f.bad(40, format!("{nx} × {ny} cells")));
         }
         if !(4..=MAX_TILE as u64).contains(&tile) {
-            return Err(bad(56, format!("tiles of {tile} cells (4 to {MAX_TILE})")));
+            return Err(f.bad(56, format!("tiles of {tile} cells (4 to {MAX_TILE})")));
         }
-        let origin = [f64_at(80)?, f64_at(88)?, f64_at(96)?];
+        let origin = [f.f64_at(80)?, f.f64_at(88)?, f.f64_at(96)?];
         if !origin.iter().all(|v| v.is_finite()) {
-            return Err(bad(80, format!("frame origin {origin:?} m")));
+            return Err(f.bad(80, format!("frame origin {origin:?} m")));
         }
-        let len = u32_at(104)? as usize;
+        let len = f.u32_at(104)? as usize;
         if len > crate::spline::MAX_CRS_BYTES {
-            return Err(bad(104, format!("a CRS of {len} bytes")));
+            return Err(f.bad(104, format!("a CRS of {len} bytes")));
         }
-        let text = std::str::from_utf8(take(FIXED_HEADER, len)?).map_err(|e| {
-            bad(
+        let text = std::str::from_utf8(f.take(FIXED_HEADER, len)?).map_err(|e| {
+            f.bad(
                 FIXED_HEADER + e.valid_up_to(),
                 "the CRS is not UTF-8".into(),
             )
@@ -209,17 +193,17 @@ impl TiledHeader {
             nx: nx as usize,
             ny: ny as usize,
             tile: tile as usize,
-            min_points: u32_at(12)?,
-            smoothing: f64_at(64)?,
-            noise_std: f64_at(72)?,
+            min_points: f.u32_at(12)?,
+            smoothing: f.f64_at(64)?,
+            noise_std: f.f64_at(72)?,
         };
         for (at, field, want) in [
             (112, "header_bytes", header.header_bytes()),
             (120, "tile_bytes", header.tile_bytes()),
         ] {
-            let got = u64_at(at)?;
+            let got = f.u64_at(at)?;
             if got != want as u64 {
-                return Err(bad(at, format!("{field} {got}, the header implies {want}")));
+                return Err(f.bad(at, format!("{field} {got}, the header implies {want}")));
             }
         }
         Ok(header)
