@@ -440,10 +440,7 @@ fn run_fit_tiled(a: &FitArgs, fit: FitOptions) -> Result<()> {
         r.outliers,
         a.cloud.display()
     );
-    println!(
-        "  frame {}",
-        rollo_cloud::tiles::TiledMap::open(&a.out)?.frame()
-    );
+    println!("  frame {}", header.frame());
     println!(
         "  grid {} × {} cells at {} m ({} with data) in {} × {} tiles of {} (margin {}{}, {} empty), smoothing λ {:.3e}, noise σ̂ {:.3e} m, residual rms {:.3e} m",
         r.cells[0],

@@ -112,6 +112,11 @@ impl TiledHeader {
         self.header_bytes() + tx * ty * self.tile_bytes()
     }
 
+    /// The frame the map serves, in words.
+    pub fn frame(&self) -> String {
+        crate::spline::frame_words(self.origin, self.crs.as_deref())
+    }
+
     /// The extent [x_min, x_max, y_min, y_max] (m, local).
     pub fn extent(&self) -> [f64; 4] {
         [
@@ -419,7 +424,7 @@ impl TiledMap {
 
     /// The frame the map serves, in words.
     pub fn frame(&self) -> String {
-        crate::spline::frame_words(self.header.origin, self.header.crs.as_deref())
+        self.header.frame()
     }
 
     /// The extent [x_min, x_max, y_min, y_max] (m, local).
