@@ -161,7 +161,8 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
                         let fix = last_fix.filter(|f| f.header.origin_ns == imu.header.origin_ns);
                         let Ok(Some(o)) = filter.update(
                             &rollo_estimator::imu_measurement(&imu),
-                            fix.as_ref().map(rollo_estimator::pose_fix).as_ref(),
+                            fix.map(|f| rollo_estimator::pose_fix(&f, imu.sample_time_s))
+                                .as_ref(),
                         ) else {
                             continue;
                         };

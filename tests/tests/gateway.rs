@@ -85,32 +85,9 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let prefix = format!("rollo-gw-{}", std::process::id());
-    let rec = dir.path().join("rec.mcap");
-    let up = Command::new(ROLLO)
-        .env("ROLLO_GATEWAY", GATEWAY)
-        .args([
-            "up",
-            "--gateway",
-            "--duration",
-            "10",
-            "--kill",
-            "gateway@1.5",
-        ])
-        .args(["--prefix", &prefix, "--record"])
-        .arg(&rec)
-        .arg("--set")
-        .arg(format!("gateway.listen=[\"{endpoint}\"]"))
-        .arg("--set")
-        .arg(format!("gateway.credentials_file=\"{}\"", creds.display()))
-        .arg("--out")
-        .arg(&out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let far_json = dir.path().join("far.json");
     // A map of the scenario's terrain for the far side to send, as a user
-    // makes one: a sampled cloud (0.1 m, 2 mm noise), fitted.
+    // makes one: a sampled cloud (0.1 m, 2 mm noise), fitted; made before
+    // the set starts, so that the far side connects within its first second.
     let cloud = dir.path().join("site.pcd");
     let map_file = dir.path().join("site.rmap");
     common::ok(&common::rollo(&[
@@ -134,6 +111,30 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
         "--out",
         map_file.to_str().unwrap(),
     ]));
+    let rec = dir.path().join("rec.mcap");
+    let far_json = dir.path().join("far.json");
+    let up = Command::new(ROLLO)
+        .env("ROLLO_GATEWAY", GATEWAY)
+        .args([
+            "up",
+            "--gateway",
+            "--duration",
+            "10",
+            "--kill",
+            "gateway@1.5",
+        ])
+        .args(["--prefix", &prefix, "--record"])
+        .arg(&rec)
+        .arg("--set")
+        .arg(format!("gateway.listen=[\"{endpoint}\"]"))
+        .arg("--set")
+        .arg(format!("gateway.credentials_file=\"{}\"", creds.display()))
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("zenoh/far_side.py");
     let mut cmd = Command::new("unshare");
@@ -311,14 +312,17 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
 
     // The remote pose fixes were fused (not the sample's own: asynchronous;
     // a sample with its own fix leaves them for the next) and none rejected
-    // by the filter's gate; one the estimator did not fuse is counted
-    // (superseded by a newer one when the estimator stalled a fix period,
-    // expired, evicted). A NaN fix was refused at the gateway, counted.
+    // by the filter's gate: each reaches the estimator tens of ms after its
+    // instant, while the robot rolls at up to 5 m/s, and is compared with
+    // the estimate of that instant. One the estimator did not fuse is
+    // counted (superseded by a newer one when the estimator stalled a fix
+    // period, expired, evicted, too old by its own time). A NaN fix was
+    // refused at the gateway, counted.
     let est = json(&out.join("estimator.json"))["counters"].clone();
     let n = |k: &str| est[k].as_u64().unwrap();
     let sent = f["fixes_sent"].as_u64().unwrap();
     let fused = n("async_fixes_fused");
-    let lost = n("fixes_superseded") + n("fixes_expired") + n("fixes_evicted");
+    let lost = n("fixes_superseded") + n("fixes_expired") + n("fixes_evicted") + n("fixes_too_old");
     assert!(sent >= 8, "{sent} fixes sent");
     assert_eq!(fused + lost, sent, "{fused} of {sent} fused, {est}");
     assert!(2 * fused >= sent, "{fused} of {sent} fused, {est}");

@@ -9,7 +9,8 @@
 use anyhow::{Context, Result};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rollo_estimation::{
-    Complementary, Eskf, EskfParams, Estimate, EstimationError, FixQueue, ImuMeasurement, PoseFix,
+    ASYNC_FIX_WINDOW_NS, Complementary, Eskf, EskfParams, Estimate, EstimationError, FixQueue,
+    ImuMeasurement, PoseFix,
 };
 use rollo_interfaces::validate::{self as contract, Inbox};
 use rollo_interfaces::{Header, ImuSample, PositionFix, StateEstimate, estimate_flags, topics};
@@ -100,8 +101,10 @@ pub fn imu_measurement(imu: &ImuSample) -> ImuMeasurement {
     }
 }
 
-/// The filter's view of a pose fix.
-pub fn pose_fix(fix: &PositionFix) -> PoseFix {
+/// The filter's view of a pose fix fused with the IMU sample of time
+/// `sample_time_s` (s, the run's clock): its age is how much older its own
+/// sample time is (0 for a sample's own fix, never negative).
+pub fn pose_fix(fix: &PositionFix, sample_time_s: f64) -> PoseFix {
     let q = fix.orientation;
     PoseFix {
         position: Vector3::from(fix.position),
@@ -109,6 +112,7 @@ pub fn pose_fix(fix: &PositionFix) -> PoseFix {
             .then(|| UnitQuaternion::new_normalize(Quaternion::new(q[0], q[1], q[2], q[3]))),
         position_std: fix.position_std_m,
         orientation_std: fix.orientation_std_rad,
+        age: (sample_time_s - fix.sample_time_s).max(0.0),
     }
 }
 
@@ -132,7 +136,7 @@ impl JetSource for Jets {
 /// The filter the process runs.
 enum Filter {
     Eskf(Box<Eskf<Jets>>),
-    Complementary(Complementary<Jets>),
+    Complementary(Box<Complementary<Jets>>),
 }
 
 impl Filter {
@@ -200,12 +204,12 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         )?)),
     };
     let mut filter = match ec.filter {
-        EstimatorFilter::Complementary => Filter::Complementary(Complementary::new(
+        EstimatorFilter::Complementary => Filter::Complementary(Box::new(Complementary::new(
             jets,
             scenario.body.radius,
             scenario.concavity_margin,
             ec.assumed_gyro_noise_std,
-        )),
+        ))),
         EstimatorFilter::Eskf => Filter::Eskf(Box::new(Eskf::new(
             jets,
             eskf_params(cfg, &scenario.body, scenario.concavity_margin),
@@ -279,22 +283,28 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 answer_invalid(estimate_flags::SAMPLE_REFUSED)?;
                 continue;
             }
-            let fix = fixes.take_for(imu.header.origin_ns);
-            let out =
-                match filter.update(&imu_measurement(&imu), fix.as_ref().map(pose_fix).as_ref()) {
-                    Ok(Some(o)) => o,
-                    Ok(None) => {
-                        waiting += 1;
-                        answer_invalid(estimate_flags::AWAITING_FIX)?;
-                        continue;
-                    }
-                    Err(e) => {
-                        failures += 1;
-                        last_failure = Some(format!("t = {} s: {e:#}", imu.sample_time_s));
-                        answer_invalid(estimate_flags::FILTER_FAILED)?;
-                        continue;
-                    }
-                };
+            // An asynchronous fix is matched by its arrival; one taken
+            // longer than the window before the sample is too old to use.
+            let window_s = ASYNC_FIX_WINDOW_NS as f64 * 1e-9;
+            let fix = fixes
+                .take_fresh_for(imu.header.origin_ns, |f| {
+                    imu.sample_time_s - f.sample_time_s <= window_s
+                })
+                .map(|f| pose_fix(&f, imu.sample_time_s));
+            let out = match filter.update(&imu_measurement(&imu), fix.as_ref()) {
+                Ok(Some(o)) => o,
+                Ok(None) => {
+                    waiting += 1;
+                    answer_invalid(estimate_flags::AWAITING_FIX)?;
+                    continue;
+                }
+                Err(e) => {
+                    failures += 1;
+                    last_failure = Some(format!("t = {} s: {e:#}", imu.sample_time_s));
+                    answer_invalid(estimate_flags::FILTER_FAILED)?;
+                    continue;
+                }
+            };
             seq += 1;
             let message = estimate_message(&out, &imu, seq, now_ns(), id);
             last_good = message;
@@ -359,6 +369,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.count("fixes_expired", fc.expired);
     r.count("fixes_evicted", fc.evicted);
     r.count("fixes_orphaned", fc.orphaned);
+    r.count("fixes_too_old", fc.too_old);
     r.count("update_failures", failures);
     r.count("invalid_estimates_published", invalid_published);
     r.histogram("update_compute", &compute);

@@ -10,13 +10,16 @@
 //!   fixed orientation are blended in with gain K = Q/(Q + σ²), Q the
 //!   propagation variance since the last fix; a noiseless fix (σ = 0) is
 //!   taken as it is, so with noiseless sensors the estimate is the true state
-//!   at every fix, to rounding.
+//!   at every fix, to rounding. A fix taken `age` seconds before its sample
+//!   is moved forward by the estimated motion since its instant
+//!   ([`PoseHistory`]), and the estimates since are corrected with the
+//!   present.
 
 use nalgebra::{SMatrix, UnitQuaternion, Vector2, Vector3};
 use rollo_model::geometry::ContactGeometry;
 use rollo_model::terrain::JetSource;
 
-use crate::{Estimate, EstimationError as Error, ImuMeasurement, PoseFix, geometry};
+use crate::{Estimate, EstimationError as Error, ImuMeasurement, PoseFix, PoseHistory, geometry};
 
 /// The state kept between samples.
 #[derive(Debug, Clone, Copy)]
@@ -39,6 +42,8 @@ pub struct Complementary<S> {
     margin: f64,
     gyro_noise: f64,
     state: Option<Between>,
+    /// The recent estimates, for late fixes.
+    history: PoseHistory,
 }
 
 impl<S: JetSource> Complementary<S> {
@@ -50,6 +55,7 @@ impl<S: JetSource> Complementary<S> {
             margin,
             gyro_noise,
             state: None,
+            history: PoseHistory::new(),
         }
     }
 
@@ -129,10 +135,23 @@ impl<S: JetSource> Complementary<S> {
                 }
             }
         };
+        if self.state.is_none() {
+            self.history.clear();
+        }
+        self.history.push(t, est.contact, est.q);
         if let Some(fix) = fix
             && self.state.is_some()
         {
-            let fixed = self.contact_under(&fix.position)?;
+            // A late fix is compared with the estimate of its own instant;
+            // the correction moves the present and the estimates since.
+            let t_fix = t - fix.age.max(0.0);
+            let prior = est;
+            // The motion since the fix's instant, added to the fixed pose.
+            let (since_c, since_q) = match self.history.at(t_fix) {
+                Some((c, q)) if fix.age > 0.0 => (prior.contact - c, q.inverse() * prior.q),
+                _ => (Vector2::zeros(), UnitQuaternion::identity()),
+            };
+            let fixed = self.contact_under(&fix.position)? + since_c;
             let rp = fix.position_std.powi(2);
             let k = gain(est.var_pos, rp);
             est.contact = if k >= 1.0 {
@@ -143,9 +162,14 @@ impl<S: JetSource> Complementary<S> {
             est.var_pos *= 1.0 - k;
             if let Some(qf) = fix.orientation {
                 let k = gain(est.var_rot, fix.orientation_std.powi(2));
-                est.q = blend(&est.q, &qf, k);
+                est.q = blend(&est.q, &(qf * since_q), k);
                 est.var_rot *= 1.0 - k;
             }
+            self.history.correct_since(
+                t_fix,
+                est.contact - prior.contact,
+                (prior.q.inverse() * est.q).scaled_axis(),
+            );
         }
         self.state = Some(est);
         let g = self.geometry(&est.contact)?;
@@ -231,6 +255,7 @@ mod tests {
                 orientation: Some(s.q),
                 position_std: 0.0,
                 orientation_std: 0.0,
+                age: 0.0,
             };
             let o = every.update(&imu, Some(&fix)).unwrap().unwrap();
             worst_every = worst_every

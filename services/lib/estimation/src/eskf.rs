@@ -30,7 +30,12 @@
 //! **Pose fix**: the centre is mapped to the contact point under it (Newton
 //! on c + R n_xy(c) = p_xy), with covariance σ² (J⁻¹J⁻ᵀ), J the top of S₃;
 //! the orientation as δθ = Log(q̂⁻¹ ⊗ q_fix), covariance σ² I. A fix with σ = 0
-//! is taken as exact.
+//! is taken as exact. A fix taken `age` seconds before its sample is
+//! compared with the filter's own estimate of that instant (ĉ, q̂ from
+//! [`PoseHistory`]) and the correction applied to the present and to the
+//! estimates since (the delayed-measurement update without state
+//! augmentation: P is the present one, larger than the past's, which only
+//! makes the gate more lenient).
 //!
 //! Every update is gated on the normalized innovation squared (χ² at
 //! 99.9 %): an outlier is rejected and counted; after
@@ -42,7 +47,7 @@ use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, UnitQuaternion, Vector2, Vect
 use rollo_model::geometry::ContactGeometry;
 use rollo_model::terrain::JetSource;
 
-use crate::{Estimate, EstimationError as Error, ImuMeasurement, PoseFix, geometry};
+use crate::{Estimate, EstimationError as Error, ImuMeasurement, PoseFix, PoseHistory, geometry};
 
 /// Dimension of the error state.
 pub const N: usize = 11;
@@ -134,6 +139,8 @@ pub struct Eskf<S> {
     p: Mat,
     rejected_in_a_row: u32,
     counts: EskfCounts,
+    /// The recent estimates, for late fixes.
+    history: PoseHistory,
 }
 
 impl<S: JetSource> Eskf<S> {
@@ -146,6 +153,7 @@ impl<S: JetSource> Eskf<S> {
             p: Mat::zeros(),
             rejected_in_a_row: 0,
             counts: EskfCounts::default(),
+            history: PoseHistory::new(),
         }
     }
 
@@ -205,6 +213,8 @@ impl<S: JetSource> Eskf<S> {
             psi_var: self.state.map_or(0.0, |s| s.psi_var),
             gyro,
         });
+        self.history.clear();
+        self.history.push(t, c, q);
         let mut p = Mat::zeros();
         let jinv = j.try_inverse().ok_or(Error::Singular("at the first fix"))?;
         let pc = fix.position_std.powi(2) * jinv * jinv.transpose();
@@ -255,6 +265,7 @@ impl<S: JetSource> Eskf<S> {
         match fix {
             Some(f) => {
                 self.state = Some(x);
+                self.history.push(t, x.c, x.q);
                 self.fuse_fix(f, t, gyro)?;
             }
             None => {
@@ -262,6 +273,7 @@ impl<S: JetSource> Eskf<S> {
                     self.fuse_accel(&mut x, &prev, &geometry1, imu, dt);
                 }
                 self.state = Some(x);
+                self.history.push(t, x.c, x.q);
             }
         }
         self.output(&gyro).map(Some)
@@ -379,12 +391,19 @@ impl<S: JetSource> Eskf<S> {
         let Some(mut x) = self.state else {
             return Ok(());
         };
-        let (zc, j) = self.contact_under(&fix.position, x.c)?;
+        // A late fix is compared with the estimate of its own instant.
+        let t_fix = t - fix.age.max(0.0);
+        let (c_then, q_then) = if fix.age > 0.0 {
+            self.history.at(t_fix).unwrap_or((x.c, x.q))
+        } else {
+            (x.c, x.q)
+        };
+        let (zc, j) = self.contact_under(&fix.position, c_then)?;
         let jinv = j.try_inverse().ok_or(Error::Singular("under the fix"))?;
         let rc = fix.position_std.max(FIX_STD_FLOOR).powi(2) * jinv * jinv.transpose();
-        let dc = zc - x.c;
+        let dc = zc - c_then;
         let accepted = if let Some(qf) = fix.orientation {
-            let dth = (x.q.inverse() * qf).scaled_axis();
+            let dth = (q_then.inverse() * qf).scaled_axis();
             let mut h = SMatrix::<f64, 5, N>::zeros();
             h.fixed_view_mut::<2, 2>(0, IC)
                 .copy_from(&Matrix2::identity());
@@ -406,18 +425,30 @@ impl<S: JetSource> Eskf<S> {
         };
         match accepted {
             Some(dx) => {
+                let prior = x;
                 inject(&mut x, &dx);
                 // An exact measurement is taken as it is: H x⁺ = z holds in
                 // exact arithmetic, and S can be ill-conditioned when the
-                // contact and orientation errors are both bias-driven.
+                // contact and orientation errors are both bias-driven. (A
+                // late one, with the motion since its instant.)
+                let late = fix.age > 0.0;
                 if fix.position_std == 0.0 {
-                    x.c = zc;
+                    x.c = if late { zc + (prior.c - c_then) } else { zc };
                 }
                 if let Some(qf) = fix.orientation
                     && fix.orientation_std == 0.0
                 {
-                    x.q = qf;
+                    x.q = if late {
+                        qf * (q_then.inverse() * prior.q)
+                    } else {
+                        qf
+                    };
                 }
+                self.history.correct_since(
+                    t_fix,
+                    x.c - prior.c,
+                    (prior.q.inverse() * x.q).scaled_axis(),
+                );
                 self.state = Some(x);
                 self.counts.fixes_fused += 1;
                 self.rejected_in_a_row = 0;
@@ -553,6 +584,10 @@ mod tests {
         fix_every: u64,
         fix_pos_std: f64,
         fix_rot_std: f64,
+        /// Samples between a fix's instant and the sample it comes with.
+        fix_delay: u64,
+        /// Whether the filter is told the fix's age (or takes it as new).
+        fix_age_told: bool,
     }
 
     const MEMS: Sensors = Sensors {
@@ -563,6 +598,8 @@ mod tests {
         fix_every: 20,
         fix_pos_std: 0.01,
         fix_rot_std: 0.01,
+        fix_delay: 0,
+        fix_age_told: true,
     };
 
     fn hills() -> AnalyticTerrain {
@@ -626,6 +663,8 @@ mod tests {
         let mut e = Errors::default();
         let dt = 1e-3;
         let steps = (seconds / dt).round() as u64;
+        // The true centre and orientation of every sample, for late fixes.
+        let mut past: Vec<(Vector3<f64>, UnitQuaternion<f64>)> = Vec::new();
         for k in 0..steps {
             let t = k as f64 * dt;
             let tau = Vector3::new(
@@ -640,13 +679,22 @@ mod tests {
                 specific_force: truth.specific_force + s.accel_bias + noise.vec(s.accel_std),
             };
             let q_true = plant.state.q;
-            let fix = k.is_multiple_of(s.fix_every).then(|| {
-                let q = UnitQuaternion::from_scaled_axis(noise.vec(s.fix_rot_std)) * q_true;
+            past.push((truth.geometry.centre(), q_true));
+            // The first fix is the sample's own: the filters start from it.
+            let delay = if k == 0 { 0 } else { s.fix_delay };
+            let fix = (k.is_multiple_of(s.fix_every) && k >= delay).then(|| {
+                let (centre, q_then) = past[(k - delay) as usize];
+                let q = UnitQuaternion::from_scaled_axis(noise.vec(s.fix_rot_std)) * q_then;
                 PoseFix {
-                    position: truth.geometry.centre() + noise.vec(s.fix_pos_std),
+                    position: centre + noise.vec(s.fix_pos_std),
                     orientation: Some(q),
                     position_std: s.fix_pos_std,
                     orientation_std: s.fix_rot_std,
+                    age: if s.fix_age_told {
+                        delay as f64 * dt
+                    } else {
+                        0.0
+                    },
                 }
             });
             let o = filter.update(&imu, fix.as_ref()).unwrap().unwrap();
@@ -685,6 +733,8 @@ mod tests {
             fix_every: 1,
             fix_pos_std: 0.0,
             fix_rot_std: 0.0,
+            fix_delay: 0,
+            fix_age_told: true,
         };
         let e = run(ideal, 1.0);
         assert_eq!(e.counts.fixes_rejected, 0, "{:?}", e.counts);
@@ -767,5 +817,62 @@ mod tests {
             rot < MEMS.fix_rot_std,
             "orientation rms {rot} above the fix noise"
         );
+    }
+
+    /// Fixes that come 80 ms late (a remote source through the gateway):
+    /// compared with the filter's estimate of their own instant they keep
+    /// it as consistent and as close as fixes on time; taken as new, they
+    /// are off by the motion in between and the filter follows them off.
+    #[test]
+    fn late_fixes_are_compared_with_the_estimate_of_their_instant() {
+        let late = Sensors {
+            fix_every: 50,
+            fix_delay: 80,
+            ..MEMS
+        };
+        let on_time = run(
+            Sensors {
+                fix_delay: 0,
+                ..late
+            },
+            20.0,
+        );
+        let told = run(late, 20.0);
+        let untold = run(
+            Sensors {
+                fix_age_told: false,
+                ..late
+            },
+            20.0,
+        );
+        let skip = 2000;
+        let summary = |e: &Errors| {
+            let nees = &e.nees[skip..];
+            (
+                rms(&e.pos[skip..]),
+                rms(&e.rot[skip..]),
+                nees.iter().sum::<f64>() / nees.len() as f64,
+                rms(&e.complementary_pos[skip..]),
+            )
+        };
+        let (p0, r0, n0, c0) = summary(&on_time);
+        let (p1, r1, n1, c1) = summary(&told);
+        let (p2, r2, n2, c2) = summary(&untold);
+        eprintln!(
+            "on time: {p0:.4e} m {r0:.4e} rad NEES {n0:.2} (complementary {c0:.4e} m) {:?}\n\
+             80 ms late, age told: {p1:.4e} m {r1:.4e} rad NEES {n1:.2} (complementary {c1:.4e} m) {:?}\n\
+             80 ms late, taken as new: {p2:.4e} m {r2:.4e} rad NEES {n2:.2} (complementary {c2:.4e} m) {:?}",
+            on_time.counts, told.counts, untold.counts
+        );
+        // The 99.9 % gate rejects one consistent fix in a thousand; taken
+        // as new, most are rejected.
+        let rejected = |e: &Errors| e.counts.fixes_rejected as f64 / e.counts.fixes_fused as f64;
+        assert!(rejected(&told) < 0.01, "{:?}", told.counts);
+        assert!(rejected(&untold) > 1.0, "{:?}", untold.counts);
+        assert!((2.5..=10.0).contains(&n1), "mean NEES {n1} of 5 dof");
+        assert!(p1 < 1.5 * p0 && r1 < 1.5 * r0, "late fixes cost accuracy");
+        assert!(c1 < 1.5 * c0, "the complementary filter ignores the age");
+        assert!(p2 > 2.0 * p1, "taking late fixes as new cost nothing?");
+        assert!(c2 > 2.0 * c1, "taking late fixes as new cost nothing?");
     }
 }

@@ -5,13 +5,14 @@
 //! through the gateway, a slow GNSS or motion-capture source). The filter
 //! takes at most one fix per update, so a sample that has its own fix
 //! leaves the asynchronous ones waiting for the next sample; an
-//! asynchronous fix is fused as if taken at the sample it goes with, its
-//! age part of its error, and only while it is younger than
-//! [`ASYNC_FIX_WINDOW_NS`].
+//! asynchronous fix goes with the first sample after its arrival, only
+//! while that is within [`ASYNC_FIX_WINDOW_NS`], and the filter compares it
+//! with its estimate of the fix's own instant ([`crate::history`]).
 //!
 //! Every fix admitted ends in exactly one count of [`FixCounts`] (or is
 //! still queued): fused, superseded by a newer one, expired, evicted
-//! from a full queue, or orphaned with a sample the filter did not take.
+//! from a full queue, orphaned with a sample the filter did not take, or
+//! too old by its own time when its sample came.
 
 /// How long after its time a fix that is not a sample's own may still be
 /// fused (ns).
@@ -34,6 +35,10 @@ pub struct FixCounts {
     /// Fixes dropped with their own sample, which the filter did not take
     /// (a refused IMU sample).
     pub orphaned: u64,
+    /// Asynchronous fixes that arrived in time but were taken too long
+    /// before the sample (by their own sample time: a remote source or
+    /// link lagging), with the older ones they would have superseded.
+    pub too_old: u64,
 }
 
 /// The pose fixes not yet fused, in arrival order, at most `capacity`.
@@ -71,6 +76,13 @@ impl<T: Copy> FixQueue<T> {
     /// the one returned leave the queue as superseded, those older than
     /// the window as expired; fixes from after the sample stay.
     pub fn take_for(&mut self, origin_ns: u64) -> Option<T> {
+        self.take_fresh_for(origin_ns, |_| true)
+    }
+
+    /// [`Self::take_for`], where an asynchronous fix that is not `fresh`
+    /// (taken too long before the sample, by its own time) is dropped
+    /// with the older ones, counted as too old.
+    pub fn take_fresh_for(&mut self, origin_ns: u64, fresh: impl Fn(&T) -> bool) -> Option<T> {
         self.expire(origin_ns);
         if let Some(i) = self.queued.iter().rposition(|(o, _)| *o == origin_ns) {
             self.counts.own_fused += 1;
@@ -80,7 +92,12 @@ impl<T: Copy> FixQueue<T> {
         let fix = self.queued.remove(i).1;
         let before = self.queued.len();
         self.queued.retain(|(o, _)| *o > origin_ns);
-        self.counts.superseded += (before - self.queued.len()) as u64;
+        let older = (before - self.queued.len()) as u64;
+        if !fresh(&fix) {
+            self.counts.too_old += 1 + older;
+            return None;
+        }
+        self.counts.superseded += older;
         self.counts.async_fused += 1;
         Some(fix)
     }
@@ -201,7 +218,8 @@ mod tests {
                 pushed += 1;
             }
             if k % 11 != 0 {
-                q.take_for(t);
+                // Some asynchronous fixes are too old by their own time.
+                q.take_fresh_for(t, |v| k % 13 != 0 || *v == t);
             } else if k % 22 == 0 {
                 q.drop_for(t);
             }
@@ -214,11 +232,26 @@ mod tests {
                 + c.expired
                 + c.evicted
                 + c.orphaned
+                + c.too_old
                 + q.len() as u64,
             pushed,
             "{c:?}"
         );
         assert!(c.own_fused > 0 && c.async_fused > 0 && c.superseded > 0);
-        assert!(c.expired > 0 && c.orphaned > 0);
+        assert!(c.expired > 0 && c.orphaned > 0 && c.too_old > 0);
+    }
+
+    #[test]
+    fn a_fix_too_old_by_its_own_time_is_dropped_with_the_older_ones() {
+        // Two far fixes arrived in time; the newer was taken long before
+        // the sample: neither is fused, both counted too old.
+        let mut q = queue(&[11 * MS, 12 * MS]);
+        assert_eq!(q.take_fresh_for(13 * MS, |v| *v != 12 * MS), None);
+        assert_eq!(q.counts().too_old, 2);
+        assert_eq!(q.counts().async_fused + q.counts().superseded, 0);
+        assert!(q.is_empty());
+        // A sample's own fix is its own instant's: never too old.
+        let mut q = queue(&[13 * MS]);
+        assert_eq!(q.take_fresh_for(13 * MS, |_| false), Some(13 * MS));
     }
 }

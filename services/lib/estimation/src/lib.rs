@@ -22,6 +22,7 @@
 //!     orientation: Some(UnitQuaternion::identity()),
 //!     position_std: 0.0,
 //!     orientation_std: 0.0,
+//!     age: 0.0,
 //! };
 //! assert!(f.update(&imu, None).unwrap().is_none()); // waits for a fix
 //! let e = f.update(&imu, Some(&fix)).unwrap().unwrap();
@@ -32,10 +33,12 @@
 pub mod complementary;
 pub mod eskf;
 pub mod fixes;
+pub mod history;
 
 pub use complementary::Complementary;
 pub use eskf::{Eskf, EskfCounts, EskfParams};
 pub use fixes::{ASYNC_FIX_WINDOW_NS, FixCounts, FixQueue};
+pub use history::PoseHistory;
 
 use nalgebra::{Matrix2, Matrix3x2, SMatrix, UnitQuaternion, Vector2, Vector3};
 use rollo_model::geometry::{ContactGeometry, GeometryError};
@@ -52,7 +55,8 @@ pub struct ImuMeasurement {
     pub specific_force: Vector3<f64>,
 }
 
-/// A pose fix of the same instant as an IMU measurement.
+/// A pose fix: of the same instant as the IMU measurement it goes with, or
+/// `age` seconds older.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PoseFix {
     /// Centre position (m, inertial).
@@ -63,6 +67,10 @@ pub struct PoseFix {
     pub position_std: f64,
     /// Orientation noise, one σ per axis (rad); 0: exact.
     pub orientation_std: f64,
+    /// How long before the sample it is fused with the fix was taken (s,
+    /// ≥ 0): 0 for a sample's own fix. A late fix is compared with the
+    /// filter's estimate of its own instant ([`history`]).
+    pub age: f64,
 }
 
 /// One estimate.
