@@ -395,8 +395,9 @@ fn run_fit(a: &FitArgs) -> Result<()> {
         r.residual_rms
     );
     println!(
-        "  read {t_read:.3} s, fit {t_fit:.2} s ({} factorizations, {} passes), peak RSS {:.1} MiB → {}",
+        "  read {t_read:.3} s, fit {t_fit:.2} s ({} factorizations, {} refinement iterations, {} passes), peak RSS {:.1} MiB → {}",
         r.factorizations,
+        r.refinements,
         r.passes,
         rss_mib,
         a.out.display()
@@ -466,9 +467,10 @@ fn run_fit_tiled(a: &FitArgs, fit: FitOptions) -> Result<()> {
         "  phases: first pass {s1:.1} s, buckets {s2:.1} s, probes (λ) {s3:.1} s, tiles {s4:.1} s, writing {s5:.1} s"
     );
     println!(
-        "  fit {:.2} s ({} factorizations, {} passes, {} points bucketed), peak RSS {:.1} MiB → {} ({:.1} MiB)",
+        "  fit {:.2} s ({} factorizations, {} refinement iterations, {} passes, {} points bucketed), peak RSS {:.1} MiB → {} ({:.1} MiB)",
         t0.elapsed().as_secs_f64(),
         r.factorizations,
+        r.refinements,
         r.passes,
         r.bucketed,
         rss_mib,

@@ -72,82 +72,182 @@ impl Stencil {
     /// Solves (self + lambda · pen) c = b by banded Cholesky (right-looking,
     /// rows contiguous, half-bandwidth 3 · stride + 3). `None` if not
     /// positive definite.
+    #[cfg(test)]
     pub(super) fn solve_with(&self, pen: &Stencil, lambda: f64, b: &[f64]) -> Option<Vec<f64>> {
+        Some(self.factor_with(pen, lambda, 2)?.solve(b))
+    }
+
+    /// The banded Cholesky factor of self + lambda · pen, on up to
+    /// `threads` threads; `None` if not positive definite.
+    pub(super) fn factor_with(&self, pen: &Stencil, lambda: f64, threads: usize) -> Option<Factor> {
         let n = self.n;
         let w = 3 * self.stride + 4;
-        let mut u = vec![0.0; n * w];
+        let st = w + PAD;
+        let mut u = vec![0.0; n * st];
         for i in 0..n {
             for s in 0..SLOTS {
                 let d = self.offset(s);
                 if i + d < n {
-                    u[i * w + d] = self.v[i * SLOTS + s] + lambda * pen.v[i * SLOTS + s];
+                    u[i * st + d] = self.v[i * SLOTS + s] + lambda * pen.v[i * SLOTS + s];
                 }
             }
         }
-        if !factor(&mut u, n, w) {
-            return None;
+        factor(&mut u, n, w, threads).then_some(Factor { u, n, w })
+    }
+
+    /// y = (self + lambda · pen) x.
+    pub(super) fn mul_with(&self, pen: &Stencil, lambda: f64, x: &[f64]) -> Vec<f64> {
+        let mut y = self.mul(x);
+        for (y, p) in y.iter_mut().zip(pen.mul(x)) {
+            *y += lambda * p;
         }
+        y
+    }
+}
+
+/// U of A = UᵀU, banded (half-bandwidth `w`, row i's entries at
+/// `i · (w + PAD)`).
+pub(super) struct Factor {
+    u: Vec<f64>,
+    n: usize,
+    w: usize,
+}
+
+impl Factor {
+    /// A⁻¹ b.
+    pub(super) fn solve(&self, b: &[f64]) -> Vec<f64> {
+        let (u, n, w) = (&self.u, self.n, self.w);
+        let st = w + PAD;
         // Uᵀ y = b, then U c = y.
         let mut y = b.to_vec();
         for k in 0..n {
-            y[k] /= u[k * w];
+            y[k] /= u[k * st];
             let top = (n - k).min(w);
             let yk = y[k];
             for d in 1..top {
-                y[k + d] -= u[k * w + d] * yk;
+                y[k + d] -= u[k * st + d] * yk;
             }
         }
         for k in (0..n).rev() {
             let top = (n - k).min(w);
             let mut s = y[k];
             for d in 1..top {
-                s -= u[k * w + d] * y[k + d];
+                s -= u[k * st + d] * y[k + d];
             }
-            y[k] = s / u[k * w];
+            y[k] = s / u[k * st];
         }
-        Some(y)
+        y
     }
 }
 
-/// Factors the band in place (U of A = UᵀU, rows contiguous, half-bandwidth
-/// `w`); false if not positive definite.
+/// Solves (a + lambda · pen) x = b by conjugate gradients preconditioned
+/// with `m`, the factor of a nearby matrix (the same λ, a few points more
+/// or fewer: a low-rank change, so a few iterations). The solution and
+/// the iterations, or `None` when the relative residual is not below
+/// `tol` within `max_iterations`.
+pub(super) fn refine(
+    a: &Stencil,
+    pen: &Stencil,
+    lambda: f64,
+    b: &[f64],
+    m: &Factor,
+    tol: f64,
+    max_iterations: usize,
+) -> Option<(Vec<f64>, usize)> {
+    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(a, b)| a * b).sum::<f64>();
+    let limit = tol * dot(b, b).sqrt();
+    let mut x = m.solve(b);
+    let mut r: Vec<f64> = b
+        .iter()
+        .zip(a.mul_with(pen, lambda, &x))
+        .map(|(b, ax)| b - ax)
+        .collect();
+    if dot(&r, &r).sqrt() <= limit {
+        return Some((x, 0));
+    }
+    let mut z = m.solve(&r);
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    for it in 1..=max_iterations {
+        let q = a.mul_with(pen, lambda, &p);
+        let pq = dot(&p, &q);
+        if pq.is_nan() || pq <= 0.0 {
+            return None;
+        }
+        let alpha = rz / pq;
+        for ((x, r), (p, q)) in x.iter_mut().zip(r.iter_mut()).zip(p.iter().zip(&q)) {
+            *x += alpha * p;
+            *r -= alpha * q;
+        }
+        if dot(&r, &r).sqrt() <= limit {
+            return Some((x, it));
+        }
+        z = m.solve(&r);
+        let rz1 = dot(&r, &z);
+        let beta = rz1 / rz;
+        rz = rz1;
+        for (p, z) in p.iter_mut().zip(&z) {
+            *p = z + beta * *p;
+        }
+    }
+    None
+}
+
+/// Pivots per block of the factorization.
+const NB: usize = 24;
+
+/// Zeros past each row's band (at least [`NB`] + [`COLS`]): the block
+/// update reads a pivot row up to that far past its band and writes a row
+/// up to [`COLS`] past it, and finds zeros there, so its inner loops need
+/// no bounds.
+const PAD: usize = NB + 2 * COLS;
+
+/// Rows and columns of the block update's register tile.
+const ROWS: usize = 4;
+const COLS: usize = 8;
+
+/// Factors the band in place: `u` holds row i's entries A(i, i + d), d <
+/// `w`, at `i · s + d` (s = w + [`PAD`], the padding zero); on return U of
+/// A = UᵀU, stored the same way. False if not positive definite.
 ///
 /// Blocked by [`NB`] pivots: a block's pivots update their own rows at
-/// once, then the rows below them that they reach, each row once per block
-/// while it is in L1 and the block's rows in L2 (the unblocked update swept
-/// the whole w × w band triangle from memory for every pivot). Those rows
-/// are independent: split between the processor's cores (the fit is an
-/// offline tool, not a process of the set). The row updates run with AVX2
-/// and FMA when the processor has them (detected once), else the
-/// compiler's baseline.
-fn factor(u: &mut [f64], n: usize, w: usize) -> bool {
+/// once, then the rows below them that they reach (C −= Pᵀ P, P the
+/// block's rows), as a matrix product in register tiles of [`ROWS`] ×
+/// [`COLS`]: each tile's sums stay in registers over the block's pivots,
+/// two loads and four broadcasts for eight multiply-adds (the row-at-a-time
+/// update it replaces loaded and stored each row once per four pivots, and
+/// ran at a tenth of the processor's rate). The rows are independent:
+/// split between the processor's cores (the fit is an offline tool, not a
+/// process of the set). With AVX2 and FMA when the processor has them
+/// (detected once), else the compiler's baseline.
+fn factor(u: &mut [f64], n: usize, w: usize, threads: usize) -> bool {
+    let s = w + PAD;
+    debug_assert_eq!(u.len(), n * s);
     #[cfg(target_arch = "x86_64")]
     let fma =
         std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
     #[cfg(not(target_arch = "x86_64"))]
     let fma = false;
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |t| t.get())
-        .min(8);
+    let threads = threads.clamp(1, 8);
     let mut k0 = 0;
     while k0 < n {
         let k1 = (k0 + NB).min(n);
         for k in k0..k1 {
-            let pivot = u[k * w];
+            let pivot = u[k * s];
             if pivot.is_nan() || pivot <= 0.0 || !pivot.is_finite() {
                 return false;
             }
             let r = pivot.sqrt();
             let top = (n - k).min(w);
-            u[k * w] = r;
+            u[k * s] = r;
             for d in 1..top {
-                u[k * w + d] /= r;
+                u[k * s + d] /= r;
             }
-            let (head, tail) = u.split_at_mut((k + 1) * w);
-            let uk = &head[k * w..k * w + top];
+            let (head, tail) = u.split_at_mut((k + 1) * s);
+            let uk = &head[k * s..k * s + top];
             for i in k + 1..k1.min(k + top) {
                 let di = i - k;
-                let row = &mut tail[(i - k - 1) * w..(i - k - 1) * w + (top - di)];
+                let row = &mut tail[(i - k - 1) * s..(i - k - 1) * s + (top - di)];
                 for (x, &v) in row.iter_mut().zip(&uk[di..top]) {
                     *x -= uk[di] * v;
                 }
@@ -155,159 +255,277 @@ fn factor(u: &mut [f64], n: usize, w: usize) -> bool {
         }
         // The rows past the block that its pivots reach, split by core
         // when there are enough of them to pay for a thread.
-        let (head, tail) = u.split_at_mut(k1 * w);
+        let (head, tail) = u.split_at_mut(k1 * s);
         let last = (k1 - 1 + w).min(n);
         let rows = last.saturating_sub(k1);
         let head = &*head;
+        let block = Block { k0, k1, w, s };
         if threads > 1 && rows >= 128 {
             // A row's work falls off about linearly past the block (fewer
             // pivots reach it, over shorter spans): equal shares of that
-            // triangle end at rows · (1 − √(1 − m/t)).
+            // triangle end at rows · (1 − √(1 − m/t)), in whole tiles.
             std::thread::scope(|sc| {
-                let mut rest = &mut tail[..rows * w];
+                let mut rest = &mut tail[..rows * s];
                 let mut done = 0;
                 for m in 1..=threads {
                     let end = if m == threads {
                         rows
                     } else {
                         let f = 1.0 - (1.0 - m as f64 / threads as f64).sqrt();
-                        ((rows as f64 * f).round() as usize).clamp(done, rows)
+                        (((rows as f64 * f) as usize).next_multiple_of(ROWS)).clamp(done, rows)
                     };
-                    let (mine, others) = std::mem::take(&mut rest).split_at_mut((end - done) * w);
+                    let (mine, others) = std::mem::take(&mut rest).split_at_mut((end - done) * s);
                     rest = others;
-                    let start = k1 + done;
-                    sc.spawn(move || trailing(fma, head, mine, start, k0, k1, n, w));
+                    let first = k1 + done;
+                    sc.spawn(move || trailing(fma, &block, head, mine, first));
                     done = end;
                 }
             });
         } else {
-            trailing(fma, head, &mut tail[..rows * w], k1, k0, k1, n, w);
+            trailing(fma, &block, head, &mut tail[..rows * s], k1);
         }
         k0 = k1;
     }
     true
 }
 
-/// Pivots per block of the factorization.
-const NB: usize = 24;
-
-/// Rows `first..` (`rows`, contiguous, `w` each) less the products of the
-/// block's pivots `k0..k1` (their rows in `head`).
-#[allow(clippy::too_many_arguments)]
-fn trailing(
-    fma: bool,
-    head: &[f64],
-    rows: &mut [f64],
-    first: usize,
+/// One block of pivots, k0..k1, of a band of half-bandwidth `w` stored
+/// with row stride `s`.
+#[derive(Clone, Copy)]
+struct Block {
     k0: usize,
     k1: usize,
-    n: usize,
     w: usize,
-) {
+    s: usize,
+}
+
+/// Rows `first..` (`rows`, `s` each) less the products of the block's
+/// pivot rows (in `head`).
+fn trailing(fma: bool, b: &Block, head: &[f64], rows: &mut [f64], first: usize) {
     #[cfg(target_arch = "x86_64")]
     if fma {
         // SAFETY: `fma` is true only when the processor has AVX2 and FMA,
         // all that calling a function compiled for them needs.
         #[allow(unsafe_code)]
         unsafe {
-            trailing_fma(head, rows, first, k0, k1, n, w)
+            trailing_fma(b, head, rows, first)
         };
         return;
     }
     let _ = fma;
-    trailing_body::<false>(head, rows, first, k0, k1, n, w);
+    trailing_body::<false>(b, head, rows, first);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn trailing_fma(
-    head: &[f64],
-    rows: &mut [f64],
-    first: usize,
-    k0: usize,
-    k1: usize,
-    n: usize,
-    w: usize,
-) {
-    trailing_body::<true>(head, rows, first, k0, k1, n, w);
+fn trailing_fma(b: &Block, head: &[f64], rows: &mut [f64], first: usize) {
+    trailing_body::<true>(b, head, rows, first);
 }
 
-/// The row updates; `FUSED`: with fused multiply-adds (only where the
-/// processor has them: elsewhere `mul_add` is a slow library call).
+/// The block update of the rows, [`ROWS`] at a time; `FUSED`: with fused
+/// multiply-adds (only where the processor has them: elsewhere `mul_add`
+/// is a slow library call).
+///
+/// Row i's entry at column j (offset j − i) less Σ_k U(k, i) U(k, j) over
+/// the block's pivots k. U(k, c) is at `head[k·s + c − k]`, zero when
+/// c − k is past the band (the padding), so a pivot that does not reach a
+/// row or a column adds nothing, and the tile's columns may run past a
+/// row's band into its padding, which stays zero (no pivot reaches it).
 #[inline(always)]
-fn trailing_body<const FUSED: bool>(
-    head: &[f64],
-    rows: &mut [f64],
-    first: usize,
-    k0: usize,
-    k1: usize,
-    n: usize,
-    w: usize,
-) {
-    let reach = |k: usize| (n - k).min(w);
-    for (r, row_i) in rows.chunks_exact_mut(w).enumerate() {
-        let i = first + r;
-        // Row i's entries from column i on, less U(k, i) U(k, ·) for the
-        // block's pivots k that reach it: four pivots at a time (one load
-        // and store of the row per four products), then singly.
-        let mut k = k0.max((i + 1).saturating_sub(w));
-        while k < k1 {
-            if k + 4 <= k1 && (0..4).all(|q| i - (k + q) < reach(k + q)) {
-                let part = |q: usize| {
-                    let r = &head[(k + q) * w + (i - k - q)..(k + q) * w + reach(k + q)];
-                    (r[0], r)
-                };
-                let (p0, p1, p2, p3) = (part(0), part(1), part(2), part(3));
-                let common = p0.1.len().min(p1.1.len()).min(p2.1.len()).min(p3.1.len());
-                axpy4_inline::<FUSED>(
-                    &mut row_i[..common],
-                    [-p0.0, -p1.0, -p2.0, -p3.0],
-                    [
-                        &p0.1[..common],
-                        &p1.1[..common],
-                        &p2.1[..common],
-                        &p3.1[..common],
-                    ],
-                );
-                for (f, r) in [p0, p1, p2, p3] {
-                    axpy_inline::<FUSED>(&mut row_i[common..r.len()], -f, &r[common..]);
+fn trailing_body<const FUSED: bool>(b: &Block, head: &[f64], rows: &mut [f64], first: usize) {
+    let &Block { k0, k1, w, s } = b;
+    let n_rows = rows.len() / s;
+    let mut r0 = 0;
+    while r0 < n_rows {
+        let nr = (n_rows - r0).min(ROWS);
+        let i0 = first + r0;
+        // Pivots that reach row i0 (the later rows are reached by the same
+        // or later pivots).
+        let ka = k0.max((i0 + 1).saturating_sub(w));
+        // The triangle left of the tile's first column: row i0 + r's
+        // columns i0 + r .. i0 + nr − 1, one at a time.
+        for r in 0..nr {
+            let i = i0 + r;
+            for j in i..i0 + nr - 1 {
+                let mut sum = 0.0;
+                for k in ka..k1 {
+                    sum += head[k * s + i - k] * head[k * s + j - k];
                 }
-                k += 4;
-                continue;
+                rows[(r0 + r) * s + j - i] -= sum;
             }
-            let top = reach(k);
-            let di = i - k;
-            if di < top {
-                let uk = &head[k * w..k * w + top];
-                axpy_inline::<FUSED>(&mut row_i[..top - di], -uk[di], &uk[di..top]);
+        }
+        // Columns i0 + nr − 1 .. that the last row's band reaches, in
+        // tiles of COLS.
+        let j_end = i0 + nr - 1 + w;
+        let mut j = i0 + nr - 1;
+        while j < j_end {
+            // Pivots whose band reaches column j (a later column reaches
+            // only later ones; those short of the tile's last column read
+            // zeros there).
+            let kb = ka.max((j + 1).saturating_sub(w));
+            if kb >= k1 {
+                break;
             }
-            k += 1;
+            // All ROWS rows' sums (a missing last row's read from the
+            // pivot rows' band or padding, and not stored): fixed loops
+            // the compiler keeps in registers.
+            let mut acc = [[0.0f64; COLS]; ROWS];
+            for k in kb..k1 {
+                let pk = &head[k * s + (j - k)..k * s + (j - k) + COLS];
+                let pk: &[f64; COLS] = pk.try_into().expect("COLS");
+                for (r, acc_r) in acc.iter_mut().enumerate() {
+                    let a = head[k * s + (i0 + r - k)];
+                    for c in 0..COLS {
+                        acc_r[c] = if FUSED {
+                            a.mul_add(pk[c], acc_r[c])
+                        } else {
+                            acc_r[c] + a * pk[c]
+                        };
+                    }
+                }
+            }
+            for (r, acc_r) in acc.iter().enumerate().take(nr) {
+                let at = (r0 + r) * s + (j - (i0 + r));
+                let out: &mut [f64; COLS] = (&mut rows[at..at + COLS]).try_into().expect("COLS");
+                for c in 0..COLS {
+                    out[c] -= acc_r[c];
+                }
+            }
+            j += COLS;
+        }
+        r0 += nr;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A random symmetric positive-definite stencil matrix on a grid.
+    fn matrix(nx: usize, ny: usize, seed: u64) -> (Stencil, Stencil) {
+        let stride = nx + 3;
+        let n = stride * (ny + 3);
+        let mut a = Stencil::new(n, stride);
+        let mut state = seed;
+        let mut rnd = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // Sums of outer products of 4 × 4 patches (a normal matrix).
+        for _ in 0..(3 * n) {
+            let (ci, cj) = ((rnd() * nx as f64) as usize, (rnd() * ny as f64) as usize);
+            let w: Vec<(usize, f64)> = (0..16)
+                .map(|q| ((cj + q / 4) * stride + ci + q % 4, rnd() - 0.3))
+                .collect();
+            for (x, &(ia, wa)) in w.iter().enumerate() {
+                for &(ib, wb) in &w[x..] {
+                    a.add(ia, ib, wa * wb);
+                }
+            }
+        }
+        let mut pen = Stencil::new(n, stride);
+        for i in 0..n {
+            pen.add(i, i, 1.0);
+        }
+        (a, pen)
+    }
+
+    /// The dense Cholesky solve of (a + λ pen) x = b, the reference.
+    fn dense_solve(a: &Stencil, pen: &Stencil, lambda: f64, b: &[f64]) -> Vec<f64> {
+        let n = a.n;
+        let mut m = vec![0.0; n * n];
+        for (j, col) in (0..n).map(|j| {
+            let mut e = vec![0.0; n];
+            e[j] = 1.0;
+            (j, a.mul_with(pen, lambda, &e))
+        }) {
+            for i in 0..n {
+                m[i * n + j] = col[i];
+            }
+        }
+        for k in 0..n {
+            let d = m[k * n + k].sqrt();
+            for i in k..n {
+                m[i * n + k] /= d;
+            }
+            for j in k + 1..n {
+                for i in j..n {
+                    m[i * n + j] -= m[i * n + k] * m[j * n + k];
+                }
+            }
+        }
+        let mut y = b.to_vec();
+        for i in 0..n {
+            for k in 0..i {
+                y[i] -= m[i * n + k] * y[k];
+            }
+            y[i] /= m[i * n + i];
+        }
+        for i in (0..n).rev() {
+            for k in i + 1..n {
+                y[i] -= m[k * n + i] * y[k];
+            }
+            y[i] /= m[i * n + i];
+        }
+        y
+    }
+
+    #[test]
+    fn the_blocked_band_factor_solves_as_a_dense_cholesky() {
+        // Grids whose band (3 · stride + 4) is shorter and longer than a
+        // block, whose rows are no multiple of the tiles, and long enough
+        // for the update to be split between threads.
+        for (nx, ny, seed) in [(2, 2, 1), (5, 3, 2), (9, 7, 3), (40, 6, 4), (13, 30, 5)] {
+            let (a, pen) = matrix(nx, ny, seed);
+            let b: Vec<f64> = (0..a.n).map(|i| ((i * 37 % 11) as f64) - 5.0).collect();
+            let x = a.solve_with(&pen, 0.1, &b).expect("positive definite");
+            let want = dense_solve(&a, &pen, 0.1, &b);
+            let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let err = x
+                .iter()
+                .zip(&want)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(err <= 1e-10 * scale, "{nx} × {ny}: {err:e} of {scale:e}");
         }
     }
-}
 
-/// y += a x (inlined into each compilation of the row updates).
-#[inline(always)]
-fn axpy_inline<const FUSED: bool>(y: &mut [f64], a: f64, x: &[f64]) {
-    for (y, &x) in y.iter_mut().zip(x) {
-        *y = if FUSED { a.mul_add(x, *y) } else { *y + a * x };
+    /// `cargo test --release -p rollo-cloud factor_speed -- --ignored
+    /// --nocapture`: a tiled fit's tile (64 + 2 · 24 cells a side).
+    #[test]
+    #[ignore = "a timing, not a test"]
+    fn factor_speed() {
+        let (a, pen) = matrix(112, 112, 3);
+        let w = 3 * (112 + 3) + 4;
+        for _ in 0..3 {
+            let t = std::time::Instant::now();
+            let f = a.factor_with(&pen, 0.1, 1).unwrap();
+            let s = t.elapsed().as_secs_f64();
+            let fma = a.n as f64 * (w * w) as f64 / 2.0;
+            println!("n {} w {w}: {s:.3} s, {:.2} GFMA/s", a.n, fma / s / 1e9);
+            drop(f);
+        }
     }
-}
 
-/// y += a₀x₀ + a₁x₁ + a₂x₂ + a₃x₃ (the slices of one length).
-#[inline(always)]
-fn axpy4_inline<const FUSED: bool>(y: &mut [f64], a: [f64; 4], x: [&[f64]; 4]) {
-    let n = y.len();
-    let (x0, x1, x2, x3) = (&x[0][..n], &x[1][..n], &x[2][..n], &x[3][..n]);
-    for j in 0..n {
-        y[j] = if FUSED {
-            // Two chains of two, so the latency of one does not wait on
-            // the other.
-            let p = a[1].mul_add(x1[j], a[0] * x0[j]);
-            let q = a[3].mul_add(x3[j], a[2].mul_add(x2[j], y[j]));
-            p + q
-        } else {
-            y[j] + (a[0] * x0[j] + a[1] * x1[j]) + (a[2] * x2[j] + a[3] * x3[j])
-        };
+    #[test]
+    fn refinement_on_a_nearby_factor_reaches_the_direct_solution() {
+        let (a, pen) = matrix(20, 20, 9);
+        let b: Vec<f64> = (0..a.n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let f = a.factor_with(&pen, 0.1, 1).unwrap();
+        // The matrix with a few patches' products taken out (points dropped).
+        let (mut a2, _) = matrix(20, 20, 9);
+        for i in [30, 200, 333] {
+            a2.add(i, i, -0.2 * a2.diag(i));
+            a2.add(i, i + 1, 0.05);
+        }
+        let direct = a2.solve_with(&pen, 0.1, &b).unwrap();
+        let (x, it) = refine(&a2, &pen, 0.1, &b, &f, 1e-13, 40).unwrap();
+        assert!(it > 0 && it < 20, "{it} iterations");
+        let err = x
+            .iter()
+            .zip(&direct)
+            .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+        assert!(err < 1e-10, "{err:e}");
     }
 }

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use super::band::{SLOTS, Stencil};
+use super::band::{Factor, SLOTS, Stencil, refine};
 use super::{
     FitError, FitOptions, FitReport, LAMBDA_MAX, LAMBDA_MIN, LAMBDA_PILOT, MAX_DEFAULT_CELLS,
     NOISELESS_STD, SplineMap, basis,
@@ -112,14 +112,76 @@ struct Solver {
     pen: Stencil,
     wbar: f64,
     factorizations: usize,
+    /// Conjugate-gradient iterations made on the last factor instead.
+    refinements: usize,
+    /// The last factor and its λ·w̄, while [`Self::keep`]: a next solve at
+    /// the same λ (the pilot rounds', after a few points were dropped or
+    /// taken back) refines with it rather than factoring again.
+    last: Option<(f64, Factor)>,
+    /// Whether to keep the last factor (in the pilot rounds; after them λ
+    /// changes with every solve, and a fit's factors held side by side, as
+    /// the probe tiles' are, would multiply the memory).
+    keep: bool,
+    /// Threads a factorization may use.
+    threads: usize,
 }
 
+/// Relative residual a refined solve reaches (a direct solve's is about
+/// 10⁻¹⁵ of the data here).
+const REFINE_TOL: f64 = 1e-13;
+
+/// Conjugate-gradient iterations tried before factoring after all.
+const REFINE_ITERATIONS: usize = 40;
+
 impl Solver {
+    fn new(pen: Stencil, wbar: f64, threads: usize) -> Self {
+        Self {
+            pen,
+            wbar,
+            factorizations: 0,
+            refinements: 0,
+            last: None,
+            keep: true,
+            threads,
+        }
+    }
+
+    /// Stops keeping factors, and drops the last.
+    fn release(&mut self) {
+        self.keep = false;
+        self.last = None;
+    }
+
     fn solve(&mut self, nrm: &Normal, lambda: f64) -> Result<Vec<f64>, FitError> {
+        let l = lambda * self.wbar;
+        if let Some((l0, f)) = &self.last
+            && *l0 == l
+            && let Some((c, it)) = refine(
+                &nrm.g,
+                &self.pen,
+                l,
+                &nrm.b,
+                f,
+                REFINE_TOL,
+                REFINE_ITERATIONS,
+            )
+        {
+            self.refinements += it;
+            return Ok(c);
+        }
+        // The old factor goes before the new is made: two would double the
+        // fit's peak memory.
+        self.last = None;
         self.factorizations += 1;
-        nrm.g
-            .solve_with(&self.pen, lambda * self.wbar, &nrm.b)
-            .ok_or(FitError::Singular)
+        let f = nrm
+            .g
+            .factor_with(&self.pen, l, self.threads)
+            .ok_or(FitError::Singular)?;
+        let c = f.solve(&nrm.b);
+        if self.keep {
+            self.last = Some((l, f));
+        }
+        Ok(c)
     }
 }
 
@@ -146,8 +208,20 @@ impl Normal {
     #[inline]
     fn add(&mut self, slots: &PatchSlots, z: f64, w: &[(usize, f64); 16]) {
         self.n += 1;
-        self.zz += z * z;
+        self.accumulate(slots, z, w, 1.0);
+    }
+
+    /// Takes out a point added before.
+    fn remove(&mut self, slots: &PatchSlots, z: f64, w: &[(usize, f64); 16]) {
+        self.n -= 1;
+        self.accumulate(slots, z, w, -1.0);
+    }
+
+    #[inline]
+    fn accumulate(&mut self, slots: &PatchSlots, z: f64, w: &[(usize, f64); 16], sign: f64) {
+        self.zz += sign * z * z;
         for (a, &(ia, wa)) in w.iter().enumerate() {
+            let wa = sign * wa;
             self.b[ia] += wa * z;
             let row = &mut self.g.v[ia * SLOTS..(ia + 1) * SLOTS];
             for (b, &(_, wb)) in w.iter().enumerate().skip(a) {
@@ -462,6 +536,9 @@ pub(crate) struct Tuning {
     pub pilot: Option<f64>,
     /// The mean data weight per coefficient w̄ (default this fit's own).
     pub wbar: Option<f64>,
+    /// Threads a factorization may use (default the available cores; 1
+    /// when fits run side by side, one per core).
+    pub factor_threads: Option<usize>,
 }
 
 /// The fit on a planned grid (passes 2 and on).
@@ -530,11 +607,10 @@ impl<'a> Prepared<'a> {
         let mut keep = Keep::All;
         let mut nrm = assemble(&grid, &slots, &mut pts, &keep)?;
         let wbar = (0..nrm.g.n).map(|i| nrm.g.diag(i)).sum::<f64>() / nrm.g.n as f64;
-        let mut solver = Solver {
-            pen,
-            wbar: tuning.wbar.unwrap_or(wbar).max(1e-12),
-            factorizations: 0,
-        };
+        let threads = tuning
+            .factor_threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |t| t.get()));
+        let mut solver = Solver::new(pen, tuning.wbar.unwrap_or(wbar).max(1e-12), threads);
         // Pilot fits: drop the points beyond max(5σ̂, 5 mm) of the fit made
         // without the points dropped so far, re-admitting those that an
         // outlier had pulled the previous fit towards; until nothing changes
@@ -553,24 +629,28 @@ impl<'a> Prepared<'a> {
             })?;
             let limit = (5.0 * 1.4826 * hist.median()).max(0.005);
             let next = Keep::Within { pilot, limit };
-            let mut next_nrm = Normal::new(&grid);
+            // The next round's normal equations: these, less the points
+            // dropped, plus those taken back (a few, against every point's
+            // 136 products for a new sum).
             let mut changed = 0usize;
             pts.each(&mut |p| {
                 let (_, w) = grid.weights(p[0], p[1]);
                 let k = next.keeps(p[2], &w);
                 if k != keep.keeps(p[2], &w) {
                     changed += 1;
-                }
-                if k {
-                    next_nrm.add(&slots, p[2], &w);
+                    if k {
+                        nrm.add(&slots, p[2], &w);
+                    } else {
+                        nrm.remove(&slots, p[2], &w);
+                    }
                 }
             })?;
             if changed == 0 {
                 break;
             }
             keep = next;
-            nrm = next_nrm;
         }
+        solver.release();
         let used = nrm.n;
         let data_coefficients = (0..nrm.g.n).filter(|&i| nrm.g.diag(i) > 1e-9).count();
         Ok(Self {
@@ -676,6 +756,7 @@ impl<'a> Prepared<'a> {
             residual_rms: (total_ss / self.used.max(1) as f64).sqrt(),
             cells_with_data: support.iter().filter(|&&n| n > 0).count(),
             factorizations: self.solver.factorizations,
+            refinements: self.solver.refinements,
             passes: self.pts.passes,
         };
         Ok((

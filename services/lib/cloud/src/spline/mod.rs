@@ -153,6 +153,9 @@ pub struct FitReport {
     pub cells_with_data: usize,
     /// Cholesky factorizations made.
     pub factorizations: usize,
+    /// Conjugate-gradient iterations made on an earlier factor instead of
+    /// factoring again (a pilot round that dropped a few points).
+    pub refinements: usize,
     /// Passes over the points.
     pub passes: usize,
 }

@@ -3,9 +3,10 @@
 //!
 //! **Method** (overlapping domain decomposition). One pass over the stream
 //! sorts the points into buckets, one per tile, each holding the points of
-//! its tile and of a margin of `margin` cells around it (a scratch file, so
-//! the memory does not grow with the points). Each tile is then fitted on
-//! its own bucket by the single-tile fit ([`crate::spline`]) on its own
+//! its tile and of a margin of cells around it (a scratch file, so the
+//! memory does not grow with the points; the widest margin the fit may
+//! use, so the one pass serves whatever λ is chosen). Each tile is then
+//! fitted on the points of its bucket within its margin by the single-tile fit ([`crate::spline`]) on its own
 //! stretch of the one knot grid, and keeps the coefficients it owns (its
 //! cells' lower-left ones; the last tiles also the 3 past the edge). The
 //! whole map is then one coefficient grid, so one C² surface
@@ -46,8 +47,10 @@ pub struct TiledFitOptions {
     /// Cells a tile side (default [`DEFAULT_TILE`]).
     pub tile: usize,
     /// Cells of overlap around each tile's own, 4 to the tile; default
-    /// automatic: [`DEFAULT_MARGIN`], widened to [`margin_for`] the chosen
-    /// λ (one more pass), at most [`MAX_AUTO_MARGIN`].
+    /// automatic: [`DEFAULT_MARGIN`] for the probes, widened to
+    /// [`margin_for`] the chosen λ for the tiles, at most
+    /// [`MAX_AUTO_MARGIN`] (the points are bucketed for that widest margin,
+    /// in one pass).
     pub margin: Option<usize>,
     /// Where the point buckets are written (default the output's folder).
     pub scratch: Option<PathBuf>,
@@ -94,6 +97,9 @@ pub struct TiledFitReport {
     pub cells_with_data: usize,
     /// Cholesky factorizations made, over all tiles.
     pub factorizations: usize,
+    /// Conjugate-gradient iterations made on an earlier factor instead of
+    /// factoring again, over all tiles.
+    pub refinements: usize,
     /// Passes over the source.
     pub passes: usize,
     /// Points written to the buckets (a point near a border goes to each
@@ -106,8 +112,7 @@ pub struct TiledFitReport {
     /// The margin the chosen λ wants ([`margin_for`]).
     pub margin_wanted: usize,
     /// Wall time (s) of the first pass (extent and count), the bucket
-    /// passes, the probes (λ), the other tiles and the writing (the bucket
-    /// pass and probes of an attempt at a narrower margin included).
+    /// pass, the probes (λ), the other tiles and the writing.
     pub seconds: [f64; 5],
 }
 
@@ -184,33 +189,9 @@ pub fn fit_tiled(
     let t0 = std::time::Instant::now();
     let plan0 = plan(src, &opts.fit, None)?;
     let plan_s = t0.elapsed().as_secs_f64();
-    let mut margin = given.unwrap_or(DEFAULT_MARGIN).min(opts.tile);
-    let (mut extra_passes, mut chosen, mut earlier) = (0, None, [0.0; 2]);
-    loop {
-        match fit_with_margin(src, opts, &plan0, margin, chosen, out)? {
-            Attempt::Done(done) => {
-                let (header, mut report) = *done;
-                report.passes += extra_passes;
-                report.margin = margin;
-                report.margin_wanted = margin_for(report.smoothing);
-                report.seconds[0] += plan_s;
-                report.seconds[1] += earlier[0];
-                report.seconds[2] += earlier[1];
-                return Ok((header, report));
-            }
-            Attempt::NeedsMargin {
-                margin: m,
-                smoothing,
-                noise_std,
-                seconds,
-            } => {
-                earlier = [earlier[0] + seconds[0], earlier[1] + seconds[1]];
-                margin = m;
-                chosen = Some((smoothing, noise_std));
-                extra_passes += 1;
-            }
-        }
-    }
+    let (header, mut report) = fit_planned_tiles(src, opts, &plan0, out)?;
+    report.seconds[0] += plan_s;
+    Ok((header, report))
 }
 
 /// Cells of margin a smoothing λ needs for a tile's own coefficients to be
@@ -231,35 +212,31 @@ pub const DEFAULT_MARGIN: usize = 12;
 /// it, which so much smoothing has averaged away.
 pub const MAX_AUTO_MARGIN: usize = 24;
 
-enum Attempt {
-    Done(Box<(TiledHeader, TiledFitReport)>),
-    /// The chosen λ needs a wider margin than was used: fit again with it,
-    /// and that λ (the probes count their own cells only, so their λ does
-    /// not depend on the margin).
-    NeedsMargin {
-        margin: usize,
-        smoothing: f64,
-        noise_std: f64,
-        /// The attempt's bucket and probe time (s).
-        seconds: [f64; 2],
-    },
+/// The margin the points are bucketed with: the given one, or the widest
+/// an automatic margin may grow to, so that one pass serves whatever λ the
+/// probes choose.
+fn bucket_margin(opts: &TiledFitOptions) -> usize {
+    opts.margin.unwrap_or(MAX_AUTO_MARGIN).min(opts.tile)
 }
 
-fn fit_with_margin(
+/// The bucket pass, the probes and the tiles, on the plan of the first pass.
+fn fit_planned_tiles(
     src: &mut dyn PointStream,
     opts: &TiledFitOptions,
     plan0: &Plan,
-    margin: usize,
-    chosen: Option<(f64, f64)>,
     out: &Path,
-) -> Result<Attempt, FitError> {
+) -> Result<(TiledHeader, TiledFitReport), FitError> {
     let grid = plan0.grid;
-    let tiling = Tiling {
+    let tiling_with = |margin: usize| Tiling {
         grid,
         tile: opts.tile,
         margin,
         tiles: [grid.nx.div_ceil(opts.tile), grid.ny.div_ceil(opts.tile)],
     };
+    // Bucketed once with the widest margin; the probes fit with the given
+    // or default margin, the tiles with the one their λ needs.
+    let bucketing = tiling_with(bucket_margin(opts));
+    let probe_margin = opts.margin.unwrap_or(DEFAULT_MARGIN).min(opts.tile);
     let cells = grid.nx * grid.ny;
     if cells > 400_000_000 {
         return Err(FitError::Setting(format!(
@@ -281,7 +258,7 @@ fn fit_with_margin(
         clock = std::time::Instant::now();
         s
     };
-    let mut buckets = Buckets::new(&scratch, tiling.count())?;
+    let mut buckets = Buckets::new(&scratch, bucketing.count())?;
     let [ox, oy, _] = plan0.origin;
     let [x0, x1, y0, y1] = plan0.extent;
     let mut diag = 0.0;
@@ -302,9 +279,9 @@ fn fit_with_margin(
             let j = (v.floor() as usize).min(grid.ny - 1);
             let sq = |w: [f64; 4]| w.iter().map(|a| a * a).sum::<f64>();
             diag += sq(basis(u - i as f64)[0]) * sq(basis(v - j as f64)[0]);
-            for tj in tiling.along(j, tiling.tiles[1]) {
-                for ti in tiling.along(i, tiling.tiles[0]) {
-                    if let Err(e) = buckets.push(tj * tiling.tiles[0] + ti, *p) {
+            for tj in bucketing.along(j, bucketing.tiles[1]) {
+                for ti in bucketing.along(i, bucketing.tiles[0]) {
+                    if let Err(e) = buckets.push(tj * bucketing.tiles[0] + ti, *p) {
                         io_error.get_or_insert(e);
                     }
                 }
@@ -319,7 +296,8 @@ fn fit_with_margin(
     }
     let wbar = (diag / grid.coefficients() as f64).max(1e-12);
     let h = grid.h;
-    let tile_plan = |t: usize, n: usize, smoothing: Option<f64>| {
+    // Tile t's plan with the margin of `tiling`.
+    let tile_plan = |tiling: &Tiling, t: usize, n: usize, smoothing: Option<f64>| {
         let s = tiling.extended(t);
         let tile_grid = Grid {
             x0: grid.x0 + s.i0 as f64 * h,
@@ -350,48 +328,68 @@ fn fit_with_margin(
         };
         (tile_opts, plan)
     };
+    let threads = opts
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .clamp(1, 64);
+    // The probes are solved one after another, each factorization on all
+    // the cores; the other tiles side by side, one core each.
     let tuning = Tuning {
         pilot: Some(opts.fit.smoothing.unwrap_or(crate::spline::LAMBDA_PILOT)),
         wbar: Some(wbar),
+        factor_threads: None,
     };
-    let read = |t: usize| {
-        buckets.read(t).map_err(|e| {
+    let tile_tuning = Tuning {
+        factor_threads: (threads > 1).then_some(1),
+        ..tuning
+    };
+    // Tile t's points within its stretch with the margin of `tiling` (the
+    // bucket holds those of the widest margin).
+    let read = |tiling: &Tiling, t: usize| {
+        let (_, plan) = tile_plan(tiling, t, 0, None);
+        let [x0, x1, y0, y1] = plan.extent;
+        let mut points = buckets.read(t).map_err(|e| {
             FitError::Setting(format!(
                 "reading the point buckets in {}: {e}",
                 scratch.display()
             ))
-        })
+        })?;
+        points.retain(|p| p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1);
+        Ok::<_, FitError>(points)
     };
-    let tile_fit = |t: usize, smoothing: f64| -> Result<Option<TileFit>, FitError> {
-        let points = read(t)?;
-        if points.len() < 16 {
-            return Ok(None);
-        }
-        let (tile_opts, plan) = tile_plan(t, points.len(), Some(smoothing));
-        let mut stream = InMemory {
-            points: &points,
-            crs: None,
-            name: PathBuf::from("tile"),
+    let tile_fit =
+        |tiling: &Tiling, t: usize, smoothing: f64| -> Result<Option<TileFit>, FitError> {
+            let points = read(tiling, t)?;
+            if points.len() < 16 {
+                return Ok(None);
+            }
+            let (tile_opts, plan) = tile_plan(tiling, t, points.len(), Some(smoothing));
+            let mut stream = InMemory {
+                points: &points,
+                crs: None,
+                name: PathBuf::from("tile"),
+            };
+            match fit_planned(&mut stream, &tile_opts, &plan, &tile_tuning) {
+                Ok((map, report)) => Ok(Some(TileFit { map, report })),
+                Err(FitError::Singular) => Ok(None),
+                Err(e) => Err(e),
+            }
         };
-        match fit_planned(&mut stream, &tile_opts, &plan, &tuning) {
-            Ok((map, report)) => Ok(Some(TileFit { map, report })),
-            Err(FitError::Singular) => Ok(None),
-            Err(e) => Err(e),
-        }
-    };
     // λ: given, or the discrepancy principle over probe tiles at once: the
     // fullest tile of each ninth of the map (up to 9).
     let bucket_s = lap();
-    let probes = probe_tiles(&tiling, |t| buckets.len(t));
+    let probing = tiling_with(probe_margin);
+    let probes = probe_tiles(&probing, |t| buckets.len(t));
     if probes.is_empty() {
         return Err(FitError::TooFewPoints(plan0.inside));
     }
-    let (smoothing, noise_std, probe_fits) = match (opts.fit.smoothing, chosen) {
-        (Some(l), _) => (l, f64::NAN, Vec::new()),
-        (None, Some((l, noise))) => (l, noise, Vec::new()),
-        (None, None) => {
-            let points: Vec<Vec<[f64; 3]>> =
-                probes.iter().map(|&t| read(t)).collect::<Result<_, _>>()?;
+    let (smoothing, noise_std, mut probe_fits) = match opts.fit.smoothing {
+        Some(l) => (l, f64::NAN, Vec::new()),
+        None => {
+            let points: Vec<Vec<[f64; 3]>> = probes
+                .iter()
+                .map(|&t| read(&probing, t))
+                .collect::<Result<_, _>>()?;
             let mut streams: Vec<InMemory> = points
                 .iter()
                 .map(|p| InMemory {
@@ -402,13 +400,13 @@ fn fit_with_margin(
                 .collect();
             let mut prepared = Vec::with_capacity(probes.len());
             for ((&t, stream), p) in probes.iter().zip(streams.iter_mut()).zip(&points) {
-                let (tile_opts, plan) = tile_plan(t, p.len(), None);
+                let (tile_opts, plan) = tile_plan(&probing, t, p.len(), None);
                 prepared.push(Prepared::new(stream, &tile_opts, &plan, &tuning)?);
             }
             // Each probe counts the points of its own cells only: there its
             // surface is the whole map's (at its margins' free edges it is
             // not, and it would fit the noise there).
-            let own: Vec<[[usize; 4]; 2]> = probes.iter().map(|&t| tiling.own(t)).collect();
+            let own: Vec<[[usize; 4]; 2]> = probes.iter().map(|&t| probing.own(t)).collect();
             let (mut c0, mut rss0, mut dof, mut used) = (Vec::new(), 0.0, 0usize, 0usize);
             for (p, [cells, coefs]) in prepared.iter_mut().zip(&own) {
                 let (c, _) = p.solve(crate::spline::LAMBDA_MIN)?;
@@ -440,17 +438,15 @@ fn fit_with_margin(
         }
     };
     let probe_s = lap();
-    // A λ the margin is too narrow for (an automatic margin) is chosen
-    // again, with its points bucketed for the margin it needs.
-    let needed = margin_for(smoothing).min(opts.tile).min(MAX_AUTO_MARGIN);
-    if opts.margin.is_none() && needed > margin {
-        return Ok(Attempt::NeedsMargin {
-            margin: needed,
-            smoothing,
-            noise_std,
-            seconds: [bucket_s, probe_s],
-        });
-    }
+    // An automatic margin widens to what the chosen λ needs (the probes
+    // count their own cells only, so their λ does not depend on it); the
+    // probe tiles are then fitted again with it, as the others.
+    let margin_wanted = margin_for(smoothing);
+    let margin = match opts.margin {
+        Some(m) => m.min(opts.tile),
+        None => probe_margin.max(margin_wanted.min(bucket_margin(opts))),
+    };
+    let tiling = tiling_with(margin);
     let whole = Mutex::new(Whole {
         coef: vec![0.0; grid.coefficients()],
         support: vec![0; cells],
@@ -486,15 +482,18 @@ fn fit_with_margin(
     };
     let next = AtomicUsize::new(0);
     let factorizations = AtomicUsize::new(0);
+    let refinements = AtomicUsize::new(0);
     let empty = AtomicUsize::new(0);
     for (t, f) in &probe_fits {
-        keep(*t, Some(f));
         factorizations.fetch_add(f.report.factorizations, Ordering::Relaxed);
+        refinements.fetch_add(f.report.refinements, Ordering::Relaxed);
+        if margin == probe_margin {
+            keep(*t, Some(f));
+        }
     }
-    let threads = opts
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .clamp(1, 64);
+    if margin != probe_margin {
+        probe_fits.clear();
+    }
     let first_error: Mutex<Option<FitError>> = Mutex::new(None);
     std::thread::scope(|s| {
         for _ in 0..threads {
@@ -507,11 +506,12 @@ fn fit_with_margin(
                     if probe_fits.iter().any(|(p, _)| *p == t) {
                         continue;
                     }
-                    match tile_fit(t, smoothing) {
+                    match tile_fit(&tiling, t, smoothing) {
                         Ok(f) => {
                             if let Some(f) = &f {
                                 factorizations
                                     .fetch_add(f.report.factorizations, Ordering::Relaxed);
+                                refinements.fetch_add(f.report.refinements, Ordering::Relaxed);
                             } else {
                                 empty.fetch_add(1, Ordering::Relaxed);
                             }
@@ -581,13 +581,14 @@ fn fit_with_margin(
         residual_rms: (total_ss / used.max(1) as f64).sqrt(),
         cells_with_data: whole.support.iter().filter(|&&n| n > 0).count(),
         factorizations: factorizations.into_inner(),
+        refinements: refinements.into_inner(),
         passes: 2 + usize::from(opts.fit.extent.is_some()),
         bucketed: buckets.written,
         margin,
-        margin_wanted: 0,
+        margin_wanted,
         seconds: [0.0, bucket_s, probe_s, tiles_s, write_s],
     };
-    Ok(Attempt::Done(Box::new((header, report))))
+    Ok((header, report))
 }
 
 #[cfg(test)]
