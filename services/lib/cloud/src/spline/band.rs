@@ -23,6 +23,11 @@ impl Stencil {
         }
     }
 
+    /// The row stride of the coefficient grid.
+    pub(super) fn stride(&self) -> usize {
+        self.stride
+    }
+
     /// The slot of j relative to i (j ≥ i, within 3 in x and y).
     #[inline]
     pub(super) fn slot(&self, i: usize, j: usize) -> usize {

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use super::band::{Factor, SLOTS, Stencil, refine};
 use super::{
     FitError, FitOptions, FitReport, LAMBDA_MAX, LAMBDA_MIN, LAMBDA_PILOT, MAX_DEFAULT_CELLS,
-    NOISELESS_STD, SplineMap, basis,
+    NOISELESS_STD, SplineMap,
 };
 use crate::survey::{InMemory, PointStream};
 
@@ -28,13 +28,15 @@ impl Grid {
         (self.nx + 3) * (self.ny + 3)
     }
     /// Cell, offsets, and the 16 (index, weight) pairs of a point.
+    #[inline]
     pub(crate) fn weights(&self, x: f64, y: f64) -> (usize, [(usize, f64); 16]) {
         let u = ((x - self.x0) / self.h).clamp(0.0, self.nx as f64);
         let v = ((y - self.y0) / self.h).clamp(0.0, self.ny as f64);
-        let i = (u.floor() as usize).min(self.nx - 1);
-        let j = (v.floor() as usize).min(self.ny - 1);
-        let bu = basis(u - i as f64)[0];
-        let bv = basis(v - j as f64)[0];
+        // u, v ≥ 0: truncation is the floor.
+        let i = (u as usize).min(self.nx - 1);
+        let j = (v as usize).min(self.ny - 1);
+        let bu = basis_values(u - i as f64);
+        let bv = basis_values(v - j as f64);
         let mut out = [(0, 0.0); 16];
         for jy in 0..4 {
             for ix in 0..4 {
@@ -43,6 +45,20 @@ impl Grid {
         }
         (j * self.nx + i, out)
     }
+}
+
+/// The four cubic B-spline values at t ∈ [0, 1] (the first row of
+/// [`basis`], without its derivatives).
+#[inline]
+fn basis_values(t: f64) -> [f64; 4] {
+    let (t2, t3) = (t * t, t * t * t);
+    let s = 1.0 - t;
+    [
+        s * s * s / 6.0,
+        (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
+        (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0,
+        t3 / 6.0,
+    ]
 }
 
 /// The second-difference penalty DᵀD (xx, 2·xy, yy) on the coefficients.
@@ -256,6 +272,7 @@ enum Keep {
 }
 
 impl Keep {
+    #[inline]
     fn keeps(&self, z: f64, w: &[(usize, f64); 16]) -> bool {
         match self {
             Keep::All => true,
@@ -350,13 +367,81 @@ fn assemble(
     keep: &Keep,
 ) -> Result<Normal, FitError> {
     let mut nrm = Normal::new(grid);
+    let mut run = CellRun::new();
     pts.each(&mut |p| {
-        let (_, w) = grid.weights(p[0], p[1]);
+        let (cell, w) = grid.weights(p[0], p[1]);
         if keep.keeps(p[2], &w) {
-            nrm.add(slots, p[2], &w);
+            if cell != run.cell {
+                run.flush(&mut nrm, slots);
+                run.cell = cell;
+                run.first = w[0].0;
+            }
+            run.add(p[2], &w);
         }
     })?;
+    run.flush(&mut nrm, slots);
     Ok(nrm)
+}
+
+/// The normal equations' sums over a run of points in one cell, added to
+/// the stencil once per run: a point's 136 products added into the
+/// stencil one point after another, each waiting on the stores of the one
+/// before, took most of a fit's time; here they are a dense 16 × 16 sum
+/// the compiler vectorizes, in registers and L1.
+struct CellRun {
+    cell: usize,
+    /// The cell's first coefficient (its 16 are fixed offsets from it).
+    first: usize,
+    n: usize,
+    zz: f64,
+    b: [f64; 16],
+    g: [[f64; 16]; 16],
+}
+
+impl CellRun {
+    fn new() -> Self {
+        Self {
+            cell: usize::MAX,
+            first: 0,
+            n: 0,
+            zz: 0.0,
+            b: [0.0; 16],
+            g: [[0.0; 16]; 16],
+        }
+    }
+
+    #[inline]
+    fn add(&mut self, z: f64, w: &[(usize, f64); 16]) {
+        let wv: [f64; 16] = std::array::from_fn(|a| w[a].1);
+        self.n += 1;
+        self.zz += z * z;
+        for (a, &wa) in wv.iter().enumerate() {
+            self.b[a] += wa * z;
+            for (g, &wb) in self.g[a].iter_mut().zip(&wv) {
+                *g += wa * wb;
+            }
+        }
+    }
+
+    /// Adds the run's sums to `nrm` and starts afresh.
+    fn flush(&mut self, nrm: &mut Normal, slots: &PatchSlots) {
+        if self.n == 0 {
+            return;
+        }
+        let stride = nrm.g.stride();
+        let index = |a: usize| self.first + (a / 4) * stride + a % 4;
+        nrm.n += self.n;
+        nrm.zz += self.zz;
+        for a in 0..16 {
+            let ia = index(a);
+            nrm.b[ia] += self.b[a];
+            let row = &mut nrm.g.v[ia * SLOTS..(ia + 1) * SLOTS];
+            for b in a..16 {
+                row[usize::from(slots.0[a][b])] += self.g[a][b];
+            }
+        }
+        *self = Self::new();
+    }
 }
 
 /// The largest λ whose fits leave their summed RSS(λ) ≤ `target` (the

@@ -348,14 +348,22 @@ fn fit_planned_tiles(
     let read = |tiling: &Tiling, t: usize| {
         let (_, plan) = tile_plan(tiling, t, 0, None);
         let [x0, x1, y0, y1] = plan.extent;
-        let mut points = buckets.read(t).map_err(|e| {
+        // In cell order: a fit's sums are then made a cell at a time, and
+        // its passes read the coefficients in order.
+        let g = plan.grid;
+        let cell = |p: &[f64; 3]| {
+            (p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1).then(|| {
+                let i = (((p[0] - ox - g.x0) / g.h).max(0.0) as usize).min(g.nx - 1);
+                let j = (((p[1] - oy - g.y0) / g.h).max(0.0) as usize).min(g.ny - 1);
+                j * g.nx + i
+            })
+        };
+        buckets.read_by_cell(t, g.nx * g.ny, cell).map_err(|e| {
             FitError::Setting(format!(
                 "reading the point buckets in {}: {e}",
                 scratch.display()
             ))
-        })?;
-        points.retain(|p| p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1);
-        Ok::<_, FitError>(points)
+        })
     };
     let tile_fit =
         |tiling: &Tiling, t: usize, smoothing: f64| -> Result<Option<TileFit>, FitError> {

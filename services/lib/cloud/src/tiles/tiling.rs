@@ -150,19 +150,46 @@ impl Buckets {
         self.chunks[t].iter().map(|c| c.1).sum()
     }
 
-    /// Tile t's points.
-    pub(super) fn read(&self, t: usize) -> std::io::Result<Vec<[f64; 3]>> {
+    /// Calls `f` with each of tile t's points, in the order written.
+    fn each(&self, t: usize, f: &mut dyn FnMut([f64; 3])) -> std::io::Result<()> {
         use std::os::unix::fs::FileExt;
-        let mut out = Vec::with_capacity(self.len(t));
         let mut buf = Vec::new();
         for &(at, n) in &self.chunks[t] {
             buf.resize(n * 24, 0);
             self.file.read_exact_at(&mut buf, at)?;
-            out.extend(buf.chunks_exact(24).map(|c| {
-                let f = |k: usize| f64::from_le_bytes(c[8 * k..8 * k + 8].try_into().expect("8"));
-                [f(0), f(1), f(2)]
-            }));
+            for c in buf.chunks_exact(24) {
+                let v = |k: usize| f64::from_le_bytes(c[8 * k..8 * k + 8].try_into().expect("8"));
+                f([v(0), v(1), v(2)]);
+            }
         }
+        Ok(())
+    }
+
+    /// Tile t's points for which `cell` is `Some` (of `cells`), in the
+    /// order of their cells: a counting sort over two reads of the bucket
+    /// (from the page cache), so that only the sorted points are held.
+    pub(super) fn read_by_cell(
+        &self,
+        t: usize,
+        cells: usize,
+        cell: impl Fn(&[f64; 3]) -> Option<usize>,
+    ) -> std::io::Result<Vec<[f64; 3]>> {
+        let mut start = vec![0usize; cells + 1];
+        self.each(t, &mut |p| {
+            if let Some(c) = cell(&p) {
+                start[c + 1] += 1;
+            }
+        })?;
+        for c in 0..cells {
+            start[c + 1] += start[c];
+        }
+        let mut out = vec![[0.0; 3]; start[cells]];
+        self.each(t, &mut |p| {
+            if let Some(c) = cell(&p) {
+                out[start[c]] = p;
+                start[c] += 1;
+            }
+        })?;
         Ok(out)
     }
 }
