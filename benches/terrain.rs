@@ -23,7 +23,10 @@
 //!    map's, and in the set against the analytic terrain and the small map
 //!    (section 3's runs, the same run).
 //!
-//! `ROLLO_BENCH_TERRAIN_MAX_POINTS` caps the fit sizes (default 1e7);
+//! `ROLLO_BENCH_TERRAIN_MAX_POINTS` caps the fit sizes (default 1e7; 1e8
+//! adds the survey-scale fit: 10⁸ points over 1 km², written to and
+//! streamed from a 0.57 GB LAZ file, tiled at 1 m knots, its buckets 7 GB
+//! of scratch beside it);
 //! `ROLLO_BENCH_TERRAIN_SITE_CELLS` the site's cells a side (default
 //! 10 000); results go to `target/rollo-bench/terrain.json`.
 
@@ -276,6 +279,58 @@ fn main() {
                 "whole_fit_s": fit_s, "smoothing": lambda_t, "whole_smoothing": lambda_w, "grid": grid_t,
             }));
         }
+    }
+    // Survey scale: 10⁸ points over 1 km × 1 km (100 a m², 2 mm noise),
+    // streamed from a LAZ file, fitted tiled at 1 m knots (10⁶ cells); the
+    // fit's own first pass over the file (extent and count) is the read.
+    if max >= 1e8 {
+        let c = dir.path().join("c1e8.laz");
+        let m = dir.path().join("c1e8.rtiles");
+        run(&[
+            "terrain",
+            "sample",
+            "--scenario",
+            "paper-angular-velocity",
+            "--spacing",
+            "0.1",
+            "--extent=-500,500,-500,500",
+            "--noise",
+            "0.002",
+            "--format",
+            "laz",
+            "--out",
+            c.to_str().unwrap(),
+        ]);
+        let t0 = Instant::now();
+        let text = run(&[
+            "terrain",
+            "fit",
+            c.to_str().unwrap(),
+            "--out",
+            m.to_str().unwrap(),
+            "--knot-spacing",
+            "1",
+        ]);
+        let wall = t0.elapsed().as_secs_f64();
+        let points = number_after(&text, "rollo terrain fit: ");
+        let read = number_after(&text, "first pass ");
+        let fit_s = number_after(&text, "  fit ");
+        let rss = number_after(&text, "peak RSS ");
+        let grid = text
+            .lines()
+            .find(|l| l.contains("grid"))
+            .unwrap_or_default()
+            .trim()
+            .to_string();
+        println!(
+            "  {points:>10.0} points  laz, tiled: read {read:6.2} s, fit {fit_s:7.2} s ({:.1}× the read), peak RSS {rss:7.1} MiB, wall {wall:.1} s; {grid}",
+            fit_s / read.max(1e-3)
+        );
+        fits.push(serde_json::json!({
+            "points": points, "format": "laz, tiled", "read_s": read, "fit_s": fit_s,
+            "peak_rss_mib": rss, "grid": grid,
+        }));
+        std::fs::remove_file(&c).ok();
     }
     report.insert("fit".into(), serde_json::Value::Array(fits));
 

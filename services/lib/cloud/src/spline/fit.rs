@@ -50,7 +50,7 @@ impl Grid {
 /// The four cubic B-spline values at t ∈ [0, 1] (the first row of
 /// [`basis`], without its derivatives).
 #[inline]
-fn basis_values(t: f64) -> [f64; 4] {
+pub(crate) fn basis_values(t: f64) -> [f64; 4] {
     let (t2, t3) = (t * t, t * t * t);
     let s = 1.0 - t;
     [
@@ -263,6 +263,16 @@ impl PatchSlots {
         }
         Self(s)
     }
+}
+
+/// Most points whose pilot residuals a fit keeps (9 bytes each).
+const RESIDUAL_CACHE_POINTS: usize = 4_000_000;
+
+/// Each point's residual against the round's pilot (m) and whether the
+/// round before kept it, in the order of the passes.
+struct PointCache {
+    residual: Vec<f64>,
+    kept: Vec<bool>,
 }
 
 /// Which points a round keeps: all, or those within `limit` of a pilot.
@@ -703,13 +713,35 @@ impl<'a> Prepared<'a> {
         // from a histogram (one pass), then the next round's normal
         // equations and the points whose keeping changed (another pass).
         let pilot_lambda = tuning.pilot.or(opts.smoothing).unwrap_or(LAMBDA_PILOT);
+        // A fit of a few million points (a tile) keeps each point's
+        // residual against the pilot and whether it is kept, so the pass
+        // that finds the changes evaluates the basis only at the points
+        // that change (the same expressions as `Keep::keeps`, so the same
+        // decisions).
+        let mut cache = (plan.inside <= RESIDUAL_CACHE_POINTS).then(|| PointCache {
+            residual: Vec::with_capacity(plan.inside),
+            kept: vec![true; plan.inside],
+        });
         for _ in 0..4 {
             let pilot = solver.solve(&nrm, pilot_lambda)?;
             let mut hist = AbsHistogram::new();
+            if let Some(c) = &mut cache {
+                c.residual.clear();
+            }
+            let mut k = 0usize;
             pts.each(&mut |p| {
                 let (_, w) = grid.weights(p[0], p[1]);
-                if keep.keeps(p[2], &w) {
-                    hist.add(p[2] - value(&pilot, &w));
+                let r = p[2] - value(&pilot, &w);
+                let kept = match &mut cache {
+                    Some(c) if k < c.kept.len() => {
+                        c.residual.push(r);
+                        c.kept[k]
+                    }
+                    _ => keep.keeps(p[2], &w),
+                };
+                k += 1;
+                if kept {
+                    hist.add(r);
                 }
             })?;
             let limit = (5.0 * 1.4826 * hist.median()).max(0.005);
@@ -718,12 +750,28 @@ impl<'a> Prepared<'a> {
             // dropped, plus those taken back (a few, against every point's
             // 136 products for a new sum).
             let mut changed = 0usize;
+            let mut k = 0usize;
             pts.each(&mut |p| {
-                let (_, w) = grid.weights(p[0], p[1]);
-                let k = next.keeps(p[2], &w);
-                if k != keep.keeps(p[2], &w) {
+                let (now, before, w) = match &mut cache {
+                    Some(c) if k < c.residual.len() && k < c.kept.len() => {
+                        let now = c.residual[k].abs() <= limit;
+                        let before = c.kept[k];
+                        c.kept[k] = now;
+                        if now == before {
+                            k += 1;
+                            return;
+                        }
+                        (now, before, grid.weights(p[0], p[1]).1)
+                    }
+                    _ => {
+                        let (_, w) = grid.weights(p[0], p[1]);
+                        (next.keeps(p[2], &w), keep.keeps(p[2], &w), w)
+                    }
+                };
+                k += 1;
+                if now != before {
                     changed += 1;
-                    if k {
+                    if now {
                         nrm.add(&slots, p[2], &w);
                     } else {
                         nrm.remove(&slots, p[2], &w);

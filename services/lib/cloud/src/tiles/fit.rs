@@ -34,8 +34,10 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use super::tiling::{Buckets, Tiling};
 use super::{DEFAULT_TILE, MAX_TILE, TiledHeader, write};
-use crate::spline::fit::{Grid, Plan, Prepared, Tuning, discrepancy, fit_planned, plan};
-use crate::spline::{FitError, FitOptions, basis};
+use crate::spline::fit::{
+    Grid, Plan, Prepared, Tuning, basis_values, discrepancy, fit_planned, plan,
+};
+use crate::spline::{FitError, FitOptions};
 use crate::survey::{InMemory, PointStream};
 
 /// Settings of a tiled fit.
@@ -278,7 +280,7 @@ fn fit_planned_tiles(
             let i = (u.floor() as usize).min(grid.nx - 1);
             let j = (v.floor() as usize).min(grid.ny - 1);
             let sq = |w: [f64; 4]| w.iter().map(|a| a * a).sum::<f64>();
-            diag += sq(basis(u - i as f64)[0]) * sq(basis(v - j as f64)[0]);
+            diag += sq(basis_values(u - i as f64)) * sq(basis_values(v - j as f64));
             for tj in bucketing.along(j, bucketing.tiles[1]) {
                 for ti in bucketing.along(i, bucketing.tiles[0]) {
                     if let Err(e) = buckets.push(tj * bucketing.tiles[0] + ti, *p) {

@@ -93,6 +93,8 @@ pub(super) struct Buckets {
     chunks: Vec<Vec<(u64, usize)>>,
     at: u64,
     chunk: usize,
+    /// The bytes of the chunk being written.
+    bytes: Vec<u8>,
     pub written: usize,
 }
 
@@ -108,6 +110,7 @@ impl Buckets {
             chunks: vec![Vec::new(); tiles],
             at: 0,
             chunk,
+            bytes: Vec::with_capacity(chunk * 24),
             written: 0,
         })
     }
@@ -130,10 +133,13 @@ impl Buckets {
         if b.is_empty() {
             return Ok(());
         }
-        let bytes: Vec<u8> = b.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
-        self.file.write_all(&bytes)?;
+        self.bytes.clear();
+        for v in b.iter().flatten() {
+            self.bytes.extend_from_slice(&v.to_le_bytes());
+        }
+        self.file.write_all(&self.bytes)?;
         self.chunks[t].push((self.at, b.len()));
-        self.at += bytes.len() as u64;
+        self.at += self.bytes.len() as u64;
         b.clear();
         Ok(())
     }
