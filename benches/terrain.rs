@@ -130,6 +130,37 @@ fn crater_site(crater: &AnalyticTerrain, path: &Path, n: usize, h: f64) -> Tiled
     header
 }
 
+/// What one `rollo terrain fit` printed: points, the read and fit times
+/// (s), peak RSS (MiB), the wall time around it (s) and its grid line.
+struct FitRun {
+    points: f64,
+    read: f64,
+    fit_s: f64,
+    rss: f64,
+    wall: f64,
+    grid: String,
+}
+
+/// Runs a fit, the read and fit times after `read_key` and `fit_key`.
+fn timed_fit(args: &[&str], read_key: &str, fit_key: &str) -> FitRun {
+    let t0 = Instant::now();
+    let text = run(args);
+    let wall = t0.elapsed().as_secs_f64();
+    FitRun {
+        points: number_after(&text, "rollo terrain fit: "),
+        read: number_after(&text, read_key),
+        fit_s: number_after(&text, fit_key),
+        rss: number_after(&text, "peak RSS "),
+        wall,
+        grid: text
+            .lines()
+            .find(|l| l.contains("grid"))
+            .unwrap_or_default()
+            .trim()
+            .to_string(),
+    }
+}
+
 fn run(args: &[&str]) -> String {
     let o = Command::new(ROLLO).args(args).output().expect("run rollo");
     assert!(
@@ -221,25 +252,24 @@ fn main() {
             "--out",
             c.to_str().unwrap(),
         ]);
-        let t0 = Instant::now();
-        let text = run(&[
-            "terrain",
-            "fit",
-            c.to_str().unwrap(),
-            "--out",
-            m.to_str().unwrap(),
-        ]);
-        let wall = t0.elapsed().as_secs_f64();
-        let points = number_after(&text, "rollo terrain fit: ");
-        let read = number_after(&text, "read ");
-        let fit_s = number_after(&text, ", fit ");
-        let rss = number_after(&text, "peak RSS ");
-        let cells = text
-            .lines()
-            .find(|l| l.contains("grid"))
-            .unwrap_or_default()
-            .trim()
-            .to_string();
+        let FitRun {
+            points,
+            read,
+            fit_s,
+            rss,
+            wall,
+            grid: cells,
+        } = timed_fit(
+            &[
+                "terrain",
+                "fit",
+                c.to_str().unwrap(),
+                "--out",
+                m.to_str().unwrap(),
+            ],
+            "read ",
+            ", fit ",
+        );
         println!(
             "  {points:>10.0} points {ext:>4}: read {read:6.2} s, fit {fit_s:7.2} s ({:.0}× the read), peak RSS {rss:7.1} MiB, wall {wall:.1} s; {cells}",
             fit_s / read.max(1e-3)
@@ -301,27 +331,26 @@ fn main() {
             "--out",
             c.to_str().unwrap(),
         ]);
-        let t0 = Instant::now();
-        let text = run(&[
-            "terrain",
-            "fit",
-            c.to_str().unwrap(),
-            "--out",
-            m.to_str().unwrap(),
-            "--knot-spacing",
-            "1",
-        ]);
-        let wall = t0.elapsed().as_secs_f64();
-        let points = number_after(&text, "rollo terrain fit: ");
-        let read = number_after(&text, "first pass ");
-        let fit_s = number_after(&text, "  fit ");
-        let rss = number_after(&text, "peak RSS ");
-        let grid = text
-            .lines()
-            .find(|l| l.contains("grid"))
-            .unwrap_or_default()
-            .trim()
-            .to_string();
+        let FitRun {
+            points,
+            read,
+            fit_s,
+            rss,
+            wall,
+            grid,
+        } = timed_fit(
+            &[
+                "terrain",
+                "fit",
+                c.to_str().unwrap(),
+                "--out",
+                m.to_str().unwrap(),
+                "--knot-spacing",
+                "1",
+            ],
+            "first pass ",
+            "  fit ",
+        );
         println!(
             "  {points:>10.0} points  laz, tiled: read {read:6.2} s, fit {fit_s:7.2} s ({:.1}× the read), peak RSS {rss:7.1} MiB, wall {wall:.1} s; {grid}",
             fit_s / read.max(1e-3)

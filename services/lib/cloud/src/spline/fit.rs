@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use super::band::{Factor, SLOTS, Stencil, refine};
 use super::{
     FitError, FitOptions, FitReport, LAMBDA_MAX, LAMBDA_MIN, LAMBDA_PILOT, MAX_DEFAULT_CELLS,
-    NOISELESS_STD, SplineMap,
+    NOISELESS_STD, SplineMap, basis_values,
 };
 use crate::survey::{InMemory, PointStream};
 
@@ -45,20 +45,6 @@ impl Grid {
         }
         (j * self.nx + i, out)
     }
-}
-
-/// The four cubic B-spline values at t ∈ [0, 1] (the first row of
-/// [`basis`], without its derivatives).
-#[inline]
-pub(crate) fn basis_values(t: f64) -> [f64; 4] {
-    let (t2, t3) = (t * t, t * t * t);
-    let s = 1.0 - t;
-    [
-        s * s * s / 6.0,
-        (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
-        (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0,
-        t3 / 6.0,
-    ]
 }
 
 /// The second-difference penalty DᵀD (xx, 2·xy, yy) on the coefficients.

@@ -177,17 +177,26 @@ pub enum FitError {
     Read(#[from] ReadError),
 }
 
-/// The uniform cubic B-spline basis and its derivatives at t ∈ [0, 1].
-pub(crate) fn basis(t: f64) -> [[f64; 4]; 4] {
+/// The four cubic B-spline values at t ∈ [0, 1] (the first row of
+/// [`basis`], without its derivatives).
+#[inline]
+pub(crate) fn basis_values(t: f64) -> [f64; 4] {
     let (t2, t3) = (t * t, t * t * t);
     let s = 1.0 - t;
     [
-        [
-            s * s * s / 6.0,
-            (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
-            (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0,
-            t3 / 6.0,
-        ],
+        s * s * s / 6.0,
+        (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0,
+        (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0,
+        t3 / 6.0,
+    ]
+}
+
+/// The uniform cubic B-spline basis and its derivatives at t ∈ [0, 1].
+pub(crate) fn basis(t: f64) -> [[f64; 4]; 4] {
+    let t2 = t * t;
+    let s = 1.0 - t;
+    [
+        basis_values(t),
         [
             -s * s / 2.0,
             (3.0 * t2 - 4.0 * t) / 2.0,

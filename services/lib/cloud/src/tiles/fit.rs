@@ -34,10 +34,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use super::tiling::{Buckets, Tiling};
 use super::{DEFAULT_TILE, MAX_TILE, TiledHeader, write};
-use crate::spline::fit::{
-    Grid, Plan, Prepared, Tuning, basis_values, discrepancy, fit_planned, plan,
-};
-use crate::spline::{FitError, FitOptions};
+use crate::spline::fit::{Grid, Plan, Prepared, Tuning, discrepancy, fit_planned, plan};
+use crate::spline::{FitError, FitOptions, basis_values};
 use crate::survey::{InMemory, PointStream};
 
 /// Settings of a tiled fit.
