@@ -71,14 +71,29 @@ fn rust_estimator(run: &Path) -> Child {
         .unwrap()
 }
 
-fn finish(set: Child) -> String {
+fn finish(set: Child, out: &Path) -> String {
     let o = set.wait_with_output().unwrap();
     let text = format!(
         "{}\n{}",
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
-    assert!(o.status.success(), "rollo up failed:\n{text}");
+    if !o.status.success() {
+        // The services' logs go with the tempdir: show them here.
+        let mut logs = String::new();
+        for e in std::fs::read_dir(out).into_iter().flatten().flatten() {
+            if e.path().extension().is_some_and(|x| x == "log") {
+                let body = std::fs::read_to_string(e.path()).unwrap_or_default();
+                let tail: Vec<&str> = body.lines().rev().take(20).collect();
+                logs += &format!("--- {}:\n", e.path().display());
+                for l in tail.into_iter().rev() {
+                    logs += l;
+                    logs += "\n";
+                }
+            }
+        }
+        panic!("rollo up failed:\n{text}\n{logs}");
+    }
     text
 }
 
@@ -119,10 +134,10 @@ fn a_python_estimator_takes_the_estimators_place() {
         .arg(out.join("run.toml"))
         .args(["--id", "2"])
         .stdout(Stdio::piped())
-        .stderr(Stdio::null())
+        .stderr(std::fs::File::create(out.join("python-estimator.log")).unwrap())
         .spawn()
         .unwrap();
-    finish(set);
+    finish(set, &out);
     stop(py);
     let c = counters(&out);
     assert_eq!(c["active_estimator_id"], 2);
@@ -161,7 +176,7 @@ fn hot_swap_of_the_estimator_while_the_set_runs() {
     first.wait().unwrap();
     std::thread::sleep(Duration::from_millis(500));
     let second = rust_estimator(&run_file_with_id(&out.join("run.toml"), 7, dir.path()));
-    finish(set);
+    finish(set, &out);
     stop(second);
     let c = counters(&out);
     assert_eq!(c["estimator_switches"], 1, "{c}");
@@ -196,7 +211,7 @@ fn two_estimators_at_once_are_reported_not_mixed() {
     let a = rust_estimator(&out.join("run.toml"));
     std::thread::sleep(Duration::from_millis(300));
     let b = rust_estimator(&run_file_with_id(&out.join("run.toml"), 3, dir.path()));
-    finish(set);
+    finish(set, &out);
     stop(a);
     stop(b);
     let c = counters(&out);
