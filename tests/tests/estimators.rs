@@ -117,7 +117,10 @@ fn counters(out: &Path) -> serde_json::Value {
 /// listened to estimator 2 only and the sphere tracks the circle.
 #[test]
 fn a_python_estimator_takes_the_estimators_place() {
-    let _cores = CORES.read().unwrap_or_else(|e| e.into_inner());
+    // Alone: with the other sets of this file running beside it on 2 cores,
+    // the Python estimator in the lockstep chain stalled (no estimate for
+    // 10 s, in a warm tree every time; alone it takes 1.2 s).
+    let _cores = CORES.write().unwrap_or_else(|e| e.into_inner());
     let Some(python) = common::python::with_packages(&[("iceoryx2==0.10.0", "iceoryx2")]) else {
         return;
     };
@@ -125,7 +128,9 @@ fn a_python_estimator_takes_the_estimators_place() {
     let out = dir.path().join("py");
     let p = prefix("py");
     let set = start_set(&["--lockstep", "--duration", "3", "--prefix", &p], &out);
-    wait_for(&out.join("run.toml"));
+    // Once the set has started (its services made, with the set's limits:
+    // one the estimator made first, with its own, the plant could not open).
+    wait_for(&out.join("started"));
     let script =
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../estimators/python/rollo_estimator.py");
     let py = python
