@@ -46,6 +46,7 @@
 mod band;
 pub(crate) mod file;
 pub(crate) mod fit;
+mod normal;
 
 pub use file::{MAX_CRS_BYTES, MapFileError};
 pub use fit::{fit, fit_stream};
