@@ -227,6 +227,67 @@ impl std::fmt::Debug for LasStream {
     }
 }
 
+/// A LAZ file's chunk table is no longer than the file can hold: one
+/// chunk holds at least one point, whose record starts it uncompressed.
+/// (The decoder reserves memory for the count the file gives, before
+/// reading a chunk: a corrupt count of 10⁹ asked for 16 GB, which no
+/// error path survives.) Leaves `r` at the start; a plain LAS passes.
+fn laz_chunks_fit<R: Read + Seek>(path: &Path, r: &mut R) -> Result<(), ReadError> {
+    use std::io::SeekFrom;
+    let io = |cause: std::io::Error| match cause.kind() {
+        std::io::ErrorKind::UnexpectedEof => {
+            invalid(path, format!("the file ends early (truncated?): {cause}"))
+        }
+        _ => ReadError::Io {
+            path: path.to_path_buf(),
+            cause,
+        },
+    };
+    let len = r.seek(SeekFrom::End(0)).map_err(io)?;
+    r.seek(SeekFrom::Start(0)).map_err(io)?;
+    let h = las::raw::Header::read_from(&mut *r).map_err(|e| las_err(path, e))?;
+    let compressed = h.point_data_record_format & 0x80 != 0;
+    let mut word = [0u8; 8];
+    let mut at = |r: &mut R, pos: SeekFrom, n: usize| -> Result<u64, ReadError> {
+        r.seek(pos).map_err(io)?;
+        r.read_exact(&mut word[..n]).map_err(io)?;
+        let mut v = [0u8; 8];
+        v[..n].copy_from_slice(&word[..n]);
+        Ok(u64::from_le_bytes(v))
+    };
+    let start = u64::from(h.offset_to_point_data);
+    let within = compressed && start + 8 <= len;
+    if within {
+        // Where the table is: after the offset to it at the start of the
+        // points, or (a writer that could not go back) in the last 8 bytes.
+        let mut table = at(r, SeekFrom::Start(start), 8)? as i64;
+        if table <= start as i64 {
+            table = at(r, SeekFrom::End(-8), 8)? as i64;
+        }
+        if table > start as i64 && (table as u64).saturating_add(8) <= len {
+            let chunks = at(r, SeekFrom::Start(table as u64 + 4), 4)?;
+            let points = h
+                .large_file
+                .map_or(u64::from(h.number_of_point_records), |l| {
+                    l.number_of_point_records
+                        .max(u64::from(h.number_of_point_records))
+                });
+            let record = u64::from(h.point_data_record_length).max(1);
+            if chunks > points.max(1) || chunks.saturating_mul(record) > len {
+                return Err(invalid(
+                    path,
+                    format!(
+                        "the LAZ chunk table lists {chunks} chunks: more than {points} points \
+                         in {len} bytes can fill (corrupt?)"
+                    ),
+                ));
+            }
+        }
+    }
+    r.seek(SeekFrom::Start(0)).map_err(io)?;
+    Ok(())
+}
+
 fn las_err(path: &Path, e: las::Error) -> ReadError {
     match e {
         las::Error::Io(cause) if cause.kind() == std::io::ErrorKind::UnexpectedEof => {
@@ -264,11 +325,14 @@ impl LasStream {
                     path: path.clone(),
                     cause,
                 })?;
-                las::Reader::new(std::io::BufReader::with_capacity(1 << 20, f))
-                    .map_err(|e| las_err(path, e))
+                let mut r = std::io::BufReader::with_capacity(1 << 20, f);
+                laz_chunks_fit(path, &mut r)?;
+                las::Reader::new(r).map_err(|e| las_err(path, e))
             }
             LasSource::Bytes(b) => {
-                las::Reader::new(std::io::Cursor::new(b.clone())).map_err(|e| las_err(path, e))
+                let mut r = std::io::Cursor::new(b.clone());
+                laz_chunks_fit(path, &mut r)?;
+                las::Reader::new(r).map_err(|e| las_err(path, e))
             }
         })
     }

@@ -189,3 +189,35 @@ fn damaged_survey_files_name_the_file_and_never_panic() {
             .contains("photo.tif")
     );
 }
+
+#[test]
+fn a_laz_chunk_table_longer_than_its_file_is_refused_before_it_is_read() {
+    // The decoder reserves 16 bytes a chunk for the count the file gives
+    // before reading one: 4·10⁹ asked for 64 GB, and the process aborted
+    // (found by the `survey` fuzz target; no unwinding catches it).
+    let name = "las14-classified.laz";
+    let mut bad = std::fs::read(data(name)).unwrap();
+    let u32_at = |b: &[u8], k: usize| u32::from_le_bytes(b[k..k + 4].try_into().unwrap());
+    let points_at = u32_at(&bad, 96) as usize;
+    let table = i64::from_le_bytes(bad[points_at..points_at + 8].try_into().unwrap()) as usize;
+    let chunks = u32_at(&bad, table + 4);
+    assert!((1..100).contains(&chunks), "{chunks} chunks in the fixture");
+    bad[table + 4..table + 8].copy_from_slice(&0xFFFF_FFF0u32.to_le_bytes());
+    let e = survey::parse(Path::new(name), &bad, &SurveyOptions::default()).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.starts_with(name) && msg.contains("4294967280 chunks"),
+        "{msg}"
+    );
+    // On disk too, and the good file still reads.
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("chunks.laz");
+    std::fs::write(&p, &bad).unwrap();
+    assert!(
+        read_cloud(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("chunks.laz")
+    );
+    assert!(read_cloud(&data(name)).is_ok());
+}
