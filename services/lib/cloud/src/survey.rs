@@ -34,6 +34,11 @@ pub const BATCH: usize = 1 << 16;
 /// Points a fill from a LAZ file (its chunks decompressed in parallel).
 pub const LAZ_BATCH: usize = 1 << 19;
 
+/// Most bytes of point records a fill reads at once (64 MiB: a whole
+/// [`LAZ_BATCH`] of records up to 128 bytes, more than any point format's
+/// with a few extra bytes).
+const FILL_BYTES: usize = 64 << 20;
+
 /// How to read a survey.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct SurveyOptions {
@@ -227,11 +232,18 @@ impl std::fmt::Debug for LasStream {
     }
 }
 
-/// A LAZ file's chunk table is no longer than the file can hold: one
-/// chunk holds at least one point, whose record starts it uncompressed.
-/// (The decoder reserves memory for the count the file gives, before
-/// reading a chunk: a corrupt count of 10⁹ asked for 16 GB, which no
-/// error path survives.) Leaves `r` at the start; a plain LAS passes.
+/// Most bytes of points one LAZ chunk may decompress to (256 MiB: 5·10⁶
+/// points of 50 bytes; LASzip writes 50 000 a chunk).
+const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// A LAZ file's chunks are what the file can hold, checked before the
+/// decoder reads them: it reserves memory for the sizes the file gives
+/// before it reads the bytes (a corrupt chunk count asked for 11-64 GB,
+/// a layer size for 4 GB; no error path survives that). The chunk table
+/// (its count first) lies within the file and its chunks between the
+/// points' start and it; a chunk holds at most [`MAX_CHUNK_BYTES`] of
+/// points; and a layered chunk's (LAS 1.4 formats) layers fit in its
+/// bytes. Leaves `r` at the start; a plain LAS passes.
 fn laz_chunks_fit<R: Read + Seek>(path: &Path, r: &mut R) -> Result<(), ReadError> {
     use std::io::SeekFrom;
     let io = |cause: std::io::Error| match cause.kind() {
@@ -243,12 +255,32 @@ fn laz_chunks_fit<R: Read + Seek>(path: &Path, r: &mut R) -> Result<(), ReadErro
             cause,
         },
     };
+    let corrupt = |what: String| invalid(path, format!("{what} (a corrupt LAZ file?)"));
     let len = r.seek(SeekFrom::End(0)).map_err(io)?;
     r.seek(SeekFrom::Start(0)).map_err(io)?;
     let h = las::raw::Header::read_from(&mut *r).map_err(|e| las_err(path, e))?;
-    let compressed = h.point_data_record_format & 0x80 != 0;
+    if h.point_data_record_format & 0x80 == 0 {
+        return r.seek(SeekFrom::Start(0)).map(|_| ()).map_err(io);
+    }
+    // The LASzip VLR: its items (the record's parts) and chunking.
+    r.seek(SeekFrom::Start(u64::from(h.header_size)))
+        .map_err(io)?;
+    let mut vlr = None;
+    for _ in 0..h.number_of_variable_length_records {
+        let v = las::raw::Vlr::read_from(&mut *r, false).map_err(|e| las_err(path, e))?;
+        if v.user_id.starts_with(b"laszip encoded") && v.record_id == 22204 {
+            vlr = Some(v.data);
+            break;
+        }
+    }
+    // No LASzip VLR: the reader says so itself.
+    let Some(vlr) = vlr else {
+        return r.seek(SeekFrom::Start(0)).map(|_| ()).map_err(io);
+    };
+    let vlr = laz::LazVlr::from_buffer(&vlr)
+        .map_err(|e| corrupt(format!("its LASzip description is unreadable: {e}")))?;
     let mut word = [0u8; 8];
-    let mut at = |r: &mut R, pos: SeekFrom, n: usize| -> Result<u64, ReadError> {
+    let mut read = |r: &mut R, pos: SeekFrom, n: usize| -> Result<u64, ReadError> {
         r.seek(pos).map_err(io)?;
         r.read_exact(&mut word[..n]).map_err(io)?;
         let mut v = [0u8; 8];
@@ -256,33 +288,90 @@ fn laz_chunks_fit<R: Read + Seek>(path: &Path, r: &mut R) -> Result<(), ReadErro
         Ok(u64::from_le_bytes(v))
     };
     let start = u64::from(h.offset_to_point_data);
-    let within = compressed && start + 8 <= len;
-    if within {
-        // Where the table is: after the offset to it at the start of the
-        // points, or (a writer that could not go back) in the last 8 bytes.
-        let mut table = at(r, SeekFrom::Start(start), 8)? as i64;
-        if table <= start as i64 {
-            table = at(r, SeekFrom::End(-8), 8)? as i64;
+    if start.saturating_add(8) > len {
+        return r.seek(SeekFrom::Start(0)).map(|_| ()).map_err(io);
+    }
+    // Where the table is: after the offset to it at the start of the
+    // points, or (a writer that could not go back) in the last 8 bytes.
+    let mut table = read(r, SeekFrom::Start(start), 8)? as i64;
+    if table <= start as i64 {
+        table = read(r, SeekFrom::End(-8), 8)? as i64;
+    }
+    if table <= start as i64 || (table as u64).saturating_add(8) > len {
+        // No table: the reader says so itself.
+        return r.seek(SeekFrom::Start(0)).map(|_| ()).map_err(io);
+    }
+    let table = table as u64;
+    let chunks = read(r, SeekFrom::Start(table + 4), 4)?;
+    let points = h
+        .large_file
+        .map_or(u64::from(h.number_of_point_records), |l| {
+            l.number_of_point_records
+                .max(u64::from(h.number_of_point_records))
+        });
+    let record = u64::from(h.point_data_record_length).max(1);
+    if chunks > points.max(1) || chunks.saturating_mul(record) > len {
+        return Err(corrupt(format!(
+            "the LAZ chunk table lists {chunks} chunks: more than {points} points in {len} bytes \
+             can fill"
+        )));
+    }
+    r.seek(SeekFrom::Start(start)).map_err(io)?;
+    let entries = laz::laszip::ChunkTable::read_from(&mut *r, &vlr)
+        .map_err(|e| corrupt(format!("its chunk table is unreadable: {e}")))?;
+    if !vlr.uses_variable_size_chunks()
+        && u64::from(vlr.chunk_size()).saturating_mul(record) > MAX_CHUNK_BYTES
+    {
+        return Err(corrupt(format!(
+            "chunks of {} points of {record} bytes: more than {MAX_CHUNK_BYTES} bytes",
+            vlr.chunk_size()
+        )));
+    }
+    // A layered chunk: the first point raw, a count, then a size a layer.
+    let layered = vlr.items().first().is_some_and(|i| i.version() >= 3);
+    let first_point: u64 = vlr.items().iter().map(|i| u64::from(i.size())).sum();
+    let layers: u64 = vlr
+        .items()
+        .iter()
+        .map(|i| match i.item_type() {
+            laz::LazItemType::Point14 => 9,
+            laz::LazItemType::RGBNIR14 => 2,
+            laz::LazItemType::Byte14(n) => u64::from(n),
+            _ => 1,
+        })
+        .sum();
+    let mut at = start + 8;
+    for (k, e) in entries.as_ref().iter().enumerate() {
+        let end = at.saturating_add(e.byte_count);
+        if end > table {
+            return Err(corrupt(format!(
+                "chunk {k} of {chunks} ends at byte {end}, past the chunk table at {table}"
+            )));
         }
-        if table > start as i64 && (table as u64).saturating_add(8) <= len {
-            let chunks = at(r, SeekFrom::Start(table as u64 + 4), 4)?;
-            let points = h
-                .large_file
-                .map_or(u64::from(h.number_of_point_records), |l| {
-                    l.number_of_point_records
-                        .max(u64::from(h.number_of_point_records))
-                });
-            let record = u64::from(h.point_data_record_length).max(1);
-            if chunks > points.max(1) || chunks.saturating_mul(record) > len {
-                return Err(invalid(
-                    path,
-                    format!(
-                        "the LAZ chunk table lists {chunks} chunks: more than {points} points \
-                         in {len} bytes can fill (corrupt?)"
-                    ),
-                ));
+        if vlr.uses_variable_size_chunks() && e.point_count.saturating_mul(record) > MAX_CHUNK_BYTES
+        {
+            return Err(corrupt(format!(
+                "chunk {k} holds {} points of {record} bytes: more than {MAX_CHUNK_BYTES} bytes",
+                e.point_count
+            )));
+        }
+        let head = first_point + 4 + 4 * layers;
+        if layered && e.byte_count >= head {
+            r.seek(SeekFrom::Start(at + first_point + 4)).map_err(io)?;
+            let mut sizes = 0u64;
+            for _ in 0..layers {
+                let mut b = [0u8; 4];
+                r.read_exact(&mut b).map_err(io)?;
+                sizes += u64::from(u32::from_le_bytes(b));
+            }
+            if sizes > e.byte_count - head {
+                return Err(corrupt(format!(
+                    "chunk {k}'s layers hold {sizes} bytes, its {} bytes fewer",
+                    e.byte_count
+                )));
             }
         }
+        at = end;
     }
     r.seek(SeekFrom::Start(0)).map_err(io)?;
     Ok(())
@@ -395,11 +484,15 @@ impl LasStream {
             let mut read = 0u64;
             // LAZ: enough points a fill for its chunks (50 000 points by
             // default) to be decompressed on every core at once.
+            // At most FILL_BYTES of records a fill (the reader sizes its
+            // buffer for the fill before reading it: a corrupt record length
+            // of 50 000 bytes asked for 3 GB a fill).
             let fill = if r.header().point_format().is_compressed {
                 LAZ_BATCH
             } else {
                 BATCH
-            };
+            }
+            .min((FILL_BYTES / pd.record_len().max(1)).max(1));
             let mut pts = Vec::with_capacity(fill);
             let mut cls = Vec::with_capacity(fill);
             let mut wh = Vec::with_capacity(fill);

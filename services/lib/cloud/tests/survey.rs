@@ -221,3 +221,24 @@ fn a_laz_chunk_table_longer_than_its_file_is_refused_before_it_is_read() {
     );
     assert!(read_cloud(&data(name)).is_ok());
 }
+
+#[test]
+fn a_laz_layer_larger_than_its_chunk_is_refused_before_it_is_read() {
+    // LAS 1.4 LAZ (point format 6, layered): each chunk is its first point
+    // raw, a point count and a size a layer; the decoder reserved the size
+    // given (up to 4 GB a layer) before reading it.
+    let name = "las14-classified.laz";
+    let mut bad = std::fs::read(data(name)).unwrap();
+    assert_eq!(bad[104] & 0x3f, 6, "point format 6");
+    let points_at = u32::from_le_bytes(bad[96..100].try_into().unwrap()) as usize;
+    let record = u16::from_le_bytes(bad[105..107].try_into().unwrap()) as usize;
+    let first_layer = points_at + 8 + record + 4;
+    bad[first_layer..first_layer + 4].copy_from_slice(&0xFFFF_FFF0u32.to_le_bytes());
+    let msg = survey::parse(Path::new(name), &bad, &SurveyOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.starts_with(name) && msg.contains("chunk 0's layers hold"),
+        "{msg}"
+    );
+}
