@@ -75,6 +75,76 @@ pub trait PointStream {
     /// One pass: `f` on every used point, in batches of at most
     /// [`LAZ_BATCH`] ([`BATCH`] but from LAZ).
     fn pass(&mut self, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<PassCounts, ReadError>;
+    /// One pass for the points' count and bounding box (by default with
+    /// [`Self::pass`]; a LAS file whose classes are still to be chosen
+    /// chooses them in the same pass).
+    fn extent(&mut self) -> Result<Extent, ReadError> {
+        let mut e = Extent::new();
+        self.pass(&mut |batch| {
+            e.given += batch.len();
+            for p in batch {
+                e.add(p);
+            }
+        })?;
+        Ok(e)
+    }
+}
+
+/// What a pass saw of the points' extent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Extent {
+    /// Points handed on.
+    pub given: usize,
+    /// Those with finite coordinates.
+    pub finite: usize,
+    /// Their bounding box [x_min, x_max, y_min, y_max] (m, source
+    /// coordinates; infinite when there are none).
+    pub bbox: [f64; 4],
+}
+
+impl Extent {
+    /// No points yet.
+    pub fn new() -> Self {
+        Self {
+            given: 0,
+            finite: 0,
+            bbox: [
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+            ],
+        }
+    }
+
+    /// Counts a point handed on (`given` is the caller's), taking it into
+    /// the box when finite.
+    #[inline]
+    pub fn add(&mut self, p: &[f64; 3]) {
+        if p.iter().all(|v| v.is_finite()) {
+            self.finite += 1;
+            self.bbox[0] = self.bbox[0].min(p[0]);
+            self.bbox[1] = self.bbox[1].max(p[0]);
+            self.bbox[2] = self.bbox[2].min(p[1]);
+            self.bbox[3] = self.bbox[3].max(p[1]);
+        }
+    }
+
+    /// Both extents together.
+    pub fn merge(&mut self, o: &Extent) {
+        self.given += o.given;
+        self.finite += o.finite;
+        self.bbox[0] = self.bbox[0].min(o.bbox[0]);
+        self.bbox[1] = self.bbox[1].max(o.bbox[1]);
+        self.bbox[2] = self.bbox[2].min(o.bbox[2]);
+        self.bbox[3] = self.bbox[3].max(o.bbox[3]);
+    }
+}
+
+impl Default for Extent {
+    fn default() -> Self {
+        Self::new()
+    }
 }
 
 /// Points already in memory.
@@ -219,6 +289,9 @@ pub struct LasStream {
     source: LasSource,
     header: las::Header,
     classes: [bool; 256],
+    /// Whether `classes` is chosen (given, or by a pass: ground when the
+    /// file is classified).
+    chosen: bool,
     crs: Option<String>,
 }
 
@@ -432,33 +505,30 @@ impl LasStream {
             source,
             header: las::Header::default(),
             classes: [true; 256],
+            chosen: false,
             crs: None,
         };
         let r = s.reader()?;
         s.header = r.header().clone();
         s.crs = las_crs(&s.header);
-        match &opts.classes {
-            Some(list) => {
-                s.classes = [false; 256];
-                for &c in list {
-                    s.classes[usize::from(c)] = true;
-                }
+        if let Some(list) = &opts.classes {
+            s.classes = [false; 256];
+            for &c in list {
+                s.classes[usize::from(c)] = true;
             }
-            None => {
-                // Classified when some point has a class past 1.
-                let mut seen = [false; 256];
-                s.raw_pass(&mut |_, classes, _| {
-                    for &c in classes {
-                        seen[usize::from(c)] = true;
-                    }
-                })?;
-                if seen.iter().skip(2).any(|&b| b) {
-                    s.classes = [false; 256];
-                    s.classes[usize::from(GROUND)] = true;
-                }
-            }
+            s.chosen = true;
         }
         Ok(s)
+    }
+
+    /// Chooses the classes when not given: the ground when the file is
+    /// classified (some point has a class past 1), else every class.
+    fn choose(&mut self, seen: &[bool; 256]) {
+        if seen.iter().skip(2).any(|&b| b) {
+            self.classes = [false; 256];
+            self.classes[usize::from(GROUND)] = true;
+        }
+        self.chosen = true;
     }
 
     /// The header's point count.
@@ -466,11 +536,14 @@ impl LasStream {
         self.header.number_of_points()
     }
 
-    /// The classes used.
-    pub fn classes(&self) -> Vec<u8> {
-        (0..=255u8)
-            .filter(|&c| self.classes[usize::from(c)])
-            .collect()
+    /// The classes used: given, or chosen by the first pass (`None`
+    /// before it).
+    pub fn classes(&self) -> Option<Vec<u8>> {
+        self.chosen.then(|| {
+            (0..=255u8)
+                .filter(|&c| self.classes[usize::from(c)])
+                .collect()
+        })
     }
 
     /// Every point (withheld included), in batches: `f(points, classes,
@@ -570,7 +643,42 @@ impl PointStream for LasStream {
         let v = [b.min.x, b.max.x, b.min.y, b.max.y];
         (v.iter().all(|x| x.is_finite()) && v[0] <= v[1] && v[2] <= v[3]).then_some(v)
     }
+    /// The classes still to be chosen are chosen in this same pass: each
+    /// class's extent is kept apart and those chosen merged.
+    fn extent(&mut self) -> Result<Extent, ReadError> {
+        let mut by_class = vec![Extent::new(); 256];
+        let mut seen = [false; 256];
+        self.raw_pass(&mut |pts, cls, wh| {
+            for ((p, &c), &withheld) in pts.iter().zip(cls).zip(wh) {
+                seen[usize::from(c)] = true;
+                if !withheld {
+                    // Only the finite are handed on by a pass.
+                    by_class[usize::from(c)].add(p);
+                }
+            }
+        })?;
+        if !self.chosen {
+            self.choose(&seen);
+        }
+        let mut e = Extent::new();
+        for (c, x) in by_class.iter().enumerate() {
+            if self.classes[c] {
+                e.merge(x);
+            }
+        }
+        e.given = e.finite;
+        Ok(e)
+    }
     fn pass(&mut self, f: &mut dyn FnMut(&[[f64; 3]])) -> Result<PassCounts, ReadError> {
+        if !self.chosen {
+            let mut seen = [false; 256];
+            self.raw_pass(&mut |_, classes, _| {
+                for &c in classes {
+                    seen[usize::from(c)] = true;
+                }
+            })?;
+            self.choose(&seen);
+        }
         let mut c = PassCounts::default();
         let mut batch: Vec<[f64; 3]> = Vec::with_capacity(BATCH);
         let classes = self.classes;

@@ -242,3 +242,53 @@ fn a_laz_layer_larger_than_its_chunk_is_refused_before_it_is_read() {
         "{msg}"
     );
 }
+
+#[test]
+fn the_extent_pass_chooses_the_classes_as_a_pass_would() {
+    use rollo_cloud::survey::{LasStream, PointStream};
+    for name in [
+        "las12-unclassified.las",
+        "las14-classified.las",
+        "las12-classified.laz",
+    ] {
+        // The first pass is the extent's: it chooses the classes too
+        // (one decode of the file, not a class scan and then a pass).
+        let mut s = LasStream::open(&data(name), &SurveyOptions::default()).unwrap();
+        assert_eq!(s.classes(), None, "{name}");
+        let e = s.extent().unwrap();
+        let want = if manifest()[name]["ground"].as_u64().unwrap() > 0 {
+            vec![2]
+        } else {
+            (0..=255).collect()
+        };
+        assert_eq!(s.classes(), Some(want), "{name}");
+        // The same points as a fresh stream's pass hands on.
+        let c = read_cloud(&data(name)).unwrap();
+        assert_eq!(
+            (e.given, e.finite),
+            (c.points.len(), c.points.len()),
+            "{name}"
+        );
+        let mut b = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for p in &c.points {
+            b = [
+                b[0].min(p[0]),
+                b[1].max(p[0]),
+                b[2].min(p[1]),
+                b[3].max(p[1]),
+            ];
+        }
+        assert_eq!(e.bbox, b, "{name}");
+        // Given classes are kept.
+        let opts = SurveyOptions {
+            classes: Some(vec![1, 2]),
+        };
+        let s = LasStream::open(&data(name), &opts).unwrap();
+        assert_eq!(s.classes(), Some(vec![1, 2]), "{name}");
+    }
+}

@@ -320,23 +320,11 @@ pub(crate) fn plan(
 ) -> Result<Plan, FitError> {
     let crs = src.crs().map(str::to_string);
     // Pass 1: how many points, where.
-    let mut bbox = [
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    ];
-    let (mut given, mut finite) = (0usize, 0usize);
-    src.pass(&mut |batch| {
-        given += batch.len();
-        for p in batch.iter().filter(|p| p.iter().all(|v| v.is_finite())) {
-            finite += 1;
-            bbox[0] = bbox[0].min(p[0]);
-            bbox[1] = bbox[1].max(p[0]);
-            bbox[2] = bbox[2].min(p[1]);
-            bbox[3] = bbox[3].max(p[1]);
-        }
-    })?;
+    let crate::survey::Extent {
+        given,
+        finite,
+        bbox,
+    } = src.extent()?;
     let extent = opts.extent.unwrap_or(bbox);
     let [x_min, x_max, y_min, y_max] = extent;
     let far = extent.iter().any(|v| v.abs() > 1e5);
