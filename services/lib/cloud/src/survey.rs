@@ -352,6 +352,14 @@ fn laz_chunks_fit<R: Read + Seek>(path: &Path, r: &mut R) -> Result<(), ReadErro
     };
     let vlr = laz::LazVlr::from_buffer(&vlr)
         .map_err(|e| corrupt(format!("its LASzip description is unreadable: {e}")))?;
+    // The items (the record's parts) make up the record.
+    let items: u64 = vlr.items().iter().map(|i| u64::from(i.size())).sum();
+    if items == 0 || items != u64::from(h.point_data_record_length) {
+        return Err(corrupt(format!(
+            "its LASzip items make records of {items} bytes, its header of {}",
+            h.point_data_record_length
+        )));
+    }
     let mut word = [0u8; 8];
     let mut read = |r: &mut R, pos: SeekFrom, n: usize| -> Result<u64, ReadError> {
         r.seek(pos).map_err(io)?;
@@ -402,7 +410,7 @@ fn laz_chunks_fit<R: Read + Seek>(path: &Path, r: &mut R) -> Result<(), ReadErro
     }
     // A layered chunk: the first point raw, a count, then a size a layer.
     let layered = vlr.items().first().is_some_and(|i| i.version() >= 3);
-    let first_point: u64 = vlr.items().iter().map(|i| u64::from(i.size())).sum();
+    let first_point = items;
     let layers: u64 = vlr
         .items()
         .iter()
