@@ -121,28 +121,81 @@ pub(super) struct Factor {
 impl Factor {
     /// A⁻¹ b.
     pub(super) fn solve(&self, b: &[f64]) -> Vec<f64> {
+        let mut y = b.to_vec();
+        #[cfg(target_arch = "x86_64")]
+        if has_fma() {
+            // SAFETY: the processor has AVX2 and FMA (detected), all that
+            // calling a function compiled for them needs.
+            #[allow(unsafe_code)]
+            unsafe {
+                self.solve_fma(&mut y)
+            };
+            return y;
+        }
+        self.solve_body(&mut y);
+        y
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn solve_fma(&self, y: &mut [f64]) {
+        self.solve_body(y);
+    }
+
+    /// Uᵀ y = b, then U c = y, in place. Each row's update is a slice
+    /// operation the compiler vectorizes: the forward sweep an axpy on the
+    /// rows below, the backward a dot product in [`LANES`] independent
+    /// sums (one running sum was a chain of dependent adds, ~4 cycles
+    /// each, and the solves took as long as the factorizations).
+    #[inline(always)]
+    fn solve_body(&self, y: &mut [f64]) {
         let (u, n, w) = (&self.u, self.n, self.w);
         let st = w + PAD;
-        // Uᵀ y = b, then U c = y.
-        let mut y = b.to_vec();
         for k in 0..n {
-            y[k] /= u[k * st];
             let top = (n - k).min(w);
-            let yk = y[k];
-            for d in 1..top {
-                y[k + d] -= u[k * st + d] * yk;
+            let row = &u[k * st..k * st + top];
+            let yk = y[k] / row[0];
+            y[k] = yk;
+            for (v, &a) in y[k + 1..k + top].iter_mut().zip(&row[1..]) {
+                *v -= a * yk;
             }
         }
         for k in (0..n).rev() {
             let top = (n - k).min(w);
-            let mut s = y[k];
-            for d in 1..top {
-                s -= u[k * st + d] * y[k + d];
-            }
+            let row = &u[k * st + 1..k * st + top];
+            let s = y[k] - dot(row, &y[k + 1..k + top]);
             y[k] = s / u[k * st];
         }
-        y
     }
+}
+
+/// Independent sums of a dot product.
+const LANES: usize = 8;
+
+/// Σ a·b in [`LANES`] running sums.
+#[inline(always)]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; LANES];
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..LANES {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    acc.iter().sum::<f64>() + tail
+}
+
+/// Whether the processor has AVX2 and FMA (detected once, then cached by
+/// the standard library).
+#[cfg(target_arch = "x86_64")]
+fn has_fma() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 
 /// Solves (a + lambda · pen) x = b by conjugate gradients preconditioned
@@ -229,8 +282,7 @@ fn factor(u: &mut [f64], n: usize, w: usize, threads: usize) -> bool {
     let s = w + PAD;
     debug_assert_eq!(u.len(), n * s);
     #[cfg(target_arch = "x86_64")]
-    let fma =
-        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
+    let fma = has_fma();
     #[cfg(not(target_arch = "x86_64"))]
     let fma = false;
     let threads = threads.clamp(1, 8);
@@ -508,7 +560,18 @@ mod tests {
             let f = a.factor_with(&pen, 0.1, 1).unwrap();
             let s = t.elapsed().as_secs_f64();
             let fma = a.n as f64 * (w * w) as f64 / 2.0;
-            println!("n {} w {w}: {s:.3} s, {:.2} GFMA/s", a.n, fma / s / 1e9);
+            let b: Vec<f64> = (0..a.n).map(|i| (i as f64 * 0.37).sin()).collect();
+            let t = std::time::Instant::now();
+            for _ in 0..10 {
+                std::hint::black_box(f.solve(&b));
+            }
+            let solve = t.elapsed().as_secs_f64() / 10.0;
+            println!(
+                "n {} w {w}: factor {s:.3} s, {:.2} GFMA/s; solve {:.2} ms",
+                a.n,
+                fma / s / 1e9,
+                solve * 1e3
+            );
             drop(f);
         }
     }
