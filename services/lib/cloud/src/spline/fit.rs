@@ -134,44 +134,52 @@ fn value(c: &[f64], w: &[(usize, f64); 16]) -> f64 {
     w.iter().map(|&(i, v)| c[i] * v).sum()
 }
 
-/// A histogram of |r| on a log scale (1000 bins a decade from 1 nm to
-/// 1 km): the median of a pass's residuals to 0.12 %, in constant memory.
+/// A histogram of |r| on a log scale (512 bins an octave, from 2⁻³⁰ m
+/// ≈ 1 nm over 40 octaves to 1 km): the median of a pass's residuals to
+/// 0.1 %, in constant memory. A bin is the exponent and the top 9 bits of
+/// the mantissa (a logarithm per point was 4 % of a fit).
 struct AbsHistogram {
     bins: Vec<u64>,
     n: u64,
 }
 
 impl AbsHistogram {
-    const PER_DECADE: f64 = 1000.0;
-    const LOW: f64 = -9.0;
-    const DECADES: f64 = 12.0;
+    const SUB_BITS: u32 = 9;
+    const LOW_EXP: i64 = -30;
+    const OCTAVES: i64 = 40;
 
     fn new() -> Self {
         Self {
-            bins: vec![0; (Self::PER_DECADE * Self::DECADES) as usize + 1],
+            bins: vec![0; (Self::OCTAVES << Self::SUB_BITS) as usize],
             n: 0,
         }
     }
 
+    #[inline]
     fn add(&mut self, r: f64) {
-        let k = ((r.abs().log10() - Self::LOW) * Self::PER_DECADE)
-            .clamp(0.0, (self.bins.len() - 1) as f64);
+        let bits = r.abs().to_bits();
+        let exp = (bits >> 52) as i64 - 1023;
+        let sub = ((bits >> (52 - Self::SUB_BITS)) & ((1 << Self::SUB_BITS) - 1)) as i64;
+        let k =
+            (((exp - Self::LOW_EXP) << Self::SUB_BITS) + sub).clamp(0, self.bins.len() as i64 - 1);
         self.bins[k as usize] += 1;
         self.n += 1;
     }
 
-    /// The median (the geometric centre of its bin; 0 if below 1 nm).
+    /// The median (the centre of its bin; 0 if in the lowest, below 1 nm).
     fn median(&self) -> f64 {
         let half = self.n.div_ceil(2).max(1);
         let mut seen = 0;
         for (k, &c) in self.bins.iter().enumerate() {
             seen += c;
             if seen >= half {
-                return if k == 0 {
-                    0.0
-                } else {
-                    10f64.powf(Self::LOW + (k as f64 + 0.5) / Self::PER_DECADE)
-                };
+                if k == 0 {
+                    return 0.0;
+                }
+                let exp = (k >> Self::SUB_BITS) as i64 + Self::LOW_EXP;
+                let sub = (k & ((1 << Self::SUB_BITS) - 1)) as f64;
+                return 2f64.powi(exp as i32)
+                    * (1.0 + (sub + 0.5) / f64::from(1 << Self::SUB_BITS));
             }
         }
         0.0
@@ -751,9 +759,18 @@ mod tests {
             h.add(f64::from(k) * 1e-4 * if k % 2 == 0 { 1.0 } else { -1.0 });
         }
         let m = h.median();
-        assert!((m / 0.0501 - 1.0).abs() < 0.0012, "{m}");
+        assert!((m / 0.0501 - 1.0).abs() < 0.001, "{m}");
         let mut z = AbsHistogram::new();
         z.add(0.0);
         assert_eq!(z.median(), 0.0);
+        // Any one value from 10 nm to 500 m is its own median to 0.1 %.
+        let mut v = 1e-8;
+        while v < 500.0 {
+            let mut h = AbsHistogram::new();
+            h.add(-v);
+            let m = h.median();
+            assert!((m / v - 1.0).abs() < 1e-3, "{v}: {m}");
+            v *= 1.37;
+        }
     }
 }
