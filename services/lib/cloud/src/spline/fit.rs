@@ -447,6 +447,10 @@ pub(crate) struct Prepared<'a> {
     min_points: u32,
     pts: Points<'a>,
     keep: Keep,
+    /// Whether `keep` keeps each point, in the order of the passes (for a
+    /// fit that kept its points' residuals: the last passes then need not
+    /// evaluate the pilot).
+    kept: Option<Vec<bool>>,
     nrm: Normal,
     solver: Solver,
     /// Points kept.
@@ -563,6 +567,7 @@ impl<'a> Prepared<'a> {
             plan: plan.clone(),
             min_points: opts.min_points,
             pts,
+            kept: cache.map(|c| c.kept),
             keep,
             nrm,
             solver,
@@ -590,11 +595,17 @@ impl<'a> Prepared<'a> {
         let [i0, i1, j0, j1] = cells;
         let grid = self.plan.grid;
         let (mut r2, mut n) = (0.0, 0usize);
-        let keep = &self.keep;
+        let (keep, kept) = (&self.keep, self.kept.as_deref());
+        let mut k = 0usize;
         self.pts.each(&mut |p| {
             let (cell, w) = grid.weights(p[0], p[1]);
             let (i, j) = (cell % grid.nx, cell / grid.nx);
-            if (i0..i1).contains(&i) && (j0..j1).contains(&j) && keep.keeps(p[2], &w) {
+            let keeps = |k: usize| {
+                kept.and_then(|v| v.get(k).copied())
+                    .unwrap_or_else(|| keep.keeps(p[2], &w))
+            };
+            k += 1;
+            if (i0..i1).contains(&i) && (j0..j1).contains(&j) && keeps(k - 1) {
                 let r = p[2] - value(c, &w);
                 r2 += r * r;
                 n += 1;
@@ -640,10 +651,15 @@ impl<'a> Prepared<'a> {
         let mut support = vec![0u32; cells];
         let mut residual_ss = vec![0f64; cells];
         let mut total_ss = 0.0;
-        let keep = &self.keep;
+        let (keep, kept) = (&self.keep, self.kept.as_deref());
+        let mut k = 0usize;
         self.pts.each(&mut |p| {
             let (cell, w) = grid.weights(p[0], p[1]);
-            if keep.keeps(p[2], &w) {
+            let keeps = kept
+                .and_then(|v| v.get(k).copied())
+                .unwrap_or_else(|| keep.keeps(p[2], &w));
+            k += 1;
+            if keeps {
                 let r = p[2] - value(&coef, &w);
                 support[cell] += 1;
                 residual_ss[cell] += r * r;
