@@ -331,33 +331,23 @@ fn laz_chunks_fit<R: Read + Seek>(path: &Path, r: &mut R) -> Result<(), ReadErro
     let corrupt = |what: String| invalid(path, format!("{what} (a corrupt LAZ file?)"));
     let len = r.seek(SeekFrom::End(0)).map_err(io)?;
     r.seek(SeekFrom::Start(0)).map_err(io)?;
-    let h = las::raw::Header::read_from(&mut *r).map_err(|e| las_err(path, e))?;
-    if h.point_data_record_format & 0x80 == 0 {
+    // The header and LASzip VLR as the reader itself parses them (a
+    // corrupt file's raw fields can point elsewhere than the reader reads).
+    let h = las::Header::new(&mut *r).map_err(|e| las_err(path, e))?;
+    let start = r.stream_position().map_err(io)?;
+    if !h.point_format().is_compressed {
         return r.seek(SeekFrom::Start(0)).map(|_| ()).map_err(io);
     }
-    // The LASzip VLR: its items (the record's parts) and chunking.
-    r.seek(SeekFrom::Start(u64::from(h.header_size)))
-        .map_err(io)?;
-    let mut vlr = None;
-    for _ in 0..h.number_of_variable_length_records {
-        let v = las::raw::Vlr::read_from(&mut *r, false).map_err(|e| las_err(path, e))?;
-        if v.user_id.starts_with(b"laszip encoded") && v.record_id == 22204 {
-            vlr = Some(v.data);
-            break;
-        }
-    }
-    // No LASzip VLR: the reader says so itself.
-    let Some(vlr) = vlr else {
+    // No LASzip VLR, or an unreadable one: the reader says so itself.
+    let Ok(vlr) = h.laz_vlr() else {
         return r.seek(SeekFrom::Start(0)).map(|_| ()).map_err(io);
     };
-    let vlr = laz::LazVlr::from_buffer(&vlr)
-        .map_err(|e| corrupt(format!("its LASzip description is unreadable: {e}")))?;
     // The items (the record's parts) make up the record.
     let items: u64 = vlr.items().iter().map(|i| u64::from(i.size())).sum();
-    if items == 0 || items != u64::from(h.point_data_record_length) {
+    let record = u64::from(h.point_format().len());
+    if items == 0 || items != record {
         return Err(corrupt(format!(
-            "its LASzip items make records of {items} bytes, its header of {}",
-            h.point_data_record_length
+            "its LASzip items make records of {items} bytes, its header of {record}"
         )));
     }
     let mut word = [0u8; 8];
@@ -368,7 +358,6 @@ fn laz_chunks_fit<R: Read + Seek>(path: &Path, r: &mut R) -> Result<(), ReadErro
         v[..n].copy_from_slice(&word[..n]);
         Ok(u64::from_le_bytes(v))
     };
-    let start = u64::from(h.offset_to_point_data);
     if start.saturating_add(8) > len {
         return r.seek(SeekFrom::Start(0)).map(|_| ()).map_err(io);
     }
@@ -384,13 +373,7 @@ fn laz_chunks_fit<R: Read + Seek>(path: &Path, r: &mut R) -> Result<(), ReadErro
     }
     let table = table as u64;
     let chunks = read(r, SeekFrom::Start(table + 4), 4)?;
-    let points = h
-        .large_file
-        .map_or(u64::from(h.number_of_point_records), |l| {
-            l.number_of_point_records
-                .max(u64::from(h.number_of_point_records))
-        });
-    let record = u64::from(h.point_data_record_length).max(1);
+    let points = h.number_of_points();
     if chunks > points.max(1) || chunks.saturating_mul(record) > len {
         return Err(corrupt(format!(
             "the LAZ chunk table lists {chunks} chunks: more than {points} points in {len} bytes \
