@@ -279,13 +279,31 @@ const COLS: usize = 8;
 /// process of the set). With AVX2 and FMA when the processor has them
 /// (detected once), else the compiler's baseline.
 fn factor(u: &mut [f64], n: usize, w: usize, threads: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if has_fma() {
+        // SAFETY: the processor has AVX2 and FMA (detected), all that
+        // calling a function compiled for them needs.
+        #[allow(unsafe_code)]
+        return unsafe { factor_fma(u, n, w, threads) };
+    }
+    factor_body(u, n, w, threads, false)
+}
+
+/// [`factor`] compiled for AVX2 and FMA (the pivots' own rows' updates
+/// and the packing; the block update is dispatched on its own, as it runs
+/// on other threads too).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn factor_fma(u: &mut [f64], n: usize, w: usize, threads: usize) -> bool {
+    factor_body(u, n, w, threads, true)
+}
+
+#[inline(always)]
+fn factor_body(u: &mut [f64], n: usize, w: usize, threads: usize, fma: bool) -> bool {
     let s = w + PAD;
     debug_assert_eq!(u.len(), n * s);
-    #[cfg(target_arch = "x86_64")]
-    let fma = has_fma();
-    #[cfg(not(target_arch = "x86_64"))]
-    let fma = false;
     let threads = threads.clamp(1, 8);
+    let mut panel = vec![0.0; 2 * strips(w) * NB * COLS];
     let mut k0 = 0;
     while k0 < n {
         let k1 = (k0 + NB).min(n);
@@ -315,8 +333,9 @@ fn factor(u: &mut [f64], n: usize, w: usize, threads: usize) -> bool {
         let (head, tail) = u.split_at_mut(k1 * s);
         let last = (k1 - 1 + w).min(n);
         let rows = last.saturating_sub(k1);
-        let head = &*head;
         let block = Block { k0, k1, w, s };
+        pack(&block, head, n, &mut panel);
+        let (head, panel) = (&*head, &panel[..]);
         if threads > 1 && rows >= 128 {
             // A row's work falls off about linearly past the block (fewer
             // pivots reach it, over shorter spans): equal shares of that
@@ -334,12 +353,12 @@ fn factor(u: &mut [f64], n: usize, w: usize, threads: usize) -> bool {
                     let (mine, others) = std::mem::take(&mut rest).split_at_mut((end - done) * s);
                     rest = others;
                     let first = k1 + done;
-                    sc.spawn(move || trailing(fma, &block, head, mine, first));
+                    sc.spawn(move || trailing(fma, &block, head, panel, mine, first));
                     done = end;
                 }
             });
         } else {
-            trailing(fma, &block, head, &mut tail[..rows * s], k1);
+            trailing(fma, &block, head, panel, &mut tail[..rows * s], k1);
         }
         k0 = k1;
     }
@@ -357,26 +376,68 @@ struct Block {
 }
 
 /// Rows `first..` (`rows`, `s` each) less the products of the block's
-/// pivot rows (in `head`).
-fn trailing(fma: bool, b: &Block, head: &[f64], rows: &mut [f64], first: usize) {
+/// pivot rows (in `head`, and packed in `panel`).
+fn trailing(fma: bool, b: &Block, head: &[f64], panel: &[f64], rows: &mut [f64], first: usize) {
     #[cfg(target_arch = "x86_64")]
     if fma {
         // SAFETY: `fma` is true only when the processor has AVX2 and FMA,
         // all that calling a function compiled for them needs.
         #[allow(unsafe_code)]
         unsafe {
-            trailing_fma(b, head, rows, first)
+            trailing_fma(b, head, panel, rows, first)
         };
         return;
     }
     let _ = fma;
-    trailing_body::<false>(b, head, rows, first);
+    trailing_body::<false>(b, head, panel, rows, first);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn trailing_fma(b: &Block, head: &[f64], rows: &mut [f64], first: usize) {
-    trailing_body::<true>(b, head, rows, first);
+fn trailing_fma(b: &Block, head: &[f64], panel: &[f64], rows: &mut [f64], first: usize) {
+    trailing_body::<true>(b, head, panel, rows, first);
+}
+
+/// Strips of [`COLS`] columns a panel of the block holds: the columns past
+/// the block its pivots reach (fewer than `w`), and one more.
+fn strips(w: usize) -> usize {
+    w.div_ceil(COLS) + 1
+}
+
+/// Where a panel's strips start: the first column of the tiles of the
+/// row groups that start [`ROWS`]·p rows past the block (p = 0, 1), so a
+/// group's tiles are whole strips.
+fn origin(k1: usize, p: usize) -> usize {
+    k1 + ROWS - 1 + p * ROWS
+}
+
+/// Packs the block's pivot rows' entries in the columns past it as two
+/// panels ([`origin`]) of strips of [`COLS`] columns, each strip the
+/// block's [`NB`] pivots one after another: panel p's
+/// `[(m·NB + k − k0)·COLS + c]` is U(k, origin(p) + m·COLS + c), zero past
+/// a pivot's band or the matrix. The block update then reads its operands
+/// in order from a few kilobytes, where the pivot rows themselves are a
+/// row stride (3 kB) apart.
+fn pack(b: &Block, head: &[f64], n: usize, panel: &mut [f64]) {
+    let &Block { k0, k1, w, s } = b;
+    let len = strips(w) * NB * COLS;
+    for (p, panel) in panel.chunks_exact_mut(len).enumerate() {
+        let o = origin(k1, p);
+        for m in 0..strips(w) {
+            for kk in 0..NB {
+                let k = k0 + kk;
+                let out = &mut panel[(m * NB + kk) * COLS..(m * NB + kk + 1) * COLS];
+                for (c, v) in out.iter_mut().enumerate() {
+                    let col = o + m * COLS + c;
+                    *v = if k < k1 && col < n && col - k < w {
+                        head[k * s + col - k]
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        }
+    }
 }
 
 /// The block update of the rows, [`ROWS`] at a time; `FUSED`: with fused
@@ -385,12 +446,22 @@ fn trailing_fma(b: &Block, head: &[f64], rows: &mut [f64], first: usize) {
 ///
 /// Row i's entry at column j (offset j − i) less Σ_k U(k, i) U(k, j) over
 /// the block's pivots k. U(k, c) is at `head[k·s + c − k]`, zero when
-/// c − k is past the band (the padding), so a pivot that does not reach a
-/// row or a column adds nothing, and the tile's columns may run past a
-/// row's band into its padding, which stays zero (no pivot reaches it).
+/// c − k is past the band (the padding), and so in the panels ([`pack`]),
+/// so a pivot that does not reach a row or a column adds nothing, and the
+/// tiles' columns may run past a row's band into its padding, which stays
+/// zero. A group's first [`ROWS`] columns (the triangle left of its tiles)
+/// are summed one at a time from `head`, its tiles from its panel's
+/// strips.
 #[inline(always)]
-fn trailing_body<const FUSED: bool>(b: &Block, head: &[f64], rows: &mut [f64], first: usize) {
+fn trailing_body<const FUSED: bool>(
+    b: &Block,
+    head: &[f64],
+    panel: &[f64],
+    rows: &mut [f64],
+    first: usize,
+) {
     let &Block { k0, k1, w, s } = b;
+    let len = strips(w) * NB * COLS;
     let n_rows = rows.len() / s;
     let mut r0 = 0;
     while r0 < n_rows {
@@ -399,23 +470,37 @@ fn trailing_body<const FUSED: bool>(b: &Block, head: &[f64], rows: &mut [f64], f
         // Pivots that reach row i0 (the later rows are reached by the same
         // or later pivots).
         let ka = k0.max((i0 + 1).saturating_sub(w));
-        // The triangle left of the tile's first column: row i0 + r's
-        // columns i0 + r .. i0 + nr − 1, one at a time.
+        // The rows' own entries U(k, i), for broadcasting.
+        let mut a = [[0.0f64; NB]; ROWS];
+        for (r, a_r) in a.iter_mut().enumerate().take(nr) {
+            for k in ka..k1 {
+                a_r[k - k0] = head[k * s + i0 + r - k];
+            }
+        }
+        // The triangle left of the tiles' first column i0 + ROWS − 1: row
+        // i0 + r's columns i0 + r .. i0 + ROWS − 1, one at a time.
+        let j0 = i0 + ROWS - 1;
         for r in 0..nr {
             let i = i0 + r;
-            for j in i..i0 + nr - 1 {
+            for j in i..j0 {
                 let mut sum = 0.0;
                 for k in ka..k1 {
-                    sum += head[k * s + i - k] * head[k * s + j - k];
+                    sum += a[r][k - k0] * head[k * s + j - k];
                 }
                 rows[(r0 + r) * s + j - i] -= sum;
             }
         }
-        // Columns i0 + nr − 1 .. that the last row's band reaches, in
-        // tiles of COLS.
+        // The tiles: the strips of the group's panel from column j0 that
+        // the last row's band reaches.
+        let p = ((i0 - k1) / ROWS) % 2;
+        let panel = &panel[p * len..(p + 1) * len];
+        let m0 = (j0 - origin(k1, p)) / COLS;
         let j_end = i0 + nr - 1 + w;
-        let mut j = i0 + nr - 1;
-        while j < j_end {
+        for m in m0..strips(w) {
+            let j = origin(k1, p) + m * COLS;
+            if j >= j_end {
+                break;
+            }
             // Pivots whose band reaches column j (a later column reaches
             // only later ones; those short of the tile's last column read
             // zeros there).
@@ -423,20 +508,20 @@ fn trailing_body<const FUSED: bool>(b: &Block, head: &[f64], rows: &mut [f64], f
             if kb >= k1 {
                 break;
             }
-            // All ROWS rows' sums (a missing last row's read from the
-            // pivot rows' band or padding, and not stored): fixed loops
-            // the compiler keeps in registers.
+            // All ROWS rows' sums (a missing last row's are zeros, and not
+            // stored): fixed loops the compiler keeps in registers.
             let mut acc = [[0.0f64; COLS]; ROWS];
+            let strip = &panel[m * NB * COLS..(m + 1) * NB * COLS];
             for k in kb..k1 {
-                let pk = &head[k * s + (j - k)..k * s + (j - k) + COLS];
-                let pk: &[f64; COLS] = pk.try_into().expect("COLS");
-                for (r, acc_r) in acc.iter_mut().enumerate() {
-                    let a = head[k * s + (i0 + r - k)];
+                let kk = k - k0;
+                let pk: &[f64; COLS] = strip[kk * COLS..(kk + 1) * COLS].try_into().expect("COLS");
+                for (acc_r, a_r) in acc.iter_mut().zip(&a) {
+                    let ar = a_r[kk];
                     for c in 0..COLS {
                         acc_r[c] = if FUSED {
-                            a.mul_add(pk[c], acc_r[c])
+                            ar.mul_add(pk[c], acc_r[c])
                         } else {
-                            acc_r[c] + a * pk[c]
+                            acc_r[c] + ar * pk[c]
                         };
                     }
                 }
@@ -448,7 +533,6 @@ fn trailing_body<const FUSED: bool>(b: &Block, head: &[f64], rows: &mut [f64], f
                     out[c] -= acc_r[c];
                 }
             }
-            j += COLS;
         }
         r0 += nr;
     }
