@@ -100,6 +100,8 @@ pub struct Extent {
     /// Their bounding box [x_min, x_max, y_min, y_max] (m, source
     /// coordinates; infinite when there are none).
     pub bbox: [f64; 4],
+    /// Their heights' range [z_min, z_max] (m; likewise).
+    pub z: [f64; 2],
 }
 
 impl Extent {
@@ -114,6 +116,7 @@ impl Extent {
                 f64::INFINITY,
                 f64::NEG_INFINITY,
             ],
+            z: [f64::INFINITY, f64::NEG_INFINITY],
         }
     }
 
@@ -127,6 +130,8 @@ impl Extent {
             self.bbox[1] = self.bbox[1].max(p[0]);
             self.bbox[2] = self.bbox[2].min(p[1]);
             self.bbox[3] = self.bbox[3].max(p[1]);
+            self.z[0] = self.z[0].min(p[2]);
+            self.z[1] = self.z[1].max(p[2]);
         }
     }
 
@@ -138,6 +143,8 @@ impl Extent {
         self.bbox[1] = self.bbox[1].max(o.bbox[1]);
         self.bbox[2] = self.bbox[2].min(o.bbox[2]);
         self.bbox[3] = self.bbox[3].max(o.bbox[3]);
+        self.z[0] = self.z[0].min(o.z[0]);
+        self.z[1] = self.z[1].max(o.z[1]);
     }
 }
 

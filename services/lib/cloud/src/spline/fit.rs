@@ -314,6 +314,8 @@ pub(crate) struct Plan {
     pub inside: usize,
     /// [x_min, x_max, y_min, y_max] (m, source coordinates).
     pub extent: [f64; 4],
+    /// [z_min, z_max] of the finite points (m, source coordinates).
+    pub z_range: [f64; 2],
     pub origin: [f64; 3],
     pub grid: Grid,
 }
@@ -332,6 +334,7 @@ pub(crate) fn plan(
         given,
         finite,
         bbox,
+        z: z_range,
     } = src.extent()?;
     let extent = opts.extent.unwrap_or(bbox);
     let [x_min, x_max, y_min, y_max] = extent;
@@ -390,6 +393,7 @@ pub(crate) fn plan(
         finite,
         inside,
         extent,
+        z_range,
         origin,
         grid,
     })

@@ -32,7 +32,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use super::tiling::{Buckets, Tiling};
+use super::tiling::{Buckets, Codec, Tiling};
 use super::{DEFAULT_TILE, MAX_TILE, TiledHeader, write};
 use crate::spline::fit::{Grid, Plan, Prepared, Tuning, discrepancy, fit_planned, plan};
 use crate::spline::{FitError, FitOptions, basis_values};
@@ -258,9 +258,10 @@ fn fit_planned_tiles(
         clock = std::time::Instant::now();
         s
     };
-    let mut buckets = Buckets::new(&scratch, bucketing.count())?;
     let [ox, oy, _] = plan0.origin;
     let [x0, x1, y0, y1] = plan0.extent;
+    let codec = Codec::new([x0, y0, plan0.z_range[0]], [x1, y1, plan0.z_range[1]]);
+    let mut buckets = Buckets::new(&scratch, bucketing.count(), codec)?;
     let mut diag = 0.0;
     let mut io_error = None;
     src.pass(&mut |batch| {
@@ -323,6 +324,7 @@ fn fit_planned_tiles(
             finite: n,
             inside: n,
             extent,
+            z_range: plan0.z_range,
             origin: plan0.origin,
             grid: tile_grid,
         };

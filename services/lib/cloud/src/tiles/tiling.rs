@@ -86,10 +86,61 @@ impl Tiling {
     }
 }
 
+/// How the buckets store a point: three u32 offsets from the fit's lower
+/// corner (x, y, and the lowest height) in steps of one power of two, the
+/// smallest that spans the widest of the three (a 1 km site: 2⁻²² m, so
+/// a point moves by at most 0.12 µm). 12 bytes a point where its three f64
+/// took 24: 10⁸ points in 16 × 16 tiles bucket 3.5 GB, not 7 GB, which
+/// the page cache holds without writing back to disk while it is filled.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Codec {
+    origin: [f64; 3],
+    step: f64,
+}
+
+impl Codec {
+    /// The codec for points within [lo, hi] (m, per axis).
+    pub(super) fn new(lo: [f64; 3], hi: [f64; 3]) -> Self {
+        let span = (0..3).map(|k| hi[k] - lo[k]).fold(0.0f64, f64::max);
+        let mut step = 2f64.powi(-40);
+        if span.is_finite() {
+            while step * f64::from(u32::MAX) < span {
+                step *= 2.0;
+            }
+        }
+        let origin = std::array::from_fn(|k| if lo[k].is_finite() { lo[k] } else { 0.0 });
+        Self { origin, step }
+    }
+
+    /// The step (m).
+    #[cfg(test)]
+    fn step(&self) -> f64 {
+        self.step
+    }
+
+    #[inline]
+    fn encode(&self, p: [f64; 3]) -> [u32; 3] {
+        std::array::from_fn(|k| {
+            ((p[k] - self.origin[k]) / self.step)
+                .round()
+                .clamp(0.0, f64::from(u32::MAX)) as u32
+        })
+    }
+
+    #[inline]
+    fn decode(&self, q: [u32; 3]) -> [f64; 3] {
+        std::array::from_fn(|k| self.origin[k] + f64::from(q[k]) * self.step)
+    }
+}
+
+/// Bytes a point takes in a bucket.
+const RECORD: usize = 12;
+
 /// Point buckets in a scratch file: each tile's points in chunks.
 pub(super) struct Buckets {
     file: std::fs::File,
-    pending: Vec<Vec<[f64; 3]>>,
+    codec: Codec,
+    pending: Vec<Vec<[u32; 3]>>,
     chunks: Vec<Vec<(u64, usize)>>,
     at: u64,
     chunk: usize,
@@ -99,29 +150,31 @@ pub(super) struct Buckets {
 }
 
 impl Buckets {
-    pub(super) fn new(dir: &Path, tiles: usize) -> Result<Self, FitError> {
+    pub(super) fn new(dir: &Path, tiles: usize, codec: Codec) -> Result<Self, FitError> {
         let file = tempfile::tempfile_in(dir)
             .map_err(|e| FitError::Setting(format!("scratch file in {}: {e}", dir.display())))?;
         // 64 MiB of pending points over all tiles, 256 to 64 Ki a chunk.
-        let chunk = ((64 << 20) / 24 / tiles.max(1)).clamp(256, 65_536);
+        let chunk = ((64 << 20) / RECORD / tiles.max(1)).clamp(256, 65_536);
         Ok(Self {
             file,
+            codec,
             pending: vec![Vec::new(); tiles],
             chunks: vec![Vec::new(); tiles],
             at: 0,
             chunk,
-            bytes: Vec::with_capacity(chunk * 24),
+            bytes: Vec::with_capacity(chunk * RECORD),
             written: 0,
         })
     }
 
     pub(super) fn push(&mut self, t: usize, p: [f64; 3]) -> std::io::Result<()> {
         self.written += 1;
+        let q = self.codec.encode(p);
         let b = &mut self.pending[t];
         if b.capacity() == 0 {
             b.reserve_exact(self.chunk);
         }
-        b.push(p);
+        b.push(q);
         if b.len() == self.chunk {
             self.flush(t)?;
         }
@@ -161,11 +214,11 @@ impl Buckets {
         use std::os::unix::fs::FileExt;
         let mut buf = Vec::new();
         for &(at, n) in &self.chunks[t] {
-            buf.resize(n * 24, 0);
+            buf.resize(n * RECORD, 0);
             self.file.read_exact_at(&mut buf, at)?;
-            for c in buf.chunks_exact(24) {
-                let v = |k: usize| f64::from_le_bytes(c[8 * k..8 * k + 8].try_into().expect("8"));
-                f([v(0), v(1), v(2)]);
+            for c in buf.chunks_exact(RECORD) {
+                let v = |k: usize| u32::from_le_bytes(c[4 * k..4 * k + 4].try_into().expect("4"));
+                f(self.codec.decode([v(0), v(1), v(2)]));
             }
         }
         Ok(())
@@ -203,6 +256,34 @@ impl Buckets {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bucketed_point_moves_by_at_most_half_a_step_of_a_power_of_two() {
+        // A 1 km survey in UTM coordinates, heights 300 m apart.
+        let lo = [500_000.0, 4_100_000.0, 1200.0];
+        let hi = [501_000.0, 4_101_000.0, 1500.0];
+        let c = Codec::new(lo, hi);
+        assert_eq!(c.step(), 2f64.powi(-22));
+        let mut worst = 0.0f64;
+        for k in 0..10_000u32 {
+            let f = f64::from(k) / 9_999.0;
+            let p = [
+                lo[0] + 1000.0 * f,
+                lo[1] + 1000.0 * (1.0 - f),
+                lo[2] + 300.0 * (f * 7.0).fract(),
+            ];
+            let q = c.decode(c.encode(p));
+            for a in 0..3 {
+                worst = worst.max((q[a] - p[a]).abs());
+            }
+        }
+        assert!(worst <= 0.5 * c.step() * (1.0 + 1e-6), "{worst:e}");
+        // The corners are exact, and a flat site gets the finest step.
+        assert_eq!(c.decode(c.encode(lo)), lo);
+        assert_eq!(c.decode(c.encode(hi))[0], hi[0]);
+        let flat = Codec::new([0.0; 3], [0.0; 3]);
+        assert_eq!(flat.decode(flat.encode([0.0; 3])), [0.0; 3]);
+    }
 
     #[test]
     fn a_tile_holds_the_cells_of_its_margin() {
