@@ -25,7 +25,7 @@
 //!
 //! `ROLLO_BENCH_TERRAIN_MAX_POINTS` caps the fit sizes (default 1e7; 1e8
 //! adds the survey-scale fit: 10⁸ points over 1 km², written to and
-//! streamed from a 0.57 GB LAZ file, tiled at 1 m knots, its buckets 7 GB
+//! streamed from a 0.57 GB LAZ file, tiled at 1 m knots, its buckets 3.5 GB
 //! of scratch beside it);
 //! `ROLLO_BENCH_TERRAIN_SITE_CELLS` the site's cells a side (default
 //! 10 000); results go to `target/rollo-bench/terrain.json`.
