@@ -1,4 +1,4 @@
-//! `cargo bench --bench soak`: the set at 1 kHz for an hour (`rollo-bench soak`;
+//! `cargo bench -p rollo-bench --bench soak`: the set at 1 kHz for an hour (`rollo-bench soak`;
 //! `ROLLO_SOAK_DURATION` seconds to change it), with resident memory, file
 //! descriptors and /dev/shm entries before, during and after, written under
 //! `target/rollo-soak/` (`soak.json`, `soak.csv`, the run's report).

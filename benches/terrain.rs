@@ -1,4 +1,4 @@
-//! `cargo bench --bench terrain`: terrain from point clouds.
+//! `cargo bench -p rollo-bench --bench terrain`: terrain from point clouds.
 //!
 //! 1. Jet evaluation in process: a map fitted to a 10⁵-point crater cloud
 //!    against the analytic crater (the baseline), per query (p50, p99 of
