@@ -127,6 +127,15 @@ impl Keep {
             Keep::Within { pilot, limit } => (z - value(pilot, w)).abs() <= *limit,
         }
     }
+
+    /// Whether the pass's `k`-th point is kept: from `kept` (the flags a
+    /// fit that cached its residuals keeps, in pass order) when it holds
+    /// it, else from the pilot.
+    #[inline]
+    fn keeps_at(&self, kept: Option<&[bool]>, k: usize, z: f64, w: &[(usize, f64); 16]) -> bool {
+        kept.and_then(|v| v.get(k).copied())
+            .unwrap_or_else(|| self.keeps(z, w))
+    }
 }
 
 #[inline]
@@ -604,12 +613,9 @@ impl<'a> Prepared<'a> {
         self.pts.each(&mut |p| {
             let (cell, w) = grid.weights(p[0], p[1]);
             let (i, j) = (cell % grid.nx, cell / grid.nx);
-            let keeps = |k: usize| {
-                kept.and_then(|v| v.get(k).copied())
-                    .unwrap_or_else(|| keep.keeps(p[2], &w))
-            };
+            let at = k;
             k += 1;
-            if (i0..i1).contains(&i) && (j0..j1).contains(&j) && keeps(k - 1) {
+            if (i0..i1).contains(&i) && (j0..j1).contains(&j) && keep.keeps_at(kept, at, p[2], &w) {
                 let r = p[2] - value(c, &w);
                 r2 += r * r;
                 n += 1;
@@ -659,9 +665,7 @@ impl<'a> Prepared<'a> {
         let mut k = 0usize;
         self.pts.each(&mut |p| {
             let (cell, w) = grid.weights(p[0], p[1]);
-            let keeps = kept
-                .and_then(|v| v.get(k).copied())
-                .unwrap_or_else(|| keep.keeps(p[2], &w));
+            let keeps = keep.keeps_at(kept, k, p[2], &w);
             k += 1;
             if keeps {
                 let r = p[2] - value(&coef, &w);
