@@ -20,8 +20,11 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 
+pub mod px4;
 pub mod schema;
 pub mod validate;
+
+pub use px4::{Px4Request, Px4Status};
 
 message! {
     /// The header every message starts with.

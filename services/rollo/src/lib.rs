@@ -11,6 +11,7 @@ pub mod inspect;
 pub mod launcher;
 pub mod live;
 pub mod plot;
+pub mod px4;
 pub mod recording;
 pub mod replay_check;
 pub mod sim;
@@ -63,6 +64,13 @@ pub enum Command {
     },
     /// Write the run file for a set started by hand or by systemd.
     RunFile(RunFileArgs),
+    /// Ask a running set's PX4 driver to arm, switch to offboard or disarm
+    /// PX4 (the set never does by itself).
+    Px4 {
+        /// What to ask.
+        #[command(subcommand)]
+        command: px4::Px4Command,
+    },
 }
 
 /// The scenario and its overrides, shared by `rollo sim` and `rollo up`.
@@ -331,5 +339,6 @@ pub fn run(command: Option<Command>) -> Result<()> {
         Some(Command::Plot(a)) => inspect::plot(&a.file, &a.out),
         Some(Command::Terrain { command }) => terrain::run(&command),
         Some(Command::RunFile(a)) => c::run_file(&a),
+        Some(Command::Px4 { command }) => px4::run(&command),
     }
 }

@@ -31,6 +31,10 @@ pub const PROCESSES: [&str; 5] = [
     "allocator",
 ];
 
+/// The drivers that stand in for the plant on a robot (started when the
+/// deployment has their section, with `--without plant`).
+pub const DRIVERS: [&str; 1] = ["px4"];
+
 /// The processes that only watch or relay the set (started on request,
 /// stopped after it).
 pub const OBSERVERS: [&str; 3] = ["recorder", "foxglove", "gateway"];
@@ -464,6 +468,8 @@ pub struct Deployment {
     pub faults: Vec<crate::faults::FaultSpec>,
     /// The Zenoh gateway (`rollo up --gateway`).
     pub gateway: GatewayConfig,
+    /// The PX4 flight controller (the `rollo-px4` driver); absent: none.
+    pub px4: Option<rollo_px4::Px4Config>,
 }
 
 impl Default for Deployment {
@@ -481,6 +487,7 @@ impl Default for Deployment {
             supervisor: SupervisorConfig::default(),
             faults: Vec::new(),
             gateway: GatewayConfig::default(),
+            px4: None,
         }
     }
 }
@@ -509,11 +516,15 @@ impl Deployment {
             );
         }
         for name in self.processes.keys() {
-            if !PROCESSES.contains(&name.as_str()) && !OBSERVERS.contains(&name.as_str()) {
+            if !PROCESSES.contains(&name.as_str())
+                && !OBSERVERS.contains(&name.as_str())
+                && !DRIVERS.contains(&name.as_str())
+            {
                 bail!(
-                    "key `processes.{name}`: no such process (known: {}, {})",
+                    "key `processes.{name}`: no such process (known: {}, {}, {})",
                     PROCESSES.join(", "),
-                    OBSERVERS.join(", ")
+                    OBSERVERS.join(", "),
+                    DRIVERS.join(", ")
                 );
             }
         }
@@ -652,6 +663,9 @@ impl Deployment {
         }
         if self.terrain_map.source == TerrainMapSource::Map && self.terrain_map.map_file.is_none() {
             bail!("key `terrain_map.map_file`: needed when `terrain_map.source = \"map\"`");
+        }
+        if let Some(p) = &self.px4 {
+            p.validate()?;
         }
         if self.controller.phase_us >= self.period_us {
             bail!(

@@ -90,6 +90,25 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
             (n.to_string(), args)
         })
         .collect();
+    if run.deployment.px4.is_some() {
+        if !opts.without.iter().any(|w| w == "plant") {
+            bail!(
+                "the deployment has [px4]: start it with `--without plant` (the PX4 driver stands in for the plant)"
+            );
+        }
+        let exe = sibling_executable("px4", "rollo-px4-driver")?;
+        // In the plant's place: after the terrain-map server, before the chain.
+        let at = children.len().min(1);
+        children.insert(
+            at,
+            (
+                "px4".into(),
+                vec!["--run".into(), run_path.display().to_string()],
+            ),
+        );
+        names.push("px4");
+        eprintln!("rollo up: the PX4 driver is {}", exe.display());
+    }
     if let Some(file) = &opts.record {
         // First, so it is subscribed before anything is published.
         children.insert(
@@ -192,16 +211,37 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
 
 /// The executable of process `name` of the set, given rollo's own: the
 /// gateway is `rollo-gateway` beside it (its own crate, out of rollo's
-/// build: Zenoh is heavy), or the one `ROLLO_GATEWAY` names; every other
-/// process is a subcommand of rollo.
+/// build: Zenoh is heavy), or the one `ROLLO_GATEWAY` names; the PX4
+/// driver likewise `rollo-px4` (DDS stays out of rollo's build), or
+/// `ROLLO_PX4`; every other process is a subcommand of rollo.
 pub(crate) fn executable(rollo: &std::path::Path, name: &str) -> std::path::PathBuf {
-    if name == "gateway" {
-        std::env::var_os(GATEWAY_ENV)
-            .map(std::path::PathBuf::from)
-            .unwrap_or_else(|| rollo.with_file_name(GATEWAY_EXE))
-    } else {
-        rollo.to_path_buf()
+    let (env, exe) = match name {
+        "gateway" => (GATEWAY_ENV, GATEWAY_EXE),
+        "px4" => (PX4_ENV, PX4_EXE),
+        _ => return rollo.to_path_buf(),
+    };
+    std::env::var_os(env)
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| rollo.with_file_name(exe))
+}
+
+/// The PX4 driver's executable.
+pub const PX4_EXE: &str = "rollo-px4";
+/// The environment variable naming another PX4 driver executable.
+pub const PX4_ENV: &str = "ROLLO_PX4";
+
+/// The executable of process `name` that is not rollo itself (built by
+/// crate `package`), or an error saying how to build it.
+pub fn sibling_executable(name: &str, package: &str) -> Result<std::path::PathBuf> {
+    let me = std::env::current_exe().context("locating the rollo executable")?;
+    let exe = executable(&me, name);
+    if !exe.is_file() {
+        bail!(
+            "the {name} process needs {} beside rollo (not found); build it with `cargo build --release -p {package}`",
+            exe.display()
+        );
     }
+    Ok(exe)
 }
 
 /// The gateway's executable.
@@ -211,16 +251,7 @@ pub const GATEWAY_ENV: &str = "ROLLO_GATEWAY";
 
 /// `rollo-gateway` beside this executable, or an error saying how to build it.
 pub fn gateway_executable() -> Result<std::path::PathBuf> {
-    let me = std::env::current_exe().context("locating the rollo executable")?;
-    let exe = executable(&me, "gateway");
-    if !exe.is_file() {
-        bail!(
-            "the gateway needs {} beside rollo (not found: {}); build it with `cargo build --release -p rollo-gateway`",
-            GATEWAY_EXE,
-            exe.display()
-        );
-    }
-    Ok(exe)
+    sibling_executable("gateway", "rollo-gateway")
 }
 
 /// iceoryx2 creates its node counter (`…node.…global_mgmt`, 16 bytes)

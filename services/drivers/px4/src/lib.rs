@@ -1,0 +1,333 @@
+//! The PX4 driver process: wires PX4's DDS topics ([`rollo_dds`]) to the
+//! set's driver contract ([`rollo_interfaces`]) through the rules of
+//! [`rollo_px4`]. It blocks in one `poll(2)` on the DDS readers' descriptor,
+//! the rotor commands' and operator requests' events and the termination
+//! descriptor, with the output gate's next deadline (the heartbeat, or the
+//! instant a silence disarms the motors) as its timeout.
+
+use std::os::fd::BorrowedFd;
+
+use anyhow::{Context, Result, anyhow, bail};
+use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
+use rollo_dds::{Participant, Qos, Reader, Writer};
+use rollo_interfaces::px4::{Px4Request, Px4Status, topics as px4_topics};
+use rollo_interfaces::{Header, ImuSample, PositionFix, RotorCommand, topics};
+use rollo_px4::inbound::{Inbound, Refusals};
+use rollo_px4::msgs::OffboardControlMode;
+use rollo_px4::outbound::{
+    Disarmed, GateTiming, MotorTable, Motors, OperatorCommand, OutputGate, actuator_motors,
+    operator_command,
+};
+use rollo_px4::release::{self, Topic};
+use rollo_runtime::clock::now_ns;
+use rollo_runtime::config::RunConfig;
+use rollo_runtime::ipc::SetNode;
+use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating, termination_fd};
+use rollo_runtime::results::ServiceResult;
+use rustix::event::{PollFd, PollFlags, poll};
+
+fn dds_qos(q: release::Qos) -> Qos {
+    Qos {
+        reliable: q.reliable,
+        transient_local: q.transient_local,
+        depth: q.depth,
+    }
+}
+
+/// The driver's DDS endpoints.
+struct Px4Dds {
+    participant: Participant,
+    sensor: Reader,
+    odometry: Reader,
+    status: Reader,
+    motors: Writer,
+    heartbeat: Writer,
+    command: Writer,
+}
+
+impl Px4Dds {
+    fn open(cfg: &rollo_px4::Px4Config) -> Result<Self> {
+        let mut participant = Participant::new(cfg.domain_id, &cfg.interface_addresses)?;
+        let ns = cfg.namespace.as_deref();
+        let name = |t: Topic| cfg.release.topic_name(ns, t);
+        let mut reader =
+            |t: Topic| participant.reader(&name(t), t.type_name(), dds_qos(release::READ_PX4));
+        let sensor = reader(Topic::SensorCombined)?;
+        let odometry = reader(Topic::VehicleOdometry)?;
+        let status = reader(Topic::VehicleStatus)?;
+        let writer =
+            |t: Topic| participant.writer(&name(t), t.type_name(), dds_qos(release::WRITE_PX4));
+        Ok(Self {
+            motors: writer(Topic::ActuatorMotors)?,
+            heartbeat: writer(Topic::OffboardControlMode)?,
+            command: writer(Topic::VehicleCommand)?,
+            sensor,
+            odometry,
+            status,
+            participant,
+        })
+    }
+}
+
+fn disarmed_code(m: &Motors) -> u32 {
+    match m {
+        Motors::Drive(_) => 0,
+        Motors::Disarmed(d) => match d {
+            Disarmed::NoCommand => 1,
+            Disarmed::Stopped => 2,
+            Disarmed::Px4Silent => 3,
+            Disarmed::CommandTimeout => 4,
+            Disarmed::SafeOutput => 5,
+            Disarmed::BadCommand => 6,
+        },
+    }
+}
+
+/// Runs the driver until SIGTERM, then disarms the motors and stops the heartbeat.
+pub fn run(cfg: &RunConfig) -> Result<()> {
+    let started = now_ns();
+    let Some(px4) = cfg.deployment.px4.clone() else {
+        bail!("the deployment has no [px4] section");
+    };
+    let scenario = cfg.scenario()?;
+    let bounds = (scenario.rotors.thrust_min, scenario.rotors.thrust_max);
+    px4.check_thrust_range(bounds.1)?;
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("px4"));
+    let period_ns = cfg.period_ns();
+
+    let node = SetNode::new(&cfg.prefix, "px4")?;
+    let imu_pub = node.publisher::<ImuSample>(topics::IMU)?;
+    let imu_event = node.chain_notifier(topics::IMU, cfg.deployment.events)?;
+    let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
+    let rotors = node.subscriber::<RotorCommand>(topics::ROTORS)?;
+    let rotors_event = node.listener(topics::ROTORS)?;
+    let requests = node.subscriber::<Px4Request>(px4_topics::REQUEST)?;
+    let requests_event = node.listener(px4_topics::REQUEST)?;
+    let status_pub = node.publisher::<Px4Status>(px4_topics::STATUS)?;
+    let status_event = node.notifier(px4_topics::STATUS)?;
+    let mut dds = Px4Dds::open(&px4)?;
+
+    let epoch = ready_and_wait_for_start("px4")?;
+    let mut inbound = Inbound::new(&px4, period_ns, epoch);
+    let mut gate = OutputGate::new(
+        GateTiming::of(&px4, period_ns),
+        MotorTable::new(&px4, bounds),
+        now_ns(),
+    );
+    let mut refused = Refusals::default();
+    let mut status = Px4Status::default();
+    let (mut imu_n, mut fix_n, mut cmd_n, mut beats, mut disarms) = (0u64, 0u64, 0u64, 0u64, 0u64);
+    let mut requests_n = 0u64;
+    let mut rate_window: (u64, u64) = (now_ns(), 0);
+    let mut last_sample_us = 0u64;
+    let mut seq = 0u64;
+    let mut publish_status = |status: &mut Px4Status, now: u64| -> Result<()> {
+        seq += 1;
+        status.header = Header::new(seq, now, now);
+        status_pub
+            .send_copy(*status)
+            .map_err(|e| anyhow!("publishing status: {e:?}"))?;
+        status_event
+            .notify()
+            .map_err(|e| anyhow!("notifying status: {e:?}"))?;
+        Ok(())
+    };
+    let mut last_state = gate.state();
+
+    loop {
+        let now = now_ns();
+        // Everything that is there already, before blocking.
+        dds.participant.clear()?;
+        while let Some(b) = dds.sensor.take() {
+            let at = now_ns();
+            if !b.little_endian {
+                refused.count(rollo_px4::inbound::Refusal::Malformed);
+                continue;
+            }
+            match inbound.imu(&b.bytes, at) {
+                Ok(s) => {
+                    gate.on_sample(at);
+                    last_sample_us = inbound.clock().to_px4_us(s.header.origin_ns);
+                    imu_pub
+                        .send_copy(s)
+                        .map_err(|e| anyhow!("publishing IMU sample: {e:?}"))?;
+                    imu_event.notify()?;
+                    imu_n += 1;
+                    rate_window.1 += 1;
+                }
+                Err(r) => refused.count(r),
+            }
+        }
+        while let Some(b) = dds.odometry.take() {
+            let r = if b.little_endian {
+                inbound.fix(&b.bytes, now_ns())
+            } else {
+                Err(rollo_px4::inbound::Refusal::Malformed)
+            };
+            match r {
+                Ok(f) => {
+                    fix_pub
+                        .send_copy(f)
+                        .map_err(|e| anyhow!("publishing fix: {e:?}"))?;
+                    fix_n += 1;
+                }
+                Err(r) => refused.count(r),
+            }
+        }
+        let mut status_changed = false;
+        while let Some(b) = dds.status.take() {
+            match inbound.status(px4.release, &b.bytes) {
+                Ok(s) if b.little_endian => {
+                    status.arming_state = u32::from(s.arming_state);
+                    status.nav_state = u32::from(s.nav_state);
+                    status.failsafe = u32::from(s.failsafe);
+                    status_changed = true;
+                }
+                _ => refused.count(rollo_px4::inbound::Refusal::Malformed),
+            }
+        }
+        let _ = rotors_event.try_wait(|_| {});
+        while let Some(c) = rotors.receive().context("receiving rotor command")? {
+            let at = now_ns();
+            let m = gate.on_command(at, &c);
+            let sample_us = inbound.clock().to_px4_us(c.header.origin_ns);
+            let stamp = inbound.clock().to_px4_us(at);
+            dds.motors
+                .write(actuator_motors(&m, stamp, sample_us).encode())?;
+            cmd_n += 1;
+        }
+        let _ = requests_event.try_wait(|_| {});
+        while let Some(r) = requests.receive().context("receiving request")? {
+            let Some(op) = OperatorCommand::from_code(r.request) else {
+                eprintln!("rollo-px4: request {} refused: unknown", r.request);
+                continue;
+            };
+            let stamp = inbound.clock().to_px4_us(now_ns());
+            dds.command
+                .write(operator_command(op, &px4, stamp).encode())?;
+            eprintln!(
+                "rollo-px4: operator request {op:?} (id {}) sent to PX4",
+                r.request_id
+            );
+            status.last_request = r.request;
+            status.last_request_id = r.request_id;
+            status_changed = true;
+            requests_n += 1;
+        }
+        let now2 = now_ns();
+        if let Some(m) = gate.on_time(now2) {
+            let stamp = inbound.clock().to_px4_us(now2);
+            dds.motors
+                .write(actuator_motors(&m, stamp, last_sample_us).encode())?;
+        }
+        if terminating() {
+            break;
+        }
+        if gate.heartbeat_due(now2) {
+            let stamp = inbound.clock().to_px4_us(now2);
+            dds.heartbeat
+                .write(OffboardControlMode::direct_actuator(stamp).encode())?;
+            beats += 1;
+        }
+        let state = gate.state();
+        if disarmed_code(&state) != disarmed_code(&last_state) {
+            if matches!(state, Motors::Disarmed(_)) {
+                disarms += 1;
+            }
+            last_state = state;
+            status_changed = true;
+        }
+        if now2 >= rate_window.0 + 1_000_000_000 {
+            status.imu_rate_hz = rate_window.1 as f64 * 1e9 / (now2 - rate_window.0) as f64;
+            rate_window = (now2, 0);
+        }
+        if status_changed {
+            status.heartbeat = u32::from(gate.heartbeat_on(now2));
+            status.driving = u32::from(matches!(state, Motors::Drive(_)));
+            status.disarmed_reason = disarmed_code(&state);
+            status.imu_samples = imu_n;
+            status.refused = refused.total();
+            publish_status(&mut status, now2)?;
+        }
+        let _ = now;
+        wait(
+            &[
+                dds.participant.wait_fd(),
+                fd_of(&rotors_event),
+                fd_of(&requests_event),
+            ],
+            gate.next_deadline().min(rate_window.0 + 1_000_000_000),
+        );
+    }
+
+    // The set stops: disarmed outputs at once, the heartbeat ends with the
+    // process. Sent three times: the link is best-effort.
+    let m = gate.stop();
+    for _ in 0..3 {
+        let stamp = inbound.clock().to_px4_us(now_ns());
+        dds.motors
+            .write(actuator_motors(&m, stamp, last_sample_us).encode())?;
+    }
+    status.heartbeat = 0;
+    status.driving = 0;
+    status.disarmed_reason = disarmed_code(&m);
+    publish_status(&mut status, now_ns())?;
+
+    let mut result = ServiceResult::new("px4", realtime);
+    for (k, v) in [
+        ("imu_samples", imu_n),
+        ("fixes", fix_n),
+        ("rotor_commands", cmd_n),
+        ("heartbeats", beats),
+        ("disarms", disarms),
+        ("operator_requests", requests_n),
+        ("clock_resets", inbound.clock().resets()),
+        ("refused_malformed", refused.malformed),
+        ("refused_non_finite", refused.non_finite),
+        ("refused_out_of_range", refused.out_of_range),
+        ("refused_stale", refused.stale),
+        ("refused_out_of_order", refused.out_of_order),
+        ("refused_resets", refused.resets),
+    ] {
+        result.count(k, v);
+    }
+    let expected_hz = 1e9 / period_ns as f64;
+    result.notes.push(format!(
+        "PX4 {:?} on domain {}: arming_state {}, nav_state {}, IMU at {:.1} Hz (the set's period is {:.1} Hz)",
+        px4.release, px4.domain_id, status.arming_state, status.nav_state, status.imu_rate_hz, expected_hz
+    ));
+    if imu_n > 0 && (status.imu_rate_hz - expected_hz).abs() > 0.1 * expected_hz {
+        result.notes.push(format!(
+            "the IMU arrived at {:.1} Hz but period_us says {:.1} Hz: set period_us to PX4's IMU_INTEG_RATE",
+            status.imu_rate_hz, expected_hz
+        ));
+    }
+    result.write(&cfg.out_dir, started)
+}
+
+fn fd_of<L: FileDescriptorBased>(l: &L) -> BorrowedFd<'_> {
+    // SAFETY: the listener owns this descriptor and outlives the borrow.
+    #[allow(unsafe_code)]
+    unsafe {
+        BorrowedFd::borrow_raw(l.file_descriptor().native_handle())
+    }
+}
+
+/// Blocks until one of `fds` or the termination descriptor is readable, or
+/// the absolute time `until_ns` (CLOCK_MONOTONIC) passes.
+fn wait(fds: &[BorrowedFd<'_>; 3], until_ns: u64) {
+    let left = until_ns.saturating_sub(now_ns());
+    let timeout = rustix::time::Timespec {
+        tv_sec: (left / 1_000_000_000) as i64,
+        tv_nsec: (left % 1_000_000_000) as i64,
+    };
+    let term = termination_fd().unwrap_or(fds[0]);
+    let mut set = [
+        PollFd::from_borrowed_fd(fds[0], PollFlags::IN),
+        PollFd::from_borrowed_fd(fds[1], PollFlags::IN),
+        PollFd::from_borrowed_fd(fds[2], PollFlags::IN),
+        PollFd::from_borrowed_fd(term, PollFlags::IN),
+    ];
+    // An interrupted poll (a signal) is a wake-up like any other.
+    let _ = poll(&mut set, Some(&timeout));
+}

@@ -1,0 +1,184 @@
+//! PX4's clock (µs; since its boot, or the agent's time base when
+//! `UXRCE_DDS_SYNCT` synchronises them) mapped to this computer's
+//! `CLOCK_MONOTONIC`.
+//!
+//! Every sample gives one bound: its arrival is after its own time plus the
+//! link's latency, so arrival − stamp ≥ offset + the link's minimum latency.
+//! The smallest arrival − stamp over a sliding window (1 s by default) is
+//! that bound met by the window's fastest sample; minus the link's known
+//! floor (`px4.link_latency_us`: the uXRCE-DDS frame's time on the wire) it
+//! is the offset. The window follows drift between the two clocks. A sample
+//! whose arrival − stamp is more than `max_step_ns` above the offset is old
+//! (it maps to its old time and is refused as stale by its user), unless
+//! [`STEP_SAMPLES`] such samples in a row agree with each other: then PX4
+//! rebooted or its time sync stepped back, and the map starts again from
+//! them, counted. A step forward lowers the bound and is taken at once.
+
+use std::collections::VecDeque;
+
+/// The map from PX4's clock to `CLOCK_MONOTONIC`.
+#[derive(Debug, Clone)]
+pub struct ClockMap {
+    window_ns: u64,
+    floor_ns: u64,
+    max_step_ns: u64,
+    /// (arrival ns, arrival − stamp ns), offsets increasing from the front.
+    lows: VecDeque<(u64, i128)>,
+    /// Samples in a row above the offset by more than `max_step_ns`, and
+    /// the first of their offsets.
+    pending: (u32, i128),
+    resets: u64,
+}
+
+/// How many old-looking samples in a row, agreeing with each other, make a
+/// new clock (a reboot, a time-sync step back).
+pub const STEP_SAMPLES: u32 = 10;
+
+/// How many lower bounds the window keeps at most (older ones go first).
+const CAPACITY: usize = 4096;
+
+impl ClockMap {
+    /// A map over `window_ns` of samples, for a link whose minimum latency
+    /// is `floor_ns`; an offset step over `max_step_ns` restarts it.
+    pub fn new(window_ns: u64, floor_ns: u64, max_step_ns: u64) -> Self {
+        Self {
+            window_ns,
+            floor_ns,
+            max_step_ns,
+            lows: VecDeque::with_capacity(CAPACITY),
+            pending: (0, 0),
+            resets: 0,
+        }
+    }
+
+    /// Takes a sample stamped `stamp_us` (PX4's clock) that arrived at
+    /// `arrival_ns` (CLOCK_MONOTONIC) and returns its time on
+    /// CLOCK_MONOTONIC (ns), never after its arrival.
+    pub fn observe(&mut self, stamp_us: u64, arrival_ns: u64) -> u64 {
+        let offset = i128::from(arrival_ns) - i128::from(stamp_us) * 1000;
+        let step = i128::from(self.max_step_ns);
+        if let Some(&(_, low)) = self.lows.front()
+            && offset - low > step
+        {
+            let (n, first) = self.pending;
+            self.pending = if n > 0 && (offset - first).abs() <= step {
+                (n + 1, first)
+            } else {
+                (1, offset)
+            };
+            if self.pending.0 < STEP_SAMPLES {
+                return self.map(stamp_us).min(arrival_ns);
+            }
+            self.lows.clear();
+            self.resets += 1;
+        }
+        self.pending = (0, 0);
+        while self.lows.back().is_some_and(|&(_, o)| o >= offset) {
+            self.lows.pop_back();
+        }
+        if self.lows.len() == CAPACITY {
+            self.lows.pop_front();
+        }
+        self.lows.push_back((arrival_ns, offset));
+        while self
+            .lows
+            .front()
+            .is_some_and(|&(at, _)| at + self.window_ns < arrival_ns)
+        {
+            self.lows.pop_front();
+        }
+        self.map(stamp_us).min(arrival_ns)
+    }
+
+    /// PX4's `stamp_us` on CLOCK_MONOTONIC (ns) with the current offset
+    /// (`stamp` itself, in ns, before the first sample).
+    pub fn map(&self, stamp_us: u64) -> u64 {
+        let low = self.lows.front().map_or(0, |&(_, o)| o);
+        let t = i128::from(stamp_us) * 1000 + low - i128::from(self.floor_ns);
+        t.clamp(0, i128::from(u64::MAX)) as u64
+    }
+
+    /// CLOCK_MONOTONIC `mono_ns` on PX4's clock (µs), for the commands'
+    /// timestamps.
+    pub fn to_px4_us(&self, mono_ns: u64) -> u64 {
+        let low = self.lows.front().map_or(0, |&(_, o)| o);
+        let t = i128::from(mono_ns) - low + i128::from(self.floor_ns);
+        (t.max(0) / 1000) as u64
+    }
+
+    /// How often the map started again (PX4 reboots, time-sync steps).
+    pub fn resets(&self) -> u64 {
+        self.resets
+    }
+
+    /// True once a sample has been seen.
+    pub fn is_synced(&self) -> bool {
+        !self.lows.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// PX4 booted 12.3 s after this computer; samples at 250 Hz arrive
+    /// 0.6 ms (the wire) plus a jitter of up to 2 ms late.
+    #[test]
+    fn the_offset_is_the_fastest_samples_minus_the_wire() {
+        let boot_ns = 12_300_000_000u64;
+        let mut map = ClockMap::new(1_000_000_000, 600_000, 500_000_000);
+        let mut worst = 0i64;
+        for k in 0..1000u64 {
+            let stamp_us = 5_000_000 + k * 4000;
+            let true_ns = boot_ns + stamp_us * 1000;
+            let jitter = (k * 7919 % 2000) * 1000;
+            let arrival = true_ns + 600_000 + jitter;
+            let t = map.observe(stamp_us, arrival);
+            assert!(t <= arrival);
+            if k > 10 {
+                worst = worst.max((t as i64 - true_ns as i64).abs());
+            }
+        }
+        // After the first few samples, within the fastest sample's jitter.
+        assert!(worst < 100_000, "worst error {worst} ns");
+        assert_eq!(map.resets(), 0);
+        let back = map.to_px4_us(map.map(6_000_000));
+        assert_eq!(back, 6_000_000);
+    }
+
+    #[test]
+    fn old_samples_map_to_their_old_time_and_a_reboot_restarts_the_map() {
+        let mut map = ClockMap::new(1_000_000_000, 0, 100_000_000);
+        map.observe(10_000_000, 50_000_000_000);
+        map.observe(10_004_000, 50_004_000_000);
+        // A sample stamped 5 s ago is old, and does not move the map.
+        let t = map.observe(5_008_000, 50_008_000_000);
+        assert_eq!(t, 45_008_000_000);
+        assert_eq!(map.resets(), 0);
+        // PX4 reboots: its clock starts near zero again, 2 s later; after
+        // STEP_SAMPLES samples that agree, the map follows.
+        for k in 0..u64::from(STEP_SAMPLES) {
+            let t = map.observe(1_000 + k * 4000, 52_000_000_000 + k * 4_000_000);
+            assert_eq!(map.resets(), u64::from(k + 1 == u64::from(STEP_SAMPLES)));
+            if k + 1 == u64::from(STEP_SAMPLES) {
+                assert_eq!(t, 52_000_000_000 + k * 4_000_000);
+            }
+        }
+    }
+
+    #[test]
+    fn slow_drift_is_followed_through_the_window() {
+        // PX4's clock runs 20 ppm slow.
+        let mut map = ClockMap::new(1_000_000_000, 0, 500_000_000);
+        let mut err = 0i64;
+        for k in 0..60_000u64 {
+            let mono = 1_000_000_000 + k * 1_000_000;
+            let stamp_us = (k as f64 * 1000.0 * (1.0 - 20e-6)) as u64;
+            let arrival = mono + 100_000 + (k % 5) * 50_000;
+            let t = map.observe(stamp_us, arrival);
+            err = (t as i64 - mono as i64).abs();
+        }
+        // 1 s of window at 20 ppm: 20 µs, plus the wire's 0.1 ms floor.
+        assert!(err < 150_000, "error after a minute {err} ns");
+    }
+}
