@@ -6,6 +6,7 @@ VehicleStatus is given for each layout rollo supports (1.15, 1.16/1.17,
 1.18/main); the field lists are copied from the px4_msgs release branches.
 """
 
+import types
 from dataclasses import dataclass
 
 from cyclonedds.idl import IdlStruct
@@ -114,11 +115,12 @@ _TYPES = {"uint8": uint8, "uint16": uint16, "uint32": uint32, "uint64": uint64, 
 def vehicle_status_type(release):
     """The VehicleStatus dataclass of `release`'s layout."""
     fields = [f.split(":") for f in STATUS_LAYOUTS[release].split()]
-    cls = type(
+    body = {"__annotations__": {n: _TYPES[t] for n, t in fields}}
+    cls = types.new_class(
         "VehicleStatus" + release.replace(".", "_"),
         (IdlStruct,),
-        {"__annotations__": {n: _TYPES[t] for n, t in fields}},
-        typename="px4_msgs::msg::dds_::VehicleStatus_",
+        {"typename": "px4_msgs::msg::dds_::VehicleStatus_"},
+        lambda ns: ns.update(body),
     )
     return dataclass(cls), [n for n, _ in fields]
 

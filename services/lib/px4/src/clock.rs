@@ -25,8 +25,8 @@ pub struct ClockMap {
     /// (arrival ns, arrival − stamp ns), offsets increasing from the front.
     lows: VecDeque<(u64, i128)>,
     /// Samples in a row above the offset by more than `max_step_ns`, and
-    /// the first of their offsets.
-    pending: (u32, i128),
+    /// the first of them: (count, its offset, its stamp µs, its arrival ns).
+    pending: (u32, i128, u64, u64),
     resets: u64,
 }
 
@@ -46,7 +46,7 @@ impl ClockMap {
             floor_ns,
             max_step_ns,
             lows: VecDeque::with_capacity(CAPACITY),
-            pending: (0, 0),
+            pending: (0, 0, 0, 0),
             resets: 0,
         }
     }
@@ -60,19 +60,24 @@ impl ClockMap {
         if let Some(&(_, low)) = self.lows.front()
             && offset - low > step
         {
-            let (n, first) = self.pending;
+            let (n, first, first_stamp, first_arrival) = self.pending;
             self.pending = if n > 0 && (offset - first).abs() <= step {
-                (n + 1, first)
+                (n + 1, first, first_stamp, first_arrival)
             } else {
-                (1, offset)
+                (1, offset, stamp_us, arrival_ns)
             };
-            if self.pending.0 < STEP_SAMPLES {
+            // A new clock also runs like one: its stamps advance with the
+            // arrivals (half to twice as fast), not a burst of old samples.
+            let stamps = stamp_us.saturating_sub(self.pending.2) as f64 * 1e3;
+            let arrivals = arrival_ns.saturating_sub(self.pending.3) as f64;
+            let runs = arrivals > 0.0 && (0.5 * arrivals..=2.0 * arrivals).contains(&stamps);
+            if self.pending.0 < STEP_SAMPLES || !runs {
                 return self.map(stamp_us).min(arrival_ns);
             }
             self.lows.clear();
             self.resets += 1;
         }
-        self.pending = (0, 0);
+        self.pending = (0, 0, 0, 0);
         while self.lows.back().is_some_and(|&(_, o)| o >= offset) {
             self.lows.pop_back();
         }
@@ -151,9 +156,13 @@ mod tests {
         let mut map = ClockMap::new(1_000_000_000, 0, 100_000_000);
         map.observe(10_000_000, 50_000_000_000);
         map.observe(10_004_000, 50_004_000_000);
-        // A sample stamped 5 s ago is old, and does not move the map.
+        // A sample stamped 5 s ago is old, and does not move the map; nor
+        // does a burst of them whose stamps do not run like a clock.
         let t = map.observe(5_008_000, 50_008_000_000);
         assert_eq!(t, 45_008_000_000);
+        for k in 0..100 {
+            map.observe(5_008_001 + k, 50_008_000_000 + k * 200_000);
+        }
         assert_eq!(map.resets(), 0);
         // PX4 reboots: its clock starts near zero again, 2 s later; after
         // STEP_SAMPLES samples that agree, the map follows.

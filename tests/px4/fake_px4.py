@@ -1,0 +1,264 @@
+"""A stand-in for PX4 behind its uXRCE-DDS agent, on another DDS
+implementation (PyPI cyclonedds): it publishes PX4's topics with PX4's
+type names and QoS (best-effort, transient-local writers), and records what
+arrives on rt/fmu/in/* (best-effort, volatile readers).
+
+It acts as PX4's commander does for what the driver uses: it arms on
+VehicleCommand 400 param1 1 only, disarms on param1 0, and enters offboard
+(nav_state 14) on 176 param1 1 param2 6 only after a second of the
+OffboardControlMode heartbeat with direct_actuator set; it drops out of
+offboard when the heartbeat stops for COM_OF_LOSS_T (1 s).
+
+The vehicle is at rest, level and heading north, its flight controller at
+the sphere's centre `--centre` (m, rollo's inertial ENU); its IMU reads the
+reaction to gravity. Its clock started `--boot-offset-s` after this
+computer's CLOCK_MONOTONIC.
+
+Modes:
+  --silent-after S   stop every topic S seconds after start (a dead link)
+  --malformed N      first send N bad samples of every kind (each with
+                     marker values), and good ones on another domain and
+                     another namespace, which must all reach nothing
+Writes its record (JSON) to --record at the end (after --duration).
+"""
+
+import argparse
+import json
+import math
+import struct
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+from cyclonedds.core import Listener, Qos, Policy
+from cyclonedds.domain import DomainParticipant
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.types import array, float32, uint64
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+
+sys.path.insert(0, __file__.rsplit("/", 1)[0])
+import px4_types as t  # noqa: E402
+
+G = 9.81
+# PX4's agent (Fast DDS) writes XCDR1: say so, or Cyclone offers XCDR2 only.
+XCDR1 = Policy.DataRepresentation(use_cdrv0_representation=True)
+PX4_WRITER = Qos(Policy.Reliability.BestEffort, Policy.Durability.TransientLocal, Policy.History.KeepLast(1), XCDR1)
+PX4_READER = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(32), XCDR1)
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--domain", type=int, default=0)
+ap.add_argument("--namespace", default=None)
+ap.add_argument("--release", default="1.16")
+ap.add_argument("--rate-hz", type=float, default=250.0)
+ap.add_argument("--odometry-hz", type=float, default=50.0)
+ap.add_argument("--duration", type=float, required=True)
+ap.add_argument("--centre", type=float, nargs=3, default=[0.0, 0.0, 0.2])
+ap.add_argument("--boot-offset-s", type=float, default=3.5)
+ap.add_argument("--silent-after", type=float, default=None)
+ap.add_argument("--malformed", type=int, default=0)
+ap.add_argument("--record", required=True)
+args = ap.parse_args()
+
+boot_ns = time.clock_gettime_ns(time.CLOCK_MONOTONIC) - int(args.boot_offset_s * 1e9)
+
+
+def px4_us():
+    return (time.clock_gettime_ns(time.CLOCK_MONOTONIC) - boot_ns) // 1000
+
+
+dp = DomainParticipant(args.domain)
+StatusType, _ = t.vehicle_status_type(args.release)
+
+
+def topic(direction, base, typ, participant=dp, namespace=args.namespace):
+    return Topic(participant, t.topic_name(args.release, direction, base, namespace), typ)
+
+
+w_sensor = DataWriter(dp, topic("out", "sensor_combined", t.SensorCombined), qos=PX4_WRITER)
+w_odom = DataWriter(dp, topic("out", "vehicle_odometry", t.VehicleOdometry), qos=PX4_WRITER)
+w_status = DataWriter(dp, topic("out", "vehicle_status", StatusType), qos=PX4_WRITER)
+
+record = {"motors": [], "heartbeats": [], "commands": [], "status": [], "sent_imu": 0,
+          "sent_bad": {}, "arming_state": 1, "nav_state": 4}
+lock = threading.Lock()
+state = {"armed": False, "offboard": False, "first_beat": None, "last_beat": None}
+
+
+def now_s():
+    return time.clock_gettime_ns(time.CLOCK_MONOTONIC) * 1e-9
+
+
+def on_motors(reader):
+    for s in reader.take(N=64):
+        if not isinstance(s, t.ActuatorMotors):
+            continue
+        with lock:
+            record["motors"].append([now_s(), s.timestamp, s.timestamp_sample, list(s.control)])
+
+
+def on_beat(reader):
+    for s in reader.take(N=64):
+        if not isinstance(s, t.OffboardControlMode):
+            continue
+        with lock:
+            record["heartbeats"].append([now_s(), s.timestamp, s.direct_actuator])
+            t_ = now_s()
+            if s.direct_actuator:
+                if state["first_beat"] is None or t_ - (state["last_beat"] or 0) > 1.0:
+                    state["first_beat"] = t_
+                state["last_beat"] = t_
+
+
+def on_command(reader):
+    for s in reader.take(N=16):
+        if not isinstance(s, t.VehicleCommand):
+            continue
+        with lock:
+            record["commands"].append([now_s(), s.command, s.param1, s.param2, s.target_system,
+                                       s.target_component, s.from_external])
+            if s.command == 400 and s.param1 == 1.0:
+                state["armed"] = True
+            elif s.command == 400 and s.param1 == 0.0:
+                state["armed"] = False
+                state["offboard"] = False
+            elif s.command == 176 and s.param1 == 1.0 and s.param2 == 6.0:
+                fb = state["first_beat"]
+                if fb is not None and now_s() - fb >= 1.0:
+                    state["offboard"] = True
+
+
+readers = [
+    DataReader(dp, topic("in", "actuator_motors", t.ActuatorMotors), qos=PX4_READER,
+               listener=Listener(on_data_available=on_motors)),
+    DataReader(dp, topic("in", "offboard_control_mode", t.OffboardControlMode), qos=PX4_READER,
+               listener=Listener(on_data_available=on_beat)),
+    DataReader(dp, topic("in", "vehicle_command", t.VehicleCommand), qos=PX4_READER,
+               listener=Listener(on_data_available=on_command)),
+]
+
+
+def imu(stamp, gyro=(0.0, 0.0, 0.0), accel=(0.0, 0.0, -G), rel=0):
+    return t.SensorCombined(timestamp=stamp, gyro_rad=list(gyro), gyro_integral_dt=4000,
+                            accelerometer_timestamp_relative=rel, accelerometer_m_s2=list(accel),
+                            accelerometer_integral_dt=4000, accelerometer_clipping=0, gyro_clipping=0,
+                            accel_calibration_count=0, gyro_calibration_count=0)
+
+
+def odom(stamp):
+    e, n, u = args.centre
+    return t.VehicleOdometry(timestamp=stamp, timestamp_sample=stamp, pose_frame=1,
+                             position=[n, e, -u], q=[1.0, 0.0, 0.0, 0.0], velocity_frame=1,
+                             velocity=[0.0] * 3, angular_velocity=[0.0] * 3,
+                             position_variance=[1e-4] * 3, orientation_variance=[1e-4] * 3,
+                             velocity_variance=[1e-2] * 3, reset_counter=0, quality=100)
+
+
+@dataclass
+class ShortSensorCombined(IdlStruct, typename="px4_msgs::msg::dds_::SensorCombined_"):
+    """Another layout under PX4's type name (as an older release would send)."""
+    timestamp: uint64
+    gyro_rad: array[float32, 3]
+
+
+def pace():
+    """One bad sample per 0.2 ms: a burst the driver's reader queue holds."""
+    time.sleep(0.0002)
+
+
+def send_malformed(n):
+    """n samples of every bad kind, each marked 7.25 rad/s on gyro x where it decodes."""
+    mark = 7.25
+    stamp0 = px4_us()
+    kinds = {
+        "nan": lambda k: imu(stamp0 + k, gyro=(math.nan, mark, 0.0)),
+        "inf_accel": lambda k: imu(stamp0 + k, gyro=(mark, 0.0, 0.0), accel=(math.inf, 0.0, -G)),
+        "fast": lambda k: imu(stamp0 + k, gyro=(40.0 + mark, 0.0, 0.0)),
+        "accel_invalid": lambda k: imu(stamp0 + k, gyro=(mark, 0, 0), rel=0x7FFFFFFF),
+        "stale": lambda k: imu(max(1, stamp0 - 5_000_000 + k), gyro=(mark, 0, 0)),
+        "zero_stamp": lambda k: imu(0, gyro=(mark, 0, 0)),
+    }
+    for name, make in kinds.items():
+        for k in range(n):
+            w_sensor.write(make(k))
+            pace()
+        record["sent_bad"][name] = n
+    # Another layout under the same type name: the driver's decoder must refuse it.
+    w_short = DataWriter(dp, Topic(dp, t.topic_name(args.release, "out", "sensor_combined", args.namespace),
+                                   ShortSensorCombined), qos=PX4_WRITER)
+    for k in range(n):
+        w_short.write(ShortSensorCombined(timestamp=stamp0 + k, gyro_rad=[mark, 0.0, 0.0]))
+        pace()
+    record["sent_bad"]["short_layout"] = n
+    # Good samples, marked, on another domain and under another namespace.
+    other = DomainParticipant(args.domain + 1)
+    w_other = DataWriter(other, topic("out", "sensor_combined", t.SensorCombined, participant=other), qos=PX4_WRITER)
+    w_ns = DataWriter(dp, topic("out", "sensor_combined", t.SensorCombined, namespace="intruder"), qos=PX4_WRITER)
+    for k in range(n):
+        w_other.write(imu(px4_us(), gyro=(mark, 0.0, 0.0)))
+        w_ns.write(imu(px4_us(), gyro=(mark, 0.0, 0.0)))
+    record["sent_bad"]["other_domain"] = n
+    record["sent_bad"]["other_namespace"] = n
+
+
+# Wait until the driver's reader is matched (discovery); stream from then.
+# The bad samples go a second after the first motor command (the chain
+# runs, PX4's clock is known to the driver), then good ones to the end.
+start = now_s()
+while now_s() - start < 20.0:
+    if w_sensor.get_matched_subscriptions():
+        break
+    time.sleep(0.01)
+record["matched_after_s"] = now_s() - start
+first_motors = None
+
+period = 1.0 / args.rate_hz
+odom_every = max(1, round(args.rate_hz / args.odometry_hz))
+status_every = max(1, round(args.rate_hz / 5.0))
+t0 = now_s()
+k = 0
+next_t = t0
+while True:
+    now = now_s()
+    if now - t0 >= args.duration:
+        break
+    with lock:
+        if first_motors is None and record["motors"]:
+            first_motors = now
+    if args.malformed and first_motors is not None and now - first_motors >= 1.0 and not record["sent_bad"]:
+        send_malformed(args.malformed)
+        next_t = now_s()
+        continue
+    silent = args.silent_after is not None and now - t0 >= args.silent_after
+    if not silent:
+        stamp = px4_us()
+        w_sensor.write(imu(stamp))
+        record["sent_imu"] += 1
+        if k % odom_every == 0:
+            w_odom.write(odom(stamp))
+        if k % status_every == 0:
+            with lock:
+                beat = state["last_beat"]
+                if state["offboard"] and (beat is None or now - beat > 1.0):
+                    state["offboard"] = False
+                arming = 2 if state["armed"] else 1
+                nav = 14 if state["offboard"] else 4
+                record["arming_state"], record["nav_state"] = arming, nav
+                record["status"].append([now, arming, nav])
+            fields = {n: (0 if StatusType.__annotations__[n] is not bool else False)
+                      for n in StatusType.__annotations__}
+            fields.update(timestamp=stamp, arming_state=arming, nav_state=nav, pre_flight_checks_pass=True)
+            w_status.write(StatusType(**fields))
+    k += 1
+    next_t += period
+    delay = next_t - now_s()
+    if delay > 0:
+        time.sleep(delay)
+    else:
+        next_t = now_s()
+
+time.sleep(0.3)
+with lock:
+    json.dump(record, open(args.record, "w"))
