@@ -124,7 +124,7 @@ impl<'a> Reader<'a> {
     /// The end of the message: what is left must be DDS's padding to 4 bytes.
     pub fn finish(self) -> Result<(), CdrError> {
         let rest = self.bytes.len() - self.at;
-        if rest > 3 || self.bytes.len() % 4 != 0 && rest != 0 {
+        if rest > 3 || (!self.bytes.len().is_multiple_of(4) && rest != 0) {
             return Err(CdrError::Long {
                 ty: self.ty,
                 len: self.bytes.len(),

@@ -114,8 +114,8 @@ fn odometry_becomes_a_fix_of_the_centre_in_the_inertial_frame() {
     assert!((f.sample_time_s - 1.004).abs() < 1e-6);
     // ENU: east 1, north 2, up −0.5, plus the origin; minus the FC's 5 cm above the centre.
     let want = [11.0, 22.0, -0.2 - 0.05];
-    for i in 0..3 {
-        assert!((f.position[i] - want[i]).abs() < 1e-6, "{:?}", f.position);
+    for (got, want) in f.position.iter().zip(want) {
+        assert!((got - want).abs() < 1e-6, "{:?}", f.position);
     }
     assert_eq!(f.has_orientation, 1);
     // Nose east: the body's x is ENU +x.
