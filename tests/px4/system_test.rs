@@ -1,3 +1,8 @@
+// NOT YET WIRED INTO THE BUILD (issue 26, first session): the system test of
+// the PX4 driver against tests/px4/fake_px4.py, to go to tests/tests/px4.rs
+// with a `px4-under-test` binary once it has compiled and run green. The
+// same scenario was run by hand (see the issue's note).
+
 //! The PX4 driver against a stand-in for PX4 on another DDS implementation
 //! (PyPI `cyclonedds`, `tests/px4/fake_px4.py`), every DDS participant in a
 //! network namespace of this test's own with only loopback up: no DDS
@@ -188,7 +193,7 @@ fn check_driver_against_fake(rate_hz: f64) {
         .as_array()
         .unwrap()
         .iter()
-        .inspect(|b| assert_eq!(b[2], true))
+        .inspect(|b| assert_eq!(b[2].as_bool(), Some(true)))
         .map(|b| b[0].as_f64().unwrap())
         .collect();
     assert!(beats.len() > 60, "{} heartbeats", beats.len());
