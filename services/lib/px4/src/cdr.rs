@@ -40,6 +40,62 @@ pub enum CdrError {
     },
 }
 
+/// A field type of PX4's messages, with its XCDR1 encoding.
+pub trait Cdr: Sized {
+    /// Appends `self` to `w`.
+    fn write(&self, w: &mut Writer);
+    /// Reads one value of field `field` from `r`.
+    fn read(r: &mut Reader<'_>, field: &'static str) -> Result<Self, CdrError>;
+}
+
+macro_rules! primitive {
+    ($($t:ty),*) => {$(
+        impl Cdr for $t {
+            fn write(&self, w: &mut Writer) {
+                w.put(self.to_le_bytes());
+            }
+            fn read(r: &mut Reader<'_>, _: &'static str) -> Result<Self, CdrError> {
+                Ok(<$t>::from_le_bytes(r.take()?))
+            }
+        }
+    )*};
+}
+primitive!(u8, i8, u16, u32, i32, u64, f32, f64);
+
+/// One byte, refused unless 0 or 1.
+impl Cdr for bool {
+    fn write(&self, w: &mut Writer) {
+        w.put([u8::from(*self)]);
+    }
+    fn read(r: &mut Reader<'_>, field: &'static str) -> Result<Self, CdrError> {
+        match r.take::<1>()?[0] {
+            0 => Ok(false),
+            1 => Ok(true),
+            value => Err(CdrError::Bool {
+                ty: r.ty,
+                field,
+                value,
+            }),
+        }
+    }
+}
+
+/// A fixed array: its elements, no length.
+impl<T: Cdr + Copy + Default, const N: usize> Cdr for [T; N] {
+    fn write(&self, w: &mut Writer) {
+        for x in self {
+            x.write(w);
+        }
+    }
+    fn read(r: &mut Reader<'_>, field: &'static str) -> Result<Self, CdrError> {
+        let mut out = [T::default(); N];
+        for o in &mut out {
+            *o = T::read(r, field)?;
+        }
+        Ok(out)
+    }
+}
+
 /// Reads a body field by field.
 #[derive(Debug)]
 pub struct Reader<'a> {
@@ -68,57 +124,9 @@ impl<'a> Reader<'a> {
         Ok(b.try_into().expect("N bytes"))
     }
 
-    /// A `uint8`.
-    pub fn u8(&mut self) -> Result<u8, CdrError> {
-        Ok(self.take::<1>()?[0])
-    }
-    /// An `int8`.
-    pub fn i8(&mut self) -> Result<i8, CdrError> {
-        Ok(i8::from_le_bytes(self.take()?))
-    }
-    /// A `uint16`.
-    pub fn u16(&mut self) -> Result<u16, CdrError> {
-        Ok(u16::from_le_bytes(self.take()?))
-    }
-    /// A `uint32`.
-    pub fn u32(&mut self) -> Result<u32, CdrError> {
-        Ok(u32::from_le_bytes(self.take()?))
-    }
-    /// An `int32`.
-    pub fn i32(&mut self) -> Result<i32, CdrError> {
-        Ok(i32::from_le_bytes(self.take()?))
-    }
-    /// A `uint64`.
-    pub fn u64(&mut self) -> Result<u64, CdrError> {
-        Ok(u64::from_le_bytes(self.take()?))
-    }
-    /// A `float32`.
-    pub fn f32(&mut self) -> Result<f32, CdrError> {
-        Ok(f32::from_le_bytes(self.take()?))
-    }
-    /// A `float64`.
-    pub fn f64(&mut self) -> Result<f64, CdrError> {
-        Ok(f64::from_le_bytes(self.take()?))
-    }
-    /// A `bool`, refused unless 0 or 1.
-    pub fn bool(&mut self, field: &'static str) -> Result<bool, CdrError> {
-        match self.u8()? {
-            0 => Ok(false),
-            1 => Ok(true),
-            value => Err(CdrError::Bool {
-                ty: self.ty,
-                field,
-                value,
-            }),
-        }
-    }
-    /// A `float32[N]`.
-    pub fn f32s<const N: usize>(&mut self) -> Result<[f32; N], CdrError> {
-        let mut out = [0.0; N];
-        for o in &mut out {
-            *o = self.f32()?;
-        }
-        Ok(out)
+    /// The next field, named `field` (for errors).
+    pub fn read<T: Cdr>(&mut self, field: &'static str) -> Result<T, CdrError> {
+        T::read(self, field)
     }
 
     /// The end of the message: what is left must be DDS's padding to 4 bytes.
@@ -153,48 +161,11 @@ impl Writer {
         self.bytes.extend_from_slice(&b);
     }
 
-    /// A `uint8`.
-    pub fn u8(&mut self, v: u8) {
-        self.put([v]);
+    /// Appends the next field.
+    pub fn write<T: Cdr>(&mut self, v: &T) {
+        v.write(self);
     }
-    /// An `int8`.
-    pub fn i8(&mut self, v: i8) {
-        self.put(v.to_le_bytes());
-    }
-    /// A `uint16`.
-    pub fn u16(&mut self, v: u16) {
-        self.put(v.to_le_bytes());
-    }
-    /// A `uint32`.
-    pub fn u32(&mut self, v: u32) {
-        self.put(v.to_le_bytes());
-    }
-    /// An `int32`.
-    pub fn i32(&mut self, v: i32) {
-        self.put(v.to_le_bytes());
-    }
-    /// A `uint64`.
-    pub fn u64(&mut self, v: u64) {
-        self.put(v.to_le_bytes());
-    }
-    /// A `float32`.
-    pub fn f32(&mut self, v: f32) {
-        self.put(v.to_le_bytes());
-    }
-    /// A `float64`.
-    pub fn f64(&mut self, v: f64) {
-        self.put(v.to_le_bytes());
-    }
-    /// A `bool`.
-    pub fn bool(&mut self, v: bool) {
-        self.u8(u8::from(v));
-    }
-    /// A `float32[N]`.
-    pub fn f32s(&mut self, v: &[f32]) {
-        for x in v {
-            self.f32(*x);
-        }
-    }
+
     /// The body (no trailing padding: the DDS layer adds its own).
     pub fn into_bytes(self) -> Vec<u8> {
         self.bytes
@@ -212,32 +183,38 @@ mod tests {
     #[test]
     fn primitives_are_aligned_to_their_size_from_the_body_start() {
         let mut w = Writer::new();
-        w.u8(1);
-        w.u64(2);
-        w.u16(3);
-        w.f32(4.0);
+        w.write(&1u8);
+        w.write(&2u64);
+        w.write(&3u16);
+        w.write(&4.0f32);
         let b = w.into_bytes();
         assert_eq!(b.len(), 8 + 8 + 2 + 2 + 4);
         let mut r = Reader::new("t", &b);
-        assert_eq!(r.u8().unwrap(), 1);
-        assert_eq!(r.u64().unwrap(), 2);
-        assert_eq!(r.u16().unwrap(), 3);
-        assert_eq!(r.f32().unwrap(), 4.0);
+        assert_eq!(r.read::<u8>("a").unwrap(), 1);
+        assert_eq!(r.read::<u64>("b").unwrap(), 2);
+        assert_eq!(r.read::<u16>("c").unwrap(), 3);
+        assert_eq!(r.read::<f32>("d").unwrap(), 4.0);
         r.finish().unwrap();
     }
 
     #[test]
     fn short_long_and_bad_bool_bodies_are_refused() {
         let mut r = Reader::new("t", &[0; 4]);
-        assert!(matches!(r.u64(), Err(CdrError::Short { need: 8, .. })));
+        assert!(matches!(
+            r.read::<u64>("a"),
+            Err(CdrError::Short { need: 8, .. })
+        ));
         let mut r = Reader::new("t", &[0; 12]);
-        r.u32().unwrap();
+        r.read::<u32>("a").unwrap();
         assert!(matches!(r.finish(), Err(CdrError::Long { .. })));
         let mut r = Reader::new("t", &[2]);
-        assert!(matches!(r.bool("f"), Err(CdrError::Bool { value: 2, .. })));
+        assert!(matches!(
+            r.read::<bool>("f"),
+            Err(CdrError::Bool { value: 2, .. })
+        ));
         // Up to 3 bytes of DDS padding to a multiple of 4 are accepted.
         let mut r = Reader::new("t", &[1, 0, 0, 0]);
-        r.u8().unwrap();
+        r.read::<u8>("a").unwrap();
         r.finish().unwrap();
     }
 }
