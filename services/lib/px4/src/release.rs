@@ -137,7 +137,8 @@ impl Release {
     }
 }
 
-const STATUS_HEAD: [Field; 9] = [
+/// The first fields, the same in every release.
+const HEAD: &[Field] = &[
     U64("timestamp"),
     U64("armed_time"),
     U64("takeoff_time"),
@@ -149,134 +150,94 @@ const STATUS_HEAD: [Field; 9] = [
     U8("nav_state"),
 ];
 
-const fn concat<const A: usize, const B: usize, const C: usize>(
-    a: [Field; A],
-    b: [Field; B],
-) -> [Field; C] {
-    let mut out = [U8(""); C];
-    let mut i = 0;
-    while i < A {
-        out[i] = a[i];
-        i += 1;
+/// The mode fields of v1.15–v1.17.
+const MODES_1_15: &[Field] = &[
+    U8("executor_in_charge"),
+    U32("valid_nav_states_mask"),
+    U32("can_set_nav_states_mask"),
+    U16("failure_detector_status"),
+];
+
+/// The mode fields of v1.18 and main (`failure_detector_status` gone).
+const MODES_1_18: &[Field] = &[
+    U8("executor_in_charge"),
+    U8("nav_state_display"),
+    Bool("accepts_offboard_setpoints"),
+    U32("valid_nav_states_mask"),
+    U32("can_set_nav_states_mask"),
+];
+
+/// From `hil_state` to `parachute_system_healthy`, the same in every release.
+const BODY: &[Field] = &[
+    U8("hil_state"),
+    U8("vehicle_type"),
+    Bool("failsafe"),
+    Bool("failsafe_and_user_took_over"),
+    U8("failsafe_defer_state"),
+    Bool("gcs_connection_lost"),
+    U8("gcs_connection_lost_counter"),
+    Bool("high_latency_data_link_lost"),
+    Bool("is_vtol"),
+    Bool("is_vtol_tailsitter"),
+    Bool("in_transition_mode"),
+    Bool("in_transition_to_fw"),
+    U8("system_type"),
+    U8("system_id"),
+    U8("component_id"),
+    Bool("safety_button_available"),
+    Bool("safety_off"),
+    Bool("power_input_valid"),
+    Bool("usb_connected"),
+    Bool("open_drone_id_system_present"),
+    Bool("open_drone_id_system_healthy"),
+    Bool("parachute_system_present"),
+    Bool("parachute_system_healthy"),
+];
+
+/// The last fields, the same in every release.
+const TAIL: &[Field] = &[
+    Bool("rc_calibration_in_progress"),
+    Bool("calibration_enabled"),
+    Bool("pre_flight_checks_pass"),
+];
+
+/// The parts of a layout, in order, as one array of `N` fields.
+const fn layout<const N: usize>(parts: [&[Field]; 5]) -> [Field; N] {
+    let mut out = [U8(""); N];
+    let (mut i, mut p) = (0, 0);
+    while p < parts.len() {
+        let mut k = 0;
+        while k < parts[p].len() {
+            out[i] = parts[p][k];
+            i += 1;
+            k += 1;
+        }
+        p += 1;
     }
-    while i < C {
-        out[i] = b[i - A];
-        i += 1;
-    }
+    assert!(i == N, "a layout's parts must fill it exactly");
     out
 }
 
-const STATUS_1_15: [Field; 41] = concat(
-    STATUS_HEAD,
-    [
-        U8("executor_in_charge"),
-        U32("valid_nav_states_mask"),
-        U32("can_set_nav_states_mask"),
-        U16("failure_detector_status"),
-        U8("hil_state"),
-        U8("vehicle_type"),
-        Bool("failsafe"),
-        Bool("failsafe_and_user_took_over"),
-        U8("failsafe_defer_state"),
-        Bool("gcs_connection_lost"),
-        U8("gcs_connection_lost_counter"),
-        Bool("high_latency_data_link_lost"),
-        Bool("is_vtol"),
-        Bool("is_vtol_tailsitter"),
-        Bool("in_transition_mode"),
-        Bool("in_transition_to_fw"),
-        U8("system_type"),
-        U8("system_id"),
-        U8("component_id"),
-        Bool("safety_button_available"),
-        Bool("safety_off"),
-        Bool("power_input_valid"),
-        Bool("usb_connected"),
-        Bool("open_drone_id_system_present"),
-        Bool("open_drone_id_system_healthy"),
-        Bool("parachute_system_present"),
-        Bool("parachute_system_healthy"),
+const STATUS_1_15: [Field; 41] = layout([
+    HEAD,
+    MODES_1_15,
+    BODY,
+    &[
         Bool("avoidance_system_required"),
         Bool("avoidance_system_valid"),
-        Bool("rc_calibration_in_progress"),
-        Bool("calibration_enabled"),
-        Bool("pre_flight_checks_pass"),
     ],
-);
+    TAIL,
+]);
 
-const STATUS_1_16: [Field; 39] = concat(
-    STATUS_HEAD,
-    [
-        U8("executor_in_charge"),
-        U32("valid_nav_states_mask"),
-        U32("can_set_nav_states_mask"),
-        U16("failure_detector_status"),
-        U8("hil_state"),
-        U8("vehicle_type"),
-        Bool("failsafe"),
-        Bool("failsafe_and_user_took_over"),
-        U8("failsafe_defer_state"),
-        Bool("gcs_connection_lost"),
-        U8("gcs_connection_lost_counter"),
-        Bool("high_latency_data_link_lost"),
-        Bool("is_vtol"),
-        Bool("is_vtol_tailsitter"),
-        Bool("in_transition_mode"),
-        Bool("in_transition_to_fw"),
-        U8("system_type"),
-        U8("system_id"),
-        U8("component_id"),
-        Bool("safety_button_available"),
-        Bool("safety_off"),
-        Bool("power_input_valid"),
-        Bool("usb_connected"),
-        Bool("open_drone_id_system_present"),
-        Bool("open_drone_id_system_healthy"),
-        Bool("parachute_system_present"),
-        Bool("parachute_system_healthy"),
-        Bool("rc_calibration_in_progress"),
-        Bool("calibration_enabled"),
-        Bool("pre_flight_checks_pass"),
-    ],
-);
+const STATUS_1_16: [Field; 39] = layout([HEAD, MODES_1_15, BODY, &[], TAIL]);
 
-const STATUS_1_18: [Field; 41] = concat(
-    STATUS_HEAD,
-    [
-        U8("executor_in_charge"),
-        U8("nav_state_display"),
-        Bool("accepts_offboard_setpoints"),
-        U32("valid_nav_states_mask"),
-        U32("can_set_nav_states_mask"),
-        U8("hil_state"),
-        U8("vehicle_type"),
-        Bool("failsafe"),
-        Bool("failsafe_and_user_took_over"),
-        U8("failsafe_defer_state"),
-        Bool("gcs_connection_lost"),
-        U8("gcs_connection_lost_counter"),
-        Bool("high_latency_data_link_lost"),
-        Bool("is_vtol"),
-        Bool("is_vtol_tailsitter"),
-        Bool("in_transition_mode"),
-        Bool("in_transition_to_fw"),
-        U8("system_type"),
-        U8("system_id"),
-        U8("component_id"),
-        Bool("safety_button_available"),
-        Bool("safety_off"),
-        Bool("power_input_valid"),
-        Bool("usb_connected"),
-        Bool("open_drone_id_system_present"),
-        Bool("open_drone_id_system_healthy"),
-        Bool("parachute_system_present"),
-        Bool("parachute_system_healthy"),
-        Bool("traffic_avoidance_system_present"),
-        Bool("rc_calibration_in_progress"),
-        Bool("calibration_enabled"),
-        Bool("pre_flight_checks_pass"),
-    ],
-);
+const STATUS_1_18: [Field; 41] = layout([
+    HEAD,
+    MODES_1_18,
+    BODY,
+    &[Bool("traffic_avoidance_system_present")],
+    TAIL,
+]);
 
 /// A DDS QoS as PX4's uXRCE-DDS client creates its endpoints
 /// (`utilities.hpp`): its writers best-effort, transient-local, keep last;
