@@ -2,12 +2,11 @@
 //! the one poll the launcher blocks in.
 
 use std::io::{ErrorKind, Read, Write};
-use std::os::fd::{BorrowedFd, OwnedFd};
+use std::os::fd::OwnedFd;
 use std::path::Path;
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 
 use anyhow::{Context, Result, anyhow, bail};
-use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::ipc::Listen;
 use rollo_runtime::lifecycle::LAUNCHER_PID_ENV;
@@ -169,22 +168,13 @@ pub(super) fn wait(
             who.push((i, false));
         }
     }
-    let listener_fd;
     if let Some(l) = rotors {
-        // SAFETY: the listener owns this descriptor and outlives the poll below.
-        #[allow(unsafe_code)]
-        {
-            listener_fd = unsafe { BorrowedFd::borrow_raw(l.file_descriptor().native_handle()) };
-        }
-        fds.push(PollFd::from_borrowed_fd(listener_fd, PollFlags::IN));
+        fds.push(PollFd::from_borrowed_fd(
+            rollo_runtime::ipc::listener_fd(l),
+            PollFlags::IN,
+        ));
     }
-    let timeout = until_ns.map(|t| {
-        let left = t.saturating_sub(now_ns());
-        rustix::time::Timespec {
-            tv_sec: (left / 1_000_000_000) as i64,
-            tv_nsec: (left % 1_000_000_000) as i64,
-        }
-    });
+    let timeout = until_ns.map(rollo_runtime::ipc::timeout_until);
     match poll(&mut fds, timeout.as_ref()) {
         Ok(_) => {}
         Err(rustix::io::Errno::INTR) => return Ok(Events::default()),

@@ -320,36 +320,60 @@ pub fn deliver_history<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(p: &P
     let _ = p.update_connections();
 }
 
+/// The descriptor a socket event's listener is woken through, for a
+/// `poll(2)` beside other descriptors.
+pub fn listener_fd(listener: &Listener<Svc>) -> std::os::fd::BorrowedFd<'_> {
+    use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
+    // SAFETY: the listener owns this descriptor and outlives the borrow.
+    #[allow(unsafe_code)]
+    unsafe {
+        std::os::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle())
+    }
+}
+
+/// The time left until the absolute `until_ns` (CLOCK_MONOTONIC), as a
+/// `poll(2)` timeout (zero once past).
+pub fn timeout_until(until_ns: u64) -> rustix::time::Timespec {
+    let left = until_ns.saturating_sub(crate::clock::now_ns());
+    rustix::time::Timespec {
+        tv_sec: (left / 1_000_000_000) as i64,
+        tv_nsec: (left % 1_000_000_000) as i64,
+    }
+}
+
+/// How many descriptors [`wait_fds_until`] takes.
+pub const MAX_WAIT_FDS: usize = 7;
+
+/// Blocks until one of `fds` is readable, termination is requested
+/// ([`crate::lifecycle::termination_fd`]) or the absolute time `until_ns`
+/// (CLOCK_MONOTONIC; `u64::MAX`: no deadline) passes, whichever is first:
+/// one `poll(2)` with a nanosecond timeout, no allocation. An interrupted
+/// poll (a signal) returns like a wake-up. A watchdog wait, never a
+/// periodic one: the caller takes what is there before and after.
+pub fn wait_fds_until(fds: &[std::os::fd::BorrowedFd<'_>], until_ns: u64) {
+    use rustix::event::{PollFd, PollFlags, poll};
+    assert!(
+        !fds.is_empty() && fds.len() <= MAX_WAIT_FDS,
+        "1 to {MAX_WAIT_FDS} descriptors"
+    );
+    let timeout = (until_ns != u64::MAX).then(|| timeout_until(until_ns));
+    let term = crate::lifecycle::termination_fd();
+    let n = fds.len() + usize::from(term.is_some());
+    let mut set: [PollFd<'_>; MAX_WAIT_FDS + 1] = std::array::from_fn(|i| {
+        let fd = fds.get(i).copied().or(term).unwrap_or(fds[0]);
+        PollFd::from_borrowed_fd(fd, PollFlags::IN)
+    });
+    let _ = poll(&mut set[..n], timeout.as_ref());
+}
+
 /// Blocks until `listener`'s event fires, termination is requested
 /// ([`crate::lifecycle::termination_fd`]) or the absolute time `until_ns`
 /// (CLOCK_MONOTONIC; `u64::MAX`: no deadline) passes, whichever is first,
 /// then takes the event's notifications without blocking. Returns true if
-/// the event fired. One `poll(2)` on the listener's descriptor and the
-/// termination descriptor with a nanosecond timeout (iceoryx2's own timed
-/// wait oversleeps by milliseconds here): a watchdog wait, never a
-/// periodic wake-up.
+/// the event fired. [`wait_fds_until`] on the listener's descriptor
+/// (iceoryx2's own timed wait oversleeps by milliseconds here).
 pub fn wait_event_until(listener: &Listener<Svc>, until_ns: u64) -> bool {
-    use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
-    use rustix::event::{PollFd, PollFlags, poll};
-    // SAFETY: the listener owns this descriptor and outlives the poll below.
-    #[allow(unsafe_code)]
-    let fd =
-        unsafe { std::os::fd::BorrowedFd::borrow_raw(listener.file_descriptor().native_handle()) };
-    let timeout = (until_ns != u64::MAX).then(|| {
-        let left = until_ns.saturating_sub(crate::clock::now_ns());
-        rustix::time::Timespec {
-            tv_sec: (left / 1_000_000_000) as i64,
-            tv_nsec: (left % 1_000_000_000) as i64,
-        }
-    });
-    let term = crate::lifecycle::termination_fd();
-    let mut fds = [
-        PollFd::from_borrowed_fd(fd, PollFlags::IN),
-        PollFd::from_borrowed_fd(term.unwrap_or(fd), PollFlags::IN),
-    ];
-    let n = if term.is_some() { 2 } else { 1 };
-    // An interrupted poll (a signal) counts as a wake-up without an event.
-    let _ = poll(&mut fds[..n], timeout.as_ref());
+    wait_fds_until(&[listener_fd(listener)], until_ns);
     let mut got = false;
     let _ = listener.try_wait(|_| got = true);
     got
