@@ -2,29 +2,24 @@
 //! set's driver contract ([`rollo_interfaces`]) through the rules of
 //! [`rollo_px4`]. It blocks in one `poll(2)` on the DDS readers' descriptor,
 //! the rotor commands' and operator requests' events and the termination
-//! descriptor, with the output gate's next deadline (the heartbeat, or the
-//! instant a silence disarms the motors) as its timeout.
-
-use std::os::fd::BorrowedFd;
+//! descriptor, with the output gate's next deadline (the heartbeat while it
+//! streams, or the instant a silence disarms the motors) as its timeout.
 
 use anyhow::{Context, Result, anyhow, bail};
-use iceoryx2_bb_posix::file_descriptor::FileDescriptorBased;
-use rollo_dds::{Participant, Qos, Reader, Writer};
+use rollo_dds::{Body, Participant, Qos, Reader, Writer};
 use rollo_interfaces::px4::{Px4Request, Px4Status, topics as px4_topics};
 use rollo_interfaces::{Header, ImuSample, PositionFix, RotorCommand, topics};
-use rollo_px4::inbound::{Inbound, Refusals};
+use rollo_px4::inbound::{Inbound, Refusal, Refusals};
 use rollo_px4::msgs::OffboardControlMode;
 use rollo_px4::outbound::{
-    Disarmed, GateTiming, MotorTable, Motors, OperatorCommand, OutputGate, actuator_motors,
-    operator_command,
+    GateTiming, MotorTable, Motors, OperatorCommand, OutputGate, actuator_motors, operator_command,
 };
 use rollo_px4::release::{self, Topic};
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
-use rollo_runtime::ipc::SetNode;
-use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating, termination_fd};
+use rollo_runtime::ipc::{SetNode, listener_fd, wait_fds_until};
+use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
-use rustix::event::{PollFd, PollFlags, poll};
 
 fn dds_qos(q: release::Qos) -> Qos {
     Qos {
@@ -69,17 +64,12 @@ impl Px4Dds {
     }
 }
 
-fn disarmed_code(m: &Motors) -> u32 {
-    match m {
-        Motors::Drive(_) => 0,
-        Motors::Disarmed(d) => match d {
-            Disarmed::NoCommand => 1,
-            Disarmed::Stopped => 2,
-            Disarmed::Px4Silent => 3,
-            Disarmed::CommandTimeout => 4,
-            Disarmed::SafeOutput => 5,
-            Disarmed::BadCommand => 6,
-        },
+/// A sample's body, or its refusal when it is not little-endian XCDR1.
+fn le_body(b: &Body) -> Result<&[u8], Refusal> {
+    if b.little_endian {
+        Ok(&b.bytes)
+    } else {
+        Err(Refusal::Malformed)
     }
 }
 
@@ -132,19 +122,15 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             .map_err(|e| anyhow!("notifying status: {e:?}"))?;
         Ok(())
     };
-    let mut last_state = gate.state();
+    let mut last_code = gate.state().code();
 
     loop {
-        let now = now_ns();
         // Everything that is there already, before blocking.
         dds.participant.clear()?;
+        let mut status_changed = false;
         while let Some(b) = dds.sensor.take() {
             let at = now_ns();
-            if !b.little_endian {
-                refused.count(rollo_px4::inbound::Refusal::Malformed);
-                continue;
-            }
-            match inbound.imu(&b.bytes, at) {
+            match le_body(&b).and_then(|body| inbound.imu(body, at)) {
                 Ok(s) => {
                     gate.on_sample(at);
                     last_sample_us = inbound.clock().to_px4_us(s.header.origin_ns);
@@ -153,18 +139,20 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                         .map_err(|e| anyhow!("publishing IMU sample: {e:?}"))?;
                     imu_event.notify()?;
                     imu_n += 1;
+                    // The rate over the last second, measured as samples come.
                     rate_window.1 += 1;
+                    if at >= rate_window.0 + 1_000_000_000 {
+                        status.imu_rate_hz =
+                            rate_window.1 as f64 * 1e9 / (at - rate_window.0) as f64;
+                        rate_window = (at, 0);
+                        status_changed = true;
+                    }
                 }
                 Err(r) => refused.count(r),
             }
         }
         while let Some(b) = dds.odometry.take() {
-            let r = if b.little_endian {
-                inbound.fix(&b.bytes, now_ns())
-            } else {
-                Err(rollo_px4::inbound::Refusal::Malformed)
-            };
-            match r {
+            match le_body(&b).and_then(|body| inbound.fix(body, now_ns())) {
                 Ok(f) => {
                     fix_pub
                         .send_copy(f)
@@ -174,16 +162,15 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 Err(r) => refused.count(r),
             }
         }
-        let mut status_changed = false;
         while let Some(b) = dds.status.take() {
-            match inbound.status(px4.release, &b.bytes) {
-                Ok(s) if b.little_endian => {
+            match le_body(&b).and_then(|body| inbound.status(body)) {
+                Ok(s) => {
                     status.arming_state = u32::from(s.arming_state);
                     status.nav_state = u32::from(s.nav_state);
                     status.failsafe = u32::from(s.failsafe);
                     status_changed = true;
                 }
-                _ => refused.count(rollo_px4::inbound::Refusal::Malformed),
+                Err(r) => refused.count(r),
             }
         }
         let _ = rotors_event.try_wait(|_| {});
@@ -214,49 +201,44 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             status_changed = true;
             requests_n += 1;
         }
-        let now2 = now_ns();
-        if let Some(m) = gate.on_time(now2) {
-            let stamp = inbound.clock().to_px4_us(now2);
+        let now = now_ns();
+        if let Some(m) = gate.on_time(now) {
+            let stamp = inbound.clock().to_px4_us(now);
             dds.motors
                 .write(actuator_motors(&m, stamp, last_sample_us).encode())?;
         }
         if terminating() {
             break;
         }
-        if gate.heartbeat_due(now2) {
-            let stamp = inbound.clock().to_px4_us(now2);
+        if gate.heartbeat_due(now) {
+            let stamp = inbound.clock().to_px4_us(now);
             dds.heartbeat
                 .write(OffboardControlMode::direct_actuator(stamp).encode())?;
             beats += 1;
         }
         let state = gate.state();
-        if disarmed_code(&state) != disarmed_code(&last_state) {
+        if state.code() != last_code {
             if matches!(state, Motors::Disarmed(_)) {
                 disarms += 1;
             }
-            last_state = state;
+            last_code = state.code();
             status_changed = true;
         }
-        if now2 >= rate_window.0 + 1_000_000_000 {
-            status.imu_rate_hz = rate_window.1 as f64 * 1e9 / (now2 - rate_window.0) as f64;
-            rate_window = (now2, 0);
-        }
         if status_changed {
-            status.heartbeat = u32::from(gate.heartbeat_on(now2));
+            status.heartbeat = u32::from(gate.heartbeat_on(now));
             status.driving = u32::from(matches!(state, Motors::Drive(_)));
-            status.disarmed_reason = disarmed_code(&state);
+            status.disarmed_reason = state.code();
             status.imu_samples = imu_n;
             status.refused = refused.total();
-            publish_status(&mut status, now2)?;
+            publish_status(&mut status, now)?;
         }
-        let _ = now;
-        wait(
+        wait_fds_until(
             &[
                 dds.participant.wait_fd(),
-                fd_of(&rotors_event),
-                fd_of(&requests_event),
+                listener_fd(&rotors_event),
+                listener_fd(&requests_event),
             ],
-            gate.next_deadline().min(rate_window.0 + 1_000_000_000),
+            gate.next_deadline(now),
         );
     }
 
@@ -270,7 +252,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     status.heartbeat = 0;
     status.driving = 0;
-    status.disarmed_reason = disarmed_code(&m);
+    status.disarmed_reason = m.code();
     publish_status(&mut status, now_ns())?;
 
     let mut result = ServiceResult::new("px4", realtime);
@@ -303,31 +285,4 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         ));
     }
     result.write(&cfg.out_dir, started)
-}
-
-fn fd_of<L: FileDescriptorBased>(l: &L) -> BorrowedFd<'_> {
-    // SAFETY: the listener owns this descriptor and outlives the borrow.
-    #[allow(unsafe_code)]
-    unsafe {
-        BorrowedFd::borrow_raw(l.file_descriptor().native_handle())
-    }
-}
-
-/// Blocks until one of `fds` or the termination descriptor is readable, or
-/// the absolute time `until_ns` (CLOCK_MONOTONIC) passes.
-fn wait(fds: &[BorrowedFd<'_>; 3], until_ns: u64) {
-    let left = until_ns.saturating_sub(now_ns());
-    let timeout = rustix::time::Timespec {
-        tv_sec: (left / 1_000_000_000) as i64,
-        tv_nsec: (left % 1_000_000_000) as i64,
-    };
-    let term = termination_fd().unwrap_or(fds[0]);
-    let mut set = [
-        PollFd::from_borrowed_fd(fds[0], PollFlags::IN),
-        PollFd::from_borrowed_fd(fds[1], PollFlags::IN),
-        PollFd::from_borrowed_fd(fds[2], PollFlags::IN),
-        PollFd::from_borrowed_fd(term, PollFlags::IN),
-    ];
-    // An interrupted poll (a signal) is a wake-up like any other.
-    let _ = poll(&mut set, Some(&timeout));
 }

@@ -9,7 +9,6 @@ use crate::clock::ClockMap;
 use crate::config::Px4Config;
 use crate::frames::{attitude_to_rollo, frd_to_flu, ned_to_enu};
 use crate::msgs::{SensorCombined, VehicleOdometry, VehicleStatus};
-use crate::release::Release;
 
 /// Why a sample from PX4 was refused.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -243,9 +242,9 @@ impl Inbound {
         })
     }
 
-    /// A `vehicle_status` body of this release.
-    pub fn status(&self, release: Release, body: &[u8]) -> Result<VehicleStatus, Refusal> {
-        VehicleStatus::decode(release, body).map_err(|_| Refusal::Malformed)
+    /// A `vehicle_status` body of the deployment's release.
+    pub fn status(&self, body: &[u8]) -> Result<VehicleStatus, Refusal> {
+        VehicleStatus::decode(self.cfg.release, body).map_err(|_| Refusal::Malformed)
     }
 
     fn scenario_time(&self, origin_ns: u64) -> f64 {

@@ -43,6 +43,22 @@ pub enum Motors {
 }
 
 impl Motors {
+    /// The code of `Px4Status::disarmed_reason`: 0 driven, then
+    /// [`Disarmed`]'s variants in order from 1.
+    pub fn code(&self) -> u32 {
+        match self {
+            Motors::Drive(_) => 0,
+            Motors::Disarmed(d) => match d {
+                Disarmed::NoCommand => 1,
+                Disarmed::Stopped => 2,
+                Disarmed::Px4Silent => 3,
+                Disarmed::CommandTimeout => 4,
+                Disarmed::SafeOutput => 5,
+                Disarmed::BadCommand => 6,
+            },
+        }
+    }
+
     /// The twelve controls of `ActuatorMotors`.
     pub fn controls(&self) -> [f32; 12] {
         match self {
@@ -217,10 +233,16 @@ impl OutputGate {
         self.heartbeat_on(now_ns)
     }
 
-    /// The next time something is due without an input: the heartbeat, or
-    /// the instant PX4's or the commands' silence disarms the motors.
-    pub fn next_deadline(&self) -> u64 {
-        let mut next = self.next_heartbeat_ns;
+    /// The next time something is due without an input: the heartbeat
+    /// while it streams, or the instant PX4's or the commands' silence
+    /// disarms the motors; `u64::MAX` when nothing is (a disarmed, silent
+    /// driver waits for an input, not a timer).
+    pub fn next_deadline(&self, now_ns: u64) -> u64 {
+        let mut next = if self.heartbeat_on(now_ns) {
+            self.next_heartbeat_ns
+        } else {
+            u64::MAX
+        };
         if matches!(self.state, Motors::Drive(_)) {
             if let Some(t) = self.last_sample_ns {
                 next = next.min(t + self.timing.silence_ns);

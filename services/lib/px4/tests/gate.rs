@@ -112,9 +112,11 @@ fn the_heartbeat_streams_from_the_start_and_stops_with_the_set() {
     assert!(g.heartbeat_due(0));
     assert!(!g.heartbeat_due(10 * MS));
     assert!(g.heartbeat_due(50 * MS));
-    assert_eq!(g.next_deadline(), 100 * MS);
+    assert_eq!(g.next_deadline(50 * MS), 100 * MS);
     assert_eq!(g.stop(), Motors::Disarmed(Disarmed::Stopped));
     assert!(!g.heartbeat_due(200 * MS));
+    // Stopped, nothing is due: the driver waits for an input, not a timer.
+    assert_eq!(g.next_deadline(200 * MS), u64::MAX);
     g.on_sample(201 * MS);
     assert_eq!(
         g.on_command(201 * MS, &cmd([1.0; 6])),
