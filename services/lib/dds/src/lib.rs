@@ -227,15 +227,26 @@ impl Participant {
         })
     }
 
-    /// A reader of `topic` of type `type_name`; its data makes
-    /// [`Self::wait_fd`] readable.
-    pub fn reader(&mut self, topic: &str, type_name: &str, qos: Qos) -> Result<Reader, DdsError> {
+    /// The topic `topic` of type `type_name`, and `qos` as RustDDS's policies.
+    fn topic(
+        &self,
+        topic: &str,
+        type_name: &str,
+        qos: Qos,
+    ) -> Result<(rustdds::Topic, QosPolicies), DdsError> {
         let q = qos.policies();
         let t = create(
             topic,
             self.dp
                 .create_topic(topic.into(), type_name.into(), &q, TopicKind::NoKey),
         )?;
+        Ok((t, q))
+    }
+
+    /// A reader of `topic` of type `type_name`; its data makes
+    /// [`Self::wait_fd`] readable.
+    pub fn reader(&mut self, topic: &str, type_name: &str, qos: Qos) -> Result<Reader, DdsError> {
+        let (t, q) = self.topic(topic, type_name, qos)?;
         let mut inner = create(
             topic,
             self.subscriber
@@ -253,12 +264,7 @@ impl Participant {
 
     /// A writer of `topic` of type `type_name`.
     pub fn writer(&self, topic: &str, type_name: &str, qos: Qos) -> Result<Writer, DdsError> {
-        let q = qos.policies();
-        let t = create(
-            topic,
-            self.dp
-                .create_topic(topic.into(), type_name.into(), &q, TopicKind::NoKey),
-        )?;
+        let (t, q) = self.topic(topic, type_name, qos)?;
         let inner = create(
             topic,
             self.publisher
@@ -287,10 +293,5 @@ impl Participant {
         self.poll
             .poll(&mut self.events, Some(std::time::Duration::ZERO))?;
         Ok(())
-    }
-
-    /// Writers of other participants discovered so far (count).
-    pub fn discovered_writers(&self) -> usize {
-        self.dp.discovered_writers().len()
     }
 }
