@@ -6,6 +6,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, Subcommand};
 use rollo_interfaces::Header;
 use rollo_interfaces::px4::{Px4Request, Px4Status, px4_request, topics};
+use rollo_px4::msgs::VehicleStatus;
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::ipc::{SetNode, wait_event_until};
 
@@ -75,9 +76,11 @@ pub fn run(cmd: &Px4Command) -> Result<()> {
         }
         if let Some(s) = last.filter(|_| sent) {
             let done = match request {
-                px4_request::ARM => s.arming_state == 2,
-                px4_request::DISARM => s.arming_state == 1,
-                _ => s.nav_state == 14,
+                px4_request::ARM => s.arming_state == u32::from(VehicleStatus::ARMING_STATE_ARMED),
+                px4_request::DISARM => {
+                    s.arming_state == u32::from(VehicleStatus::ARMING_STATE_DISARMED)
+                }
+                _ => s.nav_state == u32::from(VehicleStatus::NAVIGATION_STATE_OFFBOARD),
             };
             if done {
                 println!(
