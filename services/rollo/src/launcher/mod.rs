@@ -97,8 +97,12 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
             );
         }
         let exe = sibling_executable("px4", "rollo-px4-driver")?;
-        // In the plant's place: after the terrain-map server, before the chain.
-        let at = children.len().min(1);
+        // In the plant's place: before the first process that follows the plant.
+        let plant = PROCESSES.iter().position(|p| *p == "plant");
+        let at = children
+            .iter()
+            .position(|(n, _)| PROCESSES.iter().position(|p| p == n) > plant)
+            .unwrap_or(children.len());
         children.insert(
             at,
             (
