@@ -270,6 +270,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         ("refused_stale", refused.stale),
         ("refused_out_of_order", refused.out_of_order),
         ("refused_resets", refused.resets),
+        ("refused_clock_unknown", refused.clock_unknown),
     ] {
         result.count(k, v);
     }

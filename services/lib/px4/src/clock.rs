@@ -27,12 +27,19 @@ pub struct ClockMap {
     /// Samples in a row above the offset by more than `max_step_ns`, and
     /// the first of them: (count, its offset, its stamp µs, its arrival ns).
     pending: (u32, i128, u64, u64),
+    /// Samples the map has learnt from since it last started (count), and
+    /// the arrivals of the first and the last of them (ns).
+    learnt: (u32, u64, u64),
     resets: u64,
 }
 
 /// How many old-looking samples in a row, agreeing with each other, make a
-/// new clock (a reboot, a time-sync step back).
+/// new clock (a reboot, a time-sync step back); and how many a map learns
+/// from before it is known.
 pub const STEP_SAMPLES: u32 = 10;
+
+/// How long samples must have been arriving before the map is known (ns).
+pub const KNOWN_AFTER_NS: u64 = 100_000_000;
 
 /// How many lower bounds the window keeps at most (older ones go first).
 const CAPACITY: usize = 4096;
@@ -47,6 +54,7 @@ impl ClockMap {
             max_step_ns,
             lows: VecDeque::with_capacity(CAPACITY),
             pending: (0, 0, 0, 0),
+            learnt: (0, 0, 0),
             resets: 0,
         }
     }
@@ -75,9 +83,15 @@ impl ClockMap {
                 return self.map(stamp_us).min(arrival_ns);
             }
             self.lows.clear();
+            self.learnt = (0, 0, 0);
             self.resets += 1;
         }
         self.pending = (0, 0, 0, 0);
+        let (n, first, _) = self.learnt;
+        self.learnt = match n {
+            0 => (1, arrival_ns, arrival_ns),
+            _ => (n.saturating_add(1), first, arrival_ns),
+        };
         while self.lows.back().is_some_and(|&(_, o)| o >= offset) {
             self.lows.pop_back();
         }
@@ -116,9 +130,14 @@ impl ClockMap {
         self.resets
     }
 
-    /// True once a sample has been seen.
-    pub fn is_synced(&self) -> bool {
-        !self.lows.is_empty()
+    /// True once the map has learnt from [`STEP_SAMPLES`] samples arriving
+    /// over [`KNOWN_AFTER_NS`] since it started: before, the bound may
+    /// still be a burst of samples that waited in a queue (a reader's
+    /// history when the driver starts, drained in microseconds), and a
+    /// sample's time is not known.
+    pub fn is_known(&self) -> bool {
+        let (n, first, last) = self.learnt;
+        n >= STEP_SAMPLES && last - first >= KNOWN_AFTER_NS
     }
 }
 
@@ -147,6 +166,7 @@ mod tests {
         // After the first few samples, within the fastest sample's jitter.
         assert!(worst < 100_000, "worst error {worst} ns");
         assert_eq!(map.resets(), 0);
+        assert!(map.is_known());
         let back = map.to_px4_us(map.map(6_000_000));
         assert_eq!(back, 6_000_000);
     }
@@ -155,6 +175,7 @@ mod tests {
     fn old_samples_map_to_their_old_time_and_a_reboot_restarts_the_map() {
         let mut map = ClockMap::new(1_000_000_000, 0, 100_000_000);
         map.observe(10_000_000, 50_000_000_000);
+        assert!(!map.is_known());
         map.observe(10_004_000, 50_004_000_000);
         // A sample stamped 5 s ago is old, and does not move the map; nor
         // does a burst of them whose stamps do not run like a clock.
@@ -173,6 +194,33 @@ mod tests {
                 assert_eq!(t, 52_000_000_000 + k * 4_000_000);
             }
         }
+        // The new clock is learnt again from scratch.
+        assert!(!map.is_known());
+    }
+
+    /// The driver starts with 16 samples queued (the last 64 ms at 250 Hz,
+    /// taken in one burst): none of them, nor any sample before 100 ms of
+    /// fresh ones, is given a time; after that every time is right.
+    #[test]
+    fn a_queued_burst_at_start_is_not_given_times() {
+        let mut map = ClockMap::new(1_000_000_000, 0, 100_000_000);
+        let boot = 7_000_000_000u64;
+        let taken = boot + 64_000_000;
+        for k in 0..16u64 {
+            map.observe(k * 4000, taken + k * 1000);
+            assert!(!map.is_known(), "sample {k} of the burst");
+        }
+        let mut k = 16u64;
+        while !map.is_known() {
+            let stamp = k * 4000;
+            map.observe(stamp, boot + stamp * 1000 + 100_000);
+            k += 1;
+        }
+        assert!(k >= 16 + 25, "known after {} fresh samples", k - 16);
+        // Right up to the fastest sample's 0.1 ms, which the floor (0 here)
+        // would have to give.
+        let t = map.observe(k * 4000, boot + k * 4_000_000 + 100_000);
+        assert_eq!(t, boot + k * 4_000_000 + 100_000);
     }
 
     #[test]

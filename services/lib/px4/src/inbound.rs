@@ -26,6 +26,9 @@ pub enum Refusal {
     OutOfOrder,
     /// PX4's odometry reset counter moved: a jump of its estimate.
     Reset,
+    /// PX4's clock is not known yet: its first samples only teach the
+    /// clock map ([`ClockMap::is_known`]).
+    ClockUnknown,
 }
 
 /// Refusals by reason (count).
@@ -43,6 +46,8 @@ pub struct Refusals {
     pub out_of_order: u64,
     /// [`Refusal::Reset`].
     pub resets: u64,
+    /// [`Refusal::ClockUnknown`].
+    pub clock_unknown: u64,
 }
 
 impl Refusals {
@@ -55,6 +60,7 @@ impl Refusals {
             Refusal::Stale => &mut self.stale,
             Refusal::OutOfOrder => &mut self.out_of_order,
             Refusal::Reset => &mut self.resets,
+            Refusal::ClockUnknown => &mut self.clock_unknown,
         };
         *c += 1;
     }
@@ -141,6 +147,9 @@ impl Inbound {
             return Err(Refusal::OutOfOrder);
         }
         let origin = self.clock.observe(m.timestamp, arrival_ns);
+        if !self.clock.is_known() {
+            return Err(Refusal::ClockUnknown);
+        }
         if arrival_ns.saturating_sub(origin) > self.cfg.silence_periods * self.period_ns {
             return Err(Refusal::Stale);
         }
@@ -197,9 +206,8 @@ impl Inbound {
         {
             return Err(Refusal::Reset);
         }
-        if !self.clock.is_synced() {
-            // No IMU sample yet: PX4's clock is not known.
-            return Err(Refusal::Stale);
+        if !self.clock.is_known() {
+            return Err(Refusal::ClockUnknown);
         }
         let origin = self.clock.map(m.timestamp_sample).min(arrival_ns);
         if arrival_ns - origin > self.cfg.max_fix_age_ms * 1_000_000 {

@@ -29,9 +29,31 @@ fn imu(stamp_us: u64) -> SensorCombined {
     }
 }
 
+/// PX4's samples up to `last_us` over the 120 ms before it, each `late_ns`
+/// late: the first only teach the clock map (refused, its time unknown),
+/// the last is taken.
+fn learn(inb: &mut Inbound, last_us: u64, late_ns: u64) {
+    let results: Vec<_> = (0..=30u64)
+        .rev()
+        .map(|k| {
+            let stamp = last_us - k * 4000;
+            inb.imu(&imu(stamp).encode(), BOOT + stamp * 1000 + late_ns)
+        })
+        .collect();
+    assert_eq!(results[0], Err(Refusal::ClockUnknown));
+    let taken = results.iter().position(Result::is_ok).expect("known");
+    assert!(
+        results[..taken]
+            .iter()
+            .all(|r| *r == Err(Refusal::ClockUnknown))
+    );
+    assert!(results[taken..].iter().all(Result::is_ok));
+}
+
 #[test]
 fn imu_samples_arrive_in_the_shells_frame_at_their_own_time() {
     let mut inb = Inbound::new(&cfg(""), 4 * MS, BOOT);
+    learn(&mut inb, 996_000, 100_000);
     for k in 0..50u64 {
         let stamp = 1_000_000 + k * 4000;
         // 0.3 ms late, the k = 7th 2 ms late.
@@ -50,7 +72,7 @@ fn imu_samples_arrive_in_the_shells_frame_at_their_own_time() {
 fn bad_imu_samples_are_refused_by_reason() {
     let mut inb = Inbound::new(&cfg(""), 4 * MS, BOOT);
     let at = |s: u64| BOOT + s * 1000 + 100_000;
-    inb.imu(&imu(1_000_000).encode(), at(1_000_000)).unwrap();
+    learn(&mut inb, 1_000_000, 100_000);
     let mut nan = imu(1_004_000);
     nan.gyro_rad[1] = f32::NAN;
     let mut fast = imu(1_004_000);
@@ -103,8 +125,7 @@ fn odom(stamp_us: u64) -> VehicleOdometry {
 fn odometry_becomes_a_fix_of_the_centre_in_the_inertial_frame() {
     let c = cfg("inertial_origin = [10.0, 20.0, 0.3]\nfc_offset_m = [0.0, 0.0, 0.05]\n");
     let mut inb = Inbound::new(&c, 4 * MS, BOOT);
-    inb.imu(&imu(1_000_000).encode(), BOOT + 1_000_000_000)
-        .unwrap();
+    learn(&mut inb, 1_000_000, 0);
     // The fix of 1.004 s arrives 30 ms late: its own time travels with it.
     let f = inb
         .fix(&odom(1_004_000).encode(), BOOT + 1_034_000_000)
@@ -139,10 +160,9 @@ fn bad_odometry_is_refused_by_reason() {
     o.quality = 50;
     assert_eq!(
         inb.fix(&o.encode(), BOOT + 1_001_000_000),
-        Err(Refusal::Stale)
+        Err(Refusal::ClockUnknown)
     );
-    inb.imu(&imu(1_000_000).encode(), BOOT + 1_000_000_000)
-        .unwrap();
+    learn(&mut inb, 1_000_000, 0);
     let at = BOOT + 1_100_000_000;
     let good = |s| {
         let mut o = odom(s);
