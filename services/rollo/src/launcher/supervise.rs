@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use rollo_interfaces::{RotorCommand, TrueState, rotor_flags, topics};
 use rollo_runtime::clock::now_ns;
-use rollo_runtime::config::{RestartPolicy, SupervisorConfig};
+use rollo_runtime::config::{DRIVERS, RestartPolicy, SupervisorConfig};
 use rollo_runtime::ipc::{Listen, SetNode, Sub};
 use rollo_runtime::lifecycle::terminating;
 use rustix::process::Signal;
@@ -161,13 +161,19 @@ impl Set<'_> {
         Ok(())
     }
 
-    /// Stops the set, then its observers (the recorder), so that what the
-    /// set publishes while it stops — the allocator's last safe output — is
-    /// still recorded.
+    /// Stops the drivers of real hardware first (their outputs go to the
+    /// hardware's safe state while the chain still runs), then the set,
+    /// then its observers (the recorder), so that what the set publishes
+    /// while it stops — the allocator's last safe output — is still
+    /// recorded.
     fn stop_all(&mut self) -> Result<()> {
+        // When the stop began (CLOCK_MONOTONIC ns), as `started` has the
+        // epoch, for whoever times the set's stop from outside.
+        let _ = std::fs::write(self.out.join("stopping"), format!("{}\n", now_ns()));
+        let drivers = self.stop(|name| DRIVERS.contains(&name));
         let set = self.stop(|name| !OBSERVERS.contains(&name));
         let observers = self.stop(|_| true);
-        set.and(observers)
+        drivers.and(set).and(observers)
     }
 
     /// Sends SIGTERM to the children `which` picks and waits for them on
