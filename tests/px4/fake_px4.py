@@ -82,6 +82,7 @@ w_odom = DataWriter(dp, topic("out", "vehicle_odometry", t.VehicleOdometry), qos
 w_status = DataWriter(dp, topic("out", "vehicle_status", StatusType), qos=PX4_WRITER)
 
 record = {"motors": [], "heartbeats": [], "commands": [], "status": [], "sent_imu": 0,
+          "boot_ns": boot_ns, "imu_stamps": [],
           "sent_bad": {}, "arming_state": 1, "nav_state": 4}
 lock = threading.Lock()
 state = {"armed": False, "offboard": False, "first_beat": None, "last_beat": None}
@@ -96,7 +97,9 @@ def on_motors(reader):
         if not isinstance(s, t.ActuatorMotors):
             continue
         with lock:
-            record["motors"].append([now_s(), s.timestamp, s.timestamp_sample, list(s.control)])
+            # NaN (disarmed) as null: JSON has no NaN.
+            controls = [None if math.isnan(c) else c for c in s.control]
+            record["motors"].append([now_s(), s.timestamp, s.timestamp_sample, controls])
 
 
 def on_beat(reader):
@@ -236,6 +239,7 @@ while True:
         stamp = px4_us()
         w_sensor.write(imu(stamp))
         record["sent_imu"] += 1
+        record["imu_stamps"].append(stamp)
         if k % odom_every == 0:
             w_odom.write(odom(stamp))
         if k % status_every == 0:

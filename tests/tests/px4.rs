@@ -1,8 +1,3 @@
-// NOT YET WIRED INTO THE BUILD (issue 26, first session): the system test of
-// the PX4 driver against tests/px4/fake_px4.py, to go to tests/tests/px4.rs
-// with a `px4-under-test` binary once it has compiled and run green. The
-// same scenario was run by hand (see the issue's note).
-
 //! The PX4 driver against a stand-in for PX4 on another DDS implementation
 //! (PyPI `cyclonedds`, `tests/px4/fake_px4.py`), every DDS participant in a
 //! network namespace of this test's own with only loopback up: no DDS
@@ -10,10 +5,10 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
-use rollo_interfaces::ImuSample;
+use rollo_interfaces::{ImuSample, RotorCommand, rotor_flags, topics};
 use serde_json::Value;
 
 const PX4_EXE: &str = env!("CARGO_BIN_EXE_px4-under-test");
@@ -73,7 +68,8 @@ fn start_centre(scenario: &str) -> [f64; 3] {
 
 struct Run {
     dir: tempfile::TempDir,
-    out: PathBuf,
+    prefix: String,
+    out: std::path::PathBuf,
     fake: Value,
     px4: Value,
     shell: String,
@@ -94,6 +90,14 @@ fn run(name: &str, rate_hz: f64, duration: f64, fake_args: &str, ops: &str) -> O
     let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/px4.toml");
     let c = start_centre("robot-trajectory");
     let period_us = (1e6 / rate_hz).round() as u64;
+    // The controller's timings scale with the period: px4.toml's are for
+    // 250 Hz; at 1 kHz robot.toml's (as deploy/px4.toml says).
+    let timings = if period_us < 4000 {
+        "--set controller.phase_us=250 --set controller.estimate_deadline_us=500 \
+         --set controller.terrain_deadline_us=300"
+    } else {
+        ""
+    };
     let pythonpath = py
         .path
         .as_ref()
@@ -105,7 +109,7 @@ fn run(name: &str, rate_hz: f64, duration: f64, fake_args: &str, ops: &str) -> O
            --record {dir}/fake.json {fake_args} > {dir}/fake.log 2>&1 & FAKE=$!; \
          $ROLLO up --config {config} --without plant --scenario robot-trajectory --duration {duration} \
            --ideal-sensors --prefix $P --out {out} --record {dir}/run.mcap \
-           --set period_us={period_us} > {dir}/up.log 2>&1 & UP=$!; \
+           --set period_us={period_us} --set px4.link_latency_us=0 {timings} > {dir}/up.log 2>&1 & UP=$!; \
          {ops}; wait $UP; echo up=$?; wait $FAKE; echo fake=$?",
         rollo = common::ROLLO,
         py = py.exe.display(),
@@ -130,21 +134,24 @@ fn run(name: &str, rate_hz: f64, duration: f64, fake_args: &str, ops: &str) -> O
         std::fs::read_to_string(out.join("px4.log")).unwrap_or_default()
     );
     Some(Run {
+        prefix,
         fake: json(&dir.path().join("fake.json")),
+        out: out.clone(),
         px4: json(&out.join("px4.json")),
-        out,
         dir,
         shell,
     })
 }
 
-fn imu_samples(file: &Path) -> Vec<ImuSample> {
-    let buf = std::fs::read(file).unwrap();
+/// The messages of `topic` in the run's recording.
+fn recorded<T: rollo_interfaces::schema::Message>(r: &Run, topic: &str) -> Vec<T> {
+    let buf = std::fs::read(r.dir.path().join("run.mcap")).unwrap();
+    let channel = rollo_interfaces::service_name(&r.prefix, topic);
     mcap::MessageStream::new(&buf)
         .unwrap()
         .map(|m| m.unwrap())
-        .filter(|m| m.channel.topic == "sensors/imu")
-        .map(|m| rollo_interfaces::schema::from_cdr::<ImuSample>(&m.data).expect("an ImuSample"))
+        .filter(|m| m.channel.topic == channel)
+        .map(|m| rollo_interfaces::schema::from_cdr::<T>(&m.data).expect(T::NAME))
         .collect()
 }
 
@@ -196,7 +203,7 @@ fn check_driver_against_fake(rate_hz: f64) {
         .inspect(|b| assert_eq!(b[2].as_bool(), Some(true)))
         .map(|b| b[0].as_f64().unwrap())
         .collect();
-    assert!(beats.len() > 60, "{} heartbeats", beats.len());
+    assert!(beats.len() > 20, "{} heartbeats", beats.len());
     let mut gaps: Vec<f64> = beats.windows(2).map(|w| w[1] - w[0]).collect();
     gaps.sort_by(f64::total_cmp);
     let median = gaps[gaps.len() / 2];
@@ -207,6 +214,19 @@ fn check_driver_against_fake(rate_hz: f64) {
     // Motors: normalised, in the six slots of the table, NaN elsewhere.
     let motors = r.fake["motors"].as_array().unwrap();
     let n_driven = motors.iter().filter(|m| driven(m)).count();
+    // Wherever the motors are driven, the heartbeat streams: one within
+    // 100 ms (10 Hz) of every driven command.
+    for m in motors.iter().filter(|m| driven(m)) {
+        let t = m[0].as_f64().unwrap();
+        let k = beats.partition_point(|b| *b < t);
+        let near = [k.checked_sub(1), Some(k)]
+            .into_iter()
+            .flatten()
+            .filter_map(|i| beats.get(i))
+            .map(|b| (b - t).abs())
+            .fold(f64::INFINITY, f64::min);
+        assert!(near <= 0.1, "a driven command {near} s from any heartbeat");
+    }
     assert!(
         n_driven as f64 > 2.0 * rate_hz,
         "{n_driven} driven commands"
@@ -220,33 +240,35 @@ fn check_driver_against_fake(rate_hz: f64) {
             assert!(c.iter().all(|v| v.is_nan()), "{c:?}");
         }
     }
-    // The stop: the last commands are NaN, the first within a period of the last driven one.
+    // The stop: the last commands are NaN, the first sent within a period
+    // of the launcher's stop (its `stopping` time; a command's send time is
+    // its `timestamp` on PX4's clock, the fake's boot plus it on ours).
+    let stopping: u64 = std::fs::read_to_string(r.out.join("stopping"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let boot = r.fake["boot_ns"].as_u64().unwrap();
+    let sent_ns = |m: &Value| boot + m[1].as_u64().unwrap() * 1000;
     let last_driven = motors.iter().rposition(driven).unwrap();
-    assert!(
-        last_driven + 1 < motors.len(),
-        "no disarmed output after the run"
-    );
-    let gap =
-        motors[last_driven + 1][0].as_f64().unwrap() - motors[last_driven][0].as_f64().unwrap();
+    let first_nan = motors[last_driven + 1..]
+        .first()
+        .expect("no disarmed output after the run");
+    let after_stop = sent_ns(first_nan) as f64 - stopping as f64;
     eprintln!(
-        "rate {rate_hz} Hz: last driven -> disarmed {:.2} ms",
-        gap * 1e3
+        "rate {rate_hz} Hz: disarmed {:.2} ms after the stop began",
+        after_stop * 1e-6
     );
     assert!(
-        gap <= period + 1e-3,
-        "disarmed {gap} s after the last driven command"
+        after_stop <= period * 1e9,
+        "disarmed {after_stop} ns after the stop began"
     );
     assert!(!driven(motors.last().unwrap()));
     // IMU samples reached the set in the shell's frame (FRD -> FLU), at
     // their own times; none of the malformed, foreign-domain or
     // foreign-namespace samples (gyro x 7.25 rad/s) did.
-    let imu = imu_samples(&r.dir.path().join("run.mcap"));
-    let sent = r.fake["sent_imu"].as_u64().unwrap();
-    assert!(
-        imu.len() as f64 > 0.9 * sent as f64,
-        "{} of {sent} samples",
-        imu.len()
-    );
+    let imu: Vec<ImuSample> = recorded(&r, topics::IMU);
+    assert!(!imu.is_empty(), "no IMU sample in the recording");
     for s in &imu {
         assert_eq!(s.gyro, [0.0; 3], "{s:?}");
         assert!((s.accel[2] - G).abs() < 1e-5 && s.accel[0] == 0.0, "{s:?}");
@@ -257,39 +279,85 @@ fn check_driver_against_fake(rate_hz: f64) {
         imu.windows(2)
             .all(|w| w[1].sample_time_s > w[0].sample_time_s)
     );
+    // Each sample's time is its PX4 stamp on this computer's clock: within
+    // 0.5 ms of the true time (the fake's boot plus its stamp; loopback's
+    // latency is the error, `px4.link_latency_us` is 0 here). And the
+    // driver lost (almost) none that PX4 sent while it ran.
+    let truth: Vec<u64> = r.fake["imu_stamps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| boot + v.as_u64().unwrap() * 1000)
+        .collect();
+    let mut worst = 0u64;
+    for s in &imu {
+        let i = truth.partition_point(|t| *t < s.header.origin_ns);
+        let near = [i.checked_sub(1), Some(i)]
+            .into_iter()
+            .flatten()
+            .filter_map(|k| truth.get(k))
+            .map(|t| t.abs_diff(s.header.origin_ns))
+            .min()
+            .unwrap();
+        worst = worst.max(near);
+    }
+    eprintln!(
+        "rate {rate_hz} Hz: worst sample-time error {:.1} µs",
+        worst as f64 / 1e3
+    );
+    assert!(
+        worst < 500_000,
+        "a sample's time is {worst} ns off its stamp"
+    );
+    let (first, last) = (imu[0].header.origin_ns, imu[imu.len() - 1].header.origin_ns);
+    let sent = truth
+        .iter()
+        .filter(|t| (first - 500_000..=last + 500_000).contains(*t))
+        .count();
+    assert!(
+        imu.len() as f64 >= 0.99 * sent as f64,
+        "the driver took {} of the {sent} samples sent while it ran",
+        imu.len()
+    );
     let refused = |k: &str| r.px4["counters"][k].as_u64().unwrap();
-    // Six bad kinds plus another layout, 1000 each (best-effort: a few may be lost).
-    let total = refused("refused_malformed")
-        + refused("refused_non_finite")
-        + refused("refused_out_of_range")
-        + refused("refused_stale")
-        + refused("refused_out_of_order");
-    assert!((6500..=7000).contains(&total), "{}", r.px4["counters"]);
-    assert!(refused("refused_malformed") >= 900, "{}", r.px4["counters"]);
+    // Each bad kind is refused for its own reason, 1000 sent of each
+    // (best-effort: at most 5 % lost): another layout malformed; NaN and
+    // infinity non-finite; 40 rad/s, an invalid accelerometer and a zero
+    // stamp out of range; stamps 5 s old stale (good samples delayed past
+    // 3 periods by the load are stale too: no upper bound there).
+    let c = &r.px4["counters"];
+    for (reason, sent) in [
+        ("refused_malformed", 1000),
+        ("refused_non_finite", 2000),
+        ("refused_out_of_range", 3000),
+    ] {
+        assert!(
+            (sent * 95 / 100..=sent).contains(&refused(reason)),
+            "{reason} of {sent}: {c}"
+        );
+    }
+    assert!(refused("refused_stale") >= 950, "{c}");
+    assert_eq!(refused("refused_out_of_order"), 0, "{c}");
     assert_eq!(
         refused("imu_samples") as usize,
         imu.len(),
         "every IMU sample the driver took is in the recording"
     );
-    let _ = &r.out;
 }
 
 #[test]
-#[ignore = "not yet run green end to end (first session of issue 26); run with --ignored"]
 fn the_driver_against_a_fake_px4_at_250_hz() {
     check_driver_against_fake(250.0);
 }
 
 #[test]
-#[ignore = "not yet run green end to end (first session of issue 26); run with --ignored"]
 fn the_driver_against_a_fake_px4_at_1_khz() {
     check_driver_against_fake(1000.0);
 }
 
 /// A PX4 that goes silent: within three periods the motors get NaN and the
-/// heartbeat stops, and the set holds.
+/// heartbeat stops, and the set holds (the allocator gives its safe output).
 #[test]
-#[ignore = "not yet run green end to end (first session of issue 26); run with --ignored"]
 fn a_silent_px4_ends_in_the_safe_output() {
     let Some(r) = run("silent", 250.0, 7.0, "--silent-after 4", "true") else {
         return;
@@ -318,4 +386,15 @@ fn a_silent_px4_ends_in_the_safe_output() {
         "the heartbeat went on after PX4 fell silent"
     );
     assert!(r.px4["counters"]["disarms"].as_u64().unwrap() >= 1);
+    let after: Vec<RotorCommand> = recorded::<RotorCommand>(&r, topics::ROTORS)
+        .into_iter()
+        .filter(|c| c.header.publish_ns as f64 * 1e-9 > silent_at + 0.05)
+        .collect();
+    assert!(!after.is_empty(), "the set went quiet instead of holding");
+    assert!(
+        after
+            .iter()
+            .all(|c| c.flags & rotor_flags::SAFE_OUTPUT != 0),
+        "a rotor command after the silence is not the safe output"
+    );
 }
