@@ -79,14 +79,7 @@ impl ThrustCurve {
     pub fn thrust(&self, u: f64) -> f64 {
         match self {
             ThrustCurve::Quadratic { a, b } => a * u * u + b * u,
-            ThrustCurve::Table { points } => {
-                let i = points
-                    .windows(2)
-                    .position(|w| u <= w[1][0])
-                    .unwrap_or(points.len() - 2);
-                let ([u0, t0], [u1, t1]) = (points[i], points[i + 1]);
-                t0 + (t1 - t0) * (u - u0) / (u1 - u0)
-            }
+            ThrustCurve::Table { points } => interpolate(points, 0, u),
         }
     }
 
@@ -109,17 +102,23 @@ impl ThrustCurve {
                     2.0 * t / (b + (b * b + 4.0 * a * t).sqrt())
                 }
             }
-            ThrustCurve::Table { points } => {
-                let i = points
-                    .windows(2)
-                    .position(|w| t <= w[1][1])
-                    .unwrap_or(points.len() - 2);
-                let ([u0, t0], [u1, t1]) = (points[i], points[i + 1]);
-                u0 + (u1 - u0) * (t - t0) / (t1 - t0)
-            }
+            ThrustCurve::Table { points } => interpolate(points, 1, t),
         };
         u.clamp(0.0, 1.0)
     }
+}
+
+/// The table's other coordinate at `x` of coordinate `by` (0: u, 1: thrust),
+/// linear between the points (both coordinates rise, so either can look up
+/// the other); beyond the ends, the end segments extended.
+fn interpolate(points: &[[f64; 2]], by: usize, x: f64) -> f64 {
+    let other = 1 - by;
+    let i = points
+        .windows(2)
+        .position(|w| x <= w[1][by])
+        .unwrap_or(points.len() - 2);
+    let (p0, p1) = (points[i], points[i + 1]);
+    p0[other] + (p1[other] - p0[other]) * (x - p0[by]) / (p1[by] - p0[by])
 }
 
 #[cfg(test)]
