@@ -136,7 +136,8 @@ pub struct OutputGate {
 }
 
 impl OutputGate {
-    /// A gate, disarmed until the first good command; the heartbeat is due at once.
+    /// A gate, disarmed until the first good command; the heartbeat is due
+    /// as soon as PX4 is heard.
     pub fn new(timing: GateTiming, table: MotorTable, now_ns: u64) -> Self {
         Self {
             timing,
@@ -210,27 +211,30 @@ impl OutputGate {
         self.state
     }
 
-    /// True when the heartbeat streams: from the start, and while the motors
-    /// are driven or waiting for their first command; not once stopped, nor
-    /// while PX4 is silent or the output is disarmed for a fault.
+    /// True when the heartbeat streams: while PX4 is heard (from its first
+    /// sample the driver took, whose clock stamps the heartbeat: before it
+    /// a stamp would be on no clock PX4 knows) and the motors are driven or
+    /// waiting for their first command; not once stopped, nor while PX4 is
+    /// silent or the output is disarmed for a fault.
     pub fn heartbeat_on(&self, now_ns: u64) -> bool {
-        if self.stopped {
+        if self.stopped || self.px4_silent(now_ns) {
             return false;
         }
-        match self.state {
-            Motors::Drive(_) => !self.px4_silent(now_ns),
-            Motors::Disarmed(Disarmed::NoCommand) => true,
-            Motors::Disarmed(_) => false,
-        }
+        matches!(
+            self.state,
+            Motors::Drive(_) | Motors::Disarmed(Disarmed::NoCommand)
+        )
     }
 
-    /// True when a heartbeat is due now (and schedules the next one).
+    /// True when a heartbeat is due now (and schedules the next one). While
+    /// the heartbeat is off nothing is scheduled: it is due again the moment
+    /// it is back on, so short faults that keep coming cannot starve it.
     pub fn heartbeat_due(&mut self, now_ns: u64) -> bool {
-        if now_ns < self.next_heartbeat_ns {
+        if now_ns < self.next_heartbeat_ns || !self.heartbeat_on(now_ns) {
             return false;
         }
         self.next_heartbeat_ns = now_ns + self.timing.heartbeat_ns;
-        self.heartbeat_on(now_ns)
+        true
     }
 
     /// The next time something is due without an input: the heartbeat

@@ -107,12 +107,22 @@ fn commands_that_stop_coming_disarm_after_the_timeout() {
 }
 
 #[test]
-fn the_heartbeat_streams_from_the_start_and_stops_with_the_set() {
+fn the_heartbeat_streams_once_px4_is_heard_and_stops_with_the_set() {
     let mut g = gate();
+    // Before PX4's first sample there is no clock to stamp it with: nothing
+    // is due, and the driver waits for an input, not a timer.
+    assert!(!g.heartbeat_due(0));
+    assert_eq!(g.next_deadline(0), u64::MAX);
+    g.on_sample(0);
     assert!(g.heartbeat_due(0));
     assert!(!g.heartbeat_due(10 * MS));
+    g.on_sample(48 * MS);
     assert!(g.heartbeat_due(50 * MS));
     assert_eq!(g.next_deadline(50 * MS), 100 * MS);
+    // PX4 silent for 3 periods while waiting for the first command: off.
+    assert!(!g.heartbeat_on(60 * MS));
+    g.on_sample(99 * MS);
+    assert!(g.heartbeat_due(100 * MS));
     assert_eq!(g.stop(), Motors::Disarmed(Disarmed::Stopped));
     assert!(!g.heartbeat_due(200 * MS));
     // Stopped, nothing is due: the driver waits for an input, not a timer.
@@ -122,4 +132,33 @@ fn the_heartbeat_streams_from_the_start_and_stops_with_the_set() {
         g.on_command(201 * MS, &cmd([1.0; 6])),
         Motors::Disarmed(Disarmed::Stopped)
     );
+}
+
+/// A heartbeat falling due during a short fault is sent the moment the
+/// fault ends, not a heartbeat period later: short faults that keep coming
+/// (a late sample's one-period safe output) cannot starve it, and PX4,
+/// which leaves offboard after `COM_OF_LOSS_T` without it, still hears it.
+#[test]
+fn a_heartbeat_due_during_a_short_fault_goes_when_it_ends() {
+    let mut g = gate();
+    let mut safe = cmd([1.0; 6]);
+    safe.flags = rotor_flags::SAFE_OUTPUT;
+    g.on_sample(0);
+    assert!(g.heartbeat_due(0));
+    g.on_sample(48 * MS);
+    g.on_command(48 * MS, &cmd([1.0; 6]));
+    // Due at 50 ms, in a one-period safe output.
+    g.on_sample(50 * MS);
+    g.on_command(50 * MS, &safe);
+    assert!(!g.heartbeat_due(50 * MS));
+    assert!(!g.heartbeat_due(52 * MS));
+    // Driven again at 54 ms: due at once, then every 50 ms from there.
+    g.on_sample(54 * MS);
+    g.on_command(54 * MS, &cmd([1.0; 6]));
+    assert_eq!(g.next_deadline(54 * MS), 50 * MS);
+    assert!(g.heartbeat_due(54 * MS));
+    assert!(!g.heartbeat_due(60 * MS));
+    g.on_sample(100 * MS);
+    g.on_command(100 * MS, &cmd([1.0; 6]));
+    assert!(g.heartbeat_due(104 * MS));
 }
