@@ -125,6 +125,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut last_code = gate.state().code();
 
     loop {
+        // The stop first: nothing that came with it is sent before the NaN.
+        if terminating() {
+            break;
+        }
         // Everything that is there already, before blocking.
         dds.participant.clear()?;
         let mut status_changed = false;
@@ -206,9 +210,6 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             let stamp = inbound.clock().to_px4_us(now);
             dds.motors
                 .write(actuator_motors(&m, stamp, last_sample_us).encode())?;
-        }
-        if terminating() {
-            break;
         }
         if gate.heartbeat_due(now) {
             let stamp = inbound.clock().to_px4_us(now);
