@@ -167,10 +167,13 @@ impl Set<'_> {
     /// while it stops — the allocator's last safe output — is still
     /// recorded.
     fn stop_all(&mut self) -> Result<()> {
-        // When the stop began (CLOCK_MONOTONIC ns), as `started` has the
-        // epoch, for whoever times the set's stop from outside.
-        let _ = std::fs::write(self.out.join("stopping"), format!("{}\n", now_ns()));
-        let drivers = self.stop(|name| DRIVERS.contains(&name));
+        let is_driver = |name: &str| DRIVERS.contains(&name);
+        let began = self.signal_stop(is_driver);
+        // When the stop began (CLOCK_MONOTONIC ns: the drivers' SIGTERM),
+        // as `started` has the epoch, for whoever times the set's stop from
+        // outside; written once the signals are out, not before them.
+        let _ = std::fs::write(self.out.join("stopping"), format!("{began}\n"));
+        let drivers = self.await_stop(is_driver);
         let set = self.stop(|name| !OBSERVERS.contains(&name));
         let observers = self.stop(|_| true);
         drivers.and(set).and(observers)
@@ -179,10 +182,23 @@ impl Set<'_> {
     /// Sends SIGTERM to the children `which` picks and waits for them on
     /// their pidfds (and their output); those not ended within 5 s are killed.
     fn stop(&mut self, which: impl Fn(&str) -> bool) -> Result<()> {
+        self.signal_stop(&which);
+        self.await_stop(which)
+    }
+
+    /// Sends SIGTERM to the children `which` picks; returns when (ns).
+    fn signal_stop(&mut self, which: impl Fn(&str) -> bool) -> u64 {
+        let at = now_ns();
         for r in self.running.iter_mut().filter(|r| which(&r.name)) {
             r.stdin.take();
             r.signal(Signal::TERM);
         }
+        at
+    }
+
+    /// Waits for the children `which` picks, signalled by
+    /// [`Self::signal_stop`], to end; those not ended within 5 s are killed.
+    fn await_stop(&mut self, which: impl Fn(&str) -> bool) -> Result<()> {
         let deadline = now_ns() + STOP_WITHIN_NS;
         let mut failures = Vec::new();
         let stopping = |r: &Running| r.pidfd.is_some() && which(&r.name);
