@@ -18,13 +18,16 @@ Modes:
   --silent-after S   stop every topic S seconds after start (a dead link)
   --malformed N      first send N bad samples of every kind (each with
                      marker values), and good ones on another domain and
-                     another namespace, which must all reach nothing
-Writes its record (JSON) to --record at the end (after --duration).
+                     another namespace, which must all reach nothing;
+                     --burst-done F is created when they are all sent
+Writes its record (JSON) to --record at the end (after --duration, or at
+SIGTERM).
 """
 
 import argparse
 import json
 import math
+import signal
 import struct
 import sys
 import threading
@@ -59,9 +62,12 @@ ap.add_argument("--centre", type=float, nargs=3, default=[0.0, 0.0, 0.2])
 ap.add_argument("--boot-offset-s", type=float, default=3.5)
 ap.add_argument("--silent-after", type=float, default=None)
 ap.add_argument("--malformed", type=int, default=0)
+ap.add_argument("--burst-done", default=None)
 ap.add_argument("--record", required=True)
 args = ap.parse_args()
 
+stop = threading.Event()
+signal.signal(signal.SIGTERM, lambda *_: stop.set())
 boot_ns = time.clock_gettime_ns(time.CLOCK_MONOTONIC) - int(args.boot_offset_s * 1e9)
 
 
@@ -225,13 +231,15 @@ k = 0
 next_t = t0
 while True:
     now = now_s()
-    if now - t0 >= args.duration:
+    if now - t0 >= args.duration or stop.is_set():
         break
     with lock:
         if first_motors is None and record["motors"]:
             first_motors = now
     if args.malformed and first_motors is not None and now - first_motors >= 1.0 and not record["sent_bad"]:
         send_malformed(args.malformed)
+        if args.burst_done:
+            open(args.burst_done, "w").close()
         next_t = now_s()
         continue
     silent = args.silent_after is not None and now - t0 >= args.silent_after
@@ -263,6 +271,13 @@ while True:
     else:
         next_t = now_s()
 
-time.sleep(0.3)
+# Take what is still on its way: until nothing has come for half a second.
+end = now_s()
+while now_s() - end < 5.0:
+    with lock:
+        last = max([m[0] for m in record["motors"][-1:]] + [b[0] for b in record["heartbeats"][-1:]] + [end])
+    if now_s() - last >= 0.5:
+        break
+    time.sleep(0.1)
 with lock:
     json.dump(record, open(args.record, "w"))
