@@ -454,3 +454,36 @@ fn a_silent_px4_ends_in_the_safe_output() {
         "a rotor command after the silence is not the safe output"
     );
 }
+
+/// No PX4 on the domain: the set does not start its run, and says what it
+/// looked for (the domain, the topics) and what to check.
+#[test]
+fn without_px4_the_set_does_not_start_and_says_what_is_missing() {
+    if !netns_possible() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/px4.toml");
+    let o = in_netns(&format!(
+        "{rollo} up --config {config} --without plant --scenario robot-trajectory --duration 2 \
+         --prefix px4absent{pid} --out {out} --set px4.discover_within_s=1.0 --set px4.domain_id=7",
+        rollo = common::ROLLO,
+        config = config.display(),
+        pid = std::process::id(),
+        out = dir.path().join("set").display(),
+    ));
+    let err = String::from_utf8_lossy(&o.stderr);
+    let px4_log = std::fs::read_to_string(dir.path().join("set/px4.log")).unwrap_or_default();
+    assert!(!o.status.success(), "the set ran without PX4: {err}");
+    let said = format!("{err}{px4_log}");
+    assert!(
+        said.contains("PX4 not found on domain 7 within 1 s")
+            && said.contains("0 writer(s) of rt/fmu/out/sensor_combined")
+            && said.contains("MicroXRCEAgent"),
+        "{said}"
+    );
+    assert!(
+        !dir.path().join("set/started").exists(),
+        "the run started without PX4"
+    );
+}

@@ -50,7 +50,7 @@ impl Px4Dds {
         let sensor = reader(Topic::SensorCombined)?;
         let odometry = reader(Topic::VehicleOdometry)?;
         let status = reader(Topic::VehicleStatus)?;
-        let writer =
+        let mut writer =
             |t: Topic| participant.writer(&name(t), t.type_name(), dds_qos(release::WRITE_PX4));
         Ok(Self {
             motors: writer(Topic::ActuatorMotors)?,
@@ -61,6 +61,44 @@ impl Px4Dds {
             status,
             participant,
         })
+    }
+
+    /// Blocks until PX4's side is discovered (a writer matched to the
+    /// `sensor_combined` reader and a reader to the `actuator_motors`
+    /// writer), termination, or `within_s`; says what is missing then.
+    fn discover(&mut self, within_s: f64, cfg: &rollo_px4::Px4Config) -> Result<()> {
+        let until = now_ns() + (within_s * 1e9) as u64;
+        loop {
+            self.participant.clear()?;
+            let (sensor, motors) = (self.sensor.matched(), self.motors.matched());
+            if sensor > 0 && motors > 0 {
+                eprintln!(
+                    "rollo-px4: PX4 found on domain {} ({} writer(s) of {}, {} reader(s) of {})",
+                    cfg.domain_id,
+                    sensor,
+                    self.sensor.topic(),
+                    motors,
+                    self.motors.topic()
+                );
+                return Ok(());
+            }
+            if terminating() {
+                bail!("stopped while looking for PX4");
+            }
+            if now_ns() >= until {
+                bail!(
+                    "PX4 not found on domain {} within {within_s} s: {} writer(s) of {}, {} reader(s) of {} \
+                     (is MicroXRCEAgent running and PX4's uxrce_dds_client connected to it, with this \
+                     domain (UXRCE_DDS_DOM_ID), namespace and release (px4.release)?)",
+                    cfg.domain_id,
+                    sensor,
+                    self.sensor.topic(),
+                    motors,
+                    self.motors.topic()
+                );
+            }
+            wait_fds_until(&[self.participant.wait_fd()], until);
+        }
     }
 }
 
@@ -96,6 +134,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let status_pub = node.publisher::<Px4Status>(px4_topics::STATUS)?;
     let status_event = node.notifier(px4_topics::STATUS)?;
     let mut dds = Px4Dds::open(&px4)?;
+    // Ready only with PX4 there: a set does not start its run against no
+    // flight controller.
+    dds.discover(px4.discover_within_s, &px4)?;
 
     let epoch = ready_and_wait_for_start("px4")?;
     let mut inbound = Inbound::new(&px4, period_ns, epoch);

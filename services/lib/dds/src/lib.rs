@@ -3,8 +3,10 @@
 //! with readers and writers of raw XCDR1 bodies by topic and type name (the
 //! message types and their encoding belong to their users, e.g.
 //! `rollo-px4`), and one descriptor ([`Participant::wait_fd`]) that is
-//! readable when any reader has data, for a `poll(2)` beside the set's own
-//! descriptors: no thread spins and nothing is looked at on a timer.
+//! readable when any reader has data or any endpoint's matching changed,
+//! for a `poll(2)` beside the set's own descriptors: no thread spins and
+//! nothing is looked at on a timer. Each endpoint counts the peers matched
+//! to it ([`Reader::matched`], [`Writer::matched`]).
 //!
 //! RustDDS (pure Rust; interoperability tested by its authors with Fast
 //! DDS, Cyclone DDS, Connext and OpenDDS) does the RTPS.
@@ -17,6 +19,7 @@ use mio::{Events, Interest, Poll, Token};
 use rustdds::dds::adapters::no_key::{
     Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter,
 };
+use rustdds::dds::statusevents::{DataReaderStatus, DataWriterStatus, StatusEvented};
 use rustdds::policy::{Durability, History, Reliability};
 use rustdds::{
     DomainParticipant, DomainParticipantBuilder, QosPolicies, QosPolicyBuilder,
@@ -152,9 +155,21 @@ impl SerializerAdapter<Vec<u8>> for Raw {
 pub struct Reader {
     topic: String,
     inner: rustdds::no_key::DataReader<Body, Raw>,
+    matched: usize,
 }
 
 impl Reader {
+    /// How many writers are matched to it now (discovery's count, its
+    /// status events taken without blocking).
+    pub fn matched(&mut self) -> usize {
+        while let Some(s) = self.inner.try_recv_status() {
+            if let DataReaderStatus::SubscriptionMatched { current, .. } = s {
+                self.matched = usize::try_from(current.count()).unwrap_or(0);
+            }
+        }
+        self.matched
+    }
+
     /// The next sample, if any.
     pub fn take(&mut self) -> Option<Body> {
         match self.inner.take_next_sample() {
@@ -173,9 +188,21 @@ impl Reader {
 pub struct Writer {
     topic: String,
     inner: rustdds::no_key::DataWriter<Vec<u8>, Raw>,
+    matched: usize,
 }
 
 impl Writer {
+    /// How many readers are matched to it now (discovery's count, its
+    /// status events taken without blocking).
+    pub fn matched(&mut self) -> usize {
+        while let Some(s) = self.inner.try_recv_status() {
+            if let DataWriterStatus::PublicationMatched { current, .. } = s {
+                self.matched = usize::try_from(current.count()).unwrap_or(0);
+            }
+        }
+        self.matched
+    }
+
     /// Writes one body.
     pub fn write(&self, body: Vec<u8>) -> Result<(), DdsError> {
         self.inner.write(body, None).map_err(|e| DdsError::Write {
@@ -197,7 +224,8 @@ pub struct Participant {
     subscriber: rustdds::Subscriber,
     poll: Poll,
     events: Events,
-    readers: usize,
+    /// Tokens given out to registered sources.
+    tokens: usize,
 }
 
 fn create<T, E: std::fmt::Debug>(what: &str, r: Result<T, E>) -> Result<T, DdsError> {
@@ -223,7 +251,7 @@ impl Participant {
             dp,
             poll: Poll::new()?,
             events: Events::with_capacity(16),
-            readers: 0,
+            tokens: 0,
         })
     }
 
@@ -243,8 +271,8 @@ impl Participant {
         Ok((t, q))
     }
 
-    /// A reader of `topic` of type `type_name`; its data makes
-    /// [`Self::wait_fd`] readable.
+    /// A reader of `topic` of type `type_name`; its data and its matching
+    /// make [`Self::wait_fd`] readable.
     pub fn reader(&mut self, topic: &str, type_name: &str, qos: Qos) -> Result<Reader, DdsError> {
         let (t, q) = self.topic(topic, type_name, qos)?;
         let mut inner = create(
@@ -252,28 +280,44 @@ impl Participant {
             self.subscriber
                 .create_datareader_no_key::<Body, Raw>(&t, Some(q)),
         )?;
+        let data = self.token();
         self.poll
             .registry()
-            .register(&mut inner, Token(self.readers), Interest::READABLE)?;
-        self.readers += 1;
+            .register(&mut inner, data, Interest::READABLE)?;
+        let status = self.token();
+        self.poll
+            .registry()
+            .register(inner.as_status_source_mio1(), status, Interest::READABLE)?;
         Ok(Reader {
             topic: topic.into(),
             inner,
+            matched: 0,
         })
     }
 
-    /// A writer of `topic` of type `type_name`.
-    pub fn writer(&self, topic: &str, type_name: &str, qos: Qos) -> Result<Writer, DdsError> {
+    /// A writer of `topic` of type `type_name`; its matching makes
+    /// [`Self::wait_fd`] readable.
+    pub fn writer(&mut self, topic: &str, type_name: &str, qos: Qos) -> Result<Writer, DdsError> {
         let (t, q) = self.topic(topic, type_name, qos)?;
-        let inner = create(
+        let mut inner = create(
             topic,
             self.publisher
                 .create_datawriter_no_key::<Vec<u8>, Raw>(&t, Some(q)),
         )?;
+        let status = self.token();
+        self.poll
+            .registry()
+            .register(inner.as_status_source_mio1(), status, Interest::READABLE)?;
         Ok(Writer {
             topic: topic.into(),
             inner,
+            matched: 0,
         })
+    }
+
+    fn token(&mut self) -> Token {
+        self.tokens += 1;
+        Token(self.tokens - 1)
     }
 
     /// The descriptor that is readable when a reader may have data (an

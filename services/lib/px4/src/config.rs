@@ -66,6 +66,12 @@ pub struct Px4Config {
     /// The offboard heartbeat's rate (Hz; PX4 wants at least 2, asks 10+).
     #[serde(default = "default_heartbeat_hz")]
     pub heartbeat_hz: f64,
+    /// How long the driver waits at its start for PX4's endpoints to be
+    /// discovered (s): it is ready only when PX4's `sensor_combined` writer
+    /// and `actuator_motors` reader are matched, and fails after this.
+    /// Below the launcher's 20 s for READY.
+    #[serde(default = "default_discover_within_s")]
+    pub discover_within_s: f64,
     /// PX4's `MAV_SYS_ID`, the target of the vehicle commands.
     #[serde(default = "one")]
     pub target_system: u8,
@@ -115,6 +121,9 @@ fn default_command_timeout_periods() -> u64 {
 }
 fn default_heartbeat_hz() -> f64 {
     20.0
+}
+fn default_discover_within_s() -> f64 {
+    10.0
 }
 fn one() -> u8 {
     1
@@ -187,6 +196,15 @@ impl Px4Config {
                 format!(
                     "{} Hz is outside 2–1000 (PX4 asks at least 2)",
                     self.heartbeat_hz
+                ),
+            ));
+        }
+        if !(self.discover_within_s.is_finite() && (0.1..=19.0).contains(&self.discover_within_s)) {
+            return Err(bad(
+                "discover_within_s",
+                format!(
+                    "{} s is outside 0.1–19 (the launcher waits 20 s for READY)",
+                    self.discover_within_s
                 ),
             ));
         }
@@ -265,6 +283,7 @@ mod tests {
             ("motors = [0, 2, 3, 4, 5, 6]\n", "motors"),
             ("namespace = \"uav 1\"\n", "namespace"),
             ("heartbeat_hz = 1.0\n", "heartbeat_hz"),
+            ("discover_within_s = 30.0\n", "discover_within_s"),
             ("silence_periods = 0\n", "silence_periods"),
             ("domain_id = 300\n", "domain_id"),
         ] {
