@@ -2,8 +2,8 @@
 //! of [`crate::plant`] under its rotors' thrusts held over each step (the
 //! zero-order hold of `rollo sim --control-rate`), its sensors (a MEMS IMU
 //! every step, pose fixes every `fix_every` steps, with bias and noise), the
-//! rotors' failsafe when commands go stale, and the 10 ms record of the
-//! run. Plain values in and out; the plant process turns them into messages.
+//! rotors' failsafe when commands go stale, and the record of the run
+//! (every 10 ms, or the whole number of periods just under it). Plain values in and out; the plant process turns them into messages.
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3, Vector6};
 
@@ -93,14 +93,15 @@ pub struct SimulatedRobot {
     noise: [Gaussian; 4],
     period: f64,
     steps: u64,
-    /// Steps between recorded samples (none: the period does not divide 10 ms).
-    record_every: Option<u64>,
+    /// Steps between recorded samples: the whole number of periods in
+    /// 10 ms, at least one (at 250 Hz every 2 steps, 8 ms).
+    record_every: u64,
     /// The current step (count).
     pub step: u64,
     thrusts: Vector6<f64>,
     unallocated: Vector3<f64>,
     tau_omega: Vector3<f64>,
-    /// The record, every 10 ms.
+    /// The record, every `record_every` steps (10 ms at 1 kHz).
     pub samples: Vec<Sample>,
     /// The true pose at the recorded samples.
     pub truth: Vec<(f64, Truth)>,
@@ -108,7 +109,7 @@ pub struct SimulatedRobot {
     pub rejected: u64,
     /// μ of the contact, for the slip check.
     pub friction: f64,
-    /// Lift-off and slip, checked at every recorded sample (10 ms).
+    /// Lift-off and slip, checked at every recorded sample.
     pub contact: crate::simulation::ContactLog,
 }
 
@@ -122,9 +123,9 @@ impl SimulatedRobot {
         period: f64,
         steps: u64,
     ) -> Self {
-        let per_row = 0.01 / period;
-        let record_every = ((per_row - per_row.round()).abs() < 1e-9 && per_row >= 1.0)
-            .then(|| per_row.round() as u64);
+        // Not a whole number of periods (4 ms): the record and its contact
+        // checks still run, a little more often.
+        let record_every = ((0.01 / period + 1e-9).floor() as u64).max(1);
         let seed = sensors.seed;
         let n = |k: u64, std: f64| Gaussian::new(seed.wrapping_add(k), std);
         Self {
@@ -242,8 +243,7 @@ impl SimulatedRobot {
 
     /// Whether the current sample is one the record keeps.
     pub fn records_now(&self) -> bool {
-        self.record_every
-            .is_some_and(|n| self.step.is_multiple_of(n))
+        self.step.is_multiple_of(self.record_every)
     }
 
     /// The step from the current sample under the thrusts in force: their
@@ -369,6 +369,31 @@ mod tests {
         assert_eq!(r.step, 10);
         // 10 ms: the record holds the samples at 0 and 10 ms.
         assert_eq!(r.samples.len(), 1);
+    }
+
+    /// At 250 Hz (4 ms, which does not divide 10 ms) the record, and the
+    /// lift-off and slip checks with it, run every 2 steps (8 ms): they
+    /// were silent there.
+    #[test]
+    fn a_period_that_does_not_divide_10_ms_is_still_recorded() {
+        let scn = Scenario::paper_trajectory();
+        let plant = Plant::new(
+            scn.body,
+            scn.terrain.clone(),
+            scn.initial_state().unwrap(),
+            1e-4,
+        );
+        let mut r = SimulatedRobot::new(plant, scn.law.clone(), scn.rotors, IDEAL, 4e-3, 50);
+        r.command(&[1.0; 6], &[0.0; 3]);
+        for _ in 0..10 {
+            r.step().unwrap();
+        }
+        let t: Vec<f64> = r.samples.iter().map(|s| s.t).collect();
+        assert_eq!(t.len(), 5, "{t:?}");
+        for (k, t) in t.iter().enumerate() {
+            assert!((t - k as f64 * 8e-3).abs() < 1e-12, "{t}");
+        }
+        assert_eq!(r.contact.checks, 5);
     }
 
     #[test]
