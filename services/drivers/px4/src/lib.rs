@@ -65,13 +65,25 @@ impl Px4Dds {
 
     /// Blocks until PX4's side is discovered (a writer matched to the
     /// `sensor_combined` reader and a reader to the `actuator_motors`
-    /// writer), termination, or `within_s`; says what is missing then.
-    fn discover(&mut self, within_s: f64, cfg: &rollo_px4::Px4Config) -> Result<()> {
+    /// writer) and its clock known from its samples (`inbound` learns from
+    /// them; none reaches the set), termination, or `within_s`; says what
+    /// is missing then.
+    fn discover(
+        &mut self,
+        within_s: f64,
+        cfg: &rollo_px4::Px4Config,
+        inbound: &mut Inbound,
+    ) -> Result<()> {
         let until = now_ns() + (within_s * 1e9) as u64;
+        let mut samples = 0u64;
         loop {
             self.participant.clear()?;
+            while let Some(b) = self.sensor.take() {
+                let _ = le_body(&b).and_then(|body| inbound.imu(body, now_ns()));
+                samples += 1;
+            }
             let (sensor, motors) = (self.sensor.matched(), self.motors.matched());
-            if sensor > 0 && motors > 0 {
+            if sensor > 0 && motors > 0 && inbound.clock().is_known() {
                 eprintln!(
                     "rollo-px4: PX4 found on domain {} ({} writer(s) of {}, {} reader(s) of {})",
                     cfg.domain_id,
@@ -87,9 +99,9 @@ impl Px4Dds {
             }
             if now_ns() >= until {
                 bail!(
-                    "PX4 not found on domain {} within {within_s} s: {} writer(s) of {}, {} reader(s) of {} \
-                     (is MicroXRCEAgent running and PX4's uxrce_dds_client connected to it, with this \
-                     domain (UXRCE_DDS_DOM_ID), namespace and release (px4.release)?)",
+                    "PX4 not found on domain {} within {within_s} s: {} writer(s) of {}, {} reader(s) of {}, \
+                     {samples} sample(s) (is MicroXRCEAgent running and PX4's uxrce_dds_client connected \
+                     to it, with this domain (UXRCE_DDS_DOM_ID), namespace and release (px4.release)?)",
                     cfg.domain_id,
                     sensor,
                     self.sensor.topic(),
@@ -134,12 +146,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let status_pub = node.publisher::<Px4Status>(px4_topics::STATUS)?;
     let status_event = node.notifier(px4_topics::STATUS)?;
     let mut dds = Px4Dds::open(&px4)?;
-    // Ready only with PX4 there: a set does not start its run against no
-    // flight controller.
-    dds.discover(px4.discover_within_s, &px4)?;
+    // Ready only with PX4 there and its clock known: a set does not start
+    // its run against no flight controller, nor lose its first samples.
+    let mut inbound = Inbound::new(&px4, period_ns, u64::MAX);
+    dds.discover(px4.discover_within_s, &px4, &mut inbound)?;
 
     let epoch = ready_and_wait_for_start("px4")?;
-    let mut inbound = Inbound::new(&px4, period_ns, epoch);
+    inbound.start(epoch);
     let mut gate = OutputGate::new(
         GateTiming::of(&px4, period_ns),
         MotorTable::new(&px4, bounds),
@@ -313,6 +326,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         ("refused_out_of_order", refused.out_of_order),
         ("refused_resets", refused.resets),
         ("refused_clock_unknown", refused.clock_unknown),
+        ("refused_before_run", refused.before_run),
     ] {
         result.count(k, v);
     }

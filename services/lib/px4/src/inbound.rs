@@ -29,6 +29,9 @@ pub enum Refusal {
     /// PX4's clock is not known yet: its first samples only teach the
     /// clock map ([`ClockMap::is_known`]).
     ClockUnknown,
+    /// Its time is before the run's start ([`Inbound::start`]): the
+    /// samples the driver learns PX4's clock from before the set starts.
+    BeforeRun,
 }
 
 /// Refusals by reason (count).
@@ -48,6 +51,8 @@ pub struct Refusals {
     pub resets: u64,
     /// [`Refusal::ClockUnknown`].
     pub clock_unknown: u64,
+    /// [`Refusal::BeforeRun`].
+    pub before_run: u64,
 }
 
 impl Refusals {
@@ -61,11 +66,13 @@ impl Refusals {
             Refusal::OutOfOrder => &mut self.out_of_order,
             Refusal::Reset => &mut self.resets,
             Refusal::ClockUnknown => &mut self.clock_unknown,
+            Refusal::BeforeRun => &mut self.before_run,
         };
         *c += 1;
     }
 
-    /// All refusals.
+    /// All refusals of bad input (not of samples only early: before the
+    /// clock is known or the run has started).
     pub fn total(&self) -> u64 {
         self.malformed
             + self.non_finite
@@ -97,7 +104,8 @@ const CLOCK_STEP_NS: u64 = 100_000_000;
 
 impl Inbound {
     /// Conversions for `cfg` at the set's `period_ns`; scenario time counts
-    /// from `epoch_ns` (CLOCK_MONOTONIC).
+    /// from `epoch_ns` (CLOCK_MONOTONIC), and samples before it are refused
+    /// ([`Refusal::BeforeRun`]; `u64::MAX`: not started, see [`Self::start`]).
     pub fn new(cfg: &Px4Config, period_ns: u64, epoch_ns: u64) -> Self {
         Self {
             cfg: cfg.clone(),
@@ -110,6 +118,13 @@ impl Inbound {
             last_fix_us: None,
             reset_counter: None,
         }
+    }
+
+    /// The run starts at `epoch_ns`: scenario time counts from it, and
+    /// samples before it are refused. Until then samples only teach the
+    /// clock map, so that PX4's clock is known when the run starts.
+    pub fn start(&mut self, epoch_ns: u64) {
+        self.epoch_ns = epoch_ns;
     }
 
     /// The clock map (for the commands' timestamps and the report).
@@ -152,6 +167,9 @@ impl Inbound {
         }
         if arrival_ns.saturating_sub(origin) > self.cfg.silence_periods * self.period_ns {
             return Err(Refusal::Stale);
+        }
+        if origin < self.epoch_ns {
+            return Err(Refusal::BeforeRun);
         }
         self.last_imu_us = Some(m.timestamp);
         self.imu_seq += 1;
@@ -212,6 +230,9 @@ impl Inbound {
         let origin = self.clock.map(m.timestamp_sample).min(arrival_ns);
         if arrival_ns - origin > self.cfg.max_fix_age_ms * 1_000_000 {
             return Err(Refusal::Stale);
+        }
+        if origin < self.epoch_ns {
+            return Err(Refusal::BeforeRun);
         }
         let q_px4 = UnitQuaternion::from_quaternion(Quaternion::new(
             f64::from(m.q[0]),

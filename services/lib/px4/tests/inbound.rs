@@ -211,3 +211,39 @@ fn bad_odometry_is_refused_by_reason() {
     pos_only.q = [f32::NAN, 0.0, 0.0, 0.0];
     assert_eq!(inb.fix(&pos_only.encode(), at).unwrap().has_orientation, 0);
 }
+
+/// Before the run starts the samples only teach the clock map, so that the
+/// run's first sample is taken at its own time; those older than the
+/// start are refused as before the run, counted apart.
+#[test]
+fn samples_before_the_run_teach_the_clock_and_reach_nothing() {
+    let mut inb = Inbound::new(&cfg(""), 4 * MS, u64::MAX);
+    let results: Vec<_> = (0..50u64)
+        .map(|k| {
+            let stamp = 1_000_000 + k * 4000;
+            inb.imu(&imu(stamp).encode(), BOOT + stamp * 1000 + 200_000)
+        })
+        .collect();
+    assert_eq!(results[0], Err(Refusal::ClockUnknown));
+    assert_eq!(results[49], Err(Refusal::BeforeRun));
+    assert!(inb.clock().is_known());
+    // The run starts at PX4's 1.2 s: a sample queued from before is refused,
+    // the first after it taken at its own time.
+    let epoch = BOOT + 1_200_000 * MS / 1000;
+    inb.start(epoch);
+    let queued = 1_196_000;
+    assert_eq!(
+        inb.imu(&imu(queued).encode(), epoch + 300_000),
+        Err(Refusal::BeforeRun)
+    );
+    let first = 1_200_000;
+    let s = inb
+        .imu(&imu(first).encode(), BOOT + first * 1000 + 300_000)
+        .unwrap();
+    assert_eq!(s.header.origin_ns, BOOT + first * 1000 + 200_000);
+    assert!(
+        (s.sample_time_s - 0.0002).abs() < 1e-9,
+        "{}",
+        s.sample_time_s
+    );
+}
