@@ -20,13 +20,26 @@ Modes:
                      marker values), and good ones on another domain and
                      another namespace, which must all reach nothing;
                      --burst-done F is created when they are all sent
+  --plant-link D     the vehicle is a plant instead (tests/src/bin/plant-link.rs
+                     on D/link.sock): its samples go out as sensor_combined
+                     and vehicle_odometry (FLU/ENU to FRD/NED, stamped with
+                     the sample's own time), and actuator_motors come back
+                     to it as thrusts (N) by --thrust-curve A B (a u^2 + b u)
+                     and --motors; only while armed and in offboard, else
+                     0 N (PX4's disarmed outputs). --armed: armed and in
+                     offboard from the start (the operator's steps are the
+                     other tests')
 Writes its record (JSON) to --record at the end (after --duration, or at
 SIGTERM).
 """
 
 import argparse
 import json
+import bisect
+import collections
 import math
+import os
+import socket
 import signal
 import struct
 import sys
@@ -63,9 +76,16 @@ ap.add_argument("--boot-offset-s", type=float, default=3.5)
 ap.add_argument("--silent-after", type=float, default=None)
 ap.add_argument("--malformed", type=int, default=0)
 ap.add_argument("--burst-done", default=None)
+ap.add_argument("--plant-link", default=None)
+ap.add_argument("--armed", action="store_true")
+ap.add_argument("--thrust-curve", type=float, nargs=2, default=[4.8, 1.2])
+ap.add_argument("--motors", type=int, nargs=6, default=[1, 2, 3, 4, 5, 6])
 ap.add_argument("--record", required=True)
 args = ap.parse_args()
 
+# Cyclone's listener threads and the main loop share the GIL: hand it over
+# in 0.1 ms, not Python's 5 ms, or a motor command waits for the next sample.
+sys.setswitchinterval(1e-4)
 stop = threading.Event()
 signal.signal(signal.SIGTERM, lambda *_: stop.set())
 boot_ns = time.clock_gettime_ns(time.CLOCK_MONOTONIC) - int(args.boot_offset_s * 1e9)
@@ -91,7 +111,18 @@ record = {"motors": [], "heartbeats": [], "commands": [], "status": [], "sent_im
           "boot_ns": boot_ns, "imu_stamps": [],
           "sent_bad": {}, "arming_state": 1, "nav_state": 4}
 lock = threading.Lock()
-state = {"armed": False, "offboard": False, "first_beat": None, "last_beat": None}
+state = {"armed": args.armed, "offboard": args.armed, "first_beat": None, "last_beat": None}
+# Plant mode: the samples sent lately, PX4 stamp (µs) -> the plant's origin (ns).
+sent_stamps = collections.deque(maxlen=512)
+link = None
+if args.plant_link:
+    link = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    fake_sock = os.path.join(args.plant_link, "fake.sock")
+    if os.path.exists(fake_sock):
+        os.remove(fake_sock)
+    link.bind(fake_sock)
+    link.settimeout(0.2)
+    link_to = os.path.join(args.plant_link, "link.sock")
 
 
 def now_s():
@@ -106,6 +137,29 @@ def on_motors(reader):
             # NaN (disarmed) as null: JSON has no NaN.
             controls = [None if math.isnan(c) else c for c in s.control]
             record["motors"].append([now_s(), s.timestamp, s.timestamp_sample, controls])
+            active = state["armed"] and state["offboard"]
+        if link is not None:
+            drive_plant(s, active)
+
+
+def drive_plant(s, active):
+    """The motors' thrusts (N) to the plant, answering the sample of timestamp_sample."""
+    with lock:
+        stamps = list(sent_stamps)
+    if not stamps:
+        return
+    i = bisect.bisect_left(stamps, (s.timestamp_sample, 0))
+    near = min(stamps[max(0, i - 1):i + 1], key=lambda e: abs(e[0] - s.timestamp_sample))
+    u = [s.control[m - 1] for m in args.motors]
+    a, b = args.thrust_curve
+    if active and not any(math.isnan(v) for v in u):
+        thrust = [a * v * v + b * v for v in u]
+    else:
+        thrust = [0.0] * 6
+    try:
+        link.sendto(struct.pack("<cQ6d", b"M", near[1], *thrust), link_to)
+    except OSError:
+        record["link_unsent"] = record.get("link_unsent", 0) + 1
 
 
 def on_beat(reader):
@@ -226,50 +280,126 @@ first_motors = None
 period = 1.0 / args.rate_hz
 odom_every = max(1, round(args.rate_hz / args.odometry_hz))
 status_every = max(1, round(args.rate_hz / 5.0))
-t0 = now_s()
-k = 0
-next_t = t0
-while True:
-    now = now_s()
-    if now - t0 >= args.duration or stop.is_set():
-        break
+
+
+def send_status(stamp, now):
+    """vehicle_status as commander has it; offboard ends a second after the heartbeat."""
     with lock:
-        if first_motors is None and record["motors"]:
-            first_motors = now
-    if args.malformed and first_motors is not None and now - first_motors >= 1.0 and not record["sent_bad"]:
-        send_malformed(args.malformed)
-        if args.burst_done:
-            open(args.burst_done, "w").close()
-        next_t = now_s()
-        continue
-    silent = args.silent_after is not None and now - t0 >= args.silent_after
-    if not silent:
-        stamp = px4_us()
-        w_sensor.write(imu(stamp))
-        record["sent_imu"] += 1
-        record["imu_stamps"].append(stamp)
-        if k % odom_every == 0:
-            w_odom.write(odom(stamp))
-        if k % status_every == 0:
+        beat = state["last_beat"]
+        if state["offboard"] and beat is not None and now - beat > 1.0:
+            state["offboard"] = False
+        arming = 2 if state["armed"] else 1
+        nav = 14 if state["offboard"] else 4
+        record["arming_state"], record["nav_state"] = arming, nav
+        record["status"].append([now, arming, nav])
+    fields = {n: (0 if StatusType.__annotations__[n] is not bool else False)
+              for n in StatusType.__annotations__}
+    fields.update(timestamp=stamp, arming_state=arming, nav_state=nav, pre_flight_checks_pass=True)
+    w_status.write(StatusType(**fields))
+
+
+def q_mul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+S = math.sqrt(0.5)
+NED_FROM_ENU = (0.0, -S, -S, 0.0)  # the inverse of ENU <- NED, a half turn about (1, 1, 0)/sqrt 2
+FLU_FROM_FRD = (0.0, -1.0, 0.0, 0.0)  # a half turn about x
+
+
+def run_plant():
+    """The plant's samples out as PX4's, until SIGTERM or --duration. Until
+    the plant's first, PX4 at rest as the flight controller streams before
+    the set starts, stopping two periods before the set's epoch (D/epoch,
+    CLOCK_MONOTONIC ns, written by the test when the set has one)."""
+    t0, n = now_s(), 0
+    epoch, plant_seen = None, False
+    link.settimeout(period)
+    while now_s() - t0 < args.duration and not stop.is_set():
+        try:
+            d = link.recv(256)
+        except socket.timeout:
+            if epoch is None:
+                try:
+                    epoch = int(open(os.path.join(args.plant_link, "epoch")).read())
+                except (OSError, ValueError):
+                    pass
+            now_ns = time.clock_gettime_ns(time.CLOCK_MONOTONIC)
+            if not plant_seen and (epoch is None or now_ns < epoch - 2 * period * 1e9):
+                stamp = px4_us()
+                w_sensor.write(imu(stamp))
+                if n % status_every == 0:
+                    send_status(stamp, now_s())
+                n += 1
+            continue
+        plant_seen = True
+        if d[:1] == b"I" and len(d) == 57:
+            origin, gx, gy, gz, ax, ay, az = struct.unpack("<Q6d", d[1:])
+            stamp = (origin - boot_ns) // 1000
             with lock:
-                beat = state["last_beat"]
-                if state["offboard"] and (beat is None or now - beat > 1.0):
-                    state["offboard"] = False
-                arming = 2 if state["armed"] else 1
-                nav = 14 if state["offboard"] else 4
-                record["arming_state"], record["nav_state"] = arming, nav
-                record["status"].append([now, arming, nav])
-            fields = {n: (0 if StatusType.__annotations__[n] is not bool else False)
-                      for n in StatusType.__annotations__}
-            fields.update(timestamp=stamp, arming_state=arming, nav_state=nav, pre_flight_checks_pass=True)
-            w_status.write(StatusType(**fields))
-    k += 1
-    next_t += period
-    delay = next_t - now_s()
-    if delay > 0:
-        time.sleep(delay)
-    else:
-        next_t = now_s()
+                sent_stamps.append((stamp, origin))
+            w_sensor.write(imu(stamp, gyro=(gx, -gy, -gz), accel=(ax, -ay, -az)))
+            record["sent_imu"] += 1
+            record["imu_stamps"].append(stamp)
+            if n % status_every == 0:
+                send_status(stamp, now_s())
+            n += 1
+        elif d[:1] == b"F" and len(d) == 85:
+            origin, x, y, z, qw, qx, qy, qz, p_std, q_std, has_q = struct.unpack("<Q9dI", d[1:])
+            stamp = (origin - boot_ns) // 1000
+            q = q_mul(q_mul(NED_FROM_ENU, (qw, qx, qy, qz)), FLU_FROM_FRD) if has_q else (math.nan,) * 4
+            w_odom.write(t.VehicleOdometry(
+                timestamp=stamp, timestamp_sample=stamp, pose_frame=1, position=[y, x, -z], q=list(q),
+                velocity_frame=1, velocity=[math.nan] * 3, angular_velocity=[math.nan] * 3,
+                position_variance=[p_std ** 2] * 3, orientation_variance=[q_std ** 2] * 3,
+                velocity_variance=[math.nan] * 3, reset_counter=0, quality=100))
+
+
+def run_synthetic():
+    """A vehicle at rest, its samples at --rate-hz."""
+    global first_motors
+    t0 = now_s()
+    k = 0
+    next_t = t0
+    while True:
+        now = now_s()
+        if now - t0 >= args.duration or stop.is_set():
+            break
+        with lock:
+            if first_motors is None and record["motors"]:
+                first_motors = now
+        if args.malformed and first_motors is not None and now - first_motors >= 1.0 and not record["sent_bad"]:
+            send_malformed(args.malformed)
+            if args.burst_done:
+                open(args.burst_done, "w").close()
+            next_t = now_s()
+            continue
+        silent = args.silent_after is not None and now - t0 >= args.silent_after
+        if not silent:
+            stamp = px4_us()
+            w_sensor.write(imu(stamp))
+            record["sent_imu"] += 1
+            record["imu_stamps"].append(stamp)
+            if k % odom_every == 0:
+                w_odom.write(odom(stamp))
+            if k % status_every == 0:
+                send_status(stamp, now)
+        k += 1
+        next_t += period
+        delay = next_t - now_s()
+        if delay > 0:
+            time.sleep(delay)
+        else:
+            next_t = now_s()
+
+
+if link is not None:
+    run_plant()
+else:
+    run_synthetic()
 
 # Take what is still on its way: until nothing has come for half a second.
 end = now_s()

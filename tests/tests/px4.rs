@@ -6,7 +6,7 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 use rollo_interfaces::{ImuSample, RotorCommand, rotor_flags, topics};
 use serde_json::Value;
@@ -14,29 +14,9 @@ use serde_json::Value;
 const PX4_EXE: &str = env!("CARGO_BIN_EXE_px4-under-test");
 const G: f64 = 9.81;
 
-/// Whether this machine lets us make a network namespace; said loudly when not.
-fn netns_possible() -> bool {
-    let ok = Command::new("unshare")
-        .args(["--net", "--", "sh", "-c", "ip link set lo up"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
-        eprintln!(
-            "\n*** SKIPPED: `unshare --net` is not permitted here; the PX4 driver's DDS tests \
-             run only inside a network namespace of their own (no DDS packet may leave the machine) ***\n"
-        );
-    }
-    ok
-}
-
-/// Runs `script` (sh) in a new network namespace with only loopback up,
-/// multicast on and a 224.0.0.0/4 route, so DDS discovery stays inside.
+/// Runs `script` in a network namespace of its own ([`common::netns`]).
 fn in_netns(script: &str) -> Output {
-    Command::new("unshare")
-        .args(["--net", "--", "sh", "-c"])
-        .arg(format!(
-            "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo && {script}"
-        ))
+    common::netns::command(script)
         .env("ROLLO_PX4", PX4_EXE)
         .output()
         .expect("unshare")
@@ -86,7 +66,7 @@ fn run(name: &str, rate_hz: f64, duration: f64, fake_args: &str, ops: &str) -> O
     // two at once on 2 cores measure each other, not the driver.
     static ONE_SET: std::sync::Mutex<()> = std::sync::Mutex::new(());
     let _one = ONE_SET.lock().unwrap_or_else(|e| e.into_inner());
-    if !netns_possible() {
+    if !common::netns::possible() {
         return None;
     }
     let py = common::python::with_packages(&[("cyclonedds==11.0.1", "cyclonedds")])?;
@@ -459,7 +439,7 @@ fn a_silent_px4_ends_in_the_safe_output() {
 /// looked for (the domain, the topics) and what to check.
 #[test]
 fn without_px4_the_set_does_not_start_and_says_what_is_missing() {
-    if !netns_possible() {
+    if !common::netns::possible() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();

@@ -4,6 +4,7 @@
 
 use std::process::{Command, Output};
 
+pub mod netns;
 pub mod node;
 pub mod python;
 
