@@ -55,9 +55,11 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         .out
         .clone()
         .unwrap_or_else(|| crate::sim::fresh_out_dir("up"));
+    let prefix = opts.prefix.clone().unwrap_or_else(unique_prefix);
+    // One set per prefix, held until this launcher ends (however it ends).
+    let _one_set = rollo_runtime::ipc::SetLock::acquire(&rollo_runtime::ipc::lock_dir(), &prefix)?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let out = out.canonicalize()?;
-    let prefix = opts.prefix.clone().unwrap_or_else(unique_prefix);
     let run = RunConfig {
         prefix: prefix.clone(),
         out_dir: out.clone(),
@@ -159,6 +161,19 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         );
         names.push("gateway");
         eprintln!("rollo up: the gateway is {}", exe.display());
+    }
+    // What a user needs while it runs, before it runs.
+    if !opts.quiet {
+        eprintln!(
+            "rollo up: `{}` for {} s on prefix `{prefix}` (watch it: rollo top --prefix {prefix}){}; results in {}",
+            opts.scenario,
+            scenario.duration,
+            opts.foxglove
+                .as_ref()
+                .map(|a| format!("; Foxglove at ws://{a}"))
+                .unwrap_or_default(),
+            out.display()
+        );
     }
     let done_when = (opts.lockstep && names.contains(&"plant")).then_some("plant");
     // In lockstep there is no supervision node: make the node counter

@@ -63,6 +63,15 @@ pub fn config_for(prefix: &str) -> Result<Config> {
     Ok(config)
 }
 
+mod set_lock;
+pub use set_lock::{SetLock, SetLockError};
+
+/// The directory of the prefixes' lock files ([`SetLock`]): iceoryx2's
+/// root (`/tmp/iceoryx2`).
+pub fn lock_dir() -> std::path::PathBuf {
+    std::path::PathBuf::from(Config::default().global.root_path().to_string())
+}
+
 /// Characters allowed in a domain prefix; others become `_`.
 fn sanitize(prefix: &str) -> String {
     prefix

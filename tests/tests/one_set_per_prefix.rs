@@ -1,0 +1,80 @@
+//! Two sets on one prefix, tried as a new user would (`rollo up --prefix
+//! clash` twice): the second is refused, naming the first's launcher, and
+//! the first runs as if alone.
+
+mod common;
+
+use std::process::{Command, Stdio};
+
+#[test]
+fn a_second_set_on_a_held_prefix_is_refused_and_the_first_runs_undisturbed() {
+    let dir = tempfile::tempdir().unwrap();
+    let prefix = format!("clash{}", std::process::id());
+    let first_out = dir.path().join("first");
+    let first = Command::new(common::ROLLO)
+        .args(["up", "--duration", "3", "--prefix", &prefix, "--out"])
+        .arg(&first_out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once the first set runs (its epoch written), a second on its prefix.
+    let t0 = std::time::Instant::now();
+    while !first_out.join("started").exists() {
+        assert!(t0.elapsed().as_secs() < 30, "the first set did not start");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let second_out = dir.path().join("second");
+    let second = common::rollo(&[
+        "up",
+        "--duration",
+        "1",
+        "--prefix",
+        &prefix,
+        "--out",
+        second_out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success(), "the second set ran: {err}");
+    assert!(
+        err.contains(&format!(
+            "prefix `{prefix}` is held by a running set (launcher PID {})",
+            first.id()
+        )),
+        "{err}"
+    );
+    assert!(!second_out.exists(), "the refused set made its run folder");
+    let first_stderr = {
+        let o = first.wait_with_output().unwrap();
+        let e = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{e}");
+        e
+    };
+    // It said where it runs before running, and ran alone: one estimate
+    // per sample of its own plant, none conflicting, no gaps.
+    assert!(
+        first_stderr.contains(&format!("on prefix `{prefix}`")),
+        "{first_stderr}"
+    );
+    let counters = |name: &str| -> serde_json::Value {
+        let text = std::fs::read_to_string(first_out.join(format!("{name}.json"))).unwrap();
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()["counters"].clone()
+    };
+    let (plant, estimator, controller) = (
+        counters("plant"),
+        counters("estimator"),
+        counters("controller"),
+    );
+    let steps = plant["steps"].as_u64().unwrap();
+    assert_eq!(
+        estimator["estimates"].as_u64().unwrap(),
+        steps + 1,
+        "{estimator}"
+    );
+    assert_eq!(estimator["input.imu.sequence_gaps"].as_u64(), Some(0));
+    assert_eq!(controller["conflicting_estimates"].as_u64(), Some(0));
+    assert_eq!(controller["holds_invalid_estimate"].as_u64(), Some(0));
+    // And the lock is gone with it.
+    assert!(!rollo_runtime::ipc::SetLock::path(&rollo_runtime::ipc::lock_dir(), &prefix).exists());
+    assert!(rollo_runtime::ipc::leftover_files(&prefix).is_empty());
+}
