@@ -39,6 +39,20 @@ pub const DRIVERS: [&str; 1] = ["px4"];
 /// stopped after it).
 pub const OBSERVERS: [&str; 3] = ["recorder", "foxglove", "gateway"];
 
+/// When process `name` is stopped, in the launcher's stop order: drivers
+/// of real hardware first (0: their outputs safe while the chain still
+/// runs), then the set (1), then its observers (2: they see the set's last
+/// messages).
+pub fn stop_stage(name: &str) -> u8 {
+    if DRIVERS.contains(&name) {
+        0
+    } else if OBSERVERS.contains(&name) {
+        2
+    } else {
+        1
+    }
+}
+
 /// Plant settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -761,5 +775,21 @@ impl RunConfig {
     /// Number of plant steps in the run.
     pub fn steps(&self) -> u64 {
         (self.duration_s / self.period_s()).round() as u64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drivers_stop_first_and_every_observer_after_the_set() {
+        assert_eq!(stop_stage("px4"), 0);
+        for p in PROCESSES {
+            assert_eq!(stop_stage(p), 1, "{p}");
+        }
+        for o in ["recorder", "foxglove", "gateway"] {
+            assert_eq!(stop_stage(o), 2, "{o}");
+        }
     }
 }

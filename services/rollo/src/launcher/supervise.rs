@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use rollo_interfaces::{RotorCommand, TrueState, rotor_flags, topics};
 use rollo_runtime::clock::now_ns;
-use rollo_runtime::config::{DRIVERS, RestartPolicy, SupervisorConfig};
+use rollo_runtime::config::{RestartPolicy, SupervisorConfig, stop_stage};
 use rollo_runtime::ipc::{Listen, SetNode, Sub};
 use rollo_runtime::lifecycle::terminating;
 use rustix::process::Signal;
@@ -25,8 +25,6 @@ use rustix::process::Signal;
 use super::child::{READY_WITHIN_NS, Running, wait};
 use super::deaths::{FaultRecord, attribute};
 
-/// Processes that only watch the set: stopped after it.
-const OBSERVERS: [&str; 2] = ["recorder", "gateway"];
 /// How long a process may take to stop after SIGTERM before SIGKILL.
 const STOP_WITHIN_NS: u64 = 5_000_000_000;
 
@@ -163,18 +161,18 @@ impl Set<'_> {
 
     /// Stops the drivers of real hardware first (their outputs go to the
     /// hardware's safe state while the chain still runs), then the set,
-    /// then its observers (the recorder), so that what the set publishes
+    /// then its observers ([`stop_stage`]), so that what the set publishes
     /// while it stops — the allocator's last safe output — is still
     /// recorded.
     fn stop_all(&mut self) -> Result<()> {
-        let is_driver = |name: &str| DRIVERS.contains(&name);
+        let is_driver = |name: &str| stop_stage(name) == 0;
         let began = self.signal_stop(is_driver);
         // When the stop began (CLOCK_MONOTONIC ns: the drivers' SIGTERM),
         // as `started` has the epoch, for whoever times the set's stop from
         // outside; written once the signals are out, not before them.
         let _ = std::fs::write(self.out.join("stopping"), format!("{began}\n"));
         let drivers = self.await_stop(is_driver);
-        let set = self.stop(|name| !OBSERVERS.contains(&name));
+        let set = self.stop(|name| stop_stage(name) <= 1);
         let observers = self.stop(|_| true);
         drivers.and(set).and(observers)
     }
