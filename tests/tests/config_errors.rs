@@ -212,3 +212,36 @@ fn bad_scenario_files_and_clouds_name_the_file_and_line() {
     let msg = refused(&["service", "controller", "--run", run.to_str().unwrap()]);
     assert_names(&msg, &[run.to_str().unwrap(), "missing field"]);
 }
+
+/// Durations a new user might type: negative ones reach the check (not
+/// clap's "unexpected argument"), and one too long for the in-memory
+/// record is refused by its key instead of aborting on its allocation.
+#[test]
+fn durations_out_of_range_are_refused_by_their_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let out = out.to_str().unwrap();
+    for args in [
+        &["sim", "--duration", "-1", "--out", out][..],
+        &["sim", "--duration", "1e9", "--out", out],
+        &["up", "--duration", "1e9", "--out", out],
+        &["run-file", "--duration", "-5", "--out", out],
+    ] {
+        let msg = refused(args);
+        assert_names(&msg, &["key `duration`"]);
+        assert!(
+            !msg.contains("unexpected argument") && !msg.contains("alloc"),
+            "{msg}"
+        );
+    }
+    let msg = refused(&[
+        "record",
+        "--prefix",
+        "nothing-here",
+        "--duration",
+        "-1",
+        "--out",
+        out,
+    ]);
+    assert_names(&msg, &["--duration -1", "positive"]);
+}

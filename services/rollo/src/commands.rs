@@ -181,6 +181,11 @@ pub fn record(a: &RecordArgs) -> Result<()> {
         (None, Some(r)) => r.prefix.clone(),
         (None, None) => bail!("--prefix or --run is needed"),
     };
+    if let Some(d) = a.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        bail!("--duration {d}: must be a positive finite number of seconds");
+    }
     install_signal_handlers();
     rollo_runtime::lifecycle::follow_launcher();
     let (n, missed) = recording::record(&recording::RecorderOptions {

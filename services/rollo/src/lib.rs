@@ -80,7 +80,7 @@ pub struct ScenarioArgs {
     #[arg(long, default_value = "paper-trajectory")]
     pub scenario: String,
     /// Duration (s); default the scenario's.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Override a parameter: key=value in TOML syntax (repeatable), e.g.
     /// `--param mass=1.2 --param kv=[8,8,8] --param terrain.kind=\"plane\"`.
@@ -196,7 +196,7 @@ pub struct RecordArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Stop after this many seconds.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
 }
 
@@ -302,7 +302,7 @@ pub struct RunFileArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Run duration (s): the plant's, in simulation.
-    #[arg(long, default_value_t = 3600.0)]
+    #[arg(long, default_value_t = 3600.0, allow_negative_numbers = true)]
     pub duration: f64,
 }
 

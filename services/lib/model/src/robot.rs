@@ -146,8 +146,9 @@ impl SimulatedRobot {
             thrusts: Vector6::zeros(),
             unallocated: Vector3::zeros(),
             tau_omega: Vector3::zeros(),
-            samples: Vec::with_capacity((steps as usize) / 10 + 2),
-            truth: Vec::with_capacity((steps as usize) / 10 + 2),
+            // Room for the first minutes; a long run's record grows.
+            samples: Vec::with_capacity(((steps / record_every) as usize + 2).min(1 << 16)),
+            truth: Vec::with_capacity(((steps / record_every) as usize + 2).min(1 << 16)),
             rejected: 0,
             friction: crate::allocation::bounded::AllocatorSettings::default().friction,
             contact: crate::simulation::ContactLog::default(),

@@ -14,6 +14,10 @@ use rollo_model::simulation::{Actuation, ContactLossPolicy, InitialMotion, Scena
 use rollo_model::terrain::AnalyticTerrain;
 use serde::{Deserialize, Serialize};
 
+/// The longest run a scenario may ask (s): one day. The plant keeps the
+/// run's record in memory (a row every 10 ms, about 2 GB a day).
+pub const MAX_DURATION_S: f64 = 86_400.0;
+
 /// Every parameter of a scenario. SI units; frames as in MODEL.md.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -256,6 +260,12 @@ impl ScenarioConfig {
         positive("radius", self.radius)?;
         positive("gravity", self.gravity)?;
         positive("duration", self.duration)?;
+        if self.duration > MAX_DURATION_S {
+            bail!(
+                "key `duration`: at most {MAX_DURATION_S} s (a day: the run's record is kept in memory), got {}",
+                self.duration
+            );
+        }
         positive("step", self.step)?;
         positive("air_density", self.air_density)?;
         positive("drag_coefficient", self.drag_coefficient)?;
