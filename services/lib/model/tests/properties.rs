@@ -94,7 +94,8 @@ proptest! {
     }
 
     /// Property 2 (random paths): Ḃ and Ḃ_t equal central finite differences
-    /// of B and B_t along the path r_m(s) = r_m0 + v s + ½ a s² (relative 1e-6).
+    /// of B and B_t along the path r_m(s) = r_m0 + v s + ½ a s² (relative
+    /// 1e-6, above the difference's rounding floor).
     #[test]
     fn b_dot_matches_finite_differences(t in terrain_strategy(), x in -2.5..2.5f64, y in -2.5..2.5f64,
                                         v in prop::array::uniform2(-3.0..3.0f64),
@@ -111,8 +112,16 @@ proptest! {
         let bd = g0.b_dot(&vel);
         let btd = g0.b_t_dot(&vel);
         prop_assume!(bd.norm() > 1e-6 && btd.norm() > 1e-6);
-        prop_assert!(rel(&fd_b, &bd) < 1e-6, "Ḃ rel err {}", rel(&fd_b, &bd));
-        prop_assert!(rel(&fd_bt, &btd) < 1e-6, "Ḃ_t rel err {}", rel(&fd_bt, &btd));
+        // Relative 1e-6, above the central difference's own rounding floor
+        // (about ε·|B|/h = 2e-11 |B| at h = 1e-5; 1e-10 |B| allowed): for a
+        // slow path Ḃ is that small (|Ḃ| 1.6e-6 at |v| 0.01 gave an error of
+        // 3e-12 with |B| 1.8, and 1.6e-13 at h = 1e-4), while a wrong term
+        // errs by the size of Ḃ itself.
+        let within = |fd: &Matrix6x3<f64>, d: &Matrix6x3<f64>, b: &Matrix6x3<f64>| {
+            (fd - d).norm() <= 1e-6 * d.norm() + 1e-10 * b.norm()
+        };
+        prop_assert!(within(&fd_b, &bd, &g0.b()), "Ḃ rel err {}", rel(&fd_b, &bd));
+        prop_assert!(within(&fd_bt, &btd, &g0.b_t()), "Ḃ_t rel err {}", rel(&fd_bt, &btd));
     }
 
     /// The forward dynamics in the two coordinate sets agree: θ̈_t from eq 25
