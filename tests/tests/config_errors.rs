@@ -245,3 +245,18 @@ fn durations_out_of_range_are_refused_by_their_key() {
     ]);
     assert_names(&msg, &["--duration -1", "positive"]);
 }
+
+/// A file that is not a recording, given to `rollo replay`: said so, named.
+#[test]
+fn replaying_a_file_that_is_not_mcap_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let ply = dir.path().join("bowl.ply");
+    std::fs::write(
+        &ply,
+        "ply\nformat ascii 1.0\nelement vertex 0\nend_header\n",
+    )
+    .unwrap();
+    let msg = refused(&["replay", ply.to_str().unwrap(), "--prefix", "not-mcap"]);
+    assert_names(&msg, &[ply.to_str().unwrap(), "not an MCAP file"]);
+    assert!(!msg.contains("magic"), "{msg}");
+}

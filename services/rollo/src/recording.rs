@@ -287,6 +287,13 @@ impl Recording {
     /// Reads `path`; errors name the file.
     pub fn read(path: &Path) -> Result<Self> {
         let buf = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+        // MCAP starts with its magic, 0x89 "MCAP0" CR LF (the MCAP spec).
+        if !buf.starts_with(b"\x89MCAP0\r\n") {
+            bail!(
+                "{}: not an MCAP file (a recording of `rollo up --record` or `rollo record`)",
+                path.display()
+            );
+        }
         let mut r = Recording::default();
         for rec in
             mcap::read::LinearReader::new(&buf).map_err(|e| anyhow!("{}: {e}", path.display()))?
