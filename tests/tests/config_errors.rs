@@ -260,3 +260,32 @@ fn replaying_a_file_that_is_not_mcap_says_so() {
     assert_names(&msg, &[ply.to_str().unwrap(), "not an MCAP file"]);
     assert!(!msg.contains("magic"), "{msg}");
 }
+
+/// `--help`'s own example runs; switching a terrain's kind by its key
+/// alone says what the new kind needs, not the old kind's fields.
+#[test]
+fn the_help_example_runs_and_a_new_kind_says_what_it_needs() {
+    let help = String::from_utf8_lossy(&rollo(&["sim", "--help"]).stdout).into_owned();
+    let example = "terrain={kind=\"plane\", height=0.0}";
+    assert!(help.contains(example), "{help}");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sim");
+    common::ok(&rollo(&[
+        "sim",
+        "--duration",
+        "0.05",
+        "--param",
+        example,
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let msg = refused(&[
+        "sim",
+        "--param",
+        "terrain.kind=\"plane\"",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_names(&msg, &["height", "give the whole table"]);
+    assert!(!msg.contains("bumps"), "{msg}");
+}

@@ -83,7 +83,7 @@ pub struct ScenarioArgs {
     #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Override a parameter: key=value in TOML syntax (repeatable), e.g.
-    /// `--param mass=1.2 --param kv=[8,8,8] --param terrain.kind=\"plane\"`.
+    /// `--param mass=1.2 --param kv=[8,8,8] --param 'terrain={kind="plane", height=0.0}'`.
     #[arg(long = "param", value_name = "KEY=VALUE")]
     pub params: Vec<String>,
     /// A TOML file of parameter overrides, applied before `--param`.

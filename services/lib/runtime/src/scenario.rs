@@ -511,7 +511,13 @@ impl ScenarioConfig {
             set_dotted(&mut table, key, value).map_err(|e| anyhow!("--param `{pair}`: {e}"))?;
             let check: Result<Self, _> = toml::Value::Table(table.clone()).try_into();
             if let Err(e) = check {
-                bail!("--param `{pair}`: {e}");
+                let hint = if key.ends_with(".kind") {
+                    " (a new kind needs its own fields: give the whole table, e.g. \
+                     --param 'terrain={kind=\"plane\", height=0.0}')"
+                } else {
+                    ""
+                };
+                bail!("--param `{pair}`: {e}{hint}");
             }
         }
         toml::Value::Table(table)
@@ -528,6 +534,11 @@ fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<
             bail!("empty key segment in `{key}`");
         }
         if parts.peek().is_none() {
+            // Another `kind` is another variant: none of the old one's
+            // fields carry over.
+            if part == "kind" && t.get("kind").is_some_and(|k| *k != value) {
+                t.clear();
+            }
             t.insert(part.to_string(), value);
             return Ok(());
         }
