@@ -85,11 +85,7 @@ fn run(name: &str, rate_hz: f64, duration: f64, fake_args: &str, ops: &str) -> O
     } else {
         ""
     };
-    let pythonpath = py
-        .path
-        .as_ref()
-        .map(|p| format!("PYTHONPATH={} ", p.display()))
-        .unwrap_or_default();
+    let pythonpath = py.shell_env();
     let script = format!(
         "ROLLO={rollo} P={prefix} D={dir}; export ROLLO P D; \
          {pythonpath}{py} {fake} --rate-hz {rate_hz} --duration {fd} --centre {cx} {cy} {cz} \

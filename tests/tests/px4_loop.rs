@@ -131,11 +131,7 @@ fn the_papers_circle_through_dds_follows_the_same_run_without_it() {
     // The fake PX4 and the set with the driver, in a namespace of their own.
     let dds = d.join("dds");
     let motors = MOTORS.map(|m| m.to_string()).join(" ");
-    let pythonpath = py
-        .path
-        .as_ref()
-        .map(|p| format!("PYTHONPATH={} ", p.display()))
-        .unwrap_or_default();
+    let pythonpath = py.shell_env();
     let script = format!(
         "{pythonpath}{py} {fake} --plant-link {d} --armed --duration 60 --motors {motors} \
            --thrust-curve 4.8 1.2 --record {d}/fake.json > {d}/fake.log 2>&1 & FAKE=$!; \

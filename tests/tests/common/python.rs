@@ -17,6 +17,15 @@ pub struct Python {
 }
 
 impl Python {
+    /// `PYTHONPATH=… ` to put before the interpreter in a shell line
+    /// (empty when the packages are in a venv).
+    pub fn shell_env(&self) -> String {
+        self.path
+            .as_ref()
+            .map(|p| format!("PYTHONPATH={} ", p.display()))
+            .unwrap_or_default()
+    }
+
     /// A command running this interpreter.
     pub fn command(&self) -> Command {
         let mut c = Command::new(&self.exe);

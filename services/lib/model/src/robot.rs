@@ -331,6 +331,11 @@ mod tests {
     use crate::simulation::Scenario;
 
     fn robot(sensors: SensorModel) -> SimulatedRobot {
+        robot_at(sensors, 1e-3)
+    }
+
+    /// The paper's trajectory robot stepping every `period` (s), 50 steps.
+    fn robot_at(sensors: SensorModel, period: f64) -> SimulatedRobot {
         let scn = Scenario::paper_trajectory();
         let plant = Plant::new(
             scn.body,
@@ -338,7 +343,7 @@ mod tests {
             scn.initial_state().unwrap(),
             1e-4,
         );
-        SimulatedRobot::new(plant, scn.law.clone(), scn.rotors, sensors, 1e-3, 50)
+        SimulatedRobot::new(plant, scn.law.clone(), scn.rotors, sensors, period, 50)
     }
 
     const IDEAL: SensorModel = SensorModel {
@@ -377,14 +382,7 @@ mod tests {
     /// were silent there.
     #[test]
     fn a_period_that_does_not_divide_10_ms_is_still_recorded() {
-        let scn = Scenario::paper_trajectory();
-        let plant = Plant::new(
-            scn.body,
-            scn.terrain.clone(),
-            scn.initial_state().unwrap(),
-            1e-4,
-        );
-        let mut r = SimulatedRobot::new(plant, scn.law.clone(), scn.rotors, IDEAL, 4e-3, 50);
+        let mut r = robot_at(IDEAL, 4e-3);
         r.command(&[1.0; 6], &[0.0; 3]);
         for _ in 0..10 {
             r.step().unwrap();
