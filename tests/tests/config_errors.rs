@@ -91,6 +91,10 @@ fn out_of_range_and_mistyped_values_are_refused_with_the_key() {
         &["plant.fix_rate_hz", "divide"],
     );
     deployment_refused(
+        "period_us = 4000\n[plant]\ncommand_wait_us = 4000\n",
+        &["plant.command_wait_us", "below the period"],
+    );
+    deployment_refused(
         "[[faults]]\ntopic = \"diagnostics\"\nkind = \"nan\"\nat_s = 1.0\ncount = 2\n",
         &["faults[0].topic", "no fault injection"],
     );

@@ -581,3 +581,78 @@ fn lockstep_runs_the_governor_as_the_simulation_does() {
     assert!(psi.abs() < 0.2, "psi at the end {psi} rad");
     assert!(shm_entries(&p).is_empty());
 }
+
+/// `plant.command_wait_us`: a real-time plant that waits for a late command
+/// (within the wait) steps the same commands as any other run, so two
+/// real-time runs are the same to the bit — what lets a run over a slower
+/// link (tests/tests/px4_loop.rs) be compared with one without it. The
+/// controller runs on a timer 1 µs before each next tick, so that every
+/// command comes after the plant's next tick: without the wait every step
+/// would hold the previous command (246 of 250 late, measured). An attempt counts when neither plant
+/// had a command later than the wait nor a stall (both counted in
+/// plant.json): those are the machine's, and a run with them is not paced.
+#[test]
+fn paced_real_time_runs_step_the_same_commands() {
+    let _cores = CORES.write().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str| {
+        let out = dir.path().join(name);
+        ok(&rollo(&[
+            "up",
+            "--scenario",
+            "robot-trajectory",
+            "--duration",
+            "1",
+            "--prefix",
+            &prefix(name),
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "period_us=4000",
+            "--set",
+            "controller.trigger=\"timer\"",
+            "--set",
+            "controller.phase_us=3999",
+            // On the other core than the chain, or the chain's priority
+            // would finish the command before the plant's tick ran.
+            "--set",
+            "processes.plant.core=0",
+            "--set",
+            "plant.command_wait_us=3900",
+        ]));
+        let plant: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap())
+                .unwrap();
+        let c = &plant["counters"];
+        let unpaced = c["late_rotor_commands"].as_u64().unwrap()
+            + c["stalled_ticks_caught_up"].as_u64().unwrap();
+        (
+            out,
+            unpaced,
+            c["ticks_waited_for_command"].as_u64().unwrap(),
+        )
+    };
+    let mut attempts = Vec::new();
+    for i in 0..3 {
+        let (a, late_a, waited_a) = run(&format!("pa{i}"));
+        let (b, late_b, waited_b) = run(&format!("pb{i}"));
+        attempts.push((late_a, late_b, waited_a, waited_b));
+        if late_a + late_b == 0 {
+            // 250 steps, nearly all waited (246 measured; the first few
+            // have no estimate yet).
+            assert!(
+                waited_a.min(waited_b) >= 200,
+                "the plants waited only {waited_a} and {waited_b} of 250 ticks"
+            );
+            let d = max_position_difference(&a.join("trajectory.csv"), &b.join("trajectory.csv"));
+            assert_eq!(
+                d, 0.0,
+                "paced runs differ by {d} m (waited {waited_a} and {waited_b} ticks)"
+            );
+            return;
+        }
+    }
+    panic!(
+        "every attempt had commands later than the wait or stalls (late, late, waited, waited): {attempts:?}"
+    );
+}

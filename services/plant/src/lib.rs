@@ -11,7 +11,9 @@
 //! - **real time**: its own fixed-rate clock. At tick k+1 it takes the newest
 //!   rotor command; if it answers sample k (same origin stamp) the step from
 //!   k to k+1 uses it, else the previous command is held and the late
-//!   command counted.
+//!   command counted. With `plant.command_wait_us` it first waits that long
+//!   past the tick for it (paced: runs over links of different latency then
+//!   step the same commands).
 //! - **lockstep**: it advances one step when the rotor command for its
 //!   current sample arrives: deterministic, and as fast as the chain.
 //!
@@ -46,6 +48,10 @@ struct PlantProcess<'a> {
     fix_seq: u64,
     last_origin_ns: u64,
     late: u64,
+    /// Ticks that waited for their command (`plant.command_wait_us`).
+    waited_ticks: u64,
+    /// How long they waited.
+    command_wait: Latency,
     stalled: u64,
     step_time: Latency,
     /// Rotor commands admitted by the contract's checks.
@@ -138,6 +144,18 @@ impl PlantProcess<'_> {
 
     /// Without a fresh command for `stale_command_cycles`, the rotors fall
     /// to their lower bound (the ESCs' failsafe).
+    /// The run is over but its last row (the command answering the last
+    /// sample) is not recorded yet.
+    fn last_row_pending(&self) -> bool {
+        self.robot.done()
+            && self.robot.records_now()
+            && self
+                .robot
+                .samples
+                .last()
+                .is_none_or(|s| s.t < self.robot.plant.t - 1e-9)
+    }
+
     fn failsafe_if_stale(&mut self, now: u64) {
         if self.watchdog.stale(now) {
             self.robot.failsafe();
@@ -283,6 +301,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         fix_seq: 0,
         last_origin_ns: 0,
         late: 0,
+        waited_ticks: 0,
+        command_wait: Latency::new(),
         stalled: 0,
         step_time: Latency::new(),
         rotor_inbox: Inbox::default(),
@@ -369,6 +389,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         }
     } else {
         let mut clock = FixedRate::new(epoch, cfg.period_ns(), 0, 0);
+        let wait_ns = cfg.deployment.plant.command_wait_us * 1000;
         if let Some(first) = clock.wait() {
             if resume.is_some() {
                 // The world went on while the plant was down: step that
@@ -391,25 +412,43 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     p.apply_and_step(None)?;
                     p.publish(&imu_pub, &fix_pub, &truth_pub, &imu_notify, false)?;
                 }
-                let newest = p.receive_commands(&rotor_sub)?;
-                if newest.is_none() {
+                let mut newest = p.receive_commands(&rotor_sub)?;
+                if wait_ns > 0 && (!p.robot.done() || p.last_row_pending()) {
+                    // Paced: wait (blocking, to an absolute deadline before
+                    // the next tick) for the command answering the sample.
+                    let until = clock.deadline_of(tick.index) + wait_ns;
+                    let since = now_ns();
+                    let mut waited = false;
+                    while newest.is_none_or(|c| c.header.origin_ns != p.last_origin_ns)
+                        && now_ns() < until
+                        && !terminating()
+                    {
+                        waited = true;
+                        wait_event_until(&rotor_listener, until);
+                        if let Some(c) = p.receive_commands(&rotor_sub)? {
+                            newest = Some(c);
+                        }
+                    }
+                    if waited {
+                        p.waited_ticks += 1;
+                        p.command_wait.record_ns(now_ns() - since);
+                    }
+                }
+                // After the last step nothing is late: the set is stopping.
+                let running = !p.robot.done();
+                if newest.is_none() && running {
                     p.failsafe_if_stale(now_ns());
                 }
                 let cmd = match newest {
                     Some(c) if c.header.origin_ns == p.last_origin_ns => Some(c),
                     other => {
-                        p.late += 1;
+                        p.late += u64::from(running);
                         other
                     }
                 };
                 if p.robot.done() {
                     // The run is over: record the last row, then wait for termination.
-                    if p.robot.records_now()
-                        && p.robot
-                            .samples
-                            .last()
-                            .is_none_or(|s| s.t < p.robot.plant.t - 1e-9)
-                    {
+                    if p.last_row_pending() {
                         p.apply_and_step(cmd)?;
                     }
                     continue;
@@ -449,6 +488,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.count("slip_samples", c.slipping);
     r.count("slip_episodes", c.slip_episodes);
     r.count("late_rotor_commands", p.late);
+    r.count("ticks_waited_for_command", p.waited_ticks);
     r.count("stalled_ticks_caught_up", p.stalled);
     r.count("failsafe_ticks", p.failsafe_ticks);
     r.count("resumed_ticks", p.resumed_ticks);
@@ -461,6 +501,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         r.count(&k, v);
     }
     r.histogram("step_compute", &p.step_time);
+    r.histogram("command_wait", &p.command_wait);
     if let Some(f) = &failure {
         r.notes.push(f.clone());
     }

@@ -78,6 +78,13 @@ pub struct PlantConfig {
     /// Rotor commands older than this many periods are stale: the rotors
     /// fall to their lower bound (the ESCs' failsafe), real time only.
     pub stale_command_cycles: u64,
+    /// Real time only: at a tick whose command has not come, the plant
+    /// waits up to this long (µs after the tick, below one period) for it
+    /// before holding the previous one — as a simulator in lockstep with
+    /// its flight stack waits for its outputs (PX4 SITL's lockstep), so that
+    /// runs over links of different latency step the same commands. 0 (the
+    /// default): the world does not wait, as a real robot's does not.
+    pub command_wait_us: u64,
 }
 
 impl Default for PlantConfig {
@@ -102,6 +109,7 @@ impl Default for PlantConfig {
             fix_orientation_std: 0.01,
             seed: 1,
             stale_command_cycles: 20,
+            command_wait_us: 0,
         }
     }
 }
@@ -680,6 +688,13 @@ impl Deployment {
         }
         if let Some(p) = &self.px4 {
             p.validate()?;
+        }
+        if self.plant.command_wait_us >= self.period_us {
+            bail!(
+                "key `plant.command_wait_us`: {} µs must be below the period {} µs (the next tick)",
+                self.plant.command_wait_us,
+                self.period_us
+            );
         }
         if self.controller.phase_us >= self.period_us {
             bail!(
