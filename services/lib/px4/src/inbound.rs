@@ -254,15 +254,25 @@ impl Inbound {
             fc
         };
         let max_var = |v: &[f32; 3]| v.iter().fold(0.0f64, |a, x| a.max(f64::from(*x)));
+        // PX4's pose is float32: it is known to its rounding at best, so a
+        // variance below that (0 from a simulator's exact pose) is not an
+        // exact fix, which the estimator would take as it is.
+        let position_floor = f64::from(f32::EPSILON)
+            * m.position
+                .iter()
+                .fold(1.0f64, |a, v| a.max(f64::from(v.abs())));
+        let orientation_floor = f64::from(f32::EPSILON);
         self.fix_seq += 1;
         Ok(PositionFix {
             header: Header::new(self.fix_seq, arrival_ns, origin),
             sample_time_s: self.scenario_time(origin),
             position: centre.into(),
             orientation: [q.w, q.i, q.j, q.k],
-            position_std_m: max_var(&m.position_variance).sqrt(),
+            position_std_m: max_var(&m.position_variance).sqrt().max(position_floor),
             orientation_std_rad: if has_q {
-                max_var(&m.orientation_variance).sqrt()
+                max_var(&m.orientation_variance)
+                    .sqrt()
+                    .max(orientation_floor)
             } else {
                 0.0
             },

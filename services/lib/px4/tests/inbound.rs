@@ -152,6 +152,22 @@ fn odometry_becomes_a_fix_of_the_centre_in_the_inertial_frame() {
 }
 
 #[test]
+fn a_zero_variance_is_no_exact_fix_but_float32_rounding() {
+    let c = cfg("");
+    let mut inb = Inbound::new(&c, 4 * MS, BOOT);
+    learn(&mut inb, 1_000_000, 0);
+    let mut o = odom(1_004_000);
+    o.position = [6.0, -3.0, 0.5];
+    o.position_variance = [0.0; 3];
+    o.orientation_variance = [0.0; 3];
+    let f = inb.fix(&o.encode(), BOOT + 1_005_000_000).unwrap();
+    // One float32 ulp of the largest coordinate (6 m: 7.2e-7 m), and of a
+    // unit quaternion's components (1.2e-7 rad).
+    assert_eq!(f.position_std_m, 6.0 * f64::from(f32::EPSILON));
+    assert_eq!(f.orientation_std_rad, f64::from(f32::EPSILON));
+}
+
+#[test]
 fn bad_odometry_is_refused_by_reason() {
     let c = cfg("min_odometry_quality = 1\n");
     let mut inb = Inbound::new(&c, 4 * MS, BOOT);
