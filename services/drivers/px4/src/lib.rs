@@ -186,6 +186,21 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         // Everything that is there already, before blocking.
         dds.participant.clear()?;
         let mut status_changed = false;
+        // Pose fixes first: one that has come goes out before the IMU
+        // sample whose event wakes the chain (as the plant publishes a
+        // step's fix before its sample), and is fused in that cycle, not
+        // from the estimator's history one sample later.
+        while let Some(b) = dds.odometry.take() {
+            match le_body(&b).and_then(|body| inbound.fix(body, now_ns())) {
+                Ok(f) => {
+                    fix_pub
+                        .send_copy(f)
+                        .map_err(|e| anyhow!("publishing fix: {e:?}"))?;
+                    fix_n += 1;
+                }
+                Err(r) => refused.count(r),
+            }
+        }
         while let Some(b) = dds.sensor.take() {
             let at = now_ns();
             match le_body(&b).and_then(|body| inbound.imu(body, at)) {
@@ -205,17 +220,6 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                         rate_window = (at, 0);
                         status_changed = true;
                     }
-                }
-                Err(r) => refused.count(r),
-            }
-        }
-        while let Some(b) = dds.odometry.take() {
-            match le_body(&b).and_then(|body| inbound.fix(body, now_ns())) {
-                Ok(f) => {
-                    fix_pub
-                        .send_copy(f)
-                        .map_err(|e| anyhow!("publishing fix: {e:?}"))?;
-                    fix_n += 1;
                 }
                 Err(r) => refused.count(r),
             }
