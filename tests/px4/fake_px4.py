@@ -336,9 +336,11 @@ def run_plant():
                 n += 1
             continue
         plant_seen = True
-        if d[:1] == b"I" and len(d) == 57:
-            origin, gx, gy, gz, ax, ay, az = struct.unpack("<Q6d", d[1:])
-            stamp = (origin - boot_ns) // 1000
+        if d[:1] == b"I" and len(d) == 65:
+            # PX4 stamps a sample with its instant; the plant's publish
+            # time (origin) names the sample in the answer.
+            origin, instant, gx, gy, gz, ax, ay, az = struct.unpack("<QQ6d", d[1:])
+            stamp = (instant - boot_ns) // 1000
             with lock:
                 sent_stamps.append((stamp, origin))
             w_sensor.write(imu(stamp, gyro=(gx, -gy, -gz), accel=(ax, -ay, -az)))
@@ -347,9 +349,9 @@ def run_plant():
             if n % status_every == 0:
                 send_status(stamp, now_s())
             n += 1
-        elif d[:1] == b"F" and len(d) == 85:
-            origin, x, y, z, qw, qx, qy, qz, p_std, q_std, has_q = struct.unpack("<Q9dI", d[1:])
-            stamp = (origin - boot_ns) // 1000
+        elif d[:1] == b"F" and len(d) == 93:
+            origin, instant, x, y, z, qw, qx, qy, qz, p_std, q_std, has_q = struct.unpack("<QQ9dI", d[1:])
+            stamp = (instant - boot_ns) // 1000
             q = q_mul(q_mul(NED_FROM_ENU, (qw, qx, qy, qz)), FLU_FROM_FRD) if has_q else (math.nan,) * 4
             w_odom.write(t.VehicleOdometry(
                 timestamp=stamp, timestamp_sample=stamp, pose_frame=1, position=[y, x, -z], q=list(q),

@@ -12,12 +12,16 @@
 //! the first command answering it), and how many samples and commands it
 //! carried.
 //!
-//! Datagrams, little-endian: `I` origin_ns u64, gyro 3×f64 (rad/s, body
-//! FLU), accel 3×f64 (m/s², body FLU); `F` origin_ns u64, position 3×f64
-//! (m, ENU), orientation 4×f64 (w, x, y, z: FLU body to ENU), position
-//! std f64 (m), orientation std f64 (rad), has_orientation u32; back, `M`
-//! origin_ns u64 (the sample the command answers), thrust 6×f64 (N, by
-//! MODEL.md's rotor).
+//! Datagrams, little-endian: `I` origin_ns u64, instant_ns u64, gyro
+//! 3×f64 (rad/s, body FLU), accel 3×f64 (m/s², body FLU); `F` origin_ns
+//! u64, instant_ns u64, position 3×f64 (m, ENU), orientation 4×f64 (w, x,
+//! y, z: FLU body to ENU), position std f64 (m), orientation std f64
+//! (rad), has_orientation u32; back, `M` origin_ns u64 (the sample the
+//! command answers), thrust 6×f64 (N, by MODEL.md's rotor). `origin_ns` is
+//! when the plant published the sample; `instant_ns` the instant it is of
+//! (the plant's epoch, read from `D/epoch`, plus its sample time), which
+//! PX4 stamps, as it stamps an IMU sample with its sampling time and not
+//! with when it was handed on. All times CLOCK_MONOTONIC.
 
 use std::collections::VecDeque;
 use std::os::fd::AsFd;
@@ -69,11 +73,27 @@ fn main() -> Result<()> {
     let (mut samples, mut sent_fixes, mut commands, mut unsent) = (0u64, 0u64, 0u64, 0u64);
     let mut seq = 0u64;
     let mut buf = [0u8; 256];
+    // The plant's epoch, written by the test before the plant starts.
+    let mut epoch_ns: Option<u64> = None;
+    let mut instant = |sample_time_s: f64| -> Result<u64> {
+        if epoch_ns.is_none() {
+            let f = dir.join("epoch");
+            let text = std::fs::read_to_string(&f)
+                .with_context(|| format!("a sample before {}", f.display()))?;
+            epoch_ns = Some(
+                text.trim()
+                    .parse()
+                    .with_context(|| f.display().to_string())?,
+            );
+        }
+        Ok(epoch_ns.expect("read above") + (sample_time_s * 1e9).round() as u64)
+    };
     while !terminating() {
         let _ = imu_event.try_wait(|_| {});
         while let Some(f) = fixes.receive()? {
             let mut d = vec![b'F'];
             d.extend(f.header.origin_ns.to_le_bytes());
+            d.extend(instant(f.sample_time_s)?.to_le_bytes());
             for v in f
                 .position
                 .iter()
@@ -89,6 +109,7 @@ fn main() -> Result<()> {
         while let Some(s) = imu.receive()? {
             let mut d = vec![b'I'];
             d.extend(s.header.origin_ns.to_le_bytes());
+            d.extend(instant(s.sample_time_s)?.to_le_bytes());
             for v in s.gyro.iter().chain(&s.accel) {
                 d.extend(v.to_le_bytes());
             }
