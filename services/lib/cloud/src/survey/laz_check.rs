@@ -4,7 +4,8 @@
 use std::io::{Read, Seek};
 use std::path::Path;
 
-use super::{invalid, las_err};
+use super::invalid;
+use super::las_stream::las_err;
 use crate::cloud::ReadError;
 
 /// Most bytes of points one LAZ chunk may decompress to (256 MiB: 5·10⁶
