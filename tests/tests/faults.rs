@@ -242,7 +242,7 @@ fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
     let _g = lock();
     let dir = tempfile::tempdir().expect("tempdir");
     let prefix = format!("rollo-bad-{}", std::process::id());
-    // The drill the README offers: every kind on every stream.
+    // The drill docs/faults.md offers: every kind on every stream.
     let drill =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/faults-drill.toml");
     let specs = rollo::launcher::load_faults(&drill).expect("the drill file");
