@@ -656,3 +656,50 @@ fn paced_real_time_runs_step_the_same_commands() {
         "every attempt had commands later than the wait or stalls (late, late, waited, waited): {attempts:?}"
     );
 }
+
+/// Ctrl-C (SIGINT) cuts a run short: the report is written all the same,
+/// says it was interrupted and how long it ran, and `rollo up` exits 130
+/// as a shell expects; a service manager's SIGTERM is a normal stop
+/// (exit 0), reported as interrupted too.
+#[test]
+fn an_interrupted_run_reports_how_long_it_ran_and_ctrl_c_exits_130() {
+    let _cores = shared();
+    for (sig, code) in [("INT", 130), ("TERM", 0)] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        let mut child = Command::new(ROLLO)
+            .args([
+                "up",
+                "--duration",
+                "20",
+                "--prefix",
+                &prefix(&format!("int{sig}")),
+            ])
+            .arg("--out")
+            .arg(&out)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        // 1.5 s after the set started.
+        let t0 = std::time::Instant::now();
+        while !out.join("started").exists() {
+            assert!(t0.elapsed().as_secs() < 30, "the set did not start");
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1500));
+        Command::new("kill")
+            .args([&format!("-{sig}"), &child.id().to_string()])
+            .status()
+            .unwrap();
+        let status = child.wait().unwrap();
+        assert_eq!(status.code(), Some(code), "SIG{sig}: {status}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(report["interrupted"], format!("SIG{sig}"));
+        let ran = report["ran_s"].as_f64().unwrap();
+        assert!((1.4..10.0).contains(&ran), "SIG{sig}: ran {ran} s of 20");
+        assert_eq!(report["duration_s"], 20.0);
+    }
+}

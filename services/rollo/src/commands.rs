@@ -26,8 +26,8 @@ pub const IDEAL_SENSORS: [&str; 6] = [
 
 /// `rollo` alone: the set on the paper's trajectory scenario in real time.
 pub fn up_default() -> Result<()> {
-    launcher::up(&launcher::UpOptions::new("paper-trajectory"))?;
-    Ok(())
+    let report = launcher::up(&launcher::UpOptions::new("paper-trajectory"))?;
+    interrupted_exit(&report)
 }
 
 /// `--duration` as one more parameter override, after the others.
@@ -103,7 +103,7 @@ pub fn up(a: UpArgs) -> Result<()> {
         ));
     }
     set.extend(a.set);
-    launcher::up(&launcher::UpOptions {
+    let report = launcher::up(&launcher::UpOptions {
         scenario: a.scenario.scenario,
         duration: a.scenario.duration,
         lockstep: a.lockstep,
@@ -125,6 +125,15 @@ pub fn up(a: UpArgs) -> Result<()> {
             .collect::<Result<_>>()?,
         faults: a.faults,
     })?;
+    interrupted_exit(&report)
+}
+
+/// After a run that Ctrl-C cut short (its report written), the shell's
+/// status for SIGINT, 130; a service manager's SIGTERM is a normal stop.
+pub fn interrupted_exit(report: &launcher::Report) -> Result<()> {
+    if report.interrupted.as_deref() == Some("SIGINT") {
+        std::process::exit(130);
+    }
     Ok(())
 }
 

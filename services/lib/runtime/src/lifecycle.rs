@@ -23,8 +23,24 @@ pub static TERMINATE: AtomicBool = AtomicBool::new(false);
 /// every later wait returns at once.
 static TERMINATION_FD: AtomicI32 = AtomicI32::new(-1);
 
-extern "C" fn on_signal(_: libc::c_int) {
+/// The signal that requested termination (0: none, or asked for in code).
+static TERMINATION_SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_signal(sig: libc::c_int) {
+    // The first signal is the one that ended the run.
+    let _ = TERMINATION_SIGNAL.compare_exchange(0, sig, Ordering::SeqCst, Ordering::SeqCst);
     request_termination();
+}
+
+/// The signal that requested termination: `SIGINT` (Ctrl-C) or `SIGTERM`
+/// (a service manager's stop); `None` before it, or when the process asked
+/// for it itself ([`request_termination`]).
+pub fn termination_signal() -> Option<&'static str> {
+    match TERMINATION_SIGNAL.load(Ordering::SeqCst) {
+        libc::SIGINT => Some("SIGINT"),
+        libc::SIGTERM => Some("SIGTERM"),
+        _ => None,
+    }
 }
 
 /// Sets [`TERMINATE`] and wakes every wait on [`termination_fd`]

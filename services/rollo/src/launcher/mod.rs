@@ -206,6 +206,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         let _ = std::fs::remove_file(f);
     }
     leftovers.retain(|f| f.exists());
+    let stopped_ns = rollo_runtime::clock::now_ns();
     let faults = result?;
     stop_result?;
     let mut report = report::make_report(
@@ -216,6 +217,15 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         leftovers.len(),
         cleaned,
     )?;
+    // How long it ran: from the epoch the set was given to its stop.
+    if let Some(epoch) = std::fs::read_to_string(out.join("started"))
+        .ok()
+        .and_then(|s| s.trim().parse::<u64>().ok())
+        && !opts.lockstep
+    {
+        report.ran_s = (stopped_ns.saturating_sub(epoch) as f64 * 1e-9).min(scenario.duration);
+    }
+    report.interrupted = rollo_runtime::lifecycle::termination_signal().map(str::to_string);
     report.restarts = faults.iter().filter(|f| f.restarted).count();
     report.faults = faults;
     std::fs::write(

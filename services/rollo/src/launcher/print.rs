@@ -10,6 +10,12 @@ pub fn print_report(r: &Report) {
         "rollo up: {} ({mode}), {} s, {} cycles, period {} µs, prefix {}",
         r.scenario, r.duration_s, r.cycles, r.period_us, r.prefix
     );
+    if let Some(sig) = &r.interrupted {
+        println!(
+            "  INTERRUPTED by {sig} after {:.2} s of {} s: what follows is of that part",
+            r.ran_s, r.duration_s
+        );
+    }
     let budget = r.period_us as f64;
     println!(
         "  {:<20} {:>9} {:>9} {:>9} {:>9} {:>9}   of the {budget} µs budget at p99",

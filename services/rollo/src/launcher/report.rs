@@ -202,8 +202,14 @@ pub struct Report {
     pub lockstep: bool,
     /// The iceoryx2 prefix.
     pub prefix: String,
-    /// Duration (s).
+    /// Duration (s): the run's, as asked.
     pub duration_s: f64,
+    /// How long it ran (s): from the set's start to its stop, wall time;
+    /// below `duration_s` when it was interrupted.
+    pub ran_s: f64,
+    /// The signal that stopped the run before its end (`SIGINT`: Ctrl-C,
+    /// `SIGTERM`: a service manager's stop), or null.
+    pub interrupted: Option<String>,
     /// Controller cycles run.
     pub cycles: u64,
     /// Cycles whose wrench request missed the plant's next tick, plus skipped cycles.
@@ -396,6 +402,8 @@ pub(crate) fn make_report(
         lockstep: run.lockstep,
         prefix: run.prefix.clone(),
         duration_s: run.duration_s,
+        ran_s: run.duration_s,
+        interrupted: None,
         cycles: ctl.counters.get("cycles").copied().unwrap_or(0),
         deadline_misses: ctl.counters.get("deadline_misses").copied().unwrap_or(0),
         period_us: run.deployment.period_us,
