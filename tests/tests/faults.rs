@@ -654,7 +654,7 @@ fn holds_on_its_watchdog(events: &str, tag: &str) {
     let dir = tempfile::tempdir().unwrap();
     let p = format!("{tag}{}", std::process::id());
     let kind = format!("events=\"{events}\"");
-    ok(&rollo(&[
+    let printed = ok(&rollo(&[
         "up",
         "--duration",
         "1",
@@ -672,7 +672,14 @@ fn holds_on_its_watchdog(events: &str, tag: &str) {
     let cycles = counter("controller", "cycles");
     assert!(cycles > 0);
     assert_eq!(counter("controller", "estimate_deadline_holds"), cycles);
-    assert_eq!(counter("controller", "holds_stale_estimate"), cycles);
+    // None ever came: no estimate, not a stale one, and the summary says so.
+    assert_eq!(counter("controller", "holds_no_estimate"), cycles);
+    assert!(
+        printed.contains(&format!(
+            "holds: {cycles} of {cycles} cycles (no estimate {cycles})"
+        )) && printed.contains("no estimator took the estimator's place"),
+        "{printed}"
+    );
     // Every rotor command the plant got was the safe output (lower bound).
     assert!(
         thrusts(dir.path())

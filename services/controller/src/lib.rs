@@ -607,7 +607,14 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     // and keep the rate (the next deadline one period on).
                     ctl.counts.estimate_deadline_holds += 1;
                     ctl.counts.cycles += 1;
-                    ctl.hold_because(&ports, Hold::StaleEstimate, latest.as_ref())?;
+                    // Never one yet (an estimator left out and not yet
+                    // replaced) is not a stale one.
+                    let why = if latest.is_some() {
+                        Hold::StaleEstimate
+                    } else {
+                        Hold::NoEstimate
+                    };
+                    ctl.hold_because(&ports, why, latest.as_ref())?;
                     deadline = (deadline + period).max(woke + period / 2);
                 }
                 // An event without an admitted estimate (refused, or from an

@@ -42,6 +42,36 @@ pub fn print_report(r: &Report) {
     row("terrain turnaround", &r.latency_us.terrain_turnaround);
     row("end to end", &r.latency_us.end_to_end);
     println!("  deadline misses: {}", r.deadline_misses);
+    // The controller's holds (τ = 0, the allocator's safe output), by why.
+    if let Some(c) = r.processes.iter().find(|p| p.name == "controller") {
+        let why = [
+            ("no estimate", "holds_no_estimate"),
+            ("stale estimate", "holds_stale_estimate"),
+            ("invalid estimate", "holds_invalid_estimate"),
+            ("no terrain", "holds_no_terrain"),
+            ("too concave", "holds_too_concave"),
+        ]
+        .map(|(label, key)| (label, c.counters.get(key).copied().unwrap_or(0)));
+        let total: u64 = why.iter().map(|w| w.1).sum();
+        if total > 0 {
+            let parts: Vec<String> = why
+                .iter()
+                .filter(|w| w.1 > 0)
+                .map(|(label, n)| format!("{label} {n}"))
+                .collect();
+            println!(
+                "  holds: {total} of {} cycles ({})",
+                r.cycles,
+                parts.join(", ")
+            );
+        }
+    }
+    let controller = r.processes.iter().find(|p| p.name == "controller");
+    if r.without.iter().any(|w| w == "estimator")
+        && controller.is_some_and(|c| c.counters.get("active_estimator_id") == Some(&0))
+    {
+        println!("  no estimator took the estimator's place: the controller held every cycle");
+    }
     if let Some(rec) = &r.recording {
         println!(
             "  recording: {} messages, {} missed → {}",
