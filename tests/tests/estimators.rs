@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 mod common;
 use common::{ROLLO, ok};
@@ -36,15 +36,7 @@ fn start_set(args: &[&str], out: &Path) -> Child {
 }
 
 fn wait_for(path: &Path) {
-    let t0 = Instant::now();
-    while !path.exists() {
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "{} never appeared",
-            path.display()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    common::wait_for_file(path, Duration::from_secs(20));
     std::thread::sleep(Duration::from_millis(50));
 }
 

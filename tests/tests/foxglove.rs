@@ -3,7 +3,7 @@
 //! over `ws`, @foxglove/omgidl-parser and -serialization, protobufjs).
 
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 mod common;
 use common::ROLLO;
@@ -58,14 +58,7 @@ fn the_set_is_live_in_foxglove_s_own_client_and_bad_clients_leave_it_untouched()
         .expect("starting the set");
     // The live view writes its address once it listens (a test may poll).
     let addr_file = out.join("foxglove.addr");
-    let start = Instant::now();
-    while !addr_file.exists() {
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "no foxglove.addr"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    common::wait_for_file(&addr_file, Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(200));
     let addr = std::fs::read_to_string(&addr_file).unwrap();
 

@@ -19,11 +19,10 @@ fn a_second_set_on_a_held_prefix_is_refused_and_the_first_runs_undisturbed() {
         .spawn()
         .unwrap();
     // Once the first set runs (its epoch written), a second on its prefix.
-    let t0 = std::time::Instant::now();
-    while !first_out.join("started").exists() {
-        assert!(t0.elapsed().as_secs() < 30, "the first set did not start");
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    common::wait_for_file(
+        &first_out.join("started"),
+        std::time::Duration::from_secs(30),
+    );
     let second_out = dir.path().join("second");
     let second = common::rollo(&[
         "up",

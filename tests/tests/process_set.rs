@@ -439,14 +439,7 @@ fn without_the_plant_a_driver_program_takes_its_place_and_the_report_is_the_sets
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let t0 = std::time::Instant::now();
-    while !out.join("pids").exists() {
-        assert!(
-            t0.elapsed() < std::time::Duration::from_secs(20),
-            "the set never started"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(20));
-    }
+    common::wait_for_file(&out.join("pids"), std::time::Duration::from_secs(20));
     let driver = std::process::Command::new(env!("CARGO_BIN_EXE_driver-stand-in"))
         .arg("--run")
         .arg(out.join("run.toml"))
@@ -689,11 +682,7 @@ fn an_interrupted_run_reports_how_long_it_ran_and_ctrl_c_exits_130() {
             .spawn()
             .unwrap();
         // 1.5 s after the set started.
-        let t0 = std::time::Instant::now();
-        while !out.join("started").exists() {
-            assert!(t0.elapsed().as_secs() < 30, "the set did not start");
-            std::thread::sleep(std::time::Duration::from_millis(20));
-        }
+        common::wait_for_file(&out.join("started"), std::time::Duration::from_secs(30));
         std::thread::sleep(std::time::Duration::from_millis(1500));
         Command::new("kill")
             .args([&format!("-{sig}"), &child.id().to_string()])

@@ -27,3 +27,18 @@ pub fn ok(o: &Output) -> String {
     );
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
+
+/// Waits (20 ms steps) until `path` exists, failing the test after
+/// `within`: a run folder's `started`, `pids` or `foxglove.addr`, written
+/// by a set a test started.
+pub fn wait_for_file(path: &std::path::Path, within: std::time::Duration) {
+    let t0 = std::time::Instant::now();
+    while !path.exists() {
+        assert!(
+            t0.elapsed() < within,
+            "{} never appeared within {within:?}",
+            path.display()
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
