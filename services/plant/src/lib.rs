@@ -142,8 +142,6 @@ impl PlantProcess<'_> {
         Ok(())
     }
 
-    /// Without a fresh command for `stale_command_cycles`, the rotors fall
-    /// to their lower bound (the ESCs' failsafe).
     /// The run is over but its last row (the command answering the last
     /// sample) is not recorded yet.
     fn last_row_pending(&self) -> bool {
@@ -156,6 +154,8 @@ impl PlantProcess<'_> {
                 .is_none_or(|s| s.t < self.robot.plant.t - 1e-9)
     }
 
+    /// Without a fresh command for `stale_command_cycles`, the rotors fall
+    /// to their lower bound (the ESCs' failsafe).
     fn failsafe_if_stale(&mut self, now: u64) {
         if self.watchdog.stale(now) {
             self.robot.failsafe();
