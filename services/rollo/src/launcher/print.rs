@@ -43,7 +43,8 @@ pub fn print_report(r: &Report) {
     row("end to end", &r.latency_us.end_to_end);
     println!("  deadline misses: {}", r.deadline_misses);
     // The controller's holds (τ = 0, the allocator's safe output), by why.
-    if let Some(c) = r.processes.iter().find(|p| p.name == "controller") {
+    let controller = r.processes.iter().find(|p| p.name == "controller");
+    if let Some(c) = controller {
         let why = [
             ("no estimate", "holds_no_estimate"),
             ("stale estimate", "holds_stale_estimate"),
@@ -66,7 +67,6 @@ pub fn print_report(r: &Report) {
             );
         }
     }
-    let controller = r.processes.iter().find(|p| p.name == "controller");
     if r.without.iter().any(|w| w == "estimator")
         && controller.is_some_and(|c| c.counters.get("active_estimator_id") == Some(&0))
     {
