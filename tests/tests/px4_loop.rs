@@ -79,9 +79,17 @@ struct Attempt {
     /// second (m), and of the attitude's (quaternion components).
     centre: f64,
     attitude: f64,
+    /// How many estimates of the first second were compared (found in both
+    /// runs at the same sample time), and how many the direct run has.
+    compared: usize,
+    in_direct: usize,
     /// Commands later than the plant's wait, and stalls, in either run:
     /// the machine's, and with them a run is not paced.
     unpaced: u64,
+    /// Samples and fixes the link sent that the driver did not pass on (best
+    /// effort drops them when a reader stalls, the driver refuses them
+    /// stale after one): such a run had other inputs.
+    lost: u64,
     /// What it printed.
     summary: String,
 }
@@ -107,8 +115,12 @@ struct Attempt {
 ///   outgrows 1 cm before the end. That is the scenario's sensitivity,
 ///   not the link's.
 ///
-/// An attempt with commands later than the wait or stalls (the machine's)
-/// is tried again, twice at most.
+/// An attempt with commands later than the wait, stalls, or samples and
+/// fixes that best effort dropped on a stalled reader (the machine's) is
+/// tried again, twice at most; one without them must have an estimate
+/// through DDS for at least 95 % of the direct run's in the first second
+/// (all 84 in every local run; a CI run with 78 had not said why, so the
+/// summary now prints what was lost and what waited for the first fix).
 #[test]
 fn the_papers_circle_through_dds_follows_the_same_run_without_it() {
     if !common::netns::possible() {
@@ -121,7 +133,14 @@ fn the_papers_circle_through_dds_follows_the_same_run_without_it() {
     for n in 0..3 {
         let a = attempt(&py, n);
         eprintln!("{}", a.summary);
-        if a.unpaced == 0 {
+        if a.unpaced == 0 && a.lost == 0 {
+            assert!(
+                a.compared * 20 >= a.in_direct * 19,
+                "only {} of the direct run's {} estimates of the first second have one \
+                 through DDS at the same sample time",
+                a.compared,
+                a.in_direct
+            );
             assert!(
                 a.centre < 1e-3 && a.attitude < 1e-3,
                 "the estimates through DDS are {} m and {} from the run without it",
@@ -135,13 +154,14 @@ fn the_papers_circle_through_dds_follows_the_same_run_without_it() {
             );
             return;
         }
-        tried.push(a.unpaced);
+        tried.push((a.unpaced, a.lost));
     }
     // Not a property of the link: the machine stalled the plant's side in
     // every attempt, and a run with a held command is not comparable.
     eprintln!(
-        "NOT CHECKED: every attempt had commands later than the plant's wait, or stalls \
-         ({tried:?} ticks): this machine did not run the plant paced"
+        "NOT CHECKED: every attempt had commands later than the plant's wait, stalls, or \
+         samples lost on a stalled reader ((ticks, samples) {tried:?}): this machine did not \
+         run the loop paced"
     );
 }
 
@@ -323,10 +343,12 @@ fn attempt(py: &common::python::Python, n: u32) -> Attempt {
         };
         attitude = attitude.max(q(1.0).min(q(-1.0)));
     }
-    assert!(
-        compared >= 80,
-        "only {compared} estimates of the first second compared"
-    );
+    // How many of each run's estimates fall in the first second: a DDS
+    // run short of them lost samples (best effort drops what a stalled
+    // reader's socket cannot hold), one with as many but few compared has
+    // its times off.
+    let first = |e: &[Vec<f64>]| e.iter().filter(|x| x[0] < 1.0).count();
+    let (in_direct, in_dds) = (first(&ea), first(&eb));
     // What it cost: the sample-to-motor latency at the plant through DDS
     // (the plant's sample time to its thrusts' arrival) against the set's
     // own end to end without DDS, and the driver's CPU.
@@ -347,20 +369,30 @@ fn attempt(py: &common::python::Python, n: u32) -> Attempt {
             r.counters["late_rotor_commands"] + r.counters["stalled_ticks_caught_up"]
         })
         .sum();
+    // Samples and fixes the link carried that the driver did not pass on:
+    // PX4's writers are best effort, and a reader stalled past its socket's
+    // buffer loses what came meanwhile; and the driver refuses what comes
+    // stale after a stall. A run without them is not the direct run's.
+    let carried = |k: &str| link[k].as_u64().unwrap();
+    let lost = carried("samples").saturating_sub(px4.counters["imu_samples"])
+        + carried("fixes").saturating_sub(px4.counters["fixes"]);
     let est = ServiceResult::read(&dds, "estimator").unwrap();
     let async_fixes = est.counters["async_fixes_fused"];
-    let refused: u64 = px4
+    let waiting = est.counters["samples_before_first_fix"];
+    let refused: Vec<String> = px4
         .counters
         .iter()
-        .filter(|(k, _)| k.starts_with("refused_") && *k != "refused_before_run")
-        .map(|(_, v)| v)
-        .sum();
+        .filter(|(k, v)| k.starts_with("refused_") && *k != "refused_before_run" && **v > 0)
+        .map(|(k, v)| format!("{} {v}", &k["refused_".len()..]))
+        .collect();
     let summary = format!(
         "closed loop through DDS: position difference {:.3} mm over the first 4 s, {:.2} mm over 8 s; \
          estimates of the first second {:.2} µm, {attitude:.1e} (quaternion); sample to motor p50 {p50:.0} µs, \
          p99 {p99:.0} µs through DDS against p50 {:.0} µs, p99 {:.0} µs in the set alone (added p50 {:.0} µs, \
-         p99 {:.0} µs); driver CPU {:.1} % of a core; late or stalled ticks {unpaced}; fixes fused from history {async_fixes}, \
-         samples refused in the run {refused}; link {link}",
+         p99 {:.0} µs); driver CPU {:.1} % of a core; late or stalled ticks {unpaced}; samples and fixes not passed on {lost}; \
+         samples before the first fix {waiting}; fixes fused from history {async_fixes}, \
+         refused in the run {refused:?}; estimates of the first second compared {compared} \
+         (direct {in_direct}, DDS {in_dds}); link {link}",
         half * 1e3,
         worst * 1e3,
         centre * 1e6,
@@ -379,7 +411,10 @@ fn attempt(py: &common::python::Python, n: u32) -> Attempt {
         half,
         centre,
         attitude,
+        compared,
+        in_direct,
         unpaced,
+        lost,
         summary,
     }
 }
