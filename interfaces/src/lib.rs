@@ -22,6 +22,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 pub mod px4;
 pub mod schema;
+pub mod topic_types;
 pub mod validate;
 
 pub use px4::{Px4Request, Px4Status};

@@ -2,7 +2,7 @@
 //! ([`ipc`]), the fixed-rate loop on absolute deadlines ([`clock`]), core
 //! pinning, SCHED_FIFO and mlockall ([`rt`]), latency histograms
 //! ([`histogram`]), configuration with unknown keys rejected ([`config`],
-//! [`scenario`]), start and stop ([`lifecycle`]), run records ([`record`]) and the one
+//! [`scenario`]), start and stop ([`lifecycle`]), run records ([`record`]), the one observer tap ([`observe`]) and the one
 //! client of the terrain-map server ([`terrain`]).
 
 pub mod clock;
@@ -11,6 +11,7 @@ pub mod faults;
 pub mod histogram;
 pub mod ipc;
 pub mod lifecycle;
+pub mod observe;
 pub mod record;
 pub mod results;
 pub mod rt;
