@@ -5,10 +5,11 @@
 //! service, discovery by key), so that moving to it once it follows
 //! iceoryx2 0.10 stays a swap of this process:
 //!
-//! - **Out**: every allowed service is taken as the recorder takes it (a
-//!   subscriber with a 256-sample buffer, looked at every 10 ms: the chain
-//!   never waits on the gateway), decimated to `out_rate_hz` per publisher
-//!   (the newest sample each time), and put on `rollo/{robot}/{topic}` as
+//! - **Out**: every allowed service is taken by the set's one observer tap
+//!   ([`rollo_runtime::observe::Tap`]: a subscriber with a 256-sample
+//!   buffer, looked at every 10 ms, so the chain never waits on the
+//!   gateway), decimated to `out_rate_hz` per publisher (the newest sample
+//!   each time), and put on `rollo/{robot}/{topic}` as
 //!   the recordings' CDR bytes with the encoding `application/cdr;{type}`.
 //!   A sender thread puts them with Zenoh's blocking congestion control,
 //!   so a slow or dead link fills the gateway's own bounded queue, whose
@@ -26,24 +27,23 @@
 //!   `rollo/{robot}/terrain/jet` a [`TerrainQuery`] (CDR) with the
 //!   terrain-map server's [`TerrainAnswer`] (CDR).
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::mpsc;
 
 use anyhow::{Context, Result, anyhow};
-use iceoryx2::prelude::ZeroCopySend;
 use rollo_interfaces::schema::{Message, idl, to_cdr};
 use rollo_interfaces::validate::{self as contract};
 use rollo_interfaces::{
     ControlReference, Diagnostics, Header, MapUpdate, PathCommand, PositionFix, RotorCommand,
     StateEstimate, TerrainAnswer, TerrainQuery, TrueState, fnv1a64, map_file_name, topics,
 };
-use rollo_relay::{Decimator, Inbound, KeySpace, SendQueue, SessionSettings, encoding};
+use rollo_relay::{Inbound, KeySpace, SendQueue, SessionSettings, encoding};
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::{GatewayConfig, RunConfig};
-use rollo_runtime::ipc::{SetNode, Sub, origin, wait_event_until};
+use rollo_runtime::ipc::{SetNode, wait_event_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::observe::{Rate, Tap};
 use rollo_runtime::results::ServiceResult;
 use zenoh::Wait;
 
@@ -140,104 +140,6 @@ fn write_private(path: &Path, bytes: &[u8]) -> Result<()> {
         .with_context(|| format!("writing {}", path.display()))?;
     f.write_all(bytes)
         .with_context(|| format!("writing {}", path.display()))
-}
-
-/// One outbound service.
-trait OutTap {
-    /// Takes what the service holds; the messages to send now (CDR).
-    fn drain(&mut self, now: u64, out: &mut Vec<Vec<u8>>) -> Result<()>;
-    fn topic(&self) -> &'static str;
-    fn type_name(&self) -> &'static str;
-    fn counts(&self) -> [(&'static str, u64); 4];
-}
-
-struct Tap<T: Message + ZeroCopySend + std::fmt::Debug> {
-    topic: &'static str,
-    sub: Sub<T>,
-    rate_hz: f64,
-    /// Per publisher: its decimator, its newest sample not yet sent, its last sequence.
-    per: HashMap<u128, (Decimator, Option<T>, u64)>,
-    received: u64,
-    forwarded: u64,
-    decimated: u64,
-    missed: u64,
-}
-
-impl<T: Message + ZeroCopySend + std::fmt::Debug> Tap<T> {
-    fn open(node: &SetNode, topic: &'static str, rate_hz: f64) -> Result<Box<dyn OutTap>> {
-        Ok(Box::new(Self {
-            topic,
-            sub: node.recording_subscriber::<T>(topic)?,
-            rate_hz,
-            per: HashMap::new(),
-            received: 0,
-            forwarded: 0,
-            decimated: 0,
-            missed: 0,
-        }))
-    }
-}
-
-impl<T: Message + ZeroCopySend + std::fmt::Debug> OutTap for Tap<T> {
-    fn drain(&mut self, now: u64, out: &mut Vec<Vec<u8>>) -> Result<()> {
-        while let Some(s) = self.sub.receive().context(self.topic)? {
-            let m = *s;
-            self.received += 1;
-            let seq = rollo_interfaces::schema::message_header(&m).map_or(0, |h| h.seq);
-            let e = self
-                .per
-                .entry(origin(&s))
-                .or_insert((Decimator::new(self.rate_hz), None, 0));
-            if e.2 != 0 && seq > e.2 + 1 {
-                self.missed += seq - e.2 - 1;
-            }
-            e.2 = seq;
-            if e.1.replace(m).is_some() {
-                self.decimated += 1;
-            }
-        }
-        for (d, latest, _) in self.per.values_mut() {
-            if latest.is_some() && d.offer(now) {
-                let m = latest.take().expect("checked");
-                if let Some(b) = to_cdr(&m) {
-                    out.push(b);
-                    self.forwarded += 1;
-                }
-            }
-        }
-        Ok(())
-    }
-    fn topic(&self) -> &'static str {
-        self.topic
-    }
-    fn type_name(&self) -> &'static str {
-        T::TYPE_NAME
-    }
-    fn counts(&self) -> [(&'static str, u64); 4] {
-        [
-            ("received", self.received),
-            ("forwarded", self.forwarded),
-            ("decimated", self.decimated),
-            ("missed", self.missed),
-        ]
-    }
-}
-
-fn open_tap(node: &SetNode, topic: &str, rate: f64) -> Result<Box<dyn OutTap>> {
-    match topic {
-        t if t == topics::ESTIMATE => Tap::<StateEstimate>::open(node, topics::ESTIMATE, rate),
-        t if t == topics::REFERENCE => Tap::<ControlReference>::open(node, topics::REFERENCE, rate),
-        t if t == topics::ROTORS => Tap::<RotorCommand>::open(node, topics::ROTORS, rate),
-        t if t == topics::DIAGNOSTICS => Tap::<Diagnostics>::open(node, topics::DIAGNOSTICS, rate),
-        t if t == topics::TRUTH => Tap::<TrueState>::open(node, topics::TRUTH, rate),
-        t if t == topics::POSITION => Tap::<PositionFix>::open(node, topics::POSITION, rate),
-        t if t == topics::TERRAIN_ANSWERS => {
-            Tap::<TerrainAnswer>::open(node, topics::TERRAIN_ANSWERS, rate)
-        }
-        other => Err(anyhow!(
-            "key `gateway.out`: `{other}` cannot be relayed out"
-        )),
-    }
 }
 
 /// The types the gateway answers schemas for: (type name, IDL).
@@ -532,11 +434,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     // opens anything of the set.
     let session = open_session(&g, &cfg.out_dir)?;
     let node = SetNode::new(&cfg.prefix, "gateway")?;
-    let mut taps: Vec<Box<dyn OutTap>> = g
-        .out
-        .iter()
-        .map(|t| open_tap(&node, t, g.out_rate_hz))
-        .collect::<Result<_>>()?;
+    let mut tap = Tap::new();
+    for t in &g.out {
+        tap.subscribe(&node, t, Rate::AtMost(g.out_rate_hz))
+            .with_context(|| format!("key `gateway.out`: `{t}`"))?;
+    }
     eprintln!(
         "rollo-gateway: robot `{}` on {:?}, Zenoh id {}",
         g.robot,
@@ -545,14 +447,14 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     );
     // Out: one publisher per service, fed by the sender thread.
     let mut publishers = Vec::new();
-    for t in &taps {
+    for (topic, type_name) in tap.topics() {
         publishers.push(
             session
-                .declare_publisher(keys.topic(t.topic()))
-                .encoding(encoding(t.type_name()))
+                .declare_publisher(keys.topic(topic))
+                .encoding(encoding(type_name))
                 .congestion_control(zenoh::qos::CongestionControl::Block)
                 .wait()
-                .map_err(|e| anyhow!("declaring the publisher of {}: {e}", t.topic()))?,
+                .map_err(|e| anyhow!("declaring the publisher of {topic}: {e}"))?,
         );
     }
     let queue = Arc::new(SendQueue::<(usize, Vec<u8>)>::new(QUEUE));
@@ -570,7 +472,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     };
     // Discovery: the schemas and the relay's description.
     let schema_list = Arc::new(schemas());
-    let out_types: Vec<(&str, &str)> = taps.iter().map(|t| (t.topic(), t.type_name())).collect();
+    let out_types: Vec<(&str, &str)> = tap.topics().collect();
     let about = description(&g, &keys, &out_types);
     let schema_keys = keys.clone();
     let _schemas = session
@@ -655,17 +557,14 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     let epoch = ready_and_wait_for_start("gateway")?;
     let mut clock = FixedRate::new(epoch.max(now_ns()), LOOK_EVERY_NS, 0, 0);
-    let mut batch = Vec::new();
     let mut looks = 0u64;
     while !terminating() {
         let Some(tick) = clock.wait() else { break };
         looks += 1;
-        for (i, t) in taps.iter_mut().enumerate() {
-            t.drain(tick.woke_ns, &mut batch)?;
-            for b in batch.drain(..) {
-                queue.offer((i, b));
-            }
-        }
+        tap.drain::<anyhow::Error>(tick.woke_ns, |o| {
+            queue.offer((o.index, o.cdr.to_vec()));
+            Ok(())
+        })?;
     }
     queue.close();
     let put_errors = sender
@@ -687,9 +586,14 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.count("looks", looks);
     r.count("queue_dropped", queue.dropped());
     r.count("put_errors", put_errors);
-    for t in &taps {
-        for (k, v) in t.counts() {
-            r.count(&format!("out.{}.{k}", t.topic()), v);
+    for (topic, c) in tap.counts() {
+        for (k, v) in [
+            ("received", c.received),
+            ("forwarded", c.delivered),
+            ("decimated", c.decimated),
+            ("missed", c.missed),
+        ] {
+            r.count(&format!("out.{topic}.{k}"), v);
         }
     }
     for (topic, i) in [

@@ -10,8 +10,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use nalgebra::Vector3;
 use rollo_interfaces::schema::Message;
 use rollo_interfaces::{
-    ControlReference, Diagnostics, ImuSample, PositionFix, RotorCommand, StateEstimate,
-    TerrainAnswer, TrueState, WrenchRequest, topics,
+    ControlReference, Diagnostics, RotorCommand, StateEstimate, TrueState, WrenchRequest, topics,
 };
 use rollo_model::dynamics::ContactForce;
 use rollo_model::simulation::Sample;
@@ -20,7 +19,9 @@ use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::{SetNode, Sub};
 use rollo_runtime::lifecycle::terminating;
 
-use crate::recording::{RECORDED, Recording, print_flush, with_type};
+use crate::recording::{Recording, print_flush};
+use rollo_interfaces::topic_types::OBSERVED;
+use rollo_interfaces::with_topic_type;
 
 /// A watched service.
 trait Watch {
@@ -75,12 +76,12 @@ fn watch(node: &SetNode, topic: &str) -> Result<Box<dyn Watch>> {
             }) as Box<dyn Watch>)
         };
     }
-    with_type!(
+    with_topic_type!(
         topic,
         make,
         bail!(
             "`{topic}`: no such service (known: {})",
-            RECORDED.join(", ")
+            OBSERVED.join(", ")
         )
     )
 }
@@ -91,7 +92,7 @@ fn ports(node: &SetNode, topic: &str) -> (usize, usize) {
             node.port_counts::<$t>(topic).unwrap_or((0, 0))
         };
     }
-    with_type!(topic, count, (0, 0))
+    with_topic_type!(topic, count, (0, 0))
 }
 
 fn name(d: &Diagnostics) -> String {
@@ -106,7 +107,7 @@ fn name(d: &Diagnostics) -> String {
 /// `frames` frames (0: until Ctrl-C).
 pub fn top(prefix: &str, interval: Duration, frames: u64) -> Result<()> {
     let node = SetNode::new(prefix, "top")?;
-    let mut watches: Vec<(&str, Box<dyn Watch>)> = RECORDED
+    let mut watches: Vec<(&str, Box<dyn Watch>)> = OBSERVED
         .iter()
         .map(|&t| watch(&node, t).map(|w| (t, w)))
         .collect::<Result<_>>()?;

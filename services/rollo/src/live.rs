@@ -24,7 +24,6 @@
 //! client's queue drops its oldest messages (the SDK's backlog); samples the
 //! live view could not take in time are counted as `missed` (sequence gaps).
 
-use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -37,18 +36,18 @@ use foxglove::messages::{
 use foxglove::{
     Channel, ChannelBuilder, Context as FoxContext, RawChannel, Schema, WebSocketServer,
 };
-use iceoryx2::prelude::ZeroCopySend;
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
-use rollo_interfaces::schema::{Message, idl, schema_name, to_cdr};
+use rollo_interfaces::schema::from_cdr;
+use rollo_interfaces::topic_types::{self, OBSERVED};
 use rollo_interfaces::{
-    ControlReference, Diagnostics, ImuSample, PositionFix, RotorCommand, StateEstimate,
-    TerrainAnswer, TrueState, WrenchRequest, topics,
+    ControlReference, Diagnostics, RotorCommand, StateEstimate, TrueState, topics,
 };
 use rollo_model::terrain::Terrain;
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::RunConfig;
-use rollo_runtime::ipc::{SetNode, Sub};
+use rollo_runtime::ipc::SetNode;
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::observe::{Rate, Tap};
 use rollo_runtime::results::ServiceResult;
 use rollo_scene::{ArrowScale, Bounds, RobotState, Scene, Trail};
 
@@ -80,93 +79,29 @@ impl Default for LiveOptions {
     }
 }
 
-/// One service, forwarded as its CDR bytes.
-struct Tap<T: Message + ZeroCopySend + std::fmt::Debug> {
-    sub: Sub<T>,
-    channel: Arc<RawChannel>,
-    min_gap_ns: u64,
-    last_sent_ns: HashMap<iceoryx2::identifiers::UniquePublisherId, u64>,
-    last_seq: HashMap<iceoryx2::identifiers::UniquePublisherId, u64>,
-    latest: Option<T>,
-    received: u64,
-    forwarded: u64,
-    decimated: u64,
-    missed: u64,
+/// Channel `/{topic}` of a topic of the table: its OMG IDL schema, CDR
+/// messages.
+fn raw_channel(ctx: &Arc<FoxContext>, topic: &'static str) -> Result<Arc<RawChannel>> {
+    let (name, text) = topic_types::schema(topic).expect("a topic of the table");
+    ChannelBuilder::new(format!("/{topic}"))
+        .context(ctx)
+        .message_encoding("cdr")
+        .schema(Schema::new(name, "omgidl", text.into_bytes()))
+        .add_metadata(
+            "iceoryx2_type",
+            topic_types::type_name(topic).expect("a topic of the table"),
+        )
+        .build_raw()
+        .map_err(|e| anyhow!("channel /{topic}: {e}"))
 }
 
-impl<T: Message + ZeroCopySend + std::fmt::Debug> Tap<T> {
-    fn open(node: &SetNode, ctx: &Arc<FoxContext>, topic: &str, rate_hz: f64) -> Result<Self> {
-        let channel = ChannelBuilder::new(format!("/{topic}"))
-            .context(ctx)
-            .message_encoding("cdr")
-            .schema(Schema::new(
-                schema_name::<T>(),
-                "omgidl",
-                idl::<T>().into_bytes(),
-            ))
-            .add_metadata("iceoryx2_type", T::TYPE_NAME)
-            .build_raw()
-            .map_err(|e| anyhow!("channel /{topic}: {e}"))?;
-        Ok(Self {
-            sub: node.recording_subscriber::<T>(topic)?,
-            channel,
-            min_gap_ns: (1e9 / rate_hz.max(1e-3)) as u64,
-            last_sent_ns: HashMap::new(),
-            last_seq: HashMap::new(),
-            latest: None,
-            received: 0,
-            forwarded: 0,
-            decimated: 0,
-            missed: 0,
-        })
-    }
-
-    /// Takes what the service holds and forwards, of each publisher, the
-    /// newest sample when that publisher's stream is due (and somebody
-    /// listens); returns those newest samples, oldest publisher first.
-    fn drain(&mut self, now: u64) -> Result<Vec<T>> {
-        let mut newest: Vec<(iceoryx2::identifiers::UniquePublisherId, T)> = Vec::new();
-        while let Some(s) = self.sub.receive().context("receiving")? {
-            let publisher = s.header().publisher_id();
-            let m = *s;
-            drop(s);
-            let seq = header_seq(&m);
-            if let Some(&prev) = self.last_seq.get(&publisher)
-                && seq > prev + 1
-            {
-                self.missed += seq - prev - 1;
-            }
-            self.last_seq.insert(publisher, seq);
-            self.received += 1;
-            match newest.iter_mut().find(|(p, _)| *p == publisher) {
-                Some(slot) => {
-                    self.decimated += 1;
-                    slot.1 = m;
-                }
-                None => newest.push((publisher, m)),
-            }
-        }
-        let listened = self.channel.has_sinks();
-        for (publisher, m) in &newest {
-            let last = self.last_sent_ns.entry(*publisher).or_insert(0);
-            if now.saturating_sub(*last) < self.min_gap_ns || !listened {
-                self.decimated += 1;
-                continue;
-            }
-            *last = now;
-            let bytes = to_cdr(m).context("a message not laid out as CDR")?;
-            self.channel.log(&bytes);
-            self.forwarded += 1;
-        }
-        if let Some((_, m)) = newest.last() {
-            self.latest = Some(*m);
-        }
-        Ok(newest.into_iter().map(|(_, m)| m).collect())
-    }
-}
-
-fn header_seq<T: Message>(m: &T) -> u64 {
-    rollo_interfaces::schema::message_header(m).map_or(0, |h| h.seq)
+/// The newest samples the scene and the plots are drawn from.
+#[derive(Default)]
+struct Latest {
+    truth: Option<TrueState>,
+    estimate: Option<StateEstimate>,
+    reference: Option<ControlReference>,
+    rotors: Option<RotorCommand>,
 }
 
 /// Counts the clients (the server's listener).
@@ -430,16 +365,15 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
     std::fs::write(run.out_dir.join("foxglove.addr"), &addr).context("writing foxglove.addr")?;
     eprintln!("rollo foxglove: serving the set on ws://{addr}");
     let node = SetNode::new(&run.prefix, "foxglove")?;
-    let rate = o.raw_rate_hz;
-    let mut imu = Tap::<ImuSample>::open(&node, &ctx, topics::IMU, rate)?;
-    let mut fix = Tap::<PositionFix>::open(&node, &ctx, topics::POSITION, rate)?;
-    let mut truth = Tap::<TrueState>::open(&node, &ctx, topics::TRUTH, rate)?;
-    let mut estimate = Tap::<StateEstimate>::open(&node, &ctx, topics::ESTIMATE, rate)?;
-    let mut reference = Tap::<ControlReference>::open(&node, &ctx, topics::REFERENCE, rate)?;
-    let mut wrench = Tap::<WrenchRequest>::open(&node, &ctx, topics::WRENCH, rate)?;
-    let mut rotors = Tap::<RotorCommand>::open(&node, &ctx, topics::ROTORS, rate)?;
-    let mut diagnostics = Tap::<Diagnostics>::open(&node, &ctx, topics::DIAGNOSTICS, rate)?;
-    let mut answers = Tap::<TerrainAnswer>::open(&node, &ctx, topics::TERRAIN_ANSWERS, rate)?;
+    let mut tap = Tap::new();
+    let mut channels = Vec::new();
+    for topic in OBSERVED {
+        channels.push(raw_channel(&ctx, topic)?);
+        tap.subscribe(&node, topic, Rate::AtMost(o.raw_rate_hz))?;
+    }
+    // Samples handed on that reached a client (sent to a channel with sinks).
+    let mut forwarded = vec![0u64; channels.len()];
+    let mut latest = Latest::default();
     let scene: Channel<SceneUpdate> = ChannelBuilder::new("/scene").context(&ctx).build();
     let errors = json_channel(
         &ctx,
@@ -478,15 +412,22 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
     while !terminating() {
         let Some(tick) = clock.wait() else { break };
         let now = tick.woke_ns;
-        imu.drain(now)?;
-        fix.drain(now)?;
-        truth.drain(now)?;
-        estimate.drain(now)?;
-        reference.drain(now)?;
-        wrench.drain(now)?;
-        rotors.drain(now)?;
-        let reports = diagnostics.drain(now)?;
-        answers.drain(now)?;
+        let mut reports: Vec<Diagnostics> = Vec::new();
+        tap.drain::<anyhow::Error>(now, |o| {
+            if channels[o.index].has_sinks() {
+                channels[o.index].log(o.cdr);
+                forwarded[o.index] += 1;
+            }
+            match o.topic {
+                t if t == topics::TRUTH => latest.truth = from_cdr(o.cdr),
+                t if t == topics::ESTIMATE => latest.estimate = from_cdr(o.cdr),
+                t if t == topics::REFERENCE => latest.reference = from_cdr(o.cdr),
+                t if t == topics::ROTORS => latest.rotors = from_cdr(o.cdr),
+                t if t == topics::DIAGNOSTICS => reports.extend(from_cdr::<Diagnostics>(o.cdr)),
+                _ => {}
+            }
+            Ok(())
+        })?;
         ticks += 1;
         if latency.has_sinks() {
             for d in &reports {
@@ -502,8 +443,8 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
                 );
             }
         }
-        if let (Some(r), true) = (reference.latest.as_ref(), errors.has_sinks()) {
-            let actual = match (truth.latest.as_ref(), estimate.latest.as_ref(), r.mode) {
+        if let (Some(r), true) = (latest.reference.as_ref(), errors.has_sinks()) {
+            let actual = match (latest.truth.as_ref(), latest.estimate.as_ref(), r.mode) {
                 (Some(t), _, 1) => Some([t.contact[0], t.contact[1], t.psi]),
                 (None, Some(e), 1) => Some([e.contact[0], e.contact[1], e.psi]),
                 (Some(t), _, _) => Some(t.omega),
@@ -528,9 +469,9 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
             let mut s = moving_scene(
                 run,
                 &terrain,
-                truth.latest.as_ref(),
-                estimate.latest.as_ref(),
-                rotors.latest.as_ref(),
+                latest.truth.as_ref(),
+                latest.estimate.as_ref(),
+                latest.rotors.as_ref(),
                 &mut trail,
             )?;
             // The terrain and the reference once a second, for clients
@@ -563,77 +504,14 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
     )?;
     server.stop().wait_blocking();
     let mut r = ServiceResult::new("foxglove", realtime);
-    let taps: [(&str, u64, u64, u64, u64); 9] = [
-        (
-            topics::IMU,
-            imu.received,
-            imu.forwarded,
-            imu.decimated,
-            imu.missed,
-        ),
-        (
-            topics::POSITION,
-            fix.received,
-            fix.forwarded,
-            fix.decimated,
-            fix.missed,
-        ),
-        (
-            topics::TRUTH,
-            truth.received,
-            truth.forwarded,
-            truth.decimated,
-            truth.missed,
-        ),
-        (
-            topics::ESTIMATE,
-            estimate.received,
-            estimate.forwarded,
-            estimate.decimated,
-            estimate.missed,
-        ),
-        (
-            topics::REFERENCE,
-            reference.received,
-            reference.forwarded,
-            reference.decimated,
-            reference.missed,
-        ),
-        (
-            topics::WRENCH,
-            wrench.received,
-            wrench.forwarded,
-            wrench.decimated,
-            wrench.missed,
-        ),
-        (
-            topics::ROTORS,
-            rotors.received,
-            rotors.forwarded,
-            rotors.decimated,
-            rotors.missed,
-        ),
-        (
-            topics::DIAGNOSTICS,
-            diagnostics.received,
-            diagnostics.forwarded,
-            diagnostics.decimated,
-            diagnostics.missed,
-        ),
-        (
-            topics::TERRAIN_ANSWERS,
-            answers.received,
-            answers.forwarded,
-            answers.decimated,
-            answers.missed,
-        ),
-    ];
     let mut totals = [0u64; 4];
-    for (topic, rec, fwd, dec, mis) in taps {
+    for ((topic, c), fwd) in tap.counts().zip(forwarded) {
         let k = topic.replace('/', "_");
         r.count(&format!("{k}.forwarded"), fwd);
-        r.count(&format!("{k}.missed"), mis);
-        for (t, v) in totals.iter_mut().zip([rec, fwd, dec, mis]) {
+        r.count(&format!("{k}.missed"), c.missed);
+        // Handed on while no client listened counts as decimated too.
+        let dec = c.decimated + (c.delivered - fwd);
+        for (t, v) in totals.iter_mut().zip([c.received, fwd, dec, c.missed]) {
             *t += v;
         }
     }
@@ -662,7 +540,7 @@ pub fn addr_file(out: &std::path::Path) -> PathBuf {
 /// The channels the live view advertises: every recorded service, then
 /// the scene and the JSON plots.
 pub fn channels() -> Vec<String> {
-    crate::recording::RECORDED
+    OBSERVED
         .iter()
         .map(|t| format!("/{t}"))
         .chain(["/scene", "/errors", "/latency"].map(String::from))
@@ -672,7 +550,8 @@ pub fn channels() -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::recording::with_type;
+    use rollo_interfaces::schema::Message;
+    use rollo_interfaces::with_topic_type;
 
     /// The layout in `deploy/foxglove/` opens panels on channels the live
     /// view advertises, and its plots name fields those channels have.
@@ -720,7 +599,7 @@ mod tests {
                                     <$t as Message>::fields().iter().map(|f| f.name).collect()
                                 };
                             }
-                            with_type!(&t[1..], names, vec![])
+                            with_topic_type!(&t[1..], names, vec![])
                         }
                     };
                     assert!(

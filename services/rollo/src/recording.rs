@@ -24,137 +24,18 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow, bail};
-use iceoryx2::prelude::ZeroCopySend;
 use mcap::records::{MessageHeader, Metadata};
-use rollo_interfaces::schema::{Message, from_cdr, header_of, idl, schema_name, to_cdr};
-use rollo_interfaces::{
-    ControlReference, Diagnostics, ImuSample, PositionFix, RotorCommand, StateEstimate,
-    TerrainAnswer, TrueState, WrenchRequest, service_name, topics,
-};
+use rollo_interfaces::schema::{Message, from_cdr};
+use rollo_interfaces::service_name;
+use rollo_interfaces::topic_types::{self, OBSERVED};
+use rollo_interfaces::with_topic_type;
 use rollo_runtime::clock::{FixedRate, now_ns};
-use rollo_runtime::ipc::{SetNode, Sub};
+use rollo_runtime::ipc::SetNode;
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::observe::{Rate, Tap};
 use rollo_runtime::results::ServiceResult;
 
 type McapWriter = mcap::Writer<BufWriter<File>>;
-
-/// The topics a recording holds, in the order of its channels.
-pub const RECORDED: [&str; 9] = [
-    topics::IMU,
-    topics::POSITION,
-    topics::TRUTH,
-    topics::ESTIMATE,
-    topics::REFERENCE,
-    topics::WRENCH,
-    topics::ROTORS,
-    topics::DIAGNOSTICS,
-    topics::TERRAIN_ANSWERS,
-];
-
-/// Calls `$m!(Type)` with the message type of topic `$topic`, or runs
-/// `$otherwise` for an unknown topic.
-macro_rules! with_type {
-    ($topic:expr, $m:ident, $otherwise:expr) => {
-        match $topic {
-            t if t == topics::IMU => $m!(ImuSample),
-            t if t == topics::POSITION => $m!(PositionFix),
-            t if t == topics::TRUTH => $m!(TrueState),
-            t if t == topics::ESTIMATE => $m!(StateEstimate),
-            t if t == topics::REFERENCE => $m!(ControlReference),
-            t if t == topics::WRENCH => $m!(WrenchRequest),
-            t if t == topics::ROTORS => $m!(RotorCommand),
-            t if t == topics::DIAGNOSTICS => $m!(Diagnostics),
-            t if t == topics::TERRAIN_ANSWERS => $m!(TerrainAnswer),
-            _ => $otherwise,
-        }
-    };
-}
-pub(crate) use with_type;
-
-/// One recorded service.
-trait Tap {
-    fn drain(&mut self, w: &mut McapWriter) -> Result<()>;
-    fn topic(&self) -> &'static str;
-    fn received(&self) -> u64;
-    fn missed(&self) -> u64;
-}
-
-struct TypedTap<T: Message + ZeroCopySend + std::fmt::Debug> {
-    topic: &'static str,
-    sub: Sub<T>,
-    channel: u16,
-    last: HashMap<iceoryx2::identifiers::UniquePublisherId, u64>,
-    received: u64,
-    missed: u64,
-    seq: u32,
-}
-
-impl<T: Message + ZeroCopySend + std::fmt::Debug> Tap for TypedTap<T> {
-    fn drain(&mut self, w: &mut McapWriter) -> Result<()> {
-        while let Some(s) = self
-            .sub
-            .receive()
-            .with_context(|| format!("receiving {}", self.topic))?
-        {
-            let publisher = s.header().publisher_id();
-            let m = *s;
-            drop(s);
-            let data = to_cdr(&m).context("a message not laid out as CDR")?;
-            let h = header_of(&data).context("a message without a header")?;
-            if let Some(&prev) = self.last.get(&publisher)
-                && h.seq > prev + 1
-            {
-                self.missed += h.seq - prev - 1;
-            }
-            self.last.insert(publisher, h.seq);
-            self.received += 1;
-            self.seq = self.seq.wrapping_add(1);
-            w.write_to_known_channel(
-                &MessageHeader {
-                    channel_id: self.channel,
-                    sequence: self.seq,
-                    log_time: h.publish_ns,
-                    publish_time: h.publish_ns,
-                },
-                &data,
-            )
-            .map_err(|e| anyhow!("writing the recording: {e}"))?;
-        }
-        Ok(())
-    }
-    fn topic(&self) -> &'static str {
-        self.topic
-    }
-    fn received(&self) -> u64 {
-        self.received
-    }
-    fn missed(&self) -> u64 {
-        self.missed
-    }
-}
-
-fn tap<T: Message + ZeroCopySend + std::fmt::Debug>(
-    node: &SetNode,
-    w: &mut McapWriter,
-    topic: &'static str,
-) -> Result<Box<dyn Tap>> {
-    let schema = w
-        .add_schema(&schema_name::<T>(), "omgidl", idl::<T>().as_bytes())
-        .map_err(|e| anyhow!("adding a schema: {e}"))?;
-    let meta = BTreeMap::from([("iceoryx2_type".to_string(), T::TYPE_NAME.to_string())]);
-    let channel = w
-        .add_channel(schema, &service_name(&node.prefix, topic), "cdr", &meta)
-        .map_err(|e| anyhow!("adding a channel: {e}"))?;
-    Ok(Box::new(TypedTap::<T> {
-        topic,
-        sub: node.recording_subscriber::<T>(topic)?,
-        channel,
-        last: HashMap::new(),
-        received: 0,
-        missed: 0,
-        seq: 0,
-    }))
-}
 
 /// What the recorder is to do.
 #[derive(Debug, Clone)]
@@ -190,15 +71,38 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
     let mut w = mcap::Writer::new(BufWriter::new(file))
         .map_err(|e| anyhow!("{}: {e}", o.file.display()))?;
     let node = SetNode::new(&o.prefix, "recorder")?;
-    let mut taps: Vec<Box<dyn Tap>> = Vec::new();
-    for topic in RECORDED {
-        macro_rules! add {
-            ($t:ty) => {
-                taps.push(tap::<$t>(&node, &mut w, topic)?)
-            };
-        }
-        with_type!(topic, add, unreachable!("RECORDED topics have types"));
+    let mut tap = Tap::new();
+    let mut channels = Vec::new();
+    for topic in OBSERVED {
+        let (name, text) = topic_types::schema(topic).expect("a topic of the table");
+        let schema = w
+            .add_schema(&name, "omgidl", text.as_bytes())
+            .map_err(|e| anyhow!("adding a schema: {e}"))?;
+        let ty = topic_types::type_name(topic).expect("a topic of the table");
+        let meta = BTreeMap::from([("iceoryx2_type".to_string(), ty.to_string())]);
+        let channel = w
+            .add_channel(schema, &service_name(&node.prefix, topic), "cdr", &meta)
+            .map_err(|e| anyhow!("adding a channel: {e}"))?;
+        // Each channel's own message numbers.
+        channels.push((channel, 0u32));
+        tap.subscribe(&node, topic, Rate::Every)?;
     }
+    let mut drain = |tap: &mut Tap, w: &mut McapWriter| {
+        tap.drain::<anyhow::Error>(0, |o| {
+            let (channel_id, sequence) = &mut channels[o.index];
+            *sequence = sequence.wrapping_add(1);
+            w.write_to_known_channel(
+                &MessageHeader {
+                    channel_id: *channel_id,
+                    sequence: *sequence,
+                    log_time: o.header.publish_ns,
+                    publish_time: o.header.publish_ns,
+                },
+                o.cdr,
+            )
+            .map_err(|e| anyhow!("writing the recording: {e}"))
+        })
+    };
     let mut run_meta = BTreeMap::from([("prefix".to_string(), o.prefix.clone())]);
     if let Some(t) = &o.run_toml {
         run_meta.insert("run.toml".into(), t.clone());
@@ -220,21 +124,17 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
         if clock.wait().is_none() {
             break;
         }
-        for t in &mut taps {
-            t.drain(&mut w)?;
-        }
+        drain(&mut tap, &mut w)?;
     }
     std::thread::sleep(Duration::from_millis(10));
-    for t in &mut taps {
-        t.drain(&mut w)?;
-    }
+    drain(&mut tap, &mut w)?;
     let mut meta = BTreeMap::new();
-    for t in &taps {
-        meta.insert(format!("{}.received", t.topic()), t.received().to_string());
-        meta.insert(format!("{}.missed", t.topic()), t.missed().to_string());
+    for (topic, c) in tap.counts() {
+        meta.insert(format!("{topic}.received"), c.received.to_string());
+        meta.insert(format!("{topic}.missed"), c.missed.to_string());
     }
-    let messages: u64 = taps.iter().map(|t| t.received()).sum();
-    let missed: u64 = taps.iter().map(|t| t.missed()).sum();
+    let messages: u64 = tap.counts().map(|(_, c)| c.received).sum();
+    let missed: u64 = tap.counts().map(|(_, c)| c.missed).sum();
     meta.insert("messages".into(), messages.to_string());
     meta.insert("missed".into(), missed.to_string());
     w.write_metadata(&Metadata {
@@ -249,11 +149,8 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
         let mut r = ServiceResult::new("recorder", realtime);
         r.count("messages", messages);
         r.count("missed", missed);
-        for t in &taps {
-            r.count(
-                &format!("{}.missed", t.topic().replace('/', "_")),
-                t.missed(),
-            );
+        for (topic, c) in tap.counts() {
+            r.count(&format!("{}.missed", topic.replace('/', "_")), c.missed);
         }
         r.notes.push(o.file.display().to_string());
         r.write(dir, started)?;
@@ -368,17 +265,17 @@ pub fn replay(o: &ReplayOptions) -> Result<u64> {
     let rec = Recording::read(&o.file)?;
     let node = SetNode::new(&o.prefix, "replay")?;
     let chosen: Vec<&str> = if o.services.is_empty() {
-        RECORDED.to_vec()
+        OBSERVED.to_vec()
     } else {
         for s in &o.services {
-            if !RECORDED.contains(&s.as_str()) {
+            if !OBSERVED.contains(&s.as_str()) {
                 bail!(
                     "--services: `{s}` is not recorded (known: {})",
-                    RECORDED.join(", ")
+                    OBSERVED.join(", ")
                 );
             }
         }
-        RECORDED
+        OBSERVED
             .iter()
             .copied()
             .filter(|t| o.services.iter().any(|s| s == t))
@@ -399,7 +296,7 @@ pub fn replay(o: &ReplayOptions) -> Result<u64> {
                 pubs.insert(topic, f);
             }};
         }
-        with_type!(topic, publisher, ());
+        with_topic_type!(topic, publisher, ());
     }
     let t0 = now_ns();
     let first = rec.messages.first().map_or(0, |m| m.log_time);
