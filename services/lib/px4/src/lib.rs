@@ -20,7 +20,8 @@
 //! );
 //! ```
 
-pub mod cdr;
+/// XCDR1, shared with the ROS 2 bridge's messages.
+pub use rollo_cdr as cdr;
 pub mod clock;
 pub mod config;
 pub mod frames;

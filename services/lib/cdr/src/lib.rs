@@ -1,7 +1,10 @@
 //! XCDR1 (plain CDR) little-endian, as Fast DDS and the uXRCE-DDS agent
-//! write PX4's messages: every primitive aligned to its own size, counted
-//! from the start of the serialized body (after the 4-byte encapsulation
-//! header), fixed arrays without a length, `bool` one byte (0 or 1).
+//! write PX4's messages and every ROS 2 RMW writes ROS 2's: every
+//! primitive aligned to its own size, counted from the start of the
+//! serialized body (after the 4-byte encapsulation header), fixed arrays
+//! without a length, `bool` one byte (0 or 1); a sequence (`Vec`) a `u32`
+//! element count then its elements; a string a `u32` length that counts
+//! its terminating NUL, its UTF-8 bytes, then the NUL.
 
 use thiserror::Error;
 
@@ -27,6 +30,27 @@ pub enum CdrError {
         len: usize,
         /// The layout's length (bytes).
         need: usize,
+    },
+    /// A sequence or string longer than the bytes left could hold, or than
+    /// its reader allows.
+    #[error("{ty}: field `{field}` claims {claimed} elements (at most {most} here)")]
+    Length {
+        /// The message type.
+        ty: &'static str,
+        /// The field.
+        field: &'static str,
+        /// The length found.
+        claimed: u32,
+        /// The most it could be.
+        most: usize,
+    },
+    /// A string that is not UTF-8 or not NUL-terminated.
+    #[error("{ty}: field `{field}` is not a NUL-terminated UTF-8 string")]
+    Text {
+        /// The message type.
+        ty: &'static str,
+        /// The field.
+        field: &'static str,
     },
     /// A `bool` byte other than 0 or 1.
     #[error("{ty}: field `{field}` is a bool of value {value}")]
@@ -93,6 +117,62 @@ impl<T: Cdr + Copy + Default, const N: usize> Cdr for [T; N] {
             *o = T::read(r, field)?;
         }
         Ok(out)
+    }
+}
+
+/// A sequence: its element count (`u32`), then its elements. A count that
+/// the bytes left could not hold is refused before anything is allocated.
+impl<T: Cdr> Cdr for Vec<T> {
+    fn write(&self, w: &mut Writer) {
+        let n = u32::try_from(self.len()).expect("a sequence of fewer than 2³² elements");
+        n.write(w);
+        for x in self {
+            x.write(w);
+        }
+    }
+    fn read(r: &mut Reader<'_>, field: &'static str) -> Result<Self, CdrError> {
+        let n: u32 = r.read(field)?;
+        // Every element takes at least one byte.
+        let most = r.bytes.len() - r.at;
+        if n as usize > most {
+            return Err(CdrError::Length {
+                ty: r.ty,
+                field,
+                claimed: n,
+                most,
+            });
+        }
+        (0..n).map(|_| T::read(r, field)).collect()
+    }
+}
+
+/// A string: its length with the NUL (`u32`), its UTF-8 bytes, the NUL.
+impl Cdr for String {
+    fn write(&self, w: &mut Writer) {
+        let n = u32::try_from(self.len() + 1).expect("a string shorter than 4 GiB");
+        n.write(w);
+        w.bytes.extend_from_slice(self.as_bytes());
+        w.bytes.push(0);
+    }
+    fn read(r: &mut Reader<'_>, field: &'static str) -> Result<Self, CdrError> {
+        let n: u32 = r.read(field)?;
+        let most = r.bytes.len() - r.at;
+        if n as usize > most {
+            return Err(CdrError::Length {
+                ty: r.ty,
+                field,
+                claimed: n,
+                most,
+            });
+        }
+        let raw = &r.bytes[r.at..r.at + n as usize];
+        r.at += n as usize;
+        match raw.split_last() {
+            Some((0, text)) if !text.contains(&0) => std::str::from_utf8(text)
+                .map(str::to_string)
+                .map_err(|_| CdrError::Text { ty: r.ty, field }),
+            _ => Err(CdrError::Text { ty: r.ty, field }),
+        }
     }
 }
 
@@ -195,6 +275,47 @@ mod tests {
         assert_eq!(r.read::<u16>("c").unwrap(), 3);
         assert_eq!(r.read::<f32>("d").unwrap(), 4.0);
         r.finish().unwrap();
+    }
+
+    #[test]
+    fn strings_and_sequences_carry_their_length_and_align_after_it() {
+        let mut w = Writer::new();
+        w.write(&"odom".to_string());
+        w.write(&vec![1.5f64, -2.0]);
+        w.write(&String::new());
+        let b = w.into_bytes();
+        // "odom": length 5 (with the NUL), 5 bytes; the f64 sequence's
+        // count at 12, its elements from 16 (8-aligned); the empty
+        // string's length 1 and its NUL.
+        assert_eq!(&b[..9], &[5, 0, 0, 0, b'o', b'd', b'o', b'm', 0]);
+        assert_eq!(&b[12..16], &[2, 0, 0, 0]);
+        assert_eq!(f64::from_le_bytes(b[16..24].try_into().unwrap()), 1.5);
+        assert_eq!(&b[32..], &[1, 0, 0, 0, 0]);
+        let mut r = Reader::new("t", &b);
+        assert_eq!(r.read::<String>("a").unwrap(), "odom");
+        assert_eq!(r.read::<Vec<f64>>("b").unwrap(), [1.5, -2.0]);
+        assert_eq!(r.read::<String>("c").unwrap(), "");
+        r.finish().unwrap();
+    }
+
+    #[test]
+    fn a_length_past_the_end_or_a_string_without_its_nul_is_refused() {
+        // A sequence claiming 2³²−1 elements in 8 bytes: refused, not allocated.
+        let mut r = Reader::new("t", &[0xff, 0xff, 0xff, 0xff, 0, 0, 0, 0]);
+        assert!(matches!(
+            r.read::<Vec<f64>>("s"),
+            Err(CdrError::Length {
+                claimed: u32::MAX,
+                most: 4,
+                ..
+            })
+        ));
+        let mut r = Reader::new("t", &[2, 0, 0, 0, b'a', b'b']);
+        assert!(matches!(r.read::<String>("f"), Err(CdrError::Text { .. })));
+        let mut r = Reader::new("t", &[3, 0, 0, 0, 0xff, 0xfe, 0]);
+        assert!(matches!(r.read::<String>("f"), Err(CdrError::Text { .. })));
+        let mut r = Reader::new("t", &[0, 0, 0, 0]);
+        assert!(matches!(r.read::<String>("f"), Err(CdrError::Text { .. })));
     }
 
     #[test]
