@@ -117,6 +117,7 @@ pub fn up(a: UpArgs) -> Result<()> {
         record: a.record.map(std::path::absolute).transpose()?,
         foxglove: a.foxglove,
         gateway: a.gateway,
+        ros2: a.ros2,
         quiet: false,
         kill: a
             .kill

@@ -157,6 +157,12 @@ pub struct UpArgs {
     /// process of its own, `rollo-gateway`, off the chain's core).
     #[arg(long)]
     pub gateway: bool,
+    /// Be a ROS 2 participant by the deployment's `[ros2]` (domain, frames,
+    /// topics, rates): odometry, TF, IMU, contact point, rotors and
+    /// diagnostics out as ROS 2's standard messages, pose fixes in (a
+    /// process of its own, `rollo-ros2`, off the chain's core).
+    #[arg(long)]
+    pub ros2: bool,
     /// `kill -9` a process of the set at a time after the start, e.g.
     /// `--kill controller@2.5` (repeatable; real time): the launcher
     /// detects the death, restarts it by the deployment's `[supervisor]`

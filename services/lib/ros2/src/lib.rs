@@ -6,6 +6,7 @@
 //!   field, XCDR1 ([`rollo_cdr`]), with their DDS type names;
 //! - [`names`]: ROS topic names on DDS (`rt/…`) and rclcpp's QoS profiles;
 //! - [`time`]: CLOCK_MONOTONIC ↔ ROS time, in one place;
+//! - [`config`]: the deployment's `[ros2]`;
 //! - [`convert`]: the set's estimate, IMU samples, rotor commands and
 //!   diagnostics as ROS messages, and ROS pose fixes as the set's.
 //!
@@ -14,7 +15,10 @@
 //! assert_eq!(Odometry::DDS_TYPE, "nav_msgs::msg::dds_::Odometry_");
 //! ```
 
+pub mod config;
 pub mod convert;
 pub mod msgs;
 pub mod names;
 pub mod time;
+
+pub use config::Ros2Config;

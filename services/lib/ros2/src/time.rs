@@ -30,6 +30,11 @@ impl RosClock {
         Self::with_offset(real_ns as i128 - (before_ns as i128 + after_ns as i128) / 2)
     }
 
+    /// ROS time − monotonic time (ns).
+    pub fn offset_ns(&self) -> i128 {
+        self.offset_ns
+    }
+
     /// The ROS stamp of monotonic time `mono_ns` (ns).
     pub fn stamp(&self, mono_ns: u64) -> Time {
         let t = (mono_ns as i128 + self.offset_ns).max(0);

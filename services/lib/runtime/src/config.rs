@@ -37,7 +37,7 @@ pub const DRIVERS: [&str; 1] = ["px4"];
 
 /// The processes that only watch or relay the set (started on request,
 /// stopped after it).
-pub const OBSERVERS: [&str; 3] = ["recorder", "foxglove", "gateway"];
+pub const OBSERVERS: [&str; 4] = ["recorder", "foxglove", "gateway", "ros2"];
 
 /// When process `name` is stopped, in the launcher's stop order: drivers
 /// of real hardware first (0: their outputs safe while the chain still
@@ -492,6 +492,8 @@ pub struct Deployment {
     pub gateway: GatewayConfig,
     /// The PX4 flight controller (the `rollo-px4` driver); absent: none.
     pub px4: Option<rollo_px4::Px4Config>,
+    /// The ROS 2 bridge (`rollo up --ros2`).
+    pub ros2: rollo_ros2_msgs::Ros2Config,
 }
 
 impl Default for Deployment {
@@ -510,6 +512,7 @@ impl Default for Deployment {
             faults: Vec::new(),
             gateway: GatewayConfig::default(),
             px4: None,
+            ros2: rollo_ros2_msgs::Ros2Config::default(),
         }
     }
 }
@@ -689,6 +692,7 @@ impl Deployment {
         if let Some(p) = &self.px4 {
             p.validate()?;
         }
+        self.ros2.validate()?;
         if self.plant.command_wait_us >= self.period_us {
             bail!(
                 "key `plant.command_wait_us`: {} µs must be below the period {} µs (the next tick)",
@@ -803,7 +807,7 @@ mod tests {
         for p in PROCESSES {
             assert_eq!(stop_stage(p), 1, "{p}");
         }
-        for o in ["recorder", "foxglove", "gateway"] {
+        for o in OBSERVERS {
             assert_eq!(stop_stage(o), 2, "{o}");
         }
     }

@@ -162,6 +162,19 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         names.push("gateway");
         eprintln!("rollo up: the gateway is {}", exe.display());
     }
+    if opts.ros2 {
+        let exe = sibling_executable("ros2", "rollo-ros2")?;
+        // Before the set, like the recorder: subscribed before anything is published.
+        children.insert(
+            0,
+            (
+                "ros2".into(),
+                vec!["--run".into(), run_path.display().to_string()],
+            ),
+        );
+        names.push("ros2");
+        eprintln!("rollo up: the ROS 2 bridge is {}", exe.display());
+    }
     // What a user needs while it runs, before it runs.
     if !opts.quiet {
         eprintln!(
@@ -242,17 +255,24 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
 /// gateway is `rollo-gateway` beside it (its own crate, out of rollo's
 /// build: Zenoh is heavy), or the one `ROLLO_GATEWAY` names; the PX4
 /// driver likewise `rollo-px4` (DDS stays out of rollo's build), or
-/// `ROLLO_PX4`; every other process is a subcommand of rollo.
+/// `ROLLO_PX4`, and the ROS 2 bridge `rollo-ros2`, or `ROLLO_ROS2`; every
+/// other process is a subcommand of rollo.
 pub(crate) fn executable(rollo: &std::path::Path, name: &str) -> std::path::PathBuf {
     let (env, exe) = match name {
         "gateway" => (GATEWAY_ENV, GATEWAY_EXE),
         "px4" => (PX4_ENV, PX4_EXE),
+        "ros2" => (ROS2_ENV, ROS2_EXE),
         _ => return rollo.to_path_buf(),
     };
     std::env::var_os(env)
         .map(std::path::PathBuf::from)
         .unwrap_or_else(|| rollo.with_file_name(exe))
 }
+
+/// The ROS 2 bridge's executable.
+pub const ROS2_EXE: &str = "rollo-ros2";
+/// The environment variable naming another ROS 2 bridge executable.
+pub const ROS2_ENV: &str = "ROLLO_ROS2";
 
 /// The PX4 driver's executable.
 pub const PX4_EXE: &str = "rollo-px4";

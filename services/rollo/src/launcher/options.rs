@@ -39,6 +39,8 @@ pub struct UpOptions {
     pub foxglove: Option<String>,
     /// Start the Zenoh gateway (`rollo-gateway`) by the deployment's `[gateway]`.
     pub gateway: bool,
+    /// Start the ROS 2 bridge (`rollo-ros2`) by the deployment's `[ros2]`.
+    pub ros2: bool,
     /// Print less.
     pub quiet: bool,
     /// `kill -9` of process `name` at `t` s after the start (real time).
@@ -59,6 +61,7 @@ impl UpOptions {
             record: None,
             foxglove: None,
             gateway: false,
+            ros2: false,
             out: None,
             prefix: None,
             params: vec![],

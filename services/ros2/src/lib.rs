@@ -1,0 +1,317 @@
+//! `rollo-ros2`: the set as a ROS 2 participant on DDS, by the
+//! deployment's `[ros2]` (`rollo up --ros2`). What ROS 2 is lives in
+//! `rollo-ros2-msgs` (messages, names, QoS, time, conversions) and the DDS
+//! participant in `rollo-dds` (shared with the PX4 driver); this process
+//! only wires them to the set:
+//!
+//! - **Out**, through the set's observer tap ([`Tap`], the newest sample at
+//!   each look, every 10 ms): the estimate as `nav_msgs/Odometry` and as
+//!   `/tf` (`odom` → `base_link`), its contact point, the IMU samples, the
+//!   rotor commands and every process's diagnostics; `/tf_static` the
+//!   rotors' frames once, transient-local. Stamps are the samples' own
+//!   times as ROS time ([`RosClock`]).
+//! - **In**: `geometry_msgs/PoseWithCovarianceStamped` pose fixes, checked
+//!   as every fix ([`convert::fix`]) and published on the set's fix topic
+//!   (the estimator fuses them through its delayed-fix path); everything
+//!   else is counted and dropped. Nothing reaches the chain's IMU, wrench
+//!   or rotor topics.
+//!
+//! It runs under the normal scheduler at nice 10 off the chain's core, like
+//! the recorder; the chain never waits on it.
+
+use anyhow::{Context, Result, anyhow};
+use rollo_dds::{Participant, Qos, Writer};
+use rollo_interfaces::schema::from_cdr;
+use rollo_interfaces::{
+    Diagnostics, Header as SetHeader, ImuSample, PositionFix, RotorCommand, StateEstimate, topics,
+};
+use rollo_ros2_msgs::convert::{self, DiagnosticLevels, FixRefusal, Frames};
+use rollo_ros2_msgs::msgs::{
+    DiagnosticArray, Float64MultiArray, Header, Imu, Odometry, PointStamped,
+    PoseWithCovarianceStamped, RosMessage, TFMessage, TransformStamped,
+};
+use rollo_ros2_msgs::names::{self, Profile, dds_topic};
+use rollo_ros2_msgs::time::RosClock;
+use rollo_runtime::clock::now_ns;
+use rollo_runtime::config::RunConfig;
+use rollo_runtime::ipc::{SetNode, wait_fds_until};
+use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::observe::{Rate, Tap};
+use rollo_runtime::results::ServiceResult;
+
+/// How often the bridge takes what the set's services hold (ns).
+const LOOK_EVERY_NS: u64 = 10_000_000;
+
+fn qos(p: Profile) -> Qos {
+    Qos {
+        reliable: p.reliable,
+        transient_local: p.transient_local,
+        depth: p.depth,
+    }
+}
+
+/// One outbound ROS topic: its writer and how many it wrote.
+struct Out {
+    writer: Writer,
+    written: u64,
+}
+
+impl Out {
+    fn open<M: RosMessage>(dds: &mut Participant, name: &str, p: Profile) -> Result<Self> {
+        let topic = dds_topic(name)?;
+        Ok(Self {
+            writer: dds.writer(&topic, M::DDS_TYPE, qos(p))?,
+            written: 0,
+        })
+    }
+
+    fn write<M: RosMessage>(&mut self, m: &M) -> Result<()> {
+        self.writer.write(m.encode())?;
+        self.written += 1;
+        Ok(())
+    }
+}
+
+/// What the inbound side counted.
+#[derive(Debug, Default)]
+struct FixCounts {
+    admitted: u64,
+    undecodable: u64,
+    big_endian: u64,
+    frame: u64,
+    stamp: u64,
+    contract: rollo_interfaces::validate::Rejections,
+}
+
+impl FixCounts {
+    fn refuse(&mut self, r: FixRefusal) {
+        match r {
+            FixRefusal::Frame => self.frame += 1,
+            FixRefusal::Stamp => self.stamp += 1,
+            FixRefusal::Contract(why) => self.contract.record(why),
+        }
+    }
+}
+
+/// The rotors' frames (`base_link` → `rotor_i`): each at its hub, its z
+/// axis along the thrust axis.
+fn rotor_frames(
+    cfg: &RunConfig,
+    stamp: rollo_ros2_msgs::msgs::Time,
+    f: &Frames,
+) -> Result<TFMessage> {
+    use nalgebra::{UnitQuaternion, Vector3};
+    let scenario = cfg.scenario()?;
+    let transforms = scenario
+        .rotors
+        .rotors
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let q = UnitQuaternion::rotation_between(&Vector3::z(), &r.axis).unwrap_or_else(|| {
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+            });
+            TransformStamped {
+                header: Header {
+                    stamp: stamp.clone(),
+                    frame_id: f.base_link.clone(),
+                },
+                child_frame_id: format!("rotor_{i}"),
+                transform: rollo_ros2_msgs::msgs::Transform {
+                    translation: rollo_ros2_msgs::msgs::Vector3 {
+                        x: r.position.x,
+                        y: r.position.y,
+                        z: r.position.z,
+                    },
+                    rotation: convert::quaternion([q.w, q.i, q.j, q.k]),
+                },
+            }
+        })
+        .collect();
+    Ok(TFMessage { transforms })
+}
+
+/// Runs the bridge of `cfg`'s set until termination.
+pub fn run(cfg: &RunConfig) -> Result<()> {
+    let started = now_ns();
+    let c = cfg.deployment.ros2.clone();
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("ros2"));
+    // Below everything else on its core, as the recorder.
+    let _ = rustix::process::setpriority_process(None, 10);
+    let frames = c.frames();
+    let t = &c.topics;
+    let mut dds = Participant::new(c.domain_id, &c.interface_addresses)?;
+    let mut odom = Out::open::<Odometry>(&mut dds, &t.odom, names::DEFAULT)?;
+    let mut tf = Out::open::<TFMessage>(&mut dds, "/tf", names::TF)?;
+    let mut tf_static = Out::open::<TFMessage>(&mut dds, "/tf_static", names::TF_STATIC)?;
+    let mut contact = Out::open::<PointStamped>(&mut dds, &t.contact, names::DEFAULT)?;
+    let mut imu = Out::open::<Imu>(&mut dds, &t.imu, names::SENSOR_DATA)?;
+    let mut rotors = Out::open::<Float64MultiArray>(&mut dds, &t.rotors, names::DEFAULT)?;
+    let mut diagnostics = Out::open::<DiagnosticArray>(&mut dds, &t.diagnostics, names::DEFAULT)?;
+    // Best effort: matches ROS publishers of either reliability.
+    let mut fixes_in = if c.fixes_in {
+        Some(dds.reader(
+            &dds_topic(&t.fix)?,
+            PoseWithCovarianceStamped::DDS_TYPE,
+            qos(names::SENSOR_DATA),
+        )?)
+    } else {
+        None
+    };
+
+    let node = SetNode::new(&cfg.prefix, "ros2")?;
+    let mut tap = Tap::new();
+    tap.subscribe(&node, topics::ESTIMATE, Rate::AtMost(c.odom_rate_hz))?;
+    tap.subscribe(&node, topics::IMU, Rate::AtMost(c.imu_rate_hz))?;
+    tap.subscribe(&node, topics::ROTORS, Rate::AtMost(c.rotors_rate_hz))?;
+    tap.subscribe(&node, topics::DIAGNOSTICS, Rate::Every)?;
+    let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
+    let static_frames = rotor_frames(cfg, Default::default(), &frames)?;
+    eprintln!(
+        "rollo-ros2: ROS 2 domain {}, {} → {}, out {} {} {} {} {} /tf /tf_static{}",
+        c.domain_id,
+        frames.odom,
+        frames.base_link,
+        t.odom,
+        t.imu,
+        t.contact,
+        t.rotors,
+        t.diagnostics,
+        if c.fixes_in {
+            format!(", in {}", t.fix)
+        } else {
+            String::new()
+        }
+    );
+
+    let epoch = ready_and_wait_for_start("ros2")?;
+    let (before, real, after) = (
+        now_ns(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64),
+        now_ns(),
+    );
+    let clock = RosClock::from_readings(before, real, after);
+    let mut stamped = static_frames;
+    for tr in &mut stamped.transforms {
+        tr.header.stamp = clock.stamp(now_ns());
+    }
+    tf_static.write(&stamped)?;
+
+    let mut levels = DiagnosticLevels::default();
+    let mut counts = FixCounts::default();
+    let mut fix_seq = 0u64;
+    let mut looks = 0u64;
+    let mut next_look = epoch.max(now_ns());
+    while !terminating() {
+        // What DDS holds, without blocking: a wake-up is never lost.
+        dds.clear()?;
+        if let Some(r) = fixes_in.as_mut() {
+            while let Some(b) = r.take() {
+                if !b.little_endian {
+                    counts.big_endian += 1;
+                    continue;
+                }
+                let Ok(p) = PoseWithCovarianceStamped::decode(&b.bytes) else {
+                    counts.undecodable += 1;
+                    continue;
+                };
+                let now = now_ns();
+                let origin = clock.monotonic(&p.header.stamp);
+                let sample_time_s = origin.map_or(0.0, |o| o.saturating_sub(epoch) as f64 * 1e-9);
+                match convert::fix(&p, &frames, origin, sample_time_s, now) {
+                    Ok(mut m) => {
+                        fix_seq += 1;
+                        m.header = SetHeader::new(fix_seq, now, m.header.origin_ns);
+                        fix_pub
+                            .send_copy(m)
+                            .map_err(|e| anyhow!("publishing a fix: {e:?}"))?;
+                        counts.admitted += 1;
+                    }
+                    Err(why) => counts.refuse(why),
+                }
+            }
+        }
+        let now = now_ns();
+        if now >= next_look {
+            looks += 1;
+            let mut statuses = Vec::new();
+            tap.drain::<anyhow::Error>(now, |o| {
+                let stamp = clock.stamp(o.header.origin_ns);
+                match o.topic {
+                    x if x == topics::ESTIMATE => {
+                        let e: StateEstimate = from_cdr(o.cdr).context("an estimate")?;
+                        odom.write(&convert::odometry(&e, stamp.clone(), &frames))?;
+                        tf.write(&TFMessage {
+                            transforms: vec![convert::transform(&e, stamp.clone(), &frames)],
+                        })?;
+                        contact.write(&convert::contact(&e, stamp, &frames))?;
+                    }
+                    x if x == topics::IMU => {
+                        let s: ImuSample = from_cdr(o.cdr).context("an IMU sample")?;
+                        imu.write(&convert::imu(&s, stamp, &frames))?;
+                    }
+                    x if x == topics::ROTORS => {
+                        let r: RotorCommand = from_cdr(o.cdr).context("a rotor command")?;
+                        rotors.write(&convert::rotors(&r))?;
+                    }
+                    _ => {
+                        let d: Diagnostics = from_cdr(o.cdr).context("diagnostics")?;
+                        statuses.push(levels.status(&d, &cfg.prefix));
+                    }
+                }
+                Ok(())
+            })?;
+            if !statuses.is_empty() {
+                diagnostics.write(&DiagnosticArray {
+                    header: Header {
+                        stamp: clock.stamp(now),
+                        frame_id: String::new(),
+                    },
+                    status: statuses,
+                })?;
+            }
+            // The next look on the grid, skipping those a stall missed.
+            next_look += LOOK_EVERY_NS * ((now - next_look) / LOOK_EVERY_NS + 1);
+        }
+        wait_fds_until(&[dds.wait_fd()], next_look);
+    }
+
+    let mut r = ServiceResult::new("ros2", realtime);
+    r.count("looks", looks);
+    // ROS time − CLOCK_MONOTONIC, the one offset of every stamp (ns; the
+    // system clock is after boot, so it is positive).
+    r.count(
+        "ros_time_offset_ns",
+        u64::try_from(clock.offset_ns()).unwrap_or(0),
+    );
+    for (name, o) in [
+        ("odom", &mut odom),
+        ("tf", &mut tf),
+        ("tf_static", &mut tf_static),
+        ("contact", &mut contact),
+        ("imu", &mut imu),
+        ("rotors", &mut rotors),
+        ("diagnostics", &mut diagnostics),
+    ] {
+        r.count(&format!("out.{name}.written"), o.written);
+        r.count(&format!("out.{name}.matched"), o.writer.matched() as u64);
+    }
+    for (topic, tc) in tap.counts() {
+        r.count(&format!("tap.{topic}.received"), tc.received);
+        r.count(&format!("tap.{topic}.missed"), tc.missed);
+    }
+    r.count("in.fix.admitted", counts.admitted);
+    r.count("in.fix.undecodable", counts.undecodable);
+    r.count("in.fix.big_endian", counts.big_endian);
+    r.count("in.fix.refused_frame", counts.frame);
+    r.count("in.fix.refused_stamp", counts.stamp);
+    for (reason, v) in counts.contract.named() {
+        r.count(&format!("in.fix.refused_{reason}"), v);
+    }
+    if let Some(rd) = fixes_in.as_mut() {
+        r.count("in.fix.matched", rd.matched() as u64);
+    }
+    r.write(&cfg.out_dir, started)
+}

@@ -1,0 +1,273 @@
+//! The set on ROS 2, tried as a ROS 2 user would: a ROS 2 side on PyPI
+//! `cyclonedds` (another DDS implementation than ours, with ROS 2's type
+//! names and rclcpp's default QoS, `tests/ros2/ros2_side.py`) beside
+//! `rollo up --ros2`, both in a network namespace of their own with only
+//! loopback (no DDS packet leaves the machine). The run is recorded, and
+//! what the ROS 2 side received is compared with the recording.
+
+mod common;
+
+use std::path::Path;
+use std::process::Stdio;
+
+use nalgebra::{UnitQuaternion, Vector3};
+use rollo_interfaces::schema::from_cdr;
+use rollo_interfaces::{ImuSample, RotorCommand, StateEstimate, topics};
+use rollo_runtime::results::ServiceResult;
+use serde_json::Value;
+
+const ROS2_EXE: &str = env!("CARGO_BIN_EXE_ros2-under-test");
+
+fn v3(v: &Value) -> [f64; 3] {
+    let a = v.as_array().unwrap();
+    [0, 1, 2].map(|i| a[i].as_f64().unwrap())
+}
+
+fn v4(v: &Value) -> [f64; 4] {
+    let a = v.as_array().unwrap();
+    [0, 1, 2, 3].map(|i| a[i].as_f64().unwrap())
+}
+
+fn recorded<T: rollo_interfaces::schema::Message>(
+    rec: &rollo::recording::Recording,
+    topic: &str,
+) -> Vec<T> {
+    rec.messages
+        .iter()
+        .filter(|m| m.topic == topic)
+        .map(|m| from_cdr::<T>(&m.data).unwrap())
+        .collect()
+}
+
+#[test]
+fn a_ros_2_side_sees_odometry_tf_imu_contact_rotors_and_diagnostics_and_its_fixes_are_checked() {
+    if !common::netns::possible() {
+        return;
+    }
+    let Some(py) = common::python::with_packages(&[("cyclonedds==11.0.1", "cyclonedds")]) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let prefix = format!("ros2t{}", std::process::id());
+    let up = d.join("up");
+    let rec = d.join("run.mcap");
+    let script = format!(
+        "{env}{py} {side} --domain 0 --out {d}/seen.json --duration 120 > {d}/side.log 2>&1 & S=$!; \
+         while ! grep -q READY {d}/side.log; do sleep 0.05; done; \
+         {rollo} up --ros2 --duration 4 --prefix {prefix} --record {rec} --out {up} > {d}/up.log 2>&1; \
+         echo up=$?; kill -TERM $S; wait $S; echo side=$?",
+        env = py.shell_env(),
+        py = py.exe.display(),
+        side = root.join("tests/ros2/ros2_side.py").display(),
+        d = d.display(),
+        rollo = common::ROLLO,
+        rec = rec.display(),
+        up = up.display(),
+    );
+    let o = common::netns::command(&script)
+        .env("ROLLO_ROS2", ROS2_EXE)
+        .stdout(Stdio::piped())
+        .output()
+        .unwrap();
+    let shell = String::from_utf8_lossy(&o.stdout);
+    let log = |f: &str| std::fs::read_to_string(d.join(f)).unwrap_or_default();
+    assert!(
+        shell.contains("up=0") && shell.contains("side=0"),
+        "{shell}\n--- up.log\n{}\n--- side.log\n{}",
+        log("up.log"),
+        log("side.log")
+    );
+    let seen: Value = serde_json::from_str(&log("seen.json")).unwrap();
+    let rec = rollo::recording::Recording::read(&rec).unwrap();
+    let estimates: Vec<StateEstimate> = recorded(&rec, topics::ESTIMATE);
+    let imus: Vec<ImuSample> = recorded(&rec, topics::IMU);
+    let commands: Vec<RotorCommand> = recorded(&rec, topics::ROTORS);
+
+    // Odometry: each message is the recorded estimate of its stamp (the
+    // sample's own time, as ROS time by the bridge's one offset), field for
+    // field with the frame conversion.
+    let bridge = ServiceResult::read(&up, "ros2").unwrap();
+    let offset = bridge.counters["ros_time_offset_ns"] as i128;
+    let real_now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as i128;
+    let since_boot = rollo_runtime::clock::now_ns() as i128;
+    assert!(
+        (real_now - since_boot - offset).abs() < 1_000_000_000,
+        "ROS time is the system clock"
+    );
+    let at = |m: &Value| (m["stamp_ns"].as_i64().unwrap() as i128 - offset) as u64;
+    let odom = seen["odom"].as_array().unwrap();
+    assert!(
+        odom.len() >= 100,
+        "{} odometry messages in 4 s at 50 Hz",
+        odom.len()
+    );
+    for m in odom {
+        assert_eq!(
+            (m["frame"].as_str(), m["child"].as_str()),
+            (Some("odom"), Some("base_link"))
+        );
+        let e = estimates
+            .iter()
+            .find(|e| e.header.origin_ns == at(m))
+            .unwrap_or_else(|| panic!("odometry {m} is no recorded estimate"));
+        assert_eq!(v3(&m["p"]), e.centre);
+        let q = v4(&m["q"]);
+        assert_eq!([q[3], q[0], q[1], q[2]], e.orientation);
+        let r = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            e.orientation[0],
+            e.orientation[1],
+            e.orientation[2],
+            e.orientation[3],
+        ));
+        let w = Vector3::from(e.omega);
+        let v = w.cross(&(Vector3::from(e.centre) - Vector3::from(e.contact)));
+        let (wb, vb) = (r.inverse() * w, r.inverse() * v);
+        let close = |a: [f64; 3], b: Vector3<f64>| (Vector3::from(a) - b).norm() < 1e-12;
+        assert!(close(v3(&m["angular"]), wb), "{m} against ω {w:?}");
+        assert!(close(v3(&m["linear"]), vb), "{m} against v {v:?}");
+        let pc = m["pose_covariance"].as_array().unwrap();
+        assert_eq!(pc[0].as_f64().unwrap(), e.covariance[0]);
+        assert_eq!(pc[14].as_f64().unwrap(), 0.0, "z is no state of its own");
+    }
+
+    // TF: odom → base_link at each odometry's stamp and pose, and the
+    // rotors' static frames under base_link for a listener that joined late.
+    let tf = seen["tf"].as_array().unwrap();
+    assert_eq!(tf.len(), odom.len(), "one transform per odometry message");
+    for (t, m) in tf.iter().zip(odom) {
+        assert_eq!(
+            (t["parent"].as_str(), t["child"].as_str()),
+            (Some("odom"), Some("base_link"))
+        );
+        assert_eq!(t["stamp_ns"], m["stamp_ns"]);
+        assert_eq!(t["t"], m["p"]);
+    }
+    let statics = seen["tf_static"].as_array().unwrap();
+    let mut children: Vec<&str> = statics
+        .iter()
+        .map(|t| t["child"].as_str().unwrap())
+        .collect();
+    children.sort_unstable();
+    assert_eq!(
+        children,
+        [
+            "rotor_0", "rotor_1", "rotor_2", "rotor_3", "rotor_4", "rotor_5"
+        ],
+        "{statics:?}"
+    );
+    for t in statics {
+        assert_eq!(t["parent"], "base_link");
+        let arm = Vector3::from(v3(&t["t"])).norm();
+        assert!(
+            arm > 0.05 && arm < 1.0,
+            "rotor hub at {arm} m from the centre"
+        );
+    }
+
+    // The contact point, the IMU samples and the rotor commands: each a
+    // recorded one, at its stamp.
+    for c in seen["contact"].as_array().unwrap() {
+        assert_eq!(c["frame"], "odom");
+        let e = estimates
+            .iter()
+            .find(|e| e.header.origin_ns == at(c))
+            .unwrap();
+        assert_eq!(v3(&c["p"]), e.contact);
+    }
+    let imu = seen["imu"].as_array().unwrap();
+    assert!(
+        imu.len() >= 200,
+        "{} IMU samples in 4 s at 100 Hz",
+        imu.len()
+    );
+    for s in imu {
+        assert_eq!(s["frame"], "base_link");
+        assert_eq!(
+            s["orientation_covariance0"], -1.0,
+            "no orientation (REP 145)"
+        );
+        let m = imus.iter().find(|m| m.header.origin_ns == at(s)).unwrap();
+        assert_eq!((v3(&s["gyro"]), v3(&s["accel"])), (m.gyro, m.accel));
+    }
+    let rotors = seen["rotors"].as_array().unwrap();
+    assert!(rotors.len() >= 100, "{} rotor commands", rotors.len());
+    for r in rotors {
+        assert!(r["labels"][0].as_str().unwrap().starts_with("thrust_0_N,"));
+        let data: Vec<f64> = r["data"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert_eq!(data.len(), 9);
+        assert!(
+            commands.iter().any(|c| c.thrust[..] == data[..6]),
+            "{data:?}"
+        );
+    }
+
+    // Diagnostics: every process of the set that reports them (the
+    // terrain-map server publishes none), with its latency percentiles.
+    let diagnostics = seen["diagnostics"].as_array().unwrap();
+    for p in ["plant", "estimator", "controller", "allocator"] {
+        let s = diagnostics
+            .iter()
+            .find(|s| s["name"] == format!("rollo/{p}"))
+            .unwrap_or_else(|| panic!("no diagnostics of {p}"));
+        assert_eq!(s["hardware_id"], prefix.as_str());
+        assert!(s["keys"].as_array().unwrap().iter().any(|k| k == "p99_us"));
+    }
+
+    // Fixes: the good ones let in, the NaN and other-frame ones refused
+    // and counted by reason, the thousand malformed ones counted as
+    // undecodable; none of the refused reached the set. Best effort may
+    // drop some on the way (the reader's QoS matches publishers of either
+    // reliability), never more than it received.
+    let sent = &seen["sent"];
+    let r = bridge;
+    let n = |k: &str| r.counters[k];
+    let good = sent["good"].as_u64().unwrap();
+    assert!(good >= 10, "{sent}");
+    eprintln!(
+        "ROS 2 side: {} odometry, {} IMU, {} rotors; fixes sent {sent}; bridge {:?}",
+        odom.len(),
+        imu.len(),
+        rotors.len(),
+        r.counters
+    );
+    assert!(
+        n("in.fix.admitted") <= good && n("in.fix.admitted") * 10 >= good * 9,
+        "{:?}",
+        r.counters
+    );
+    assert!(n("in.fix.refused_non_finite") * 10 >= sent["nan"].as_u64().unwrap() * 9);
+    assert!(n("in.fix.refused_frame") * 10 >= sent["frame"].as_u64().unwrap() * 9);
+    assert!(
+        n("in.fix.undecodable") >= 900 && n("in.fix.undecodable") <= 1000,
+        "{:?}",
+        r.counters
+    );
+    // What the bridge let in reached the estimator's delayed-fix path (ROS
+    // stamps are the poses' own times, behind the IMU); nothing it refused
+    // reached the estimator's input checks.
+    let est = ServiceResult::read(&up, "estimator").unwrap();
+    assert!(
+        est.counters["async_fixes_fused"] * 10 >= n("in.fix.admitted") * 9,
+        "{:?}",
+        est.counters
+    );
+    for (k, v) in &est.counters {
+        if k.starts_with("input.position.") && k != "input.position.sequence_gaps" {
+            assert_eq!(*v, 0, "{k}");
+        }
+    }
+    assert_eq!(
+        rollo_runtime::ipc::leftover_files(&prefix),
+        Vec::<std::path::PathBuf>::new()
+    );
+}
