@@ -98,6 +98,15 @@ fn out_of_range_and_mistyped_values_are_refused_with_the_key() {
         "[[faults]]\ntopic = \"diagnostics\"\nkind = \"nan\"\nat_s = 1.0\ncount = 2\n",
         &["faults[0].topic", "no fault injection"],
     );
+    deployment_refused(
+        "[ros2.topics]\nimu = \"rollo/imu\"\n",
+        &["ros2.topics.imu", "absolute ROS 2 topic name"],
+    );
+    deployment_refused(
+        "[ros2]\nimu_rate_hz = 1000\n",
+        &["ros2.imu_rate_hz", "(0, 100]"],
+    );
+    deployment_refused("[ros2]\ndomian_id = 3\n", &["line 2", "domian_id"]);
 }
 
 #[test]
