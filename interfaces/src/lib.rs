@@ -24,8 +24,10 @@ pub mod px4;
 pub mod schema;
 pub mod topic_types;
 pub mod validate;
+pub mod waypoints;
 
 pub use px4::{Px4Request, Px4Status};
+pub use waypoints::WaypointCommand;
 
 message! {
     /// The header every message starts with.

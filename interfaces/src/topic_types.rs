@@ -36,6 +36,7 @@ macro_rules! with_topic_type {
             x if x == t::TERRAIN_ANSWERS => $m!($crate::TerrainAnswer),
             x if x == t::PATH_COMMAND => $m!($crate::PathCommand),
             x if x == t::MAP_UPDATE => $m!($crate::MapUpdate),
+            x if x == $crate::waypoints::TOPIC => $m!($crate::WaypointCommand),
             x if x == $crate::px4::topics::REQUEST => $m!($crate::Px4Request),
             x if x == $crate::px4::topics::STATUS => $m!($crate::Px4Status),
             _ => $otherwise,
@@ -44,7 +45,7 @@ macro_rules! with_topic_type {
 }
 
 /// Every pub-sub topic of the table, in its order.
-pub const PUBSUB: [&str; 13] = [
+pub const PUBSUB: [&str; 14] = [
     topics::IMU,
     topics::POSITION,
     topics::TRUTH,
@@ -56,6 +57,7 @@ pub const PUBSUB: [&str; 13] = [
     topics::TERRAIN_ANSWERS,
     topics::PATH_COMMAND,
     topics::MAP_UPDATE,
+    crate::waypoints::TOPIC,
     crate::px4::topics::REQUEST,
     crate::px4::topics::STATUS,
 ];

@@ -238,7 +238,7 @@ pub fn all_finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
-fn finite(v: &[f64]) -> Result<(), Reject> {
+pub(crate) fn finite(v: &[f64]) -> Result<(), Reject> {
     if all_finite(v) {
         Ok(())
     } else {
@@ -246,7 +246,7 @@ fn finite(v: &[f64]) -> Result<(), Reject> {
     }
 }
 
-fn within(v: &[f64], bound: f64) -> Result<(), Reject> {
+pub(crate) fn within(v: &[f64], bound: f64) -> Result<(), Reject> {
     finite(v)?;
     if v.iter().all(|x| x.abs() <= bound) {
         Ok(())
@@ -292,7 +292,7 @@ pub fn header(h: &Header, now_ns: u64) -> Result<(), Reject> {
     Ok(())
 }
 
-fn sample_time(t: f64) -> Result<(), Reject> {
+pub(crate) fn sample_time(t: f64) -> Result<(), Reject> {
     finite(&[t])?;
     if (0.0..=limits::SAMPLE_TIME_S).contains(&t) {
         Ok(())

@@ -45,7 +45,7 @@ args = ap.parse_args()
 dp = DomainParticipant(args.domain)
 lock = threading.Lock()
 seen = {"odom": [], "tf": [], "tf_static": [], "imu": [], "contact": [], "rotors": [], "diagnostics": [],
-        "sent": {"good": 0, "nan": 0, "frame": 0, "junk": 0}}
+        "sent": {"good": 0, "nan": 0, "frame": 0, "junk": 0}, "path": None, "bad_paths": 0}
 
 
 def ns(stamp):
@@ -60,6 +60,7 @@ def quat(q):
     return [q.x, q.y, q.z, q.w]
 
 
+path_w = DataWriter(dp, Topic(dp, "rt/rollo/path", t.Path), qos=WRITER)
 fix_topic = Topic(dp, "rt/rollo/fix", t.PoseWithCovarianceStamped)
 fix_w = DataWriter(dp, fix_topic, qos=WRITER)
 odoms = 0
@@ -165,6 +166,35 @@ while not done.is_set() and odoms < 25:
     done.wait(0.01)
 if not done.is_set():
     read("rt/tf_static", t.TFMessage, TF_STATIC, transforms("tf_static"))
+    # A path from where the robot is: 0.3 m along x in 1 s, then 0.3 m
+    # along y, starting 0.3 s after the newest contact point's stamp.
+    with lock:
+        c = seen["contact"][-1]
+    t0 = c["stamp_ns"] + 300_000_000
+    x0, y0 = c["p"][0], c["p"][1]
+    points = [(0.0, x0, y0), (1.0, x0 + 0.3, y0), (2.0, x0 + 0.3, y0 + 0.3)]
+
+    def stamped(dt, x, y, frame=""):
+        ns_ = t0 + int(dt * 1e9)
+        return t.PoseStamped(header=t.Header(stamp=t.Time(sec=ns_ // 1_000_000_000, nanosec=ns_ % 1_000_000_000),
+                                             frame_id=frame),
+                             pose=t.Pose(position=t.Point(x=x, y=y, z=0.5)))
+
+    def path(poses):
+        return t.Path(header=t.Header(stamp=poses[0].header.stamp, frame_id="odom"), poses=poses)
+
+    good = [stamped(*p) for p in points]
+    path_w.write(path(good))
+    with lock:
+        seen["path"] = {"start_ns": t0, "points": points}
+    nan = [stamped(*p) for p in points]
+    nan[1].pose.position.y = math.nan
+    unordered = [good[0], good[2], good[1]]
+    too_many = [stamped(0.1 * i, x0, y0) for i in range(33)]
+    for bad in (nan, unordered, too_many):
+        path_w.write(path(bad))
+    with lock:
+        seen["bad_paths"] = 3
     # A thousand malformed samples under the fix's type name, from another
     # participant (one participant cannot hold two types of one topic).
     junk_dp = DomainParticipant(args.domain)

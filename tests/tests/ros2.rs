@@ -266,6 +266,67 @@ fn a_ros_2_side_sees_odometry_tf_imu_contact_rotors_and_diagnostics_and_its_fixe
             assert_eq!(*v, 0, "{k}");
         }
     }
+    // Paths: the good one passed on and taken by the controller as its
+    // trajectory; the NaN, unordered and 33-pose ones refused by reason.
+    let get = |k: &str| r.counters.get(k).copied().unwrap_or(0);
+    assert_eq!(get("in.path.admitted"), 1, "{:?}", r.counters);
+    assert_eq!(
+        [
+            get("in.path.refused_non_finite"),
+            get("in.path.refused_malformed"),
+            get("in.path.refused_too_many_poses")
+        ],
+        [1, 1, 1],
+        "{:?}",
+        r.counters
+    );
+    let ctl = ServiceResult::read(&up, "controller").unwrap();
+    assert_eq!(
+        (ctl.counters["paths_taken"], ctl.counters["active_path_id"]),
+        (1, 1),
+        "{:?}",
+        ctl.counters
+    );
+    // From the path's end on, the reference the controller follows is its
+    // last waypoint, exactly (the spline holds its end point).
+    let path = &seen["path"];
+    let epoch: i128 = std::fs::read_to_string(up.join("started"))
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let start_s = (path["start_ns"].as_i64().unwrap() as i128 - offset - epoch) as f64 * 1e-9;
+    let last = path["points"].as_array().unwrap().last().unwrap();
+    let end = [last[1].as_f64().unwrap(), last[2].as_f64().unwrap()];
+    let references: Vec<rollo_interfaces::ControlReference> = recorded(&rec, topics::REFERENCE);
+    let held: Vec<_> = references
+        .iter()
+        .filter(|c| c.sample_time_s > start_s + 2.0 + 0.002)
+        .collect();
+    assert!(
+        held.len() > 100,
+        "{} references after the path's end",
+        held.len()
+    );
+    for c in &held {
+        assert_eq!(
+            [c.value[0], c.value[1]],
+            end,
+            "at t = {} s",
+            c.sample_time_s
+        );
+    }
+    // And the robot follows it: 1.2 s after the path's end the contact
+    // point is at its last waypoint (measured 0.015 m).
+    let final_contact = estimates.last().unwrap().contact;
+    let off = ((final_contact[0] - end[0]).powi(2) + (final_contact[1] - end[1]).powi(2)).sqrt();
+    eprintln!(
+        "path from t = {start_s:.3} s: the contact point ends {off:.3} m from its last waypoint"
+    );
+    assert!(
+        off < 0.05,
+        "the contact point ends {off} m from the path's end"
+    );
     assert_eq!(
         rollo_runtime::ipc::leftover_files(&prefix),
         Vec::<std::path::PathBuf>::new()

@@ -31,11 +31,13 @@ use rollo_control::{
 };
 use rollo_interfaces::validate::{self as contract, Inbox, limits};
 use rollo_interfaces::{
-    ControlReference, Diagnostics, Header, PathCommand, RotorCommand, StateEstimate, WrenchRequest,
-    coordinates, estimate_flags, path_kind, process_name, rotor_flags, topics, wrench_flags,
+    ControlReference, Diagnostics, Header, PathCommand, RotorCommand, StateEstimate,
+    WaypointCommand, WrenchRequest, coordinates, estimate_flags, path_kind, process_name,
+    rotor_flags, topics, wrench_flags,
 };
 use rollo_model::control::{
     AngularVelocityReference, ControlOutput, Law, LawInput, Target, TrajectoryReference,
+    WaypointPath,
 };
 use rollo_model::dynamics::{Body, ContactForce, Coordinates};
 use rollo_model::geometry::ContactGeometry;
@@ -72,6 +74,7 @@ struct Ports {
     diagnostics: Pub<Diagnostics>,
     rotors: rollo_runtime::ipc::Sub<RotorCommand>,
     paths: rollo_runtime::ipc::Sub<PathCommand>,
+    waypoints: rollo_runtime::ipc::Sub<WaypointCommand>,
 }
 
 struct Controller<'a> {
@@ -109,6 +112,7 @@ struct Controller<'a> {
     rotor_inbox: Inbox,
     /// Path commands admitted by the contract's checks.
     path_inbox: Inbox,
+    waypoint_inbox: Inbox,
     /// Commanded paths, taken at cycle boundaries.
     paths: PathSwitch,
     /// Path commands refused because a governor sets the target.
@@ -177,6 +181,32 @@ impl Controller<'_> {
                 continue;
             }
             let _ = self.paths.offer(new_path(&m), &self.law);
+        }
+        while let Some(s) = ports
+            .waypoints
+            .receive()
+            .context("receiving waypoint command")?
+        {
+            let m = *s;
+            let check = rollo_interfaces::waypoints::check(&m, now_ns());
+            if !self.waypoint_inbox.admit(origin(&s), m.header.seq, check) {
+                continue;
+            }
+            if self.governor.is_some() {
+                self.paths_governed += 1;
+                continue;
+            }
+            // Checked: 2 or more waypoints, times strictly increasing.
+            if let Ok(path) = WaypointPath::new(&m.waypoints()) {
+                let _ = self.paths.offer(
+                    NewPath {
+                        start_time_s: m.start_time_s,
+                        id: m.command_id,
+                        reference: NewReference::Trajectory(TrajectoryReference::Waypoints(path)),
+                    },
+                    &self.law,
+                );
+            }
         }
         if let Some(t) = t
             && self.paths.at_cycle(t, &mut self.law)
@@ -471,6 +501,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         diagnostics: node.publisher::<Diagnostics>(topics::DIAGNOSTICS)?,
         rotors: node.subscriber::<RotorCommand>(topics::ROTORS)?,
         paths: node.subscriber::<PathCommand>(topics::PATH_COMMAND)?,
+        waypoints: node.subscriber::<WaypointCommand>(rollo_interfaces::waypoints::TOPIC)?,
     };
     let cc = &cfg.deployment.controller;
     let terrain = TerrainClient::open(
@@ -518,6 +549,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         est_inbox: Inbox::default(),
         rotor_inbox: Inbox::default(),
         path_inbox: Inbox::default(),
+        waypoint_inbox: Inbox::default(),
         paths: PathSwitch::default(),
         paths_governed: 0,
         inject: Injector::default(),
@@ -704,6 +736,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         .counters("estimate")
         .chain(ctl.rotor_inbox.counters("rotors"))
         .chain(ctl.path_inbox.counters("path_command"))
+        .chain(ctl.waypoint_inbox.counters("waypoint_command"))
     {
         r.count(&k, v);
     }

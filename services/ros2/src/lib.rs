@@ -12,8 +12,11 @@
 //!   times as ROS time ([`RosClock`]).
 //! - **In**: `geometry_msgs/PoseWithCovarianceStamped` pose fixes, checked
 //!   as every fix ([`convert::fix`]) and published on the set's fix topic
-//!   (the estimator fuses them through its delayed-fix path); everything
-//!   else is counted and dropped. Nothing reaches the chain's IMU, wrench
+//!   (the estimator fuses them through its delayed-fix path); `nav_msgs/Path`
+//!   of timed poses, checked as every waypoint command
+//!   ([`convert::waypoints`]) and published for the controller, which
+//!   takes it as its next trajectory; everything else is counted and
+//!   dropped. Nothing reaches the chain's IMU, wrench
 //!   or rotor topics.
 //!
 //! It runs under the normal scheduler at nice 10 off the chain's core, like
@@ -23,11 +26,12 @@ use anyhow::{Context, Result, anyhow};
 use rollo_dds::{Participant, Qos, Writer};
 use rollo_interfaces::schema::from_cdr;
 use rollo_interfaces::{
-    Diagnostics, Header as SetHeader, ImuSample, PositionFix, RotorCommand, StateEstimate, topics,
+    Diagnostics, Header as SetHeader, ImuSample, PositionFix, RotorCommand, StateEstimate,
+    WaypointCommand, topics,
 };
-use rollo_ros2_msgs::convert::{self, DiagnosticLevels, FixRefusal, Frames};
+use rollo_ros2_msgs::convert::{self, DiagnosticLevels, FixRefusal, Frames, PathRefusal};
 use rollo_ros2_msgs::msgs::{
-    DiagnosticArray, Float64MultiArray, Header, Imu, Odometry, PointStamped,
+    DiagnosticArray, Float64MultiArray, Header, Imu, Odometry, Path, PointStamped,
     PoseWithCovarianceStamped, RosMessage, TFMessage, TransformStamped,
 };
 use rollo_ros2_msgs::names::{self, Profile, dds_topic};
@@ -72,24 +76,58 @@ impl Out {
     }
 }
 
-/// What the inbound side counted.
+/// What an inbound topic counted: let in, not the type, and refused by
+/// reason (the names of `ros2.json`'s `in.{fix,path}.*` counters).
 #[derive(Debug, Default)]
-struct FixCounts {
+struct InCounts {
     admitted: u64,
     undecodable: u64,
     big_endian: u64,
-    frame: u64,
-    stamp: u64,
-    contract: rollo_interfaces::validate::Rejections,
+    refused: std::collections::BTreeMap<String, u64>,
 }
 
-impl FixCounts {
-    fn refuse(&mut self, r: FixRefusal) {
-        match r {
-            FixRefusal::Frame => self.frame += 1,
-            FixRefusal::Stamp => self.stamp += 1,
-            FixRefusal::Contract(why) => self.contract.record(why),
+impl InCounts {
+    fn refuse(&mut self, reason: &str) {
+        *self.refused.entry(format!("refused_{reason}")).or_default() += 1;
+    }
+
+    /// The body of a sample as `M`, or `None` (counted).
+    fn decode<M: RosMessage>(&mut self, b: &rollo_dds::Body) -> Option<M> {
+        if !b.little_endian {
+            self.big_endian += 1;
+            return None;
         }
+        let m = M::decode(&b.bytes).ok();
+        if m.is_none() {
+            self.undecodable += 1;
+        }
+        m
+    }
+
+    fn report(&self, r: &mut ServiceResult, topic: &str) {
+        r.count(&format!("in.{topic}.admitted"), self.admitted);
+        r.count(&format!("in.{topic}.undecodable"), self.undecodable);
+        r.count(&format!("in.{topic}.big_endian"), self.big_endian);
+        for (k, v) in &self.refused {
+            r.count(&format!("in.{topic}.{k}"), *v);
+        }
+    }
+}
+
+fn fix_reason(r: FixRefusal) -> &'static str {
+    match r {
+        FixRefusal::Frame => "frame",
+        FixRefusal::Stamp => "stamp",
+        FixRefusal::Contract(why) => why.name(),
+    }
+}
+
+fn path_reason(r: PathRefusal) -> &'static str {
+    match r {
+        PathRefusal::Frame => "frame",
+        PathRefusal::Stamp => "stamp",
+        PathRefusal::TooMany => "too_many_poses",
+        PathRefusal::Contract(why) => why.name(),
     }
 }
 
@@ -158,6 +196,15 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     } else {
         None
     };
+    let mut paths_in = if c.paths_in {
+        Some(dds.reader(
+            &dds_topic(&t.path)?,
+            Path::DDS_TYPE,
+            qos(names::SENSOR_DATA),
+        )?)
+    } else {
+        None
+    };
 
     let node = SetNode::new(&cfg.prefix, "ros2")?;
     let mut tap = Tap::new();
@@ -166,6 +213,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     tap.subscribe(&node, topics::ROTORS, Rate::AtMost(c.rotors_rate_hz))?;
     tap.subscribe(&node, topics::DIAGNOSTICS, Rate::Every)?;
     let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
+    let path_pub = node.publisher::<WaypointCommand>(rollo_interfaces::waypoints::TOPIC)?;
     let static_frames = rotor_frames(cfg, Default::default(), &frames)?;
     eprintln!(
         "rollo-ros2: ROS 2 domain {}, {} → {}, out {} {} {} {} {} /tf /tf_static{}",
@@ -200,7 +248,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     tf_static.write(&stamped)?;
 
     let mut levels = DiagnosticLevels::default();
-    let mut counts = FixCounts::default();
+    let (mut fixes, mut paths) = (InCounts::default(), InCounts::default());
     let mut fix_seq = 0u64;
     let mut looks = 0u64;
     let mut next_look = epoch.max(now_ns());
@@ -209,12 +257,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         dds.clear()?;
         if let Some(r) = fixes_in.as_mut() {
             while let Some(b) = r.take() {
-                if !b.little_endian {
-                    counts.big_endian += 1;
-                    continue;
-                }
-                let Ok(p) = PoseWithCovarianceStamped::decode(&b.bytes) else {
-                    counts.undecodable += 1;
+                let Some(p) = fixes.decode::<PoseWithCovarianceStamped>(&b) else {
                     continue;
                 };
                 let now = now_ns();
@@ -227,9 +270,39 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                         fix_pub
                             .send_copy(m)
                             .map_err(|e| anyhow!("publishing a fix: {e:?}"))?;
-                        counts.admitted += 1;
+                        fixes.admitted += 1;
                     }
-                    Err(why) => counts.refuse(why),
+                    Err(why) => fixes.refuse(fix_reason(why)),
+                }
+            }
+        }
+        if let Some(r) = paths_in.as_mut() {
+            while let Some(b) = r.take() {
+                let Some(p) = paths.decode::<Path>(&b) else {
+                    continue;
+                };
+                let now = now_ns();
+                // The path starts at its first pose's stamp, a time of this set.
+                let start = p
+                    .poses
+                    .first()
+                    .and_then(|q| clock.monotonic(&q.header.stamp))
+                    .filter(|s| *s >= epoch);
+                let start_time_s = start.map_or(0.0, |s| (s - epoch) as f64 * 1e-9);
+                let id = u32::try_from(paths.admitted + 1).unwrap_or(u32::MAX);
+                match convert::waypoints(&p, &frames, start, start_time_s, id, now) {
+                    Ok(mut m) => {
+                        m.header = SetHeader::new(u64::from(id), now, now);
+                        path_pub
+                            .send_copy(m)
+                            .map_err(|e| anyhow!("publishing a path: {e:?}"))?;
+                        paths.admitted += 1;
+                        eprintln!(
+                            "rollo-ros2: path {id} of {} poses from t = {start_time_s:.3} s passed on",
+                            p.poses.len()
+                        );
+                    }
+                    Err(why) => paths.refuse(path_reason(why)),
                 }
             }
         }
@@ -302,16 +375,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         r.count(&format!("tap.{topic}.received"), tc.received);
         r.count(&format!("tap.{topic}.missed"), tc.missed);
     }
-    r.count("in.fix.admitted", counts.admitted);
-    r.count("in.fix.undecodable", counts.undecodable);
-    r.count("in.fix.big_endian", counts.big_endian);
-    r.count("in.fix.refused_frame", counts.frame);
-    r.count("in.fix.refused_stamp", counts.stamp);
-    for (reason, v) in counts.contract.named() {
-        r.count(&format!("in.fix.refused_{reason}"), v);
-    }
+    fixes.report(&mut r, "fix");
+    paths.report(&mut r, "path");
     if let Some(rd) = fixes_in.as_mut() {
         r.count("in.fix.matched", rd.matched() as u64);
+    }
+    if let Some(rd) = paths_in.as_mut() {
+        r.count("in.path.matched", rd.matched() as u64);
     }
     r.write(&cfg.out_dir, started)
 }

@@ -35,6 +35,8 @@ pub struct Ros2Topics {
     pub diagnostics: String,
     /// In: `geometry_msgs/PoseWithCovarianceStamped` pose fixes.
     pub fix: String,
+    /// In: `nav_msgs/Path` of timed poses, the controller's next trajectory.
+    pub path: String,
 }
 
 impl Default for Ros2Topics {
@@ -46,6 +48,7 @@ impl Default for Ros2Topics {
             rotors: "/rollo/rotors".into(),
             diagnostics: "/rollo/diagnostics".into(),
             fix: "/rollo/fix".into(),
+            path: "/rollo/path".into(),
         }
     }
 }
@@ -74,6 +77,8 @@ pub struct Ros2Config {
     /// Publish the fixes of `topics.fix` into the set (off: the bridge only
     /// observes).
     pub fixes_in: bool,
+    /// Take the paths of `topics.path` as the controller's next trajectory.
+    pub paths_in: bool,
 }
 
 impl Default for Ros2Config {
@@ -88,6 +93,7 @@ impl Default for Ros2Config {
             imu_rate_hz: 100.0,
             rotors_rate_hz: 50.0,
             fixes_in: true,
+            paths_in: true,
         }
     }
 }
@@ -143,6 +149,7 @@ impl Ros2Config {
             ("topics.rotors", &t.rotors),
             ("topics.diagnostics", &t.diagnostics),
             ("topics.fix", &t.fix),
+            ("topics.path", &t.path),
         ];
         for (i, (key, name)) in names.iter().enumerate() {
             dds_topic(name).map_err(|e| bad(key, e.to_string()))?;
