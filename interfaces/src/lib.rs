@@ -21,6 +21,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 pub mod px4;
+pub mod ros_msgs;
 pub mod schema;
 pub mod topic_types;
 pub mod validate;

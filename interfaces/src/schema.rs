@@ -23,6 +23,8 @@ pub struct Field {
     pub size: usize,
     /// Alignment of the element (bytes).
     pub align: usize,
+    /// Its doc comment (unit and frame), lines joined by `\n`.
+    pub doc: &'static str,
 }
 
 /// A message with a generated schema.
@@ -40,6 +42,8 @@ pub unsafe trait Message: Copy + Default + 'static {
     const TYPE_NAME: &'static str;
     /// The struct's name, e.g. `ImuSample`.
     const NAME: &'static str;
+    /// Its doc comment, lines joined by `\n`.
+    const DOC: &'static str;
     /// Whether the struct's bytes are its CDR encoding (see
     /// [`cdr_layout`]); `message!` refuses to compile a message where not.
     const CDR_LAYOUT: bool;
@@ -211,6 +215,7 @@ macro_rules! message {
         unsafe impl $crate::schema::Message for $name {
             const TYPE_NAME: &'static str = $tn;
             const NAME: &'static str = stringify!($name);
+            const DOC: &'static str = concat!($($doc, "\n"),*);
             const CDR_LAYOUT: bool = $crate::schema::cdr_layout(
                 &[$((
                     ::std::mem::offset_of!($name, $f),
@@ -227,6 +232,7 @@ macro_rules! message {
                     offset: ::std::mem::offset_of!($name, $f),
                     size: ::std::mem::size_of::<$t>(),
                     align: <$t as $crate::schema::IdlType>::ALIGN,
+                    doc: concat!($($fdoc, "\n"),*),
                 }),*]
             }
         }

@@ -86,6 +86,17 @@ pub fn type_name(topic: &str) -> Option<&'static str> {
     with_topic_type!(topic, name, None)
 }
 
+/// The struct name of topic `topic`'s type, e.g. `StateEstimate` (`None`:
+/// not a pub-sub topic).
+pub fn struct_name(topic: &str) -> Option<&'static str> {
+    macro_rules! name {
+        ($t:ty) => {
+            Some(<$t as Message>::NAME)
+        };
+    }
+    with_topic_type!(topic, name, None)
+}
+
 /// The schema of topic `topic`'s type: its name (`rollo::Type`) and its OMG
 /// IDL (`None`: not a pub-sub topic).
 pub fn schema(topic: &str) -> Option<(String, String)> {
