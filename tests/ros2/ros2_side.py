@@ -13,6 +13,7 @@ import json
 import math
 import signal
 import sys
+import types
 import threading
 import time
 import pathlib
@@ -40,12 +41,19 @@ ap = argparse.ArgumentParser()
 ap.add_argument("--domain", type=int, default=0)
 ap.add_argument("--out", required=True)
 ap.add_argument("--duration", type=float, default=60.0)
+ap.add_argument("--rollo-msgs", help="interfaces/ros2/rollo_msgs: read /rollo/raw/state/estimate "
+                "with the StateEstimate type its .msg files declare")
 args = ap.parse_args()
 
 dp = DomainParticipant(args.domain)
 lock = threading.Lock()
 seen = {"odom": [], "tf": [], "tf_static": [], "imu": [], "contact": [], "rotors": [], "diagnostics": [],
         "sent": {"good": 0, "nan": 0, "frame": 0, "junk": 0}, "path": None, "bad_paths": 0}
+
+
+def valid(r):
+    """The samples `r` holds; not the notices of a writer gone at the end."""
+    return [m for m in r.take(N=100) if type(m).__name__ != "InvalidSample"]
 
 
 def ns(stamp):
@@ -68,7 +76,7 @@ odoms = 0
 
 def on_odom(r):
     global odoms
-    for m in r.take(N=100):
+    for m in valid(r):
         with lock:
             seen["odom"].append({
                 "stamp_ns": ns(m.header.stamp), "frame": m.header.frame_id, "child": m.child_frame_id,
@@ -105,7 +113,7 @@ def on_odom(r):
 
 def transforms(key):
     def on(r):
-        for m in r.take(N=100):
+        for m in valid(r):
             with lock:
                 for tr in m.transforms:
                     seen[key].append({"stamp_ns": ns(tr.header.stamp), "parent": tr.header.frame_id,
@@ -115,7 +123,7 @@ def transforms(key):
 
 
 def on_imu(r):
-    for m in r.take(N=100):
+    for m in valid(r):
         with lock:
             seen["imu"].append({"stamp_ns": ns(m.header.stamp), "frame": m.header.frame_id,
                                 "gyro": vec(m.angular_velocity), "accel": vec(m.linear_acceleration),
@@ -123,19 +131,19 @@ def on_imu(r):
 
 
 def on_contact(r):
-    for m in r.take(N=100):
+    for m in valid(r):
         with lock:
             seen["contact"].append({"stamp_ns": ns(m.header.stamp), "frame": m.header.frame_id, "p": vec(m.point)})
 
 
 def on_rotors(r):
-    for m in r.take(N=100):
+    for m in valid(r):
         with lock:
             seen["rotors"].append({"labels": [d.label for d in m.layout.dim], "data": list(m.data)})
 
 
 def on_diagnostics(r):
-    for m in r.take(N=100):
+    for m in valid(r):
         with lock:
             for s in m.status:
                 seen["diagnostics"].append({"name": s.name, "level": s.level, "hardware_id": s.hardware_id,
@@ -148,6 +156,46 @@ readers = []
 def read(name, typ, qos, on):
     readers.append(DataReader(dp, Topic(dp, name, typ), qos=qos, listener=Listener(on_data_available=on)))
 
+
+def msg_type(folder, name, known):
+    """A cyclonedds type made from rollo_msgs/msg/<name>.msg: what a ROS 2
+    user's rosidl would make of the file, field for field."""
+    from cyclonedds.idl import IdlStruct
+    from cyclonedds.idl import types as it
+    prims = {"float64": it.float64, "uint64": it.uint64, "uint32": it.uint32, "uint8": it.uint8}
+    ann = {}
+    for line in (pathlib.Path(folder) / "msg" / f"{name}.msg").read_text().splitlines():
+        line = line.split("#")[0].strip()
+        if not line:
+            continue
+        ty, field_name = line.split()
+        n = None
+        if ty.endswith("]"):
+            ty, n = ty[:-1].split("[")
+        base = known[ty.split("/")[1]] if "/" in ty else prims[ty]
+        ann[field_name] = it.array[base, int(n)] if n else base
+    from dataclasses import dataclass
+    cls = dataclass(types.new_class(name, (IdlStruct,), {"typename": f"rollo_msgs::msg::dds_::{name}_"},
+                                    lambda ns: ns.update({"__annotations__": ann})))
+    known[name] = cls
+    return cls
+
+
+if args.rollo_msgs:
+    known = {}
+    msg_type(args.rollo_msgs, "Header", known)
+    Raw = msg_type(args.rollo_msgs, "StateEstimate", known)
+    seen["raw_estimates"] = []
+
+    def on_raw(r):
+        for m in valid(r):
+            with lock:
+                seen["raw_estimates"].append({
+                    "seq": m.header.seq, "origin_ns": m.header.origin_ns, "sample_time_s": m.sample_time_s,
+                    "centre": list(m.centre), "orientation": list(m.orientation), "covariance": list(m.covariance),
+                    "flags": m.flags, "estimator_id": m.estimator_id})
+
+    read("rt/rollo/raw/state/estimate", Raw, SENSOR, on_raw)
 
 read("rt/rollo/odom", t.Odometry, DEFAULT, on_odom)
 read("rt/tf", t.TFMessage, TF, transforms("tf"))

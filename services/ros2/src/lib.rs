@@ -212,6 +212,24 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     tap.subscribe(&node, topics::IMU, Rate::AtMost(c.imu_rate_hz))?;
     tap.subscribe(&node, topics::ROTORS, Rate::AtMost(c.rotors_rate_hz))?;
     tap.subscribe(&node, topics::DIAGNOSTICS, Rate::Every)?;
+    // The raw services after the four above: as rollo_msgs types, their
+    // bytes the set's own CDR (the .msg layout is the struct's).
+    const RAW_FROM: usize = 4;
+    let mut raw = Vec::new();
+    for topic in &c.raw {
+        tap.subscribe(&node, topic, Rate::AtMost(c.raw_rate_hz))?;
+        let name = rollo_interfaces::topic_types::struct_name(topic).expect("checked by [ros2]");
+        let ty = format!(
+            "{}::msg::dds_::{name}_",
+            rollo_interfaces::ros_msgs::PACKAGE
+        );
+        let ros = rollo_ros2_msgs::Ros2Config::raw_name(topic);
+        raw.push((
+            ros.clone(),
+            dds.writer(&dds_topic(&ros)?, &ty, qos(names::SENSOR_DATA))?,
+            0u64,
+        ));
+    }
     let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
     let path_pub = node.publisher::<WaypointCommand>(rollo_interfaces::waypoints::TOPIC)?;
     let static_frames = rotor_frames(cfg, Default::default(), &frames)?;
@@ -312,6 +330,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             let mut statuses = Vec::new();
             tap.drain::<anyhow::Error>(now, |o| {
                 let stamp = clock.stamp(o.header.origin_ns);
+                if let Some((_, w, n)) = o.index.checked_sub(RAW_FROM).map(|i| &mut raw[i]) {
+                    w.write(o.cdr[4..].to_vec())?;
+                    *n += 1;
+                    return Ok(());
+                }
                 match o.topic {
                     x if x == topics::ESTIMATE => {
                         let e: StateEstimate = from_cdr(o.cdr).context("an estimate")?;
@@ -371,9 +394,18 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         r.count(&format!("out.{name}.written"), o.written);
         r.count(&format!("out.{name}.matched"), o.writer.matched() as u64);
     }
-    for (topic, tc) in tap.counts() {
-        r.count(&format!("tap.{topic}.received"), tc.received);
-        r.count(&format!("tap.{topic}.missed"), tc.missed);
+    for (name, w, n) in &mut raw {
+        r.count(&format!("out.raw.{name}.written"), *n);
+        r.count(&format!("out.raw.{name}.matched"), w.matched() as u64);
+    }
+    for (i, (topic, tc)) in tap.counts().enumerate() {
+        let k = if i < RAW_FROM {
+            format!("tap.{topic}")
+        } else {
+            format!("tap.raw.{topic}")
+        };
+        r.count(&format!("{k}.received"), tc.received);
+        r.count(&format!("{k}.missed"), tc.missed);
     }
     fixes.report(&mut r, "fix");
     paths.report(&mut r, "path");

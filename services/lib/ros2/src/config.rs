@@ -79,6 +79,12 @@ pub struct Ros2Config {
     pub fixes_in: bool,
     /// Take the paths of `topics.path` as the controller's next trajectory.
     pub paths_in: bool,
+    /// The set's services to publish as they are, as `rollo_msgs` types
+    /// (`interfaces/ros2/rollo_msgs/`), on `/rollo/raw/<topic>` (e.g.
+    /// `state/estimate` on `/rollo/raw/state/estimate`); none by default.
+    pub raw: Vec<String>,
+    /// Raw messages per second and service (Hz).
+    pub raw_rate_hz: f64,
 }
 
 impl Default for Ros2Config {
@@ -94,6 +100,8 @@ impl Default for Ros2Config {
             rotors_rate_hz: 50.0,
             fixes_in: true,
             paths_in: true,
+            raw: Vec::new(),
+            raw_rate_hz: 50.0,
         }
     }
 }
@@ -164,6 +172,7 @@ impl Ros2Config {
             ("odom_rate_hz", self.odom_rate_hz),
             ("imu_rate_hz", self.imu_rate_hz),
             ("rotors_rate_hz", self.rotors_rate_hz),
+            ("raw_rate_hz", self.raw_rate_hz),
         ] {
             if !(r.is_finite() && r > 0.0 && r <= MAX_RATE_HZ) {
                 return Err(bad(
@@ -174,7 +183,23 @@ impl Ros2Config {
                 ));
             }
         }
+        for t in &self.raw {
+            if !rollo_interfaces::topic_types::OBSERVED.contains(&t.as_str()) {
+                return Err(bad(
+                    "raw",
+                    format!(
+                        "`{t}` is not a service of the set an observer takes (known: {})",
+                        rollo_interfaces::topic_types::OBSERVED.join(", ")
+                    ),
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The ROS name of raw service `topic`: `/rollo/raw/<topic>`.
+    pub fn raw_name(topic: &str) -> String {
+        format!("/rollo/raw/{topic}")
     }
 
     /// The frame names.
@@ -209,5 +234,6 @@ mod tests {
         assert_eq!(key(|c| c.topics.odom = "/tf".into()), "topics.odom");
         assert_eq!(key(|c| c.imu_rate_hz = 1000.0), "imu_rate_hz");
         assert_eq!(key(|c| c.odom_rate_hz = f64::NAN), "odom_rate_hz");
+        assert_eq!(key(|c| c.raw = vec!["control/path".into()]), "raw");
     }
 }
