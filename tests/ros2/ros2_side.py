@@ -48,7 +48,7 @@ args = ap.parse_args()
 dp = DomainParticipant(args.domain)
 lock = threading.Lock()
 seen = {"odom": [], "tf": [], "tf_static": [], "imu": [], "contact": [], "rotors": [], "diagnostics": [],
-        "sent": {"good": 0, "nan": 0, "frame": 0, "junk": 0}, "path": None, "bad_paths": 0}
+        "sent": {"good": 0, "nan": 0, "frame": 0, "junk": 0}, "path": None, "bad_paths": 0, "reference": []}
 
 
 def valid(r):
@@ -153,6 +153,15 @@ def on_diagnostics(r):
 readers = []
 
 
+def on_reference(r):
+    for m in valid(r):
+        with lock:
+            seen["reference"].append({"frame": m.header.frame_id,
+                                      "stamps_ns": [ns(p.header.stamp) for p in m.poses],
+                                      "xy": [[p.pose.position.x, p.pose.position.y] for p in m.poses]})
+
+
+
 def read(name, typ, qos, on):
     readers.append(DataReader(dp, Topic(dp, name, typ), qos=qos, listener=Listener(on_data_available=on)))
 
@@ -198,6 +207,7 @@ if args.rollo_msgs:
     read("rt/rollo/raw/state/estimate", Raw, SENSOR, on_raw)
 
 read("rt/rollo/odom", t.Odometry, DEFAULT, on_odom)
+read("rt/rollo/reference", t.Path, TF_STATIC, on_reference)
 read("rt/tf", t.TFMessage, TF, transforms("tf"))
 read("rt/rollo/imu", t.Imu, SENSOR, on_imu)
 read("rt/rollo/contact", t.PointStamped, DEFAULT, on_contact)

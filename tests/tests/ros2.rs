@@ -347,6 +347,51 @@ fn a_ros_2_side_sees_odometry_tf_imu_contact_rotors_and_diagnostics_and_its_fixe
             c.sample_time_s
         );
     }
+    // /rollo/reference: first the scenario's reference, each pose where the
+    // controller's reference was when that pose was due; then, once the
+    // path was passed on, the path's, ending at its last waypoint.
+    let published = seen["reference"].as_array().unwrap();
+    assert_eq!(published.len(), 2, "the scenario's and the path's");
+    let scenario_ref = &published[0];
+    assert_eq!(scenario_ref["frame"], "odom");
+    let mut compared = 0;
+    for (stamp, xy) in scenario_ref["stamps_ns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(scenario_ref["xy"].as_array().unwrap())
+    {
+        let t = (stamp.as_i64().unwrap() as i128 - offset - epoch) as f64 * 1e-9;
+        if t >= start_s {
+            break;
+        }
+        if let Some(c) = references
+            .iter()
+            .find(|c| (c.sample_time_s - t).abs() < 1e-6)
+        {
+            let d =
+                (c.value[0] - xy[0].as_f64().unwrap()).hypot(c.value[1] - xy[1].as_f64().unwrap());
+            assert!(
+                d < 1e-9,
+                "at t = {t} s the published reference is {d} m from the controller's"
+            );
+            compared += 1;
+        }
+    }
+    assert!(
+        compared >= 5,
+        "{compared} poses of the scenario's reference compared"
+    );
+    let path_ref = published[1]["xy"].as_array().unwrap();
+    let last_pose = path_ref.last().unwrap();
+    assert_eq!(
+        [
+            last_pose[0].as_f64().unwrap(),
+            last_pose[1].as_f64().unwrap()
+        ],
+        end
+    );
+
     // And the robot follows it: from where it was when the path began, it
     // comes to the path's end (1.2 s after the path's end: 0.015–0.2 m
     // measured, the spread the machine's load gives a real-time run).

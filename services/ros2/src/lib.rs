@@ -169,6 +169,36 @@ fn rotor_frames(
     Ok(TFMessage { transforms })
 }
 
+/// The most poses of a reference path, and their spacing in time (s).
+const REFERENCE_POSES: usize = 2000;
+const REFERENCE_STEP_S: f64 = 0.1;
+
+/// The contact point's reference `at(t)` from `from_s` to `until_s`
+/// (scenario time, s) as `(t, x, y, z)`, z on the scenario's terrain;
+/// `None` if it is no trajectory (an angular-velocity law has no path).
+fn reference_points(
+    at: impl Fn(f64) -> rollo_model::control::Target,
+    from_s: f64,
+    until_s: f64,
+    terrain: &dyn rollo_model::terrain::Terrain,
+) -> Option<Vec<(f64, f64, f64, f64)>> {
+    let n =
+        (((until_s - from_s) / REFERENCE_STEP_S).ceil().max(1.0) as usize).min(REFERENCE_POSES - 1);
+    (0..=n)
+        .map(|k| {
+            let t = (from_s + k as f64 * REFERENCE_STEP_S).min(until_s);
+            match at(t) {
+                rollo_model::control::Target::Trajectory(g) => {
+                    let (x, y) = (g.theta.x, g.theta.y);
+                    let z = terrain.jet(x, y).map_or(0.0, |j| j.h);
+                    Some((t, x, y, z))
+                }
+                rollo_model::control::Target::AngularVelocity(_) => None,
+            }
+        })
+        .collect()
+}
+
 /// Runs the bridge of `cfg`'s set until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
@@ -186,6 +216,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut imu = Out::open::<Imu>(&mut dds, &t.imu, names::SENSOR_DATA)?;
     let mut rotors = Out::open::<Float64MultiArray>(&mut dds, &t.rotors, names::DEFAULT)?;
     let mut diagnostics = Out::open::<DiagnosticArray>(&mut dds, &t.diagnostics, names::DEFAULT)?;
+    let mut reference = Out::open::<Path>(&mut dds, &t.reference, names::LATCHED)?;
     // Best effort: matches ROS publishers of either reliability.
     let mut fixes_in = if c.fixes_in {
         Some(dds.reader(
@@ -233,6 +264,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
     let path_pub = node.publisher::<WaypointCommand>(rollo_interfaces::waypoints::TOPIC)?;
     let static_frames = rotor_frames(cfg, Default::default(), &frames)?;
+    let scenario = cfg.scenario()?;
     eprintln!(
         "rollo-ros2: ROS 2 domain {}, {} → {}, out {} {} {} {} {} /tf /tf_static{}",
         c.domain_id,
@@ -264,6 +296,17 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         tr.header.stamp = clock.stamp(now_ns());
     }
     tf_static.write(&stamped)?;
+    // The scenario's reference, each pose stamped when it is due (the
+    // governor, when on, reaches them later).
+    let due = |t: f64| clock.stamp(epoch + (t.max(0.0) * 1e9) as u64);
+    if let Some(points) = reference_points(
+        |t| scenario.law.target_at(t),
+        0.0,
+        scenario.duration,
+        &scenario.terrain,
+    ) {
+        reference.write(&convert::reference_path(&points, due, &frames))?;
+    }
 
     let mut levels = DiagnosticLevels::default();
     let (mut fixes, mut paths) = (InCounts::default(), InCounts::default());
@@ -315,6 +358,22 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                             .send_copy(m)
                             .map_err(|e| anyhow!("publishing a path: {e:?}"))?;
                         paths.admitted += 1;
+                        // The new reference, as the controller will follow it.
+                        if let Ok(w) = rollo_model::control::WaypointPath::new(&m.waypoints()) {
+                            let r = rollo_model::control::TrajectoryReference::Waypoints(w);
+                            let last = m.t[m.count as usize - 1];
+                            let at = |t: f64| {
+                                rollo_model::control::Target::Trajectory(r.at(t - start_time_s))
+                            };
+                            if let Some(points) = reference_points(
+                                at,
+                                start_time_s,
+                                start_time_s + last,
+                                &scenario.terrain,
+                            ) {
+                                reference.write(&convert::reference_path(&points, due, &frames))?;
+                            }
+                        }
                         eprintln!(
                             "rollo-ros2: path {id} of {} poses from t = {start_time_s:.3} s passed on",
                             p.poses.len()
@@ -390,6 +449,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         ("imu", &mut imu),
         ("rotors", &mut rotors),
         ("diagnostics", &mut diagnostics),
+        ("reference", &mut reference),
     ] {
         r.count(&format!("out.{name}.written"), o.written);
         r.count(&format!("out.{name}.matched"), o.writer.matched() as u64);

@@ -37,6 +37,9 @@ pub struct Ros2Topics {
     pub fix: String,
     /// In: `nav_msgs/Path` of timed poses, the controller's next trajectory.
     pub path: String,
+    /// `nav_msgs/Path`: the contact point's reference, each pose stamped
+    /// when it is due (transient-local: a late listener gets it).
+    pub reference: String,
 }
 
 impl Default for Ros2Topics {
@@ -49,6 +52,7 @@ impl Default for Ros2Topics {
             diagnostics: "/rollo/diagnostics".into(),
             fix: "/rollo/fix".into(),
             path: "/rollo/path".into(),
+            reference: "/rollo/reference".into(),
         }
     }
 }
@@ -158,6 +162,7 @@ impl Ros2Config {
             ("topics.diagnostics", &t.diagnostics),
             ("topics.fix", &t.fix),
             ("topics.path", &t.path),
+            ("topics.reference", &t.reference),
         ];
         for (i, (key, name)) in names.iter().enumerate() {
             dds_topic(name).map_err(|e| bad(key, e.to_string()))?;

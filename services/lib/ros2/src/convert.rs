@@ -17,7 +17,7 @@ use rollo_interfaces::{
 
 use crate::msgs::{
     DiagnosticStatus, Float64MultiArray, Header, Imu, KeyValue, MultiArrayDimension,
-    MultiArrayLayout, Odometry, Path, Point, PointStamped, Pose, PoseWithCovariance,
+    MultiArrayLayout, Odometry, Path, Point, PointStamped, Pose, PoseStamped, PoseWithCovariance,
     PoseWithCovarianceStamped, Quaternion, Time, Transform, TransformStamped, Twist,
     TwistWithCovariance, Vector3, level,
 };
@@ -378,6 +378,37 @@ pub fn waypoints(
     Ok(m)
 }
 
+/// A reference of the contact point as `nav_msgs/Path` in `odom`: `points`
+/// are `(t, x, y, z)` (scenario time s, m), each pose stamped `stamp(t)`
+/// (the time it is due), orientation identity (a rolling sphere has no
+/// heading to follow).
+pub fn reference_path(
+    points: &[(f64, f64, f64, f64)],
+    stamp: impl Fn(f64) -> Time,
+    f: &Frames,
+) -> Path {
+    let poses = points
+        .iter()
+        .map(|&(t, x, y, z)| PoseStamped {
+            header: header(stamp(t), &f.odom),
+            pose: Pose {
+                position: Point { x, y, z },
+                orientation: Quaternion {
+                    w: 1.0,
+                    ..Quaternion::default()
+                },
+            },
+        })
+        .collect();
+    Path {
+        header: header(
+            points.first().map_or(Time::default(), |p| stamp(p.0)),
+            &f.odom,
+        ),
+        poses,
+    }
+}
+
 /// The largest orientation variance (rad²) taken as an orientation; a
 /// larger one (ROS's "unknown", often 1e6 or 99999) makes the fix position
 /// only.
@@ -618,6 +649,24 @@ mod tests {
             waypoints(&p, &f, Some(now), 1.0, 9, now),
             Err(PathRefusal::Frame)
         );
+    }
+
+    #[test]
+    fn a_reference_is_a_path_of_poses_stamped_when_due() {
+        let f = Frames::default();
+        let p = reference_path(
+            &[(0.0, 1.0, 2.0, 0.0), (0.5, 1.5, 2.0, 0.25)],
+            |t| Time {
+                sec: 100,
+                nanosec: (t * 1e9) as u32,
+            },
+            &f,
+        );
+        assert_eq!(p.header.frame_id, "odom");
+        assert_eq!(p.poses.len(), 2);
+        assert_eq!(p.poses[1].header.stamp.nanosec, 500_000_000);
+        assert_eq!(p.poses[1].pose.position.z, 0.25);
+        assert_eq!(p.poses[1].pose.orientation.w, 1.0);
     }
 
     #[test]

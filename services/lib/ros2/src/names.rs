@@ -36,13 +36,17 @@ pub const TF: Profile = Profile {
     depth: 100,
 };
 
-/// tf2_ros's `StaticBroadcasterQoS` (`/tf_static`): reliable,
-/// transient-local, keep last 1, so a late listener gets the static frames.
-pub const TF_STATIC: Profile = Profile {
+/// Reliable, transient-local, keep last 1: the newest sample for a late
+/// listener too (a map server's, a planner's path).
+pub const LATCHED: Profile = Profile {
     reliable: true,
     transient_local: true,
     depth: 1,
 };
+
+/// tf2_ros's `StaticBroadcasterQoS` (`/tf_static`): [`LATCHED`], so a late
+/// listener gets the static frames.
+pub const TF_STATIC: Profile = LATCHED;
 
 /// Why a name is not a ROS 2 topic name.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
