@@ -11,10 +11,10 @@
 //!   rotors' frames once, transient-local. Stamps are the samples' own
 //!   times as ROS time ([`RosClock`]).
 //! - **In**: `geometry_msgs/PoseWithCovarianceStamped` pose fixes, checked
-//!   as every fix ([`convert::fix`]) and published on the set's fix topic
+//!   as every fix ([`inbound::fix`]) and published on the set's fix topic
 //!   (the estimator fuses them through its delayed-fix path); `nav_msgs/Path`
 //!   of timed poses, checked as every waypoint command
-//!   ([`convert::waypoints`]) and published for the controller, which
+//!   ([`inbound::waypoints`]) and published for the controller, which
 //!   takes it as its next trajectory; everything else is counted and
 //!   dropped. Nothing reaches the chain's IMU, wrench
 //!   or rotor topics.
@@ -29,7 +29,8 @@ use rollo_interfaces::{
     Diagnostics, Header as SetHeader, ImuSample, PositionFix, RotorCommand, StateEstimate,
     WaypointCommand, topics,
 };
-use rollo_ros2_msgs::convert::{self, DiagnosticLevels, FixRefusal, Frames, PathRefusal};
+use rollo_ros2_msgs::convert::{self, DiagnosticLevels, Frames};
+use rollo_ros2_msgs::inbound::{self, FixRefusal, PathRefusal};
 use rollo_ros2_msgs::msgs::{
     DiagnosticArray, Float64MultiArray, Header, Imu, Odometry, Path, PointStamped,
     PoseWithCovarianceStamped, RosMessage, TFMessage, TransformStamped,
@@ -324,7 +325,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 let now = now_ns();
                 let origin = clock.monotonic(&p.header.stamp);
                 let sample_time_s = origin.map_or(0.0, |o| o.saturating_sub(epoch) as f64 * 1e-9);
-                match convert::fix(&p, &frames, origin, sample_time_s, now) {
+                match inbound::fix(&p, &frames, origin, sample_time_s, now) {
                     Ok(mut m) => {
                         fix_seq += 1;
                         m.header = SetHeader::new(fix_seq, now, m.header.origin_ns);
@@ -351,7 +352,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                     .filter(|s| *s >= epoch);
                 let start_time_s = start.map_or(0.0, |s| (s - epoch) as f64 * 1e-9);
                 let id = u32::try_from(paths.admitted + 1).unwrap_or(u32::MAX);
-                match convert::waypoints(&p, &frames, start, start_time_s, id, now) {
+                match inbound::waypoints(&p, &frames, start, start_time_s, id, now) {
                     Ok(mut m) => {
                         m.header = SetHeader::new(u64::from(id), now, now);
                         path_pub

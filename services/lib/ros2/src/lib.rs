@@ -7,8 +7,9 @@
 //! - [`names`]: ROS topic names on DDS (`rt/…`) and rclcpp's QoS profiles;
 //! - [`time`]: CLOCK_MONOTONIC ↔ ROS time, in one place;
 //! - [`config`]: the deployment's `[ros2]`;
-//! - [`convert`]: the set's estimate, IMU samples, rotor commands and
-//!   diagnostics as ROS messages, and ROS pose fixes as the set's.
+//! - [`convert`]: the set's estimate, IMU samples, rotor commands,
+//!   diagnostics and reference as ROS messages;
+//! - [`inbound`]: ROS pose fixes and timed paths as the set's, checked.
 //!
 //! ```
 //! use rollo_ros2_msgs::msgs::{Odometry, RosMessage};
@@ -17,6 +18,7 @@
 
 pub mod config;
 pub mod convert;
+pub mod inbound;
 pub mod msgs;
 pub mod names;
 pub mod time;
