@@ -123,6 +123,9 @@ fn le_body(b: &Body) -> Result<&[u8], Refusal> {
     }
 }
 
+/// How many times the disarmed output is sent at the stop, a period apart.
+const STOP_REPEATS: u64 = 5;
+
 /// Runs the driver until SIGTERM, then disarms the motors and stops the heartbeat.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
@@ -302,9 +305,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
 
     // The set stops: disarmed outputs at once, the heartbeat ends with the
-    // process. Sent three times: the link is best-effort.
+    // process. The link is best-effort, and a burst can be lost whole to a
+    // reader's full socket: sent once at once, then once a period on
+    // absolute deadlines, STOP_REPEATS times in all.
     let m = gate.stop();
-    for _ in 0..3 {
+    let first = now_ns();
+    for k in 0..STOP_REPEATS {
+        rollo_runtime::clock::pause_until(first + k * period_ns);
         let stamp = inbound.clock().to_px4_us(now_ns());
         dds.motors
             .write(actuator_motors(&m, stamp, last_sample_us).encode())?;

@@ -20,6 +20,19 @@ pub fn now_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns` even while the
+/// process stops (a termination signal does not end it): for the timed
+/// steps of a stop itself, such as a driver's repeated safe output.
+pub fn pause_until(deadline_ns: u64) {
+    let ts = rustix::time::Timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as i64,
+        tv_nsec: (deadline_ns % 1_000_000_000) as i64,
+    };
+    while let Err(rustix::io::Errno::INTR) =
+        rustix::thread::clock_nanosleep_absolute(rustix::thread::ClockId::Monotonic, &ts)
+    {}
+}
+
 /// Sleeps until CLOCK_MONOTONIC reaches `deadline_ns`. Returns `false` if a
 /// termination signal arrived (see [`crate::lifecycle`]).
 pub fn sleep_until(deadline_ns: u64) -> bool {
