@@ -131,17 +131,8 @@ impl<T: Cdr> Cdr for Vec<T> {
         }
     }
     fn read(r: &mut Reader<'_>, field: &'static str) -> Result<Self, CdrError> {
-        let n: u32 = r.read(field)?;
         // Every element takes at least one byte.
-        let most = r.bytes.len() - r.at;
-        if n as usize > most {
-            return Err(CdrError::Length {
-                ty: r.ty,
-                field,
-                claimed: n,
-                most,
-            });
-        }
+        let n = r.length(field)?;
         (0..n).map(|_| T::read(r, field)).collect()
     }
 }
@@ -155,18 +146,9 @@ impl Cdr for String {
         w.bytes.push(0);
     }
     fn read(r: &mut Reader<'_>, field: &'static str) -> Result<Self, CdrError> {
-        let n: u32 = r.read(field)?;
-        let most = r.bytes.len() - r.at;
-        if n as usize > most {
-            return Err(CdrError::Length {
-                ty: r.ty,
-                field,
-                claimed: n,
-                most,
-            });
-        }
-        let raw = &r.bytes[r.at..r.at + n as usize];
-        r.at += n as usize;
+        let n = r.length(field)?;
+        let raw = &r.bytes[r.at..r.at + n];
+        r.at += n;
         match raw.split_last() {
             Some((0, text)) if !text.contains(&0) => std::str::from_utf8(text)
                 .map(str::to_string)
@@ -202,6 +184,22 @@ impl<'a> Reader<'a> {
         };
         self.at = end;
         Ok(b.try_into().expect("N bytes"))
+    }
+
+    /// A sequence's or string's length (`u32`) of field `field`, refused
+    /// when the bytes left could not hold that many elements of one byte.
+    fn length(&mut self, field: &'static str) -> Result<usize, CdrError> {
+        let n: u32 = self.read(field)?;
+        let most = self.bytes.len() - self.at;
+        if n as usize > most {
+            return Err(CdrError::Length {
+                ty: self.ty,
+                field,
+                claimed: n,
+                most,
+            });
+        }
+        Ok(n as usize)
     }
 
     /// The next field, named `field` (for errors).
