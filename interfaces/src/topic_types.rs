@@ -44,7 +44,8 @@ macro_rules! with_topic_type {
     }};
 }
 
-/// Every pub-sub topic of the table, in its order.
+/// Every pub-sub topic of the table, in its order: the chain's traffic
+/// ([`OBSERVED`]) first.
 pub const PUBSUB: [&str; 14] = [
     topics::IMU,
     topics::POSITION,
@@ -63,18 +64,19 @@ pub const PUBSUB: [&str; 14] = [
 ];
 
 /// The chain's traffic as an observer takes it: what a recording holds,
-/// what the live view shows, in this order.
-pub const OBSERVED: [&str; 9] = [
-    topics::IMU,
-    topics::POSITION,
-    topics::TRUTH,
-    topics::ESTIMATE,
-    topics::REFERENCE,
-    topics::WRENCH,
-    topics::ROTORS,
-    topics::DIAGNOSTICS,
-    topics::TERRAIN_ANSWERS,
-];
+/// what the live view shows, in this order (the first nine of [`PUBSUB`]).
+pub const OBSERVED: [&str; 9] = first(PUBSUB);
+
+/// The first `N` of `all`.
+const fn first<const N: usize>(all: [&'static str; PUBSUB.len()]) -> [&'static str; N] {
+    let mut out = [""; N];
+    let mut i = 0;
+    while i < N {
+        out[i] = all[i];
+        i += 1;
+    }
+    out
+}
 
 /// The versioned type name topic `topic` carries (`None`: not a pub-sub topic).
 pub fn type_name(topic: &str) -> Option<&'static str> {
