@@ -23,7 +23,7 @@
 //! the recorder; the chain never waits on it.
 
 use anyhow::{Context, Result, anyhow};
-use rollo_dds::{Participant, Qos, Writer};
+use rollo_dds::{Participant, Writer};
 use rollo_interfaces::schema::from_cdr;
 use rollo_interfaces::{
     Diagnostics, Header as SetHeader, ImuSample, PositionFix, RotorCommand, StateEstimate,
@@ -35,7 +35,7 @@ use rollo_ros2_msgs::msgs::{
     DiagnosticArray, Float64MultiArray, Header, Imu, Odometry, Path, PointStamped,
     PoseWithCovarianceStamped, RosMessage, TFMessage, TransformStamped,
 };
-use rollo_ros2_msgs::names::{self, Profile, dds_topic};
+use rollo_ros2_msgs::names::{self, Qos, dds_topic};
 use rollo_ros2_msgs::time::RosClock;
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
@@ -47,14 +47,6 @@ use rollo_runtime::results::ServiceResult;
 /// How often the bridge takes what the set's services hold (ns).
 const LOOK_EVERY_NS: u64 = 10_000_000;
 
-fn qos(p: Profile) -> Qos {
-    Qos {
-        reliable: p.reliable,
-        transient_local: p.transient_local,
-        depth: p.depth,
-    }
-}
-
 /// One outbound ROS topic: its writer and how many it wrote.
 struct Out {
     writer: Writer,
@@ -62,10 +54,10 @@ struct Out {
 }
 
 impl Out {
-    fn open<M: RosMessage>(dds: &mut Participant, name: &str, p: Profile) -> Result<Self> {
+    fn open<M: RosMessage>(dds: &mut Participant, name: &str, qos: Qos) -> Result<Self> {
         let topic = dds_topic(name)?;
         Ok(Self {
-            writer: dds.writer(&topic, M::DDS_TYPE, qos(p))?,
+            writer: dds.writer(&topic, M::DDS_TYPE, qos)?,
             written: 0,
         })
     }
@@ -223,17 +215,13 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         Some(dds.reader(
             &dds_topic(&t.fix)?,
             PoseWithCovarianceStamped::DDS_TYPE,
-            qos(names::SENSOR_DATA),
+            names::SENSOR_DATA,
         )?)
     } else {
         None
     };
     let mut paths_in = if c.paths_in {
-        Some(dds.reader(
-            &dds_topic(&t.path)?,
-            Path::DDS_TYPE,
-            qos(names::SENSOR_DATA),
-        )?)
+        Some(dds.reader(&dds_topic(&t.path)?, Path::DDS_TYPE, names::SENSOR_DATA)?)
     } else {
         None
     };
@@ -258,7 +246,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         let ros = rollo_ros2_msgs::Ros2Config::raw_name(topic);
         raw.push((
             ros.clone(),
-            dds.writer(&dds_topic(&ros)?, &ty, qos(names::SENSOR_DATA))?,
+            dds.writer(&dds_topic(&ros)?, &ty, names::SENSOR_DATA)?,
             0u64,
         ));
     }

@@ -6,7 +6,7 @@
 //! streams, or the instant a silence disarms the motors) as its timeout.
 
 use anyhow::{Context, Result, anyhow, bail};
-use rollo_dds::{Body, Participant, Qos, Reader, Writer};
+use rollo_dds::{Body, Participant, Reader, Writer};
 use rollo_interfaces::px4::{Px4Request, Px4Status, topics as px4_topics};
 use rollo_interfaces::{Header, ImuSample, PositionFix, RotorCommand, topics};
 use rollo_px4::inbound::{Inbound, Refusal, Refusals};
@@ -20,14 +20,6 @@ use rollo_runtime::config::RunConfig;
 use rollo_runtime::ipc::{SetNode, listener_fd, wait_fds_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
-
-fn dds_qos(q: release::Qos) -> Qos {
-    Qos {
-        reliable: q.reliable,
-        transient_local: q.transient_local,
-        depth: q.depth,
-    }
-}
 
 /// The driver's DDS endpoints.
 struct Px4Dds {
@@ -45,13 +37,11 @@ impl Px4Dds {
         let mut participant = Participant::new(cfg.domain_id, &cfg.interface_addresses)?;
         let ns = cfg.namespace.as_deref();
         let name = |t: Topic| cfg.release.topic_name(ns, t);
-        let mut reader =
-            |t: Topic| participant.reader(&name(t), t.type_name(), dds_qos(release::READ_PX4));
+        let mut reader = |t: Topic| participant.reader(&name(t), t.type_name(), release::READ_PX4);
         let sensor = reader(Topic::SensorCombined)?;
         let odometry = reader(Topic::VehicleOdometry)?;
         let status = reader(Topic::VehicleStatus)?;
-        let mut writer =
-            |t: Topic| participant.writer(&name(t), t.type_name(), dds_qos(release::WRITE_PX4));
+        let mut writer = |t: Topic| participant.writer(&name(t), t.type_name(), release::WRITE_PX4);
         Ok(Self {
             motors: writer(Topic::ActuatorMotors)?,
             heartbeat: writer(Topic::OffboardControlMode)?,

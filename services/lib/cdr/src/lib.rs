@@ -250,6 +250,18 @@ impl Writer {
     }
 }
 
+/// A DDS endpoint's QoS in the terms PX4's and ROS 2's endpoints set it,
+/// apart from any DDS implementation (`rollo-dds` turns it into RustDDS's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    /// Reliable (true) or best-effort.
+    pub reliable: bool,
+    /// Transient-local (true) or volatile.
+    pub transient_local: bool,
+    /// Keep-last depth.
+    pub depth: u32,
+}
+
 /// The 4-byte encapsulation header of an XCDR1 little-endian payload
 /// (`CDR_LE`, options 0), as RTPS puts it before the body.
 pub const CDR_LE_HEADER: [u8; 4] = [0x00, 0x01, 0x00, 0x00];

@@ -52,36 +52,27 @@ pub enum DdsError {
 }
 
 /// A reader's or writer's QoS in the terms that matter here.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Qos {
-    /// Reliable (true) or best-effort.
-    pub reliable: bool,
-    /// Transient-local (true) or volatile.
-    pub transient_local: bool,
-    /// Keep-last depth.
-    pub depth: u32,
-}
+pub use rollo_cdr::Qos;
 
-impl Qos {
-    fn policies(self) -> QosPolicies {
-        QosPolicyBuilder::new()
-            .reliability(if self.reliable {
-                Reliability::Reliable {
-                    max_blocking_time: rustdds::Duration::from_millis(100),
-                }
-            } else {
-                Reliability::BestEffort
-            })
-            .durability(if self.transient_local {
-                Durability::TransientLocal
-            } else {
-                Durability::Volatile
-            })
-            .history(History::KeepLast {
-                depth: self.depth.max(1) as i32,
-            })
-            .build()
-    }
+/// `qos` as RustDDS's policies.
+fn policies(qos: Qos) -> QosPolicies {
+    QosPolicyBuilder::new()
+        .reliability(if qos.reliable {
+            Reliability::Reliable {
+                max_blocking_time: rustdds::Duration::from_millis(100),
+            }
+        } else {
+            Reliability::BestEffort
+        })
+        .durability(if qos.transient_local {
+            Durability::TransientLocal
+        } else {
+            Durability::Volatile
+        })
+        .history(History::KeepLast {
+            depth: qos.depth.max(1) as i32,
+        })
+        .build()
 }
 
 /// A sample's body as it came: the bytes after the encapsulation header
@@ -262,7 +253,7 @@ impl Participant {
         type_name: &str,
         qos: Qos,
     ) -> Result<(rustdds::Topic, QosPolicies), DdsError> {
-        let q = qos.policies();
+        let q = policies(qos);
         let t = create(
             topic,
             self.dp

@@ -239,18 +239,10 @@ const STATUS_1_18: [Field; 41] = layout([
     TAIL,
 ]);
 
-/// A DDS QoS as PX4's uXRCE-DDS client creates its endpoints
-/// (`utilities.hpp`): its writers best-effort, transient-local, keep last;
-/// its readers best-effort, volatile, keep last.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Qos {
-    /// Reliable (true) or best-effort.
-    pub reliable: bool,
-    /// Transient-local (true) or volatile.
-    pub transient_local: bool,
-    /// Keep-last depth.
-    pub depth: u32,
-}
+/// A DDS QoS: PX4's uXRCE-DDS client creates its endpoints
+/// (`utilities.hpp`) with its writers best-effort, transient-local, keep
+/// last; its readers best-effort, volatile, keep last.
+pub use rollo_cdr::Qos;
 
 /// The QoS of the driver's reader of a topic PX4 writes: best-effort
 /// matches PX4's best-effort writer; volatile asks no history of it; a

@@ -4,18 +4,10 @@
 //! profiles.
 
 /// A QoS as ROS 2's profiles set it (history keep-last).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Profile {
-    /// Reliable (true) or best-effort.
-    pub reliable: bool,
-    /// Transient-local (true) or volatile.
-    pub transient_local: bool,
-    /// Keep-last depth (samples).
-    pub depth: u32,
-}
+pub use rollo_cdr::Qos;
 
 /// `rmw_qos_profile_default`: reliable, volatile, keep last 10.
-pub const DEFAULT: Profile = Profile {
+pub const DEFAULT: Qos = Qos {
     reliable: true,
     transient_local: false,
     depth: 10,
@@ -23,14 +15,14 @@ pub const DEFAULT: Profile = Profile {
 
 /// `rmw_qos_profile_sensor_data`: best effort, volatile, keep last 5 (for
 /// high-rate streams).
-pub const SENSOR_DATA: Profile = Profile {
+pub const SENSOR_DATA: Qos = Qos {
     reliable: false,
     transient_local: false,
     depth: 5,
 };
 
 /// tf2_ros's `DynamicBroadcasterQoS` (`/tf`): reliable, volatile, keep last 100.
-pub const TF: Profile = Profile {
+pub const TF: Qos = Qos {
     reliable: true,
     transient_local: false,
     depth: 100,
@@ -38,7 +30,7 @@ pub const TF: Profile = Profile {
 
 /// Reliable, transient-local, keep last 1: the newest sample for a late
 /// listener too (a map server's, a planner's path).
-pub const LATCHED: Profile = Profile {
+pub const LATCHED: Qos = Qos {
     reliable: true,
     transient_local: true,
     depth: 1,
@@ -46,7 +38,7 @@ pub const LATCHED: Profile = Profile {
 
 /// tf2_ros's `StaticBroadcasterQoS` (`/tf_static`): [`LATCHED`], so a late
 /// listener gets the static frames.
-pub const TF_STATIC: Profile = LATCHED;
+pub const TF_STATIC: Qos = LATCHED;
 
 /// Why a name is not a ROS 2 topic name.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
