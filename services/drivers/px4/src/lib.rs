@@ -171,7 +171,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     };
     let mut last_code = gate.state().code();
 
-    loop {
+    'run: loop {
         // The stop first: nothing that came with it is sent before the NaN.
         if terminating() {
             break;
@@ -230,6 +230,12 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         }
         let _ = rotors_event.try_wait(|_| {});
         while let Some(c) = rotors.receive().context("receiving rotor command")? {
+            // A stop that comes while the commands are drained: none of
+            // the rest is sent (at most the one being written as the
+            // signal came went out after it).
+            if terminating() {
+                break 'run;
+            }
             let at = now_ns();
             let m = gate.on_command(at, &c);
             let sample_us = inbound.clock().to_px4_us(c.header.origin_ns);
