@@ -49,7 +49,7 @@ pub fn sim(a: &SimArgs) -> Result<()> {
     let cfg = ScenarioConfig::from_scenario(&preset)
         .with_overrides(a.scenario.params_file.as_deref(), &params)?;
     if a.print_params {
-        print!("{}", toml::to_string(&cfg)?);
+        print!("{}", cfg.to_toml()?);
         return Ok(());
     }
     let scenario = cfg.build(&a.scenario.scenario)?;

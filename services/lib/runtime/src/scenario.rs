@@ -472,6 +472,32 @@ impl ScenarioConfig {
         })
     }
 
+    /// The parameters as TOML (what `--print-params` prints), with each key
+    /// left to its derived default (`inertia`, `drag_area`) as a comment
+    /// giving that default's value and rule, so that every key is listed.
+    pub fn to_toml(&self) -> Result<String> {
+        let mut text = toml::to_string(self).context("serialising the scenario")?;
+        let mut unset = Vec::new();
+        if self.inertia.is_none() {
+            let j = 2.0 / 3.0 * self.mass * self.radius.powi(2);
+            unset.push(format!(
+                "# inertia = [[{j}, 0.0, 0.0], [0.0, {j}, 0.0], [0.0, 0.0, {j}]]  \
+                 (kg·m², body frame; unset: the thin shell (2/3) m R² I₃, from mass and radius)"
+            ));
+        }
+        if self.drag_area.is_none() {
+            let a = std::f64::consts::PI * self.radius.powi(2);
+            unset.push(format!("# drag_area = {a}  (m²; unset: πR², from radius)"));
+        }
+        if !unset.is_empty() {
+            // Before the first table: a top-level key after one would be
+            // read as that table's.
+            let at = text.find("\n[").map_or(text.len(), |i| i + 1);
+            text.insert_str(at, &(unset.join("\n") + "\n"));
+        }
+        Ok(text)
+    }
+
     /// Applies overrides: first the TOML file `file` (if any), then each
     /// `key=value` (value in TOML syntax; a bare word is a string). Unknown
     /// keys fail with their name.
@@ -620,6 +646,35 @@ mod tests {
             let s = Scenario::by_name(name).unwrap();
             let back = ScenarioConfig::from_scenario(&s).build(name).unwrap();
             assert_eq!(back, s, "{name}");
+        }
+    }
+
+    #[test]
+    fn printed_parameters_list_every_key_and_read_back() {
+        for name in Scenario::NAMES {
+            let c = ScenarioConfig::from_scenario(&Scenario::by_name(name).unwrap());
+            let text = c.to_toml().unwrap();
+            let back: ScenarioConfig = toml::from_str(&text).unwrap();
+            assert_eq!(back, c, "{name}");
+            // The derived keys, uncommented, give the same scenario.
+            let explicit: String = text
+                .lines()
+                .map(|l| {
+                    l.strip_prefix("# ")
+                        .map_or(l, |r| r.split("  (").next().unwrap())
+                })
+                .collect::<Vec<_>>()
+                .join("\n");
+            let e: ScenarioConfig = toml::from_str(&explicit).unwrap();
+            for key in ["inertia", "drag_area"] {
+                assert!(explicit.contains(&format!("\n{key} = ")), "{name}: {key}");
+            }
+            let (a, b) = (c.build(name).unwrap(), e.build(name).unwrap());
+            assert!(
+                (a.body.inertia_body - b.body.inertia_body).norm() < 1e-12,
+                "{name}"
+            );
+            assert_eq!(a.body.drag, b.body.drag, "{name}");
         }
     }
 
