@@ -496,6 +496,18 @@ pub struct Deployment {
     pub ros2: rollo_ros2_msgs::Ros2Config,
 }
 
+/// Lays `over` on `base`: tables merged key by key, anything else replaced.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
 impl Default for Deployment {
     fn default() -> Self {
         Self {
@@ -522,6 +534,27 @@ impl Deployment {
     pub fn parse(text: &str, origin: &str) -> Result<Self> {
         let d: Self = toml::from_str(text).map_err(|e| anyhow!("{origin}: {e}"))?;
         d.validate().map_err(|e| anyhow!("{origin}: {e}"))?;
+        Ok(d)
+    }
+
+    /// Parses the deployment file `text` (named `origin` in errors) laid
+    /// over the deployment `base` (named `base_origin`): each key the file
+    /// sets replaces the base's, tables merged key by key — a file with
+    /// only `[controller] phase_us = 300` keeps the base's real-time plans,
+    /// and `[processes.plant] core = 0` changes the plant's core alone.
+    /// Arrays (`[[faults]]`, `gateway.out`) are replaced whole. A wrong key
+    /// or type is named with the file's line, as [`Self::parse`] does.
+    pub fn parse_over(base: &str, base_origin: &str, text: &str, origin: &str) -> Result<Self> {
+        // The file alone first: its errors keep their lines.
+        toml::from_str::<Self>(text).map_err(|e| anyhow!("{origin}: {e}"))?;
+        let mut merged: toml::Table = base.parse().map_err(|e| anyhow!("{base_origin}: {e}"))?;
+        let over: toml::Table = text.parse().map_err(|e| anyhow!("{origin}: {e}"))?;
+        merge_tables(&mut merged, over);
+        let d: Self = toml::Value::Table(merged)
+            .try_into()
+            .map_err(|e| anyhow!("{origin} over {base_origin}: {e}"))?;
+        d.validate()
+            .map_err(|e| anyhow!("{origin} (over {base_origin}): {e}"))?;
         Ok(d)
     }
 

@@ -142,10 +142,89 @@ pub fn scenario_preset(name: &str) -> Result<rollo_model::simulation::Scenario> 
     })
 }
 
-/// The deployment file `config`, or the built-in `deploy/sim.toml`.
+/// Where the built-in deployment is named in errors.
+const DEFAULT_ORIGIN: &str = "deploy/sim.toml (built in)";
+
+/// The deployment file `config` laid over the built-in `deploy/sim.toml`
+/// ([`Deployment::parse_over`]: what the file leaves out, the built-in
+/// gives, real-time plans included), or the built-in alone.
 pub fn load_deployment(config: Option<&Path>) -> Result<Deployment> {
     match config {
-        Some(p) => Deployment::load(p),
-        None => Deployment::parse(DEFAULT_DEPLOYMENT, "deploy/sim.toml (built in)"),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("reading deployment file {}", p.display()))?;
+            Deployment::parse_over(
+                DEFAULT_DEPLOYMENT,
+                DEFAULT_ORIGIN,
+                &text,
+                &p.display().to_string(),
+            )
+        }
+        None => Deployment::parse(DEFAULT_DEPLOYMENT, DEFAULT_ORIGIN),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn over(text: &str) -> Deployment {
+        Deployment::parse_over(DEFAULT_DEPLOYMENT, DEFAULT_ORIGIN, text, "x.toml").unwrap()
+    }
+
+    #[test]
+    fn a_partial_file_keeps_the_built_in_real_time_plans() {
+        let sim = Deployment::parse(DEFAULT_DEPLOYMENT, DEFAULT_ORIGIN).unwrap();
+        let d = over("[controller]\nphase_us = 300\n");
+        assert_eq!(d.controller.phase_us, 300);
+        assert_eq!(d.processes, sim.processes);
+        assert!(d.plan("controller").priority > 0 && d.plan("controller").core.is_some());
+        // One key of one plan changes that key alone.
+        let d = over("[processes.plant]\ncore = 0\n");
+        assert_eq!(d.plan("plant").core, Some(0));
+        assert_eq!(d.plan("plant").priority, sim.plan("plant").priority);
+        assert_eq!(d.plan("estimator"), sim.plan("estimator"));
+    }
+
+    #[test]
+    fn a_partial_files_errors_still_name_its_line_and_key() {
+        let e = Deployment::parse_over(
+            DEFAULT_DEPLOYMENT,
+            DEFAULT_ORIGIN,
+            "[controller]\nphase_us = 300\nphase = 1\n",
+            "x.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("x.toml") && e.contains("line 3") && e.contains("phase"),
+            "{e}"
+        );
+        // A range error of the merged whole names the key and the file.
+        let e = Deployment::parse_over(
+            DEFAULT_DEPLOYMENT,
+            DEFAULT_ORIGIN,
+            "period_us = 1\n",
+            "x.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("x.toml") && e.contains("period_us"), "{e}");
+    }
+
+    /// The shipped files are complete: laid over the built-in they read as
+    /// they read alone, but for the plans of processes they leave out.
+    #[test]
+    fn the_shipped_files_read_the_same_laid_over_the_built_in() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy");
+        for f in ["sim.toml", "robot.toml", "px4.toml", "faults-drill.toml"] {
+            let text = std::fs::read_to_string(dir.join(f)).unwrap();
+            let alone = Deployment::parse(&text, f).unwrap();
+            let mut laid =
+                Deployment::parse_over(DEFAULT_DEPLOYMENT, DEFAULT_ORIGIN, &text, f).unwrap();
+            laid.processes
+                .retain(|k, _| alone.processes.contains_key(k));
+            assert_eq!(laid, alone, "{f}");
+        }
     }
 }
