@@ -41,7 +41,12 @@ fn overrides(s: &ScenarioArgs) -> Vec<String> {
 
 /// `rollo sim`.
 pub fn sim(a: &SimArgs) -> Result<()> {
-    let preset = launcher::scenario_preset(&a.scenario.scenario)?;
+    let name = a
+        .scenario
+        .scenario
+        .as_deref()
+        .unwrap_or(launcher::DEFAULT_SCENARIO);
+    let preset = launcher::scenario_preset(name)?;
     let mut params = overrides(&a.scenario);
     if let Some(act) = &a.actuators {
         params.push(format!("actuators={act:?}"));
@@ -52,7 +57,7 @@ pub fn sim(a: &SimArgs) -> Result<()> {
         print!("{}", cfg.to_toml()?);
         return Ok(());
     }
-    let scenario = cfg.build(&a.scenario.scenario)?;
+    let scenario = cfg.build(name)?;
     let mode = match a.control_rate {
         // A governor runs at control instants: the set's 1 kHz.
         None if scenario.governor.is_some() => ControlMode::ZeroOrderHold { rate_hz: 1000.0 },
@@ -60,10 +65,7 @@ pub fn sim(a: &SimArgs) -> Result<()> {
         Some(r) if r.is_finite() && r > 0.0 => ControlMode::ZeroOrderHold { rate_hz: r },
         Some(r) => bail!("--control-rate must be a positive number of Hz, got {r}"),
     };
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| sim::fresh_out_dir(&a.scenario.scenario));
+    let out = a.out.clone().unwrap_or_else(|| sim::fresh_out_dir(name));
     let report = sim::run(&scenario, mode, cfg.settle_fraction, &out)?;
     sim::print_summary(&report, &out);
     Ok(())
@@ -287,7 +289,7 @@ pub fn echo(a: &EchoArgs) -> Result<()> {
 pub fn run_file(a: &RunFileArgs) -> Result<()> {
     let p = launcher::write_run_file(
         a.config.as_deref(),
-        &a.scenario,
+        a.scenario.as_deref(),
         &a.prefix,
         &a.out,
         a.duration,

@@ -76,9 +76,9 @@ pub enum Command {
 /// The scenario and its overrides, shared by `rollo sim` and `rollo up`.
 #[derive(Debug, Clone, Args)]
 pub struct ScenarioArgs {
-    /// Scenario: paper-angular-velocity, paper-trajectory (the paper's, ideal rotors), robot-angular-velocity or robot-trajectory (real rotors, governed).
-    #[arg(long, default_value = "paper-trajectory")]
-    pub scenario: String,
+    /// Scenario: paper-angular-velocity, paper-trajectory (the paper's, ideal rotors), robot-angular-velocity or robot-trajectory (real rotors, governed). Default: the deployment's `scenario` (robot-trajectory in deploy/robot.toml and px4.toml), else paper-trajectory.
+    #[arg(long)]
+    pub scenario: Option<String>,
     /// Duration (s); default the scenario's.
     #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
@@ -298,9 +298,10 @@ pub struct RunFileArgs {
     /// Deployment TOML; default deploy/sim.toml (built in).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Scenario (its law and reference drive the controller).
-    #[arg(long, default_value = "paper-trajectory")]
-    pub scenario: String,
+    /// Scenario (its law and reference drive the controller). Default: the
+    /// deployment's `scenario`, else paper-trajectory.
+    #[arg(long)]
+    pub scenario: Option<String>,
     /// iceoryx2 prefix of the set.
     #[arg(long, default_value = "rollo")]
     pub prefix: String,

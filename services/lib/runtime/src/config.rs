@@ -464,6 +464,11 @@ pub const GATEWAY_IN: [&str; 3] = ["sensors/position", "control/path", "terrain/
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Deployment {
+    /// The scenario a set of this deployment runs when the command line
+    /// names none (`--scenario`); absent: `paper-trajectory`. The robot's
+    /// files name the robot preset, so that a robot never starts on the
+    /// paper's unbounded actuators by default.
+    pub scenario: Option<String>,
     /// Control period (µs).
     pub period_us: u64,
     /// How the chain's events wake their listeners: `socket` (iceoryx2's
@@ -511,6 +516,7 @@ fn merge_tables(base: &mut toml::Table, over: toml::Table) {
 impl Default for Deployment {
     fn default() -> Self {
         Self {
+            scenario: None,
             period_us: 1000,
             events: crate::ipc::EventKind::Socket,
             processes: BTreeMap::new(),
@@ -567,6 +573,15 @@ impl Deployment {
 
     /// Checks ranges; each error names the key.
     pub fn validate(&self) -> Result<()> {
+        use rollo_model::simulation::Scenario;
+        if let Some(s) = &self.scenario
+            && !Scenario::NAMES.contains(&s.as_str())
+        {
+            bail!(
+                "key `scenario`: `{s}` is not known; choose one of {}",
+                Scenario::NAMES.join(", ")
+            );
+        }
         if !(10..=1_000_000).contains(&self.period_us) {
             bail!(
                 "key `period_us`: {} µs is outside 10 µs – 1 s",

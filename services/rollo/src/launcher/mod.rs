@@ -15,8 +15,8 @@ pub mod supervise;
 
 pub use deaths::FaultRecord;
 pub use options::{
-    DEFAULT_DEPLOYMENT, UpOptions, deployment_with, load_deployment, load_faults, scenario_preset,
-    unique_prefix,
+    DEFAULT_DEPLOYMENT, DEFAULT_SCENARIO, UpOptions, deployment_with, load_deployment, load_faults,
+    scenario_of, scenario_preset, unique_prefix,
 };
 pub use print::print_report;
 pub use report::{Estimation, Report, estimation_errors};
@@ -30,7 +30,6 @@ use rollo_runtime::scenario::ScenarioConfig;
 /// Runs the set and returns its report.
 pub fn up(opts: &UpOptions) -> Result<Report> {
     rollo_runtime::lifecycle::install_signal_handlers();
-    let preset = options::scenario_preset(&opts.scenario)?;
     for w in &opts.without {
         if !PROCESSES.contains(&w.as_str()) {
             bail!(
@@ -41,6 +40,8 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     }
     let deployment = load_deployment(opts.config.as_deref())?;
     let mut deployment = deployment_with(&deployment, &opts.set)?;
+    let scenario_name = scenario_of(opts.scenario.as_deref(), &deployment);
+    let preset = options::scenario_preset(&scenario_name)?;
     if let Some(f) = &opts.faults {
         deployment.faults.extend(load_faults(f)?);
     }
@@ -50,7 +51,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     }
     let scenario_cfg = ScenarioConfig::from_scenario(&preset)
         .with_overrides(opts.params_file.as_deref(), &params)?;
-    let scenario = scenario_cfg.build(&opts.scenario)?;
+    let scenario = scenario_cfg.build(&scenario_name)?;
     let out = opts
         .out
         .clone()
@@ -65,7 +66,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         out_dir: out.clone(),
         lockstep: opts.lockstep,
         duration_s: scenario.duration,
-        scenario_name: opts.scenario.clone(),
+        scenario_name: scenario_name.clone(),
         deployment,
         scenario: scenario_cfg.clone(),
     };
@@ -179,7 +180,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     if !opts.quiet {
         eprintln!(
             "rollo up: `{}` for {} s on prefix `{prefix}` (watch it: rollo top --prefix {prefix}){}; results in {}",
-            opts.scenario,
+            scenario_name,
             scenario.duration,
             opts.foxglove
                 .as_ref()

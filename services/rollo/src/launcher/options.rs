@@ -7,14 +7,18 @@ use anyhow::{Context, Result, anyhow};
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::Deployment;
 
+/// The scenario when neither the command line nor the deployment names one.
+pub const DEFAULT_SCENARIO: &str = "paper-trajectory";
+
 /// The deployment used when `--config` is not given (`deploy/sim.toml`).
 pub const DEFAULT_DEPLOYMENT: &str = include_str!("../../../../deploy/sim.toml");
 
 /// What `rollo up` is asked to do.
 #[derive(Debug, Clone)]
 pub struct UpOptions {
-    /// Scenario name.
-    pub scenario: String,
+    /// Scenario name; default the deployment's `scenario`, else
+    /// [`DEFAULT_SCENARIO`].
+    pub scenario: Option<String>,
     /// Duration (s); default the scenario's.
     pub duration: Option<f64>,
     /// Lockstep instead of real time.
@@ -53,7 +57,7 @@ impl UpOptions {
     /// The defaults: the paper's trajectory scenario in real time.
     pub fn new(scenario: &str) -> Self {
         Self {
-            scenario: scenario.into(),
+            scenario: Some(scenario.into()),
             duration: None,
             lockstep: false,
             config: None,
@@ -140,6 +144,14 @@ pub fn scenario_preset(name: &str) -> Result<rollo_model::simulation::Scenario> 
             Scenario::NAMES.join(", ")
         )
     })
+}
+
+/// The scenario to run: the command line's, else the deployment's, else
+/// [`DEFAULT_SCENARIO`].
+pub fn scenario_of(cli: Option<&str>, deployment: &Deployment) -> String {
+    cli.or(deployment.scenario.as_deref())
+        .unwrap_or(DEFAULT_SCENARIO)
+        .to_string()
 }
 
 /// Where the built-in deployment is named in errors.
