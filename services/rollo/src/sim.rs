@@ -306,6 +306,9 @@ pub fn print_summary(r: &SimReport, out: &Path) {
         println!("  error at 1.5 s  {e:.3e} [{unit}]");
     }
     match r.settle_time_s {
+        _ if r.initial_error == 0.0 => {
+            println!("  settle time     - (no initial error: |e(0)| = 0, nothing to settle)")
+        }
         Some(t) => println!(
             "  settle time     {t:.2} s (|e| within {:.0}% of |e(0)| from then on)",
             r.settle_fraction * 100.0
@@ -315,10 +318,19 @@ pub fn print_summary(r: &SimReport, out: &Path) {
             r.settle_fraction * 100.0
         ),
     }
-    println!("  peak |tau|      {:.4}", r.peak_generalized_force);
     println!(
-        "  min normal force {:.4} N   max friction needed {:.4}   samples off the ground {}",
-        r.min_normal_force_n, r.max_required_friction, r.contact_lost_samples
+        "  peak |tau|      {:.4} {}",
+        r.peak_generalized_force,
+        if r.error_unit == "rad/s" {
+            "[N·m]"
+        } else {
+            // θ_t = [x_C, y_C, ψ]: τ_1, τ_2 in N, τ_3 in N·m.
+            "[the norm of tau_1, tau_2 (N) and tau_3 (N·m), in the law's coordinates x_C, y_C, psi]"
+        }
+    );
+    println!(
+        "  min normal force {:.4} N   max friction needed {:.4}",
+        r.min_normal_force_n, r.max_required_friction
     );
     println!(
         "  thrusts ({})   [{:.3}, {:.3}] N",

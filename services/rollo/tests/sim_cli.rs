@@ -170,3 +170,53 @@ fn the_crater_bottom_is_refused_with_a_clear_error() {
     );
     assert!(!err.contains("NaN"));
 }
+
+/// The summary says each thing once and with its unit: lift-off only in the
+/// contact line, τ's unit by the law's coordinates, and a run that starts
+/// on its reference has nothing to settle (not "never").
+#[test]
+fn the_summary_gives_units_and_one_count_per_thing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let av = rollo(&[
+        "sim",
+        "--scenario",
+        "paper-angular-velocity",
+        "--duration",
+        "1",
+        "--out",
+        &out("a"),
+    ]);
+    let text = String::from_utf8_lossy(&av.stdout);
+    assert!(av.status.success(), "{text}");
+    let tau = text.lines().find(|l| l.contains("peak |tau|")).unwrap();
+    assert!(tau.ends_with("[N·m]"), "{tau}");
+    assert_eq!(text.matches("lift-off").count(), 1, "{text}");
+    assert!(!text.contains("off the ground"), "{text}");
+    // On the paper's circle from its start point at its speed: e(0) = 0.
+    let on = rollo(&[
+        "sim",
+        "--scenario",
+        "paper-trajectory",
+        "--duration",
+        "1",
+        "--param",
+        "x0=5.0",
+        "--param",
+        "y0=0.0",
+        "--param",
+        "contact_velocity0=[0.0,5.0]",
+        "--out",
+        &out("t"),
+    ]);
+    let text = String::from_utf8_lossy(&on.stdout);
+    assert!(on.status.success(), "{text}");
+    assert!(text.contains("initial 0.000000"), "{text}");
+    let settle = text.lines().find(|l| l.contains("settle time")).unwrap();
+    assert!(
+        settle.contains("no initial error") && !settle.contains("never"),
+        "{settle}"
+    );
+    let tau = text.lines().find(|l| l.contains("peak |tau|")).unwrap();
+    assert!(tau.contains("(N)") && tau.contains("(N·m)"), "{tau}");
+}

@@ -92,14 +92,12 @@ pub fn print_report(r: &Report) {
     }
     match &r.tracking {
         Some(t) => println!(
-            "  tracking ({}): rms |e| {:.4e}, max |e| after settling {}, final {:.3e}, min normal force {}",
+            "  tracking ({}): rms |e| {:.4e}, max |e| after settling {}, final {:.3e}",
             t.source,
             t.rms_error,
             t.max_error_after_settle
                 .map_or("(never settled)".to_string(), |e| format!("{e:.4e}")),
             t.final_error,
-            t.min_normal_force_n
-                .map_or("(not measured)".to_string(), |f| format!("{f:.3} N"))
         ),
         None => {
             println!("  tracking: nothing recorded (no plant, and no control cycle ran the law)")
