@@ -1,4 +1,8 @@
 #!/usr/bin/env python3
+# /// script
+# requires-python = ">=3.11"
+# dependencies = ["eclipse-zenoh>=1.10,<1.11"]
+# ///
 """A rollo ground station over Zenoh: watch the robot live, send it a new path.
 
 Needs only the `eclipse-zenoh` package from PyPI (1.10):
@@ -6,6 +10,9 @@ Needs only the `eclipse-zenoh` package from PyPI (1.10):
     python3 -m venv .venv && .venv/bin/pip install "eclipse-zenoh>=1.10,<1.11"
     .venv/bin/python examples/ground_station.py --connect tcp/127.0.0.1:7447
     .venv/bin/python examples/ground_station.py --circle 0,0,3,0.5 --start-in 1
+
+or, with uv (which reads the header's inline dependencies),
+`uv run examples/ground_station.py --connect tcp/127.0.0.1:7447`.
 
 It asks the robot's gateway what it relays (`rollo/{robot}/@topics`), reads
 each message type's layout from its schema key (`rollo/{robot}/@schema/{type}`,
@@ -130,7 +137,16 @@ class Layout:
 
 def open_session(connect, user=None, password=None):
     """A Zenoh client session to the robot's gateway (no scouting)."""
-    import zenoh
+    try:
+        import zenoh
+    except ModuleNotFoundError:
+        sys.exit(
+            f"ground_station.py needs PyPI eclipse-zenoh 1.10, which {sys.executable} does not have. Either\n"
+            '  python3 -m venv .venv && .venv/bin/pip install "eclipse-zenoh>=1.10,<1.11"\n'
+            "  .venv/bin/python examples/ground_station.py --connect tcp/127.0.0.1:7447\n"
+            "or, with uv (which reads this file's inline dependencies):\n"
+            "  uv run examples/ground_station.py --connect tcp/127.0.0.1:7447"
+        )
 
     conf = zenoh.Config()
     conf.insert_json5("mode", '"client"')

@@ -1,4 +1,8 @@
 #!/usr/bin/env python3
+# /// script
+# requires-python = ">=3.11"
+# dependencies = ["iceoryx2==0.10.0"]
+# ///
 """A replacement estimator for the rollo set, in Python, on iceoryx2 from PyPI.
 
 It speaks the estimator contract of `interfaces/src/lib.rs` and nothing else:
@@ -12,7 +16,13 @@ terrain), dead-reckoned between fixes with the rolling constraint.
 
     python3 estimators/python/rollo_estimator.py RUN.toml [--id 2]
 
-RUN.toml is the run file `rollo up` writes into its output folder.
+RUN.toml is the run file `rollo up` writes into its output folder. It needs
+PyPI `iceoryx2` 0.10.0 (the one package; the header above declares it, so
+`uv run estimators/python/rollo_estimator.py RUN.toml` or `pipx run ...`
+provisions it by itself), or a virtual environment:
+
+    python3 -m venv .venv && .venv/bin/pip install iceoryx2==0.10.0
+    .venv/bin/python estimators/python/rollo_estimator.py RUN.toml
 """
 
 import argparse
@@ -23,7 +33,16 @@ import sys
 import time
 import tomllib
 
-import iceoryx2 as iox2
+try:
+    import iceoryx2 as iox2
+except ModuleNotFoundError:
+    sys.exit(
+        f"rollo_estimator.py needs PyPI iceoryx2 0.10.0, which {sys.executable} does not have. Either\n"
+        "  python3 -m venv .venv && .venv/bin/pip install iceoryx2==0.10.0\n"
+        "  .venv/bin/python estimators/python/rollo_estimator.py RUN.toml\n"
+        "or, with uv (which reads this file's inline dependencies):\n"
+        "  uv run estimators/python/rollo_estimator.py RUN.toml"
+    )
 
 
 class Header(ctypes.Structure):
@@ -238,15 +257,38 @@ def main():
     est_notifier = event("state/estimate").notifier_builder().create()
     print(f"READY python-estimator {prefix}", flush=True)
 
+    # The run's start (the scenario's initial contact point and roll, pitch,
+    # yaw as nalgebra's from_euler_angles: Rz(yaw) Ry(pitch) Rx(roll)): the
+    # state of the samples that come before the first fix, which are
+    # answered like the others.
+    r, p, y = scn["orientation0"]
+    start_q = qmul(
+        qmul((math.cos(y / 2), 0.0, 0.0, math.sin(y / 2)), (math.cos(p / 2), 0.0, math.sin(p / 2), 0.0)),
+        (math.cos(r / 2), math.sin(r / 2), 0.0, 0.0),
+    )
+    start_contact = (scn["x0"], scn["y0"])
+
     fixes = {}
     state = None  # (t, contact_xy, q, gyro, psi)
     seq = 0
-    timeout = iox2.Duration.from_millis(100)
+    wait_failures = 0
     while not stop["now"]:
+        # Woken by the IMU event alone, no timeout: a notification that
+        # comes while the subscribers are drained stays in the listener, so
+        # none is lost. A signal interrupts the wait (InterruptSignal); the
+        # loop's test then sees the stop its handler set.
         try:
-            list(imu_listener.timed_wait(timeout))
-        except iox2.ListenerWaitError:
-            break
+            list(imu_listener.blocking_wait())
+            wait_failures = 0
+        except iox2.ListenerWaitError as e:
+            if "InterruptSignal" in str(e):
+                continue
+            wait_failures += 1
+            print(f"python-estimator: waiting for the IMU event failed: {e} ({wait_failures} in a row)", file=sys.stderr, flush=True)
+            if wait_failures >= 10:
+                print("python-estimator: stopping: the IMU event cannot be waited on", file=sys.stderr, flush=True)
+                return 1
+            continue
         while True:
             s = fix_sub.receive()
             if s is None:
@@ -264,10 +306,11 @@ def main():
             t = imu.sample_time_s
             fix = fixes.pop(imu.header.origin_ns, None)
             if state is None:
-                if fix is None:
-                    continue
-                q = qnorm(fix[1])
-                contact = terrain.contact_under(fix[0], radius)
+                q, contact = start_q, start_contact
+                if fix is not None:
+                    contact = terrain.contact_under(fix[0], radius)
+                    if fix[2] == 1:
+                        q = qnorm(fix[1])
                 psi = 0.0
             else:
                 t0, contact, q, g0, psi = state

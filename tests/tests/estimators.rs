@@ -135,8 +135,44 @@ fn a_python_estimator_takes_the_estimators_place() {
         .spawn()
         .unwrap();
     finish(set, &out);
-    stop(py);
+    // SIGTERM ends it at once (its wait on the IMU event has no timeout:
+    // the signal interrupts it), cleanly, saying how many it published.
+    let _ = Command::new("kill")
+        .args(["-TERM", &py.id().to_string()])
+        .status();
+    let asked = std::time::Instant::now();
+    let mut py = py;
+    let status = loop {
+        if let Some(s) = py.try_wait().unwrap() {
+            break s;
+        }
+        if asked.elapsed() > Duration::from_secs(10) {
+            let _ = py.kill();
+            panic!("the Python estimator did not stop within 10 s of SIGTERM");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut said = String::new();
+    std::io::Read::read_to_string(&mut py.stdout.take().unwrap(), &mut said).unwrap();
+    let log = std::fs::read_to_string(out.join("python-estimator.log")).unwrap_or_default();
+    assert!(
+        status.success(),
+        "the Python estimator: {status}\n{said}\n{log}"
+    );
+    let published: u64 = said
+        .split("published ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no count in {said:?}"));
     let c = counters(&out);
+    // Every step's sample answered, those before the first fix too (the
+    // lockstep chain waits for each: one unanswered would stop the run).
+    assert!(
+        published >= c["cycles"].as_u64().unwrap(),
+        "{published} estimates for {} cycles",
+        c["cycles"]
+    );
     assert_eq!(c["active_estimator_id"], 2);
     assert_eq!(c["conflicting_estimates"], 0);
     assert!(
@@ -286,5 +322,39 @@ fn the_kalman_filter_in_the_loop_tracks_as_the_noiseless_run_plus_its_error() {
         assert_eq!(c["update_failures"], 0, "{c}");
         assert!(c["terrain_exact_queries"].as_u64().unwrap() > 0, "{c}");
         assert!(c["accel_fused"].as_u64().unwrap() > 0, "{c}");
+    }
+}
+
+/// The Python tools, run by a Python without their package (`-S`: no
+/// site-packages), say which package and how to run them with it, instead
+/// of a raw `ModuleNotFoundError`.
+#[test]
+fn python_tools_without_their_package_say_what_to_install() {
+    if Command::new("python3").arg("--version").output().is_err() {
+        eprintln!("\n*** SKIPPED: no `python3` on this machine ***\n");
+        return;
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    for (script, args, package) in [
+        (
+            "estimators/python/rollo_estimator.py",
+            &["run.toml"][..],
+            "iceoryx2==0.10.0",
+        ),
+        ("examples/ground_station.py", &[][..], "eclipse-zenoh"),
+    ] {
+        let o = Command::new("python3")
+            .arg("-S")
+            .arg(root.join(script))
+            .args(args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{script}: {err}");
+        assert!(!err.contains("Traceback"), "{script}: {err}");
+        assert!(
+            err.contains(package) && err.contains("pip install") && err.contains("uv run"),
+            "{script}: {err}"
+        );
     }
 }
