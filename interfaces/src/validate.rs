@@ -275,15 +275,64 @@ pub fn quaternion(q: &[f64; 4]) -> Result<(), Reject> {
     }
 }
 
-/// The header's time stamps against the receiver's clock `now_ns`: neither
-/// stamp later than `now_ns` + [`limits::FUTURE_NS`], the publication not
-/// older than [`limits::MAX_AGE_NS`], the origin not after the publication.
-pub fn header(h: &Header, now_ns: u64) -> Result<(), Reject> {
-    let late = now_ns.saturating_add(limits::FUTURE_NS);
+/// The receiver's clock for the header checks: the time of the check and
+/// how old (by wall time) a message may be. In real time that is
+/// [`limits::MAX_AGE_NS`]; in lockstep a message's wall-clock age says
+/// nothing (the set's time is the step, and a set starved of CPU by others
+/// is late, not wrong), so [`Now::lockstep`] takes any age. A bare `u64`
+/// (ns, CLOCK_MONOTONIC) is the real-time rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Now {
+    /// The time of the check (ns, CLOCK_MONOTONIC).
+    pub ns: u64,
+    /// The oldest publication admitted (ns before `ns`).
+    pub max_age_ns: u64,
+}
+
+impl Now {
+    /// Real time: messages older than [`limits::MAX_AGE_NS`] are refused.
+    pub fn wall(ns: u64) -> Self {
+        Self {
+            ns,
+            max_age_ns: limits::MAX_AGE_NS,
+        }
+    }
+
+    /// Lockstep: no message is refused for its wall-clock age.
+    pub fn lockstep(ns: u64) -> Self {
+        Self {
+            ns,
+            max_age_ns: u64::MAX,
+        }
+    }
+
+    /// [`Self::lockstep`] when `lockstep`, else [`Self::wall`].
+    pub fn of(ns: u64, lockstep: bool) -> Self {
+        if lockstep {
+            Self::lockstep(ns)
+        } else {
+            Self::wall(ns)
+        }
+    }
+}
+
+impl From<u64> for Now {
+    fn from(ns: u64) -> Self {
+        Self::wall(ns)
+    }
+}
+
+/// The header's time stamps against the receiver's clock `now`: neither
+/// stamp later than `now` + [`limits::FUTURE_NS`], the publication not
+/// older than the clock's `max_age_ns`, the origin not after the
+/// publication.
+pub fn header(h: &Header, now: impl Into<Now>) -> Result<(), Reject> {
+    let now = now.into();
+    let late = now.ns.saturating_add(limits::FUTURE_NS);
     if h.publish_ns > late || h.origin_ns > late {
         return Err(Reject::FromTheFuture);
     }
-    if now_ns.saturating_sub(h.publish_ns) > limits::MAX_AGE_NS {
+    if now.ns.saturating_sub(h.publish_ns) > now.max_age_ns {
         return Err(Reject::TooOld);
     }
     if h.origin_ns > h.publish_ns.saturating_add(limits::FUTURE_NS) {
@@ -302,18 +351,18 @@ pub(crate) fn sample_time(t: f64) -> Result<(), Reject> {
 }
 
 /// An IMU sample: finite, inside the gyro and accelerometer full scale.
-pub fn imu(m: &ImuSample, now_ns: u64) -> Result<(), Reject> {
+pub fn imu(m: &ImuSample, now: impl Into<Now>) -> Result<(), Reject> {
     finite(&m.gyro)?;
     finite(&m.accel)?;
     sample_time(m.sample_time_s)?;
     within(&m.gyro, limits::GYRO_RADPS)?;
     within(&m.accel, limits::ACCEL_MPS2)?;
-    header(&m.header, now_ns)
+    header(&m.header, now)
 }
 
 /// A pose fix: finite, inside [`limits::POSITION_M`], standard deviations
 /// non-negative, a unit quaternion when it carries an orientation.
-pub fn fix(m: &PositionFix, now_ns: u64) -> Result<(), Reject> {
+pub fn fix(m: &PositionFix, now: impl Into<Now>) -> Result<(), Reject> {
     finite(&m.position)?;
     non_negative(&[m.position_std_m, m.orientation_std_rad])?;
     if m.has_orientation > 1 {
@@ -324,11 +373,11 @@ pub fn fix(m: &PositionFix, now_ns: u64) -> Result<(), Reject> {
     }
     sample_time(m.sample_time_s)?;
     within(&m.position, limits::POSITION_M)?;
-    header(&m.header, now_ns)
+    header(&m.header, now)
 }
 
 /// A state estimate: finite, inside the ranges, a unit quaternion, known flags.
-pub fn estimate(m: &StateEstimate, now_ns: u64) -> Result<(), Reject> {
+pub fn estimate(m: &StateEstimate, now: impl Into<Now>) -> Result<(), Reject> {
     finite(&m.contact)?;
     finite(&m.centre)?;
     finite(&m.omega)?;
@@ -346,12 +395,12 @@ pub fn estimate(m: &StateEstimate, now_ns: u64) -> Result<(), Reject> {
     non_negative(&m.position_variance)?;
     non_negative(&m.orientation_variance)?;
     non_negative(&m.omega_variance)?;
-    header(&m.header, now_ns)
+    header(&m.header, now)
 }
 
 /// A wrench request: known coordinates and flags; unless it is a hold, τ
 /// and Gᵀ finite and in range and the orientation a unit quaternion.
-pub fn wrench(m: &WrenchRequest, now_ns: u64) -> Result<(), Reject> {
+pub fn wrench(m: &WrenchRequest, now: impl Into<Now>) -> Result<(), Reject> {
     if m.coordinates != coordinates::ANGULAR_VELOCITY && m.coordinates != coordinates::CONTACT_POINT
     {
         return Err(Reject::Malformed);
@@ -371,12 +420,12 @@ pub fn wrench(m: &WrenchRequest, now_ns: u64) -> Result<(), Reject> {
         }
     }
     within(&m.generalized_force, limits::FORCE_N)?;
-    header(&m.header, now_ns)
+    header(&m.header, now)
 }
 
 /// A rotor command: every thrust finite and inside `[lower, upper]` (N),
 /// known flags.
-pub fn rotor(m: &RotorCommand, lower: f64, upper: f64, now_ns: u64) -> Result<(), Reject> {
+pub fn rotor(m: &RotorCommand, lower: f64, upper: f64, now: impl Into<Now>) -> Result<(), Reject> {
     finite(&m.thrust)?;
     let known = rotor_flags::SAFE_OUTPUT
         | rotor_flags::SATURATED
@@ -389,7 +438,7 @@ pub fn rotor(m: &RotorCommand, lower: f64, upper: f64, now_ns: u64) -> Result<()
     if !m.thrust.iter().all(|f| (lower..=upper).contains(f)) {
         return Err(Reject::OutOfRange);
     }
-    header(&m.header, now_ns)
+    header(&m.header, now)
 }
 
 /// A terrain query: a finite point inside [`limits::POSITION_M`] and a
@@ -423,7 +472,7 @@ pub fn terrain_answer(m: &TerrainAnswer) -> Result<(), Reject> {
 /// contract's ranges (a circle or a figure eight of positive size whose
 /// speed the contact point can have, an angular velocity the shell can
 /// have), unused parameters zero, a start time that is a sample time.
-pub fn path_command(m: &PathCommand, now_ns: u64) -> Result<(), Reject> {
+pub fn path_command(m: &PathCommand, now: impl Into<Now>) -> Result<(), Reject> {
     finite(&m.parameters)?;
     sample_time(m.start_time_s)?;
     let p = &m.parameters;
@@ -455,15 +504,15 @@ pub fn path_command(m: &PathCommand, now_ns: u64) -> Result<(), Reject> {
     if p[used..].iter().any(|x| *x != 0.0) {
         return Err(Reject::Malformed);
     }
-    header(&m.header, now_ns)
+    header(&m.header, now)
 }
 
 /// A map update: a first generation or later, a size a map file can have.
-pub fn map_update(m: &MapUpdate, now_ns: u64) -> Result<(), Reject> {
+pub fn map_update(m: &MapUpdate, now: impl Into<Now>) -> Result<(), Reject> {
     if m.generation == 0 || m.size_bytes == 0 || m.size_bytes > limits::MAP_BYTES {
         return Err(Reject::OutOfRange);
     }
-    header(&m.header, now_ns)
+    header(&m.header, now)
 }
 
 /// Runs the checks on arbitrary bytes and panics where one admits what it
@@ -620,6 +669,30 @@ mod tests {
         let mut old = circle([0.0, 0.0, 3.0, 0.5, 0.0, 0.0]);
         old.header.publish_ns = NOW - 2 * limits::MAX_AGE_NS;
         assert_eq!(path_command(&old, NOW), Err(Reject::TooOld));
+    }
+
+    /// Lockstep takes a message of any wall-clock age (a set starved of CPU
+    /// by others is late, not wrong) and still refuses one from the future.
+    #[test]
+    fn lockstep_refuses_nothing_for_its_age() {
+        let h = |publish_ns| Header::new(1, publish_ns, publish_ns);
+        let old = h(NOW - 2 * limits::MAX_AGE_NS);
+        assert_eq!(header(&old, NOW), Err(Reject::TooOld));
+        assert_eq!(header(&old, Now::wall(NOW)), Err(Reject::TooOld));
+        assert_eq!(header(&old, Now::lockstep(NOW)), Ok(()));
+        assert_eq!(header(&h(0), Now::of(NOW, true)), Ok(()));
+        let future = h(NOW + 2 * limits::FUTURE_NS);
+        assert_eq!(
+            header(&future, Now::lockstep(NOW)),
+            Err(Reject::FromTheFuture)
+        );
+        let mut c = RotorCommand {
+            header: old,
+            ..Default::default()
+        };
+        c.thrust = [1.0; 6];
+        assert_eq!(rotor(&c, 0.0, 6.0, NOW), Err(Reject::TooOld));
+        assert_eq!(rotor(&c, 0.0, 6.0, Now::lockstep(NOW)), Ok(()));
     }
 
     #[test]

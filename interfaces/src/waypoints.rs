@@ -56,7 +56,7 @@ impl WaypointCommand {
 /// increasing from zero or later, inside the position bound, no leg faster
 /// than [`limits::SPEED_MPS`], unused entries zero, a start time of the
 /// scenario's clock and a header of the receiver's.
-pub fn check(m: &WaypointCommand, now_ns: u64) -> Result<(), Reject> {
+pub fn check(m: &WaypointCommand, now: impl Into<crate::validate::Now>) -> Result<(), Reject> {
     let n = m.count as usize;
     if !(2..=MAX_WAYPOINTS).contains(&n) {
         return Err(Reject::OutOfRange);
@@ -82,7 +82,7 @@ pub fn check(m: &WaypointCommand, now_ns: u64) -> Result<(), Reject> {
         let leg = ((m.x[i] - m.x[i - 1]).powi(2) + (m.y[i] - m.y[i - 1]).powi(2)).sqrt();
         within(&[leg / dt], limits::SPEED_MPS)?;
     }
-    header(&m.header, now_ns)
+    header(&m.header, now)
 }
 
 #[cfg(test)]

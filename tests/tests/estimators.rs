@@ -109,16 +109,63 @@ fn counters(out: &Path) -> serde_json::Value {
 /// listened to estimator 2 only and the sphere tracks the circle.
 #[test]
 fn a_python_estimator_takes_the_estimators_place() {
-    // Alone: with the other sets of this file running beside it on 2 cores,
-    // the Python estimator in the lockstep chain stalled (no estimate for
-    // 10 s, in a warm tree every time; alone it takes 1.2 s).
+    // Beside this file's other lockstep sets (it once stalled there: issue
+    // 29; the contention test below is the check of that).
+    let _cores = CORES.read().unwrap_or_else(|e| e.into_inner());
+    let Some(python) = common::python::with_packages(&[("iceoryx2==0.10.0", "iceoryx2")]) else {
+        return;
+    };
+    python_estimator_run(&python, "py");
+}
+
+/// The Python estimator's lockstep set beside four other lockstep sets
+/// (once, here, it stalled every time: the others' FIFO plants starved its
+/// chain, and its command then came older than a second and was refused).
+/// `ROLLO_CONTENTION_RUNS` runs (default 2; the issue's check is 10) in a
+/// row, each to its end.
+#[test]
+fn a_python_estimator_beside_four_other_lockstep_sets() {
     let _cores = CORES.write().unwrap_or_else(|e| e.into_inner());
     let Some(python) = common::python::with_packages(&[("iceoryx2==0.10.0", "iceoryx2")]) else {
         return;
     };
+    let runs: usize = std::env::var("ROLLO_CONTENTION_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2);
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("py");
-    let p = prefix("py");
+    let others: Vec<Child> = (0..4)
+        .map(|i| {
+            Command::new(ROLLO)
+                .args(["up", "--lockstep", "--duration", "600", "--prefix"])
+                .arg(prefix(&format!("busy{i}")))
+                .arg("--out")
+                .arg(dir.path().join(format!("busy{i}")))
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for i in 0..4 {
+        wait_for(&dir.path().join(format!("busy{i}")).join("started"));
+    }
+    for k in 0..runs {
+        eprintln!("run {} of {runs} beside four lockstep sets", k + 1);
+        python_estimator_run(&python, &format!("crowd{k}"));
+    }
+    for c in others {
+        stop(c);
+    }
+}
+
+/// One lockstep set of 3 s with the Python estimator in the estimator's
+/// place, checked: every step answered, the estimator's SIGTERM stop, the
+/// tracking.
+fn python_estimator_run(python: &common::python::Python, tag: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join(tag);
+    let p = prefix(tag);
     let set = start_set(&["--lockstep", "--duration", "3", "--prefix", &p], &out);
     // Once the set has started (its services made, with the set's limits:
     // one the estimator made first, with its own, the plant could not open).

@@ -32,8 +32,8 @@ use rollo_runtime::results::ServiceResult;
 
 /// Why request `w`, received at `now_ns`, is refused (the contract's
 /// [`validate::wrench`]), or `Ok` if it is usable.
-pub fn check(w: &WrenchRequest, now_ns: u64) -> Result<(), Reject> {
-    validate::wrench(w, now_ns)
+pub fn check(w: &WrenchRequest, now: impl Into<validate::Now>) -> Result<(), Reject> {
+    validate::wrench(w, now)
 }
 
 /// The thrusts (N) for request `w` on `rotors`: the safe output for a hold;
@@ -169,7 +169,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         let mut newest = None;
         while let Some(s) = wrench_sub.receive().context("receiving wrench request")? {
             let w = *s;
-            if inbox.admit(origin(&s), w.header.seq, check(&w, now_ns())) {
+            if inbox.admit(origin(&s), w.header.seq, check(&w, cfg.check_now())) {
                 newest = Some(w);
             }
         }

@@ -172,7 +172,7 @@ impl Controller<'_> {
     fn take_paths(&mut self, ports: &Ports, t: Option<f64>) -> Result<()> {
         while let Some(s) = ports.paths.receive().context("receiving path command")? {
             let m = *s;
-            let check = contract::path_command(&m, now_ns());
+            let check = contract::path_command(&m, self.cfg.check_now());
             if !self.path_inbox.admit(origin(&s), m.header.seq, check) {
                 continue;
             }
@@ -188,7 +188,7 @@ impl Controller<'_> {
             .context("receiving waypoint command")?
         {
             let m = *s;
-            let check = rollo_interfaces::waypoints::check(&m, now_ns());
+            let check = rollo_interfaces::waypoints::check(&m, self.cfg.check_now());
             if !self.waypoint_inbox.admit(origin(&s), m.header.seq, check) {
                 continue;
             }
@@ -226,7 +226,12 @@ impl Controller<'_> {
         self.take_paths(ports, e.as_ref().map(|e| e.sample_time_s))?;
         while let Some(s) = ports.rotors.receive().context("receiving rotor command")? {
             let r = *s;
-            let check = contract::rotor(&r, -limits::THRUST_N, limits::THRUST_N, now_ns());
+            let check = contract::rotor(
+                &r,
+                -limits::THRUST_N,
+                limits::THRUST_N,
+                self.cfg.check_now(),
+            );
             if self.rotor_inbox.admit(origin(&s), r.header.seq, check) {
                 self.integral
                     .set_saturated(r.flags & rotor_flags::SATURATED != 0);
@@ -575,7 +580,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             while let Some(s) = est_sub.receive().context("receiving estimate")? {
                 let e = *s;
                 let woke = now_ns();
-                let check = contract::estimate(&e, woke);
+                let check = contract::estimate(&e, rollo_interfaces::validate::Now::lockstep(woke));
                 if !ctl.est_inbox.admit(origin(&s), e.header.seq, check) {
                     continue;
                 }

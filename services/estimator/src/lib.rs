@@ -257,7 +257,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             // per sample, or a burst would outrun them.
             while let Some(f) = fix_sub.receive().context("receiving position fix")? {
                 let fx = *f;
-                if !fix_inbox.admit(origin(&f), fx.header.seq, contract::fix(&fx, now_ns())) {
+                if !fix_inbox.admit(
+                    origin(&f),
+                    fx.header.seq,
+                    contract::fix(&fx, cfg.check_now()),
+                ) {
                     continue;
                 }
                 fixes.push(fx.header.origin_ns, fx);
@@ -278,7 +282,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 est_notify.notify().context("notifying estimate")?;
                 Ok(())
             };
-            if !imu_inbox.admit(origin(&s), imu.header.seq, contract::imu(&imu, t0)) {
+            if !imu_inbox.admit(
+                origin(&s),
+                imu.header.seq,
+                contract::imu(&imu, rollo_interfaces::validate::Now::of(t0, cfg.lockstep)),
+            ) {
                 fixes.drop_for(imu.header.origin_ns);
                 answer_invalid(estimate_flags::SAMPLE_REFUSED)?;
                 continue;

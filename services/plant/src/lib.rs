@@ -116,7 +116,7 @@ impl PlantProcess<'_> {
         let mut newest = None;
         while let Some(s) = sub.receive().context("receiving rotor command")? {
             let c = *s;
-            let check = contract::rotor(&c, lo, hi, now_ns());
+            let check = contract::rotor(&c, lo, hi, self.cfg.check_now());
             if self.rotor_inbox.admit(origin(&s), c.header.seq, check) {
                 self.watchdog.fed(now_ns());
                 newest = Some(c);

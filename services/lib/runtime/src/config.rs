@@ -477,6 +477,13 @@ pub struct Deployment {
     pub events: crate::ipc::EventKind,
     /// Per-process pinning and priority, by process name.
     pub processes: BTreeMap<String, RealtimePlan>,
+    /// Apply `processes`' plans in lockstep too (default false). A lockstep
+    /// set's time is the step, so it gains nothing from SCHED_FIFO, and a
+    /// lockstep plant whose chain runs inside its notify never blocks: at
+    /// FIFO on a shared core, several such sets starve each other's chain.
+    /// So by default a lockstep set runs unpinned under the normal
+    /// scheduler ([`Self::for_lockstep`]).
+    pub lockstep_realtime: bool,
     /// Plant settings.
     pub plant: PlantConfig,
     /// Estimator settings.
@@ -520,6 +527,7 @@ impl Default for Deployment {
             period_us: 1000,
             events: crate::ipc::EventKind::Socket,
             processes: BTreeMap::new(),
+            lockstep_realtime: false,
             plant: PlantConfig::default(),
             estimator: EstimatorConfig::default(),
             controller: ControllerConfig::default(),
@@ -569,6 +577,19 @@ impl Deployment {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading deployment file {}", path.display()))?;
         Self::parse(&text, &path.display().to_string())
+    }
+
+    /// The deployment a lockstep set runs: unless `lockstep_realtime`,
+    /// every process unpinned under the normal scheduler without locked
+    /// memory. Returns whether the plans were dropped.
+    pub fn for_lockstep(&mut self) -> bool {
+        if self.lockstep_realtime {
+            return false;
+        }
+        for plan in self.processes.values_mut() {
+            *plan = RealtimePlan::default();
+        }
+        true
     }
 
     /// Checks ranges; each error names the key.
@@ -837,6 +858,13 @@ impl RunConfig {
             s.rotors = r.geometry()?;
         }
         Ok(s)
+    }
+
+    /// The clock a process of this set checks a message's stamps against,
+    /// now: in lockstep no message is refused for its wall-clock age
+    /// ([`rollo_interfaces::validate::Now::lockstep`]).
+    pub fn check_now(&self) -> rollo_interfaces::validate::Now {
+        rollo_interfaces::validate::Now::of(crate::clock::now_ns(), self.lockstep)
     }
 
     /// Number of plant steps in the run.

@@ -45,6 +45,11 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     if let Some(f) = &opts.faults {
         deployment.faults.extend(load_faults(f)?);
     }
+    if opts.lockstep && deployment.for_lockstep() && !opts.quiet {
+        eprintln!(
+            "rollo up: lockstep: every process unpinned under the normal scheduler (the step is the set's time; `--set lockstep_realtime=true` applies the real-time plans)"
+        );
+    }
     let mut params = opts.params.clone();
     if let Some(d) = opts.duration {
         params.push(format!("duration={d:?}"));
