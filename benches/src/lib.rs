@@ -10,6 +10,7 @@ pub mod gateway;
 pub mod reference;
 pub mod soak;
 pub mod wake_chain;
+pub mod wake_stress;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -41,6 +42,18 @@ pub enum Command {
     /// `rollo-gateway` beside this executable (`cargo build --release -p
     /// rollo-gateway`). (Not `gateway`: that is rollo's own command.)
     GatewayCost(GatewayBenchArgs),
+    /// The lost wake-up stress: a notifier on core 0 as fast as it can, a
+    /// listener on core 1 with a 20 ms deadline; counts the waits that ran
+    /// to their deadline with a sample pending, with the set's wait helper
+    /// and with the poll-first helper it replaced, one after the other.
+    WakeStress {
+        /// Notifications per run.
+        #[arg(long, default_value_t = 10_000_000)]
+        notifications: u64,
+        /// Rounds (each: the set's helper, then the old one).
+        #[arg(long, default_value_t = 1)]
+        rounds: u32,
+    },
     /// Publish rotor commands on a set's prefix (the permission test's
     /// intruder): opens the rotor-command service as a publisher and sends
     /// `count` commands of `thrust` N on every rotor; fails if it may not.
@@ -201,6 +214,20 @@ pub fn run(command: Command) -> Result<()> {
             Ok(())
         }
         Command::PublishRotors(a) => publish_rotors(&a),
+        Command::WakeStress {
+            notifications,
+            rounds,
+        } => {
+            use wake_stress::Helper;
+            for k in 0..rounds {
+                for helper in [Helper::Checked, Helper::PollFirst] {
+                    let prefix = format!("wakestress{}x{k}{helper:?}", std::process::id());
+                    let r = wake_stress::run(&prefix, helper, notifications)?;
+                    wake_stress::print(helper, &r);
+                }
+            }
+            Ok(())
+        }
         Command::Hog { core } => reference::run_hog(core),
         Command::ReferenceStage { name, run, dir } => {
             rollo_runtime::lifecycle::install_signal_handlers();

@@ -17,7 +17,7 @@ use rollo_px4::outbound::{
 use rollo_px4::release::{self, Topic};
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
-use rollo_runtime::ipc::{SetNode, listener_fd, wait_fds_until};
+use rollo_runtime::ipc::{SetNode, listener_fd, take_pending, wait_fds_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
 
@@ -289,6 +289,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             status.imu_samples = imu_n;
             status.refused = refused.total();
             publish_status(&mut status, now)?;
+        }
+        // Notifications already there (both taken): round again at once,
+        // never a poll past one ([`take_pending`]).
+        if take_pending(&rotors_event) | take_pending(&requests_event) {
+            continue;
         }
         wait_fds_until(
             &[

@@ -174,13 +174,31 @@ pub(super) fn wait(
             PollFlags::IN,
         ));
     }
-    let timeout = until_ns.map(rollo_runtime::ipc::timeout_until);
+    // Rotor commands already notified: look at the rest without blocking
+    // (never a poll past a pending notification: ipc::take_pending).
+    let pending = rotors.is_some_and(rollo_runtime::ipc::take_pending);
+    let timeout = if pending {
+        Some(rustix::time::Timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        })
+    } else {
+        until_ns.map(rollo_runtime::ipc::timeout_until)
+    };
     match poll(&mut fds, timeout.as_ref()) {
         Ok(_) => {}
-        Err(rustix::io::Errno::INTR) => return Ok(Events::default()),
+        Err(rustix::io::Errno::INTR) => {
+            return Ok(Events {
+                rotors: pending,
+                ..Events::default()
+            });
+        }
         Err(e) => return Err(e).context("poll"),
     }
-    let mut ev = Events::default();
+    let mut ev = Events {
+        rotors: pending,
+        ..Events::default()
+    };
     for (k, fd) in fds.iter().enumerate() {
         if fd.revents().is_empty() {
             continue;

@@ -340,6 +340,21 @@ pub fn listener_fd(listener: &Listener<Svc>) -> std::os::fd::BorrowedFd<'_> {
     }
 }
 
+/// Takes `listener`'s notifications without blocking; true if there were
+/// any. Ask it before blocking on the listener's descriptor, always:
+/// iceoryx2 0.10's listener can be left NOTIFIED with an empty socket (a
+/// notification that lands between its `try_wait` resetting the state and
+/// emptying the socket), and from then on no notifier sends a datagram
+/// until the next `try_wait` — a `poll(2)` on the descriptor alone would
+/// sleep past a pending notification, to its deadline or for good.
+/// `try_wait` reads the notifications' own record, not the socket, and
+/// resets that state (docs/upstream/iceoryx2-lost-wakeup.md).
+pub fn take_pending(listener: &Listener<Svc>) -> bool {
+    let mut got = false;
+    let _ = listener.try_wait(|_| got = true);
+    got
+}
+
 /// The time left until the absolute `until_ns` (CLOCK_MONOTONIC), as a
 /// `poll(2)` timeout (zero once past).
 pub fn timeout_until(until_ns: u64) -> rustix::time::Timespec {
@@ -358,8 +373,9 @@ pub const MAX_WAIT_FDS: usize = 7;
 /// (CLOCK_MONOTONIC; `u64::MAX`: no deadline) passes, whichever is first:
 /// one `poll(2)` with a nanosecond timeout, no allocation. An interrupted
 /// poll (a signal) returns like a wake-up. A watchdog wait, never a
-/// periodic one: the caller takes what is there before and after.
-pub fn wait_fds_until(fds: &[std::os::fd::BorrowedFd<'_>], until_ns: u64) {
+/// periodic one: the caller takes what is there before and after. Returns
+/// false when the poll ran to its deadline with nothing readable.
+pub fn wait_fds_until(fds: &[std::os::fd::BorrowedFd<'_>], until_ns: u64) -> bool {
     use rustix::event::{PollFd, PollFlags, poll};
     assert!(
         !fds.is_empty() && fds.len() <= MAX_WAIT_FDS,
@@ -372,20 +388,56 @@ pub fn wait_fds_until(fds: &[std::os::fd::BorrowedFd<'_>], until_ns: u64) {
         let fd = fds.get(i).copied().or(term).unwrap_or(fds[0]);
         PollFd::from_borrowed_fd(fd, PollFlags::IN)
     });
-    let _ = poll(&mut set[..n], timeout.as_ref());
+    !matches!(poll(&mut set[..n], timeout.as_ref()), Ok(0))
+}
+
+/// How a wait on a listener ended ([`wait_listener_until`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// Notifications were there before blocking: no poll.
+    Pending,
+    /// The descriptor became readable, and notifications were there.
+    Notified,
+    /// The poll returned before its deadline with none: a signal, or
+    /// termination requested.
+    Interrupted,
+    /// The poll ran to its deadline; `then_pending`: notifications were
+    /// there when it ended (one that came as it timed out).
+    Deadline {
+        /// Notifications taken after the deadline.
+        then_pending: bool,
+    },
+}
+
+/// [`wait_event_until`], saying how it ended: a watchdog's deadline is
+/// told apart from an event, and a stress test can tell a poll that ran to
+/// its deadline past a notification.
+pub fn wait_listener_until(listener: &Listener<Svc>, until_ns: u64) -> Wake {
+    if take_pending(listener) {
+        return Wake::Pending;
+    }
+    let ready = wait_fds_until(&[listener_fd(listener)], until_ns);
+    let then = take_pending(listener);
+    match (ready, then) {
+        (true, true) => Wake::Notified,
+        (true, false) => Wake::Interrupted,
+        (false, then_pending) => Wake::Deadline { then_pending },
+    }
 }
 
 /// Blocks until `listener`'s event fires, termination is requested
 /// ([`crate::lifecycle::termination_fd`]) or the absolute time `until_ns`
 /// (CLOCK_MONOTONIC; `u64::MAX`: no deadline) passes, whichever is first,
 /// then takes the event's notifications without blocking. Returns true if
-/// the event fired. [`wait_fds_until`] on the listener's descriptor
-/// (iceoryx2's own timed wait oversleeps by milliseconds here).
+/// the event fired. Notifications already there are taken first and
+/// returned at once ([`take_pending`]: never a poll past one); then
+/// [`wait_fds_until`] on the listener's descriptor (iceoryx2's own timed
+/// wait oversleeps by milliseconds here).
 pub fn wait_event_until(listener: &Listener<Svc>, until_ns: u64) -> bool {
-    wait_fds_until(&[listener_fd(listener)], until_ns);
-    let mut got = false;
-    let _ = listener.try_wait(|_| got = true);
-    got
+    matches!(
+        wait_listener_until(listener, until_ns),
+        Wake::Pending | Wake::Notified | Wake::Deadline { then_pending: true }
+    )
 }
 
 /// [`wait_event_until`] without a deadline: until the event fires or
