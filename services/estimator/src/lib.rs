@@ -240,13 +240,31 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let (mut hop, mut stage) = (Latency::new(), Latency::new());
     // The estimates at the plant's record times (every 10 ms), for the report.
     let mut rows: Vec<PoseRow> = Vec::with_capacity(cfg.steps() as usize / 10 + 2);
+    // The second line of defence against a lost wake-up: in real time, a
+    // one-shot watchdog three periods after the last sample; when it fires
+    // the subscriber is drained as after an event, and a sample found then
+    // is counted (`imu_watchdog_found`: a wake-up that was lost). Armed once
+    // per gap: a set without samples does not wake.
+    let watchdog_ns = 3 * cfg.period_ns();
+    let (mut watchdog_at, mut watchdog_fired, mut watchdog_found) = (u64::MAX, 0u64, 0u64);
     while !terminating() {
         // Woken by the IMU sample's event (or termination), once.
-        wait_chain_until(&imu_listener, u64::MAX);
+        let event = wait_chain_until(&imu_listener, watchdog_at);
         let woke = now_ns();
+        let fired = !event && woke >= watchdog_at;
+        if fired {
+            watchdog_fired += 1;
+            watchdog_at = u64::MAX;
+        }
         let mut first = true;
         while let Some(s) = imu_sub.receive().context("receiving IMU sample")? {
             let imu = *s;
+            if !cfg.lockstep {
+                watchdog_at = woke + watchdog_ns;
+            }
+            if first && fired {
+                watchdog_found += 1;
+            }
             if first {
                 // Publish → woken: the IMU hop's wake latency (the first
                 // sample of the wake-up; later ones waited in the buffer).
@@ -370,6 +388,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     r.count("faults_injected", inject.injected);
     r.count("samples_before_first_fix", waiting);
+    r.count("imu_watchdog_fired", watchdog_fired);
+    r.count("imu_watchdog_found", watchdog_found);
     let fc = fixes.counts();
     r.count("own_fixes_fused", fc.own_fused);
     r.count("async_fixes_fused", fc.async_fused);
