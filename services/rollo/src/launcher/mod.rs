@@ -198,9 +198,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     // In lockstep there is no supervision node: make the node counter
     // owner-only before the processes open the domain all the same.
     let counter = if opts.lockstep {
-        let n = rollo_runtime::ipc::SetNode::new(&prefix, "launcher")?;
-        restrict_global_counter(&prefix);
-        Some(n)
+        Some(rollo_runtime::ipc::SetNode::new(&prefix, "launcher")?)
     } else {
         None
     };
@@ -307,16 +305,4 @@ pub const GATEWAY_ENV: &str = "ROLLO_GATEWAY";
 /// `rollo-gateway` beside this executable, or an error saying how to build it.
 pub fn gateway_executable() -> Result<std::path::PathBuf> {
     sibling_executable("gateway", "rollo-gateway")
-}
-
-/// iceoryx2 creates its node counter (`…node.…global_mgmt`, 16 bytes)
-/// readable and writable by everyone, so that processes of different users
-/// may share a domain; the set's domain is its own user's: make it owner-only.
-pub(crate) fn restrict_global_counter(prefix: &str) {
-    use std::os::unix::fs::PermissionsExt;
-    for f in rollo_runtime::ipc::leftover_files(prefix) {
-        if f.to_string_lossy().ends_with(".global_mgmt") {
-            let _ = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600));
-        }
-    }
 }

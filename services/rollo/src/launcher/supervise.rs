@@ -61,7 +61,6 @@ struct Watch {
 impl Watch {
     fn open(prefix: &str) -> Result<Self> {
         let node = SetNode::new(prefix, "launcher")?;
-        super::restrict_global_counter(prefix);
         Ok(Self {
             listener: node.listener(topics::ROTORS)?,
             rotors: node.recording_subscriber::<RotorCommand>(topics::ROTORS)?,

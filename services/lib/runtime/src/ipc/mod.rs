@@ -130,6 +130,7 @@ impl SetNode {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .map_err(|e| anyhow!("creating iceoryx2 node `{name}` under `{prefix}`: {e:?}"))?;
+        restrict_global_counter(prefix);
         // A process restarted by systemd (no launcher to do it) finds its
         // dead predecessor's resources: remove them before opening ports.
         let _ = cleanup_dead_nodes(prefix);
@@ -549,6 +550,19 @@ pub fn alive_nodes(prefix: &str) -> Result<usize> {
     })
     .context("listing iceoryx2 nodes")?;
     Ok(n)
+}
+
+/// iceoryx2 creates its node counter (`…node.…global_mgmt`, 16 bytes)
+/// readable and writable by everyone, so that processes of different users
+/// may share a domain; a set's domain is its own user's: every node of
+/// rollo's ([`SetNode::new`]), a tool's too, makes it owner-only.
+pub fn restrict_global_counter(prefix: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    for f in leftover_files(prefix) {
+        if f.to_string_lossy().ends_with(".global_mgmt") {
+            let _ = std::fs::set_permissions(&f, std::fs::Permissions::from_mode(0o600));
+        }
+    }
 }
 
 /// Every file iceoryx2 left for `prefix` under /dev/shm and its root
