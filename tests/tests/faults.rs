@@ -597,6 +597,10 @@ fn a_killed_launcher_takes_the_set_down_safely() {
             .unwrap();
     assert_eq!(a["counters"]["final_safe_output"], 1, "{a}");
     assert_clean(&prefix);
+    // The killed launcher could not remove its set lock (harmless: a dead
+    // process holds no flock); the test does, leaving nothing behind.
+    let lock = rollo_runtime::ipc::SetLock::path(&rollo_runtime::ipc::lock_dir(), &prefix);
+    std::fs::remove_file(&lock).unwrap_or_else(|e| panic!("{}: {e}", lock.display()));
 }
 
 #[test]
