@@ -239,8 +239,11 @@ fn python_estimator_run(python: &common::python::Python, tag: &str) {
 }
 
 /// Stopping the running estimator and starting another while the set runs:
-/// the controller holds through the gap, reports it in cycles, and resumes
-/// within the staleness bound (20 cycles) + 1 of the new one's first estimate.
+/// the controller holds through the gap, reports it in cycles, and resumes on
+/// the new one's 20th estimate (the staleness bound): 19 sample periods after
+/// its first, as it answers every sample. In cycles that is as long as the
+/// new process takes to deliver them (printed, not asserted: a process that
+/// starts on a loaded machine falls behind for a few periods).
 #[test]
 fn hot_swap_of_the_estimator_while_the_set_runs() {
     let _cores = CORES.write().unwrap_or_else(|e| e.into_inner());
@@ -271,10 +274,11 @@ fn hot_swap_of_the_estimator_while_the_set_runs() {
         "held through the gap: {c}"
     );
     let recovery = c["max_recovery_cycles"].as_u64().unwrap();
-    eprintln!("hot swap: gap {gap} cycles, recovery {recovery} cycles");
-    assert!(
-        (1..=21).contains(&recovery),
-        "resumed {recovery} cycles after the new estimate"
+    let samples = c["max_recovery_samples"].as_u64().unwrap();
+    eprintln!("hot swap: gap {gap} cycles, recovery {recovery} cycles, {samples} sample periods");
+    assert_eq!(
+        samples, 19,
+        "resumed {samples} sample periods after the new estimator's first estimate"
     );
 }
 

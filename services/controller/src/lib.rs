@@ -300,7 +300,7 @@ impl Controller<'_> {
         // a higher-priority allocator on this core runs inside it.
         self.last_publish_ns = now_ns();
         ports.wrench_notify.notify().context("notifying wrench")?;
-        self.lock.controlled(self.counts.cycles);
+        self.lock.controlled(self.counts.cycles, sample_ns(&e));
         self.record(&e, &out, &geom);
         // Off the critical path from here.
         self.integral
@@ -431,6 +431,12 @@ pub fn evaluate_on_estimate(
         &terms,
         target,
     )
+}
+
+/// The scenario time an estimate is for (ns), as the estimator lock counts
+/// samples (a checked estimate's time is finite and not negative).
+fn sample_ns(e: &StateEstimate) -> u64 {
+    (e.sample_time_s * 1e9).round() as u64
 }
 
 /// The wrench request for the law's output `out` on estimate `e`.
@@ -584,7 +590,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 if !ctl.est_inbox.admit(origin(&s), e.header.seq, check) {
                     continue;
                 }
-                if !ctl.lock.accept(e.estimator_id, woke, ctl.counts.cycles) {
+                if !ctl
+                    .lock
+                    .accept(e.estimator_id, sample_ns(&e), woke, ctl.counts.cycles)
+                {
                     continue;
                 }
                 ctl.cycle(&ports, Some(e), woke)?;
@@ -613,7 +622,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 if !ctl.est_inbox.admit(origin(&s), e.header.seq, check) {
                     continue;
                 }
-                if ctl.lock.accept(e.estimator_id, woke, ctl.counts.cycles) {
+                if ctl
+                    .lock
+                    .accept(e.estimator_id, sample_ns(&e), woke, ctl.counts.cycles)
+                {
                     if fresh.is_some() {
                         // Two estimates for one wake-up: the older is skipped.
                         ctl.counts.skipped_cycles += 1;
@@ -676,10 +688,12 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 if !ctl.est_inbox.admit(origin(&s), e.header.seq, check) {
                     continue;
                 }
-                if ctl
-                    .lock
-                    .accept(e.estimator_id, tick.woke_ns, ctl.counts.cycles)
-                {
+                if ctl.lock.accept(
+                    e.estimator_id,
+                    sample_ns(&e),
+                    tick.woke_ns,
+                    ctl.counts.cycles,
+                ) {
                     latest = Some(e);
                     fresh = true;
                 }
@@ -722,6 +736,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         ("last_gap_cycles", l.last_gap_cycles),
         ("max_gap_cycles", l.max_gap_cycles),
         ("max_recovery_cycles", l.max_recovery_cycles),
+        ("max_recovery_samples", l.max_recovery_samples),
         (
             "active_estimator_id",
             u64::from(ctl.lock.active().unwrap_or(0)),

@@ -99,8 +99,13 @@ pub struct LockCounts {
     /// The longest such silence (control periods).
     pub max_gap_cycles: u64,
     /// The longest time from a new estimator's first estimate to control
-    /// on its estimates (control periods).
+    /// on its estimates (control periods, as the controller ran them: a
+    /// new estimator that falls behind while it starts lengthens it).
     pub max_recovery_cycles: u64,
+    /// The same in the estimates' own sample times: the sample time of the
+    /// estimate control resumed on minus that of the new estimator's first
+    /// (periods). `stale_cycles` − 1 when it answered consecutive samples.
+    pub max_recovery_samples: u64,
 }
 
 /// The controller listens to one estimator at a time. Another estimator's
@@ -110,19 +115,22 @@ pub struct LockCounts {
 /// *and* the other has published that many estimates in a row since — so a
 /// stall that delays both, then delivers them out of turn, never flips the
 /// controller. The gap is recorded in cycles, and the recovery from the new
-/// estimator's first estimate to resumed control (bounded by the staleness
-/// bound + 1).
+/// estimator's first estimate to resumed control both in cycles and in the
+/// estimates' sample time (the staleness bound − 1 periods when the new one
+/// answers every sample).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct EstimatorLock {
     stale_cycles: u64,
     period_ns: u64,
     locked: Option<u32>,
     last_locked_ns: u64,
-    /// The cycle of the new estimator's first estimate, until control resumes.
-    switched_at_cycle: Option<u64>,
-    /// Estimates in a row from another estimator, and the cycle of the first.
+    /// The cycle and sample time (ns) of the new estimator's first estimate,
+    /// until control resumes.
+    switched_at: Option<(u64, u64)>,
+    /// Estimates in a row from another estimator, and the cycle and sample
+    /// time of the first.
     foreign_run: u64,
-    first_foreign_cycle: Option<u64>,
+    first_foreign: Option<(u64, u64)>,
     counts: LockCounts,
 }
 
@@ -134,25 +142,25 @@ impl EstimatorLock {
             period_ns,
             locked: None,
             last_locked_ns: 0,
-            switched_at_cycle: None,
+            switched_at: None,
             foreign_run: 0,
-            first_foreign_cycle: None,
+            first_foreign: None,
             counts: LockCounts::default(),
         }
     }
 
-    /// Whether to take an estimate of `estimator_id` arriving at `now_ns`,
-    /// in control cycle `cycle`.
-    pub fn accept(&mut self, estimator_id: u32, now_ns: u64, cycle: u64) -> bool {
+    /// Whether to take an estimate of `estimator_id` for sample time
+    /// `sample_ns` (ns), arriving at `now_ns` in control cycle `cycle`.
+    pub fn accept(&mut self, estimator_id: u32, sample_ns: u64, now_ns: u64, cycle: u64) -> bool {
         let stale_ns = self.stale_cycles * self.period_ns;
         match self.locked {
             Some(id) if id == estimator_id => {
                 self.foreign_run = 0;
-                self.first_foreign_cycle = None;
+                self.first_foreign = None;
             }
             Some(_) => {
                 self.foreign_run += 1;
-                self.first_foreign_cycle.get_or_insert(cycle);
+                self.first_foreign.get_or_insert((cycle, sample_ns));
                 let silent = now_ns.saturating_sub(self.last_locked_ns) > stale_ns;
                 if !silent {
                     self.counts.conflicting += 1;
@@ -165,7 +173,7 @@ impl EstimatorLock {
                 self.counts.switches += 1;
                 self.counts.last_gap_cycles = gap;
                 self.counts.max_gap_cycles = self.counts.max_gap_cycles.max(gap);
-                self.switched_at_cycle = self.first_foreign_cycle.take();
+                self.switched_at = self.first_foreign.take();
                 self.foreign_run = 0;
             }
             None => {}
@@ -175,12 +183,14 @@ impl EstimatorLock {
         true
     }
 
-    /// Control ran on an estimate in cycle `cycle`: closes a hand-over's
-    /// recovery, if one is open.
-    pub fn controlled(&mut self, cycle: u64) {
-        if let Some(c0) = self.switched_at_cycle.take() {
-            let recovery = cycle - c0;
-            self.counts.max_recovery_cycles = self.counts.max_recovery_cycles.max(recovery);
+    /// Control ran in cycle `cycle` on the estimate for sample time
+    /// `sample_ns` (ns): closes a hand-over's recovery, if one is open.
+    pub fn controlled(&mut self, cycle: u64, sample_ns: u64) {
+        if let Some((c0, o0)) = self.switched_at.take() {
+            let c = &mut self.counts;
+            c.max_recovery_cycles = c.max_recovery_cycles.max(cycle - c0);
+            let samples = (sample_ns.saturating_sub(o0) + self.period_ns / 2) / self.period_ns;
+            c.max_recovery_samples = c.max_recovery_samples.max(samples);
         }
     }
 
@@ -395,10 +405,10 @@ mod tests {
     #[test]
     fn the_first_estimator_is_locked_and_a_second_one_is_refused_while_it_is_fresh() {
         let mut l = EstimatorLock::new(20, MS);
-        assert!(l.accept(1, 0, 0));
+        assert!(l.accept(1, 0, 0, 0));
         for k in 1..100u64 {
-            assert!(l.accept(1, k * MS, k));
-            assert!(!l.accept(2, k * MS + 1, k), "cycle {k}");
+            assert!(l.accept(1, k * MS, k * MS, k));
+            assert!(!l.accept(2, k * MS + 1, k * MS + 1, k), "cycle {k}");
         }
         assert_eq!(l.active(), Some(1));
         assert_eq!(l.counts().conflicting, 99);
@@ -409,15 +419,15 @@ mod tests {
     fn another_estimator_takes_over_after_the_silence_and_a_run_of_its_own() {
         let mut l = EstimatorLock::new(20, MS);
         for k in 0..50u64 {
-            assert!(l.accept(1, k * MS, k));
-            l.controlled(k);
+            assert!(l.accept(1, k * MS, k * MS, k));
+            l.controlled(k, k * MS);
         }
         // Estimator 1 falls silent at cycle 49; estimator 7 starts at 100.
         let mut took_over = None;
         for k in 100..200u64 {
-            if l.accept(7, k * MS, k) {
+            if l.accept(7, k * MS, k * MS, k) {
                 took_over = Some(k);
-                l.controlled(k);
+                l.controlled(k, k * MS);
                 break;
             }
         }
@@ -429,24 +439,56 @@ mod tests {
             (c.switches, c.last_gap_cycles, c.max_gap_cycles),
             (1, 70, 70)
         );
-        assert_eq!(c.max_recovery_cycles, 19, "{c:?}");
+        assert_eq!(
+            (c.max_recovery_cycles, c.max_recovery_samples),
+            (19, 19),
+            "{c:?}"
+        );
         // The old one coming back is now the foreign one.
-        assert!(!l.accept(1, 120 * MS, 120));
+        assert!(!l.accept(1, 120 * MS, 120 * MS, 120));
         assert_eq!(l.counts().conflicting, 1);
+    }
+
+    #[test]
+    fn a_new_estimator_that_falls_behind_while_it_starts_recovers_in_its_own_samples() {
+        let mut l = EstimatorLock::new(20, MS);
+        assert!(l.accept(1, 0, 0, 0));
+        l.controlled(0, 0);
+        // Estimator 7's estimates of consecutive samples arrive one every
+        // other cycle: 20 of them take 38 cycles, but 19 sample periods.
+        let mut took_over = None;
+        for i in 0..40u64 {
+            let (sample, cycle) = ((100 + i) * MS, 100 + 2 * i);
+            if l.accept(7, sample, cycle * MS, cycle) {
+                took_over = Some(i);
+                l.controlled(cycle, sample);
+                break;
+            }
+        }
+        assert_eq!(took_over, Some(19));
+        let c = l.counts();
+        assert_eq!(
+            (c.max_recovery_cycles, c.max_recovery_samples),
+            (38, 19),
+            "{c:?}"
+        );
     }
 
     #[test]
     fn a_stall_that_delays_both_estimators_does_not_flip_the_lock() {
         let mut l = EstimatorLock::new(20, MS);
-        assert!(l.accept(1, 0, 0));
+        assert!(l.accept(1, 0, 0, 0));
         // A 30 ms stall: 1 has been silent past the bound, and the other's
         // estimates of the stall arrive before 1's.
         for i in 0..19u64 {
-            assert!(!l.accept(2, 30 * MS + i, 30));
+            assert!(!l.accept(2, 30 * MS + i, 30 * MS + i, 30));
         }
-        assert!(l.accept(1, 30 * MS + 19, 30), "the current one is back");
+        assert!(
+            l.accept(1, 30 * MS + 19, 30 * MS + 19, 30),
+            "the current one is back"
+        );
         for i in 0..19u64 {
-            assert!(!l.accept(2, 31 * MS + i, 31));
+            assert!(!l.accept(2, 31 * MS + i, 31 * MS + i, 31));
         }
         assert_eq!(l.active(), Some(1));
         assert_eq!(l.counts().switches, 0);
