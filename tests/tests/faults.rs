@@ -532,7 +532,9 @@ fn two_deaths_inside_one_restart_window_are_both_handled() {
 /// The launcher killed with -9: every process of the set sees it at once
 /// (PR_SET_PDEATHSIG), stops through its normal path — the allocator
 /// leaving the rotors' safe output as its last command — writes its
-/// results, and nothing of the set is left in /dev/shm.
+/// results, and nothing of the set is left in /dev/shm. The order is
+/// asserted (the death, then the safe output, then the allocator's exit);
+/// the delays are printed (`--nocapture`), not asserted.
 #[test]
 fn a_killed_launcher_takes_the_set_down_safely() {
     let _g = lock();
@@ -558,6 +560,7 @@ fn a_killed_launcher_takes_the_set_down_safely() {
     }
     std::thread::sleep(Duration::from_millis(1000));
     let children = pids(dir.path());
+    let killed_ns = now_ns();
     up.kill().expect("kill -9 the launcher");
     up.wait().expect("reap the launcher");
     let killed = Instant::now();
@@ -569,7 +572,9 @@ fn a_killed_launcher_takes_the_set_down_safely() {
                 .is_some_and(|r| !r.trim_start().starts_with('Z'))
         })
     };
-    while children.values().any(|&p| alive(p)) {
+    // Each child's exit as this test sees it (looked at every millisecond).
+    let mut exited_ns = BTreeMap::new();
+    while exited_ns.len() < children.len() {
         assert!(
             killed.elapsed() < Duration::from_secs(10),
             "still running after the launcher died: {:?}",
@@ -578,12 +583,15 @@ fn a_killed_launcher_takes_the_set_down_safely() {
                 .filter(|(_, p)| alive(**p))
                 .collect::<Vec<_>>()
         );
-        std::thread::sleep(Duration::from_millis(20));
+        for (name, &pid) in &children {
+            if !exited_ns.contains_key(name) && !alive(pid) {
+                exited_ns.insert(name.clone(), now_ns());
+            }
+        }
+        std::thread::sleep(Duration::from_millis(1));
     }
-    eprintln!(
-        "the set stopped {:?} after the launcher died",
-        killed.elapsed()
-    );
+    let ms = |ns: u64| ns.saturating_sub(killed_ns) as f64 / 1e6;
+    let mut said = Vec::new();
     for name in children.keys() {
         let v: Value = serde_json::from_str(
             &std::fs::read_to_string(dir.path().join(format!("{name}.json")))
@@ -591,11 +599,33 @@ fn a_killed_launcher_takes_the_set_down_safely() {
         )
         .expect("json");
         assert!(v["counters"].is_object(), "{name}: {v}");
+        let stop = v["marks_ns"]["stop_requested"]
+            .as_u64()
+            .unwrap_or_else(|| panic!("{name}: no stop_requested mark: {v}"));
+        assert!(stop >= killed_ns, "{name} stopped before the launcher died");
+        said.push(format!(
+            "{name}: stop {:.1}, written {:.1}, exit {:.1}",
+            ms(stop),
+            ms(v["marks_ns"]["results_written"].as_u64().unwrap()),
+            ms(exited_ns[name])
+        ));
     }
     let a: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("allocator.json")).unwrap())
             .unwrap();
     assert_eq!(a["counters"]["final_safe_output"], 1, "{a}");
+    let safe_ns = a["marks_ns"]["final_safe_output"].as_u64().expect("mark");
+    assert!(
+        killed_ns <= safe_ns && safe_ns <= exited_ns["allocator"],
+        "the death, the safe output, the allocator's exit: {killed_ns}, {safe_ns}, {}",
+        exited_ns["allocator"]
+    );
+    eprintln!(
+        "after the launcher's death (ms): rotors' safe output {:.1}, last exit {:.1}\n  {}",
+        ms(safe_ns),
+        ms(*exited_ns.values().max().unwrap()),
+        said.join("\n  ")
+    );
     assert_clean(&prefix);
     // The killed launcher could not remove its set lock (harmless: a dead
     // process holds no flock); the test does, leaving nothing behind.

@@ -267,6 +267,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         .context("publishing the final safe output")?;
     rotor_notify.notify().context("notifying rotor command")?;
     let mut r = ServiceResult::new("allocator", realtime);
+    r.mark("final_safe_output", now);
     r.count("commands", commands);
     r.count("final_safe_output", 1);
     r.count("rejected_requests", inbox.rejections.total());

@@ -11,7 +11,7 @@
 
 use std::io::{BufRead, Write};
 use std::os::fd::BorrowedFd;
-use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
 
 use anyhow::{Context, Result, bail};
 
@@ -25,6 +25,9 @@ static TERMINATION_FD: AtomicI32 = AtomicI32::new(-1);
 
 /// The signal that requested termination (0: none, or asked for in code).
 static TERMINATION_SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+/// When termination was first requested (CLOCK_MONOTONIC ns; 0: not yet).
+static TERMINATION_NS: AtomicU64 = AtomicU64::new(0);
 
 extern "C" fn on_signal(sig: libc::c_int) {
     // The first signal is the one that ended the run.
@@ -44,8 +47,14 @@ pub fn termination_signal() -> Option<&'static str> {
 }
 
 /// Sets [`TERMINATE`] and wakes every wait on [`termination_fd`]
-/// (async-signal-safe: an atomic store and a `write(2)`).
+/// (async-signal-safe: `clock_gettime(2)`, atomic stores and a `write(2)`).
 pub fn request_termination() {
+    let _ = TERMINATION_NS.compare_exchange(
+        0,
+        crate::clock::now_ns(),
+        Ordering::SeqCst,
+        Ordering::SeqCst,
+    );
     TERMINATE.store(true, Ordering::SeqCst);
     let fd = TERMINATION_FD.load(Ordering::SeqCst);
     if fd >= 0 {
@@ -57,6 +66,12 @@ pub fn request_termination() {
         }
     }
     crate::ipc::semaphore::wake_waiter_for_termination();
+}
+
+/// When termination was first requested (CLOCK_MONOTONIC ns), if it was:
+/// how long a stop took is measured from here.
+pub fn termination_requested_ns() -> Option<u64> {
+    Some(TERMINATION_NS.load(Ordering::SeqCst)).filter(|&t| t > 0)
 }
 
 /// The descriptor that becomes readable once termination is requested, for

@@ -28,6 +28,12 @@ pub struct ServiceResult {
     pub counters: BTreeMap<String, u64>,
     /// Histograms by name, as (value ns, count) pairs.
     pub histograms: BTreeMap<String, Vec<(u64, u64)>>,
+    /// Moments of the run by name (CLOCK_MONOTONIC ns): `stop_requested`
+    /// (the termination signal, when there was one) and `results_written`
+    /// for every process, and what a process marks itself (the allocator's
+    /// `final_safe_output`).
+    #[serde(default)]
+    pub marks_ns: BTreeMap<String, u64>,
     /// Anything worth reading.
     pub notes: Vec<String>,
 }
@@ -53,10 +59,21 @@ impl ServiceResult {
         self.counters.insert(name.into(), v);
     }
 
-    /// Writes `<dir>/<name>.json`, stamping CPU time.
+    /// Stores a moment of the run (CLOCK_MONOTONIC ns).
+    pub fn mark(&mut self, name: &str, ns: u64) {
+        self.marks_ns.insert(name.into(), ns);
+    }
+
+    /// Writes `<dir>/<name>.json`, stamping CPU time, when the stop was
+    /// requested and when the results were written.
     pub fn write(mut self, dir: &Path, started_ns: u64) -> Result<()> {
         self.cpu_time_us = crate::rt::process_cpu_time_us();
-        self.wall_time_us = (crate::clock::now_ns().saturating_sub(started_ns)) / 1000;
+        let now = crate::clock::now_ns();
+        self.wall_time_us = (now.saturating_sub(started_ns)) / 1000;
+        if let Some(t) = crate::lifecycle::termination_requested_ns() {
+            self.mark("stop_requested", t);
+        }
+        self.mark("results_written", now);
         let path = dir.join(format!("{}.json", self.name));
         std::fs::write(&path, serde_json::to_string_pretty(&self)?)
             .with_context(|| format!("writing {}", path.display()))
