@@ -78,6 +78,9 @@ pub const PLANS: [(&str, &[&str]); 5] = [
     ),
 ];
 
+/// The load label of the pair run without PM QoS.
+pub const NO_PM_QOS: &str = "idle, no PM QoS";
+
 /// The rates of the sweep (Hz).
 pub const RATES: [u64; 4] = [1000, 2000, 5000, 10000];
 
@@ -125,10 +128,11 @@ impl Row {
     }
 }
 
-struct Hogs(Vec<Child>);
+/// The bench's CPU load: a hog per core, stopped when dropped.
+pub(crate) struct Hogs(Vec<Child>);
 
 impl Hogs {
-    fn start() -> Result<Self> {
+    pub(crate) fn start() -> Result<Self> {
         let exe = std::env::current_exe()?;
         let cores = core_affinity_count();
         let mut v = Vec::new();
@@ -457,7 +461,12 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
     } else {
         (2 * (PLANS.len() - 1) + 2 * RATES.len()) as f64
     };
-    let mut progress = Progress::new(14.0 * o.duration + compare_runs * o.compare_duration);
+    let mut progress = Progress::new(16.0 * o.duration + compare_runs * o.compare_duration);
+    // PM QoS as the deployment asks, held by the bench itself for its whole
+    // run: the probe, the set, the socket pipeline and the wake chains all
+    // run under the same setting (a set's launcher holds the same value).
+    let (mut pm_hold, pm_qos) = rollo_runtime::pm_qos::hold(dep.cpu_dma_latency_us);
+    eprintln!("rollo-bench: PM QoS {}", pm_qos.summary());
     let mut rows = Vec::new();
     let mut curves: Vec<(String, Vec<(String, Latency)>)> = Vec::new();
     for load in ["idle", "loaded"] {
@@ -559,6 +568,29 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
         rows.extend([probe, set, sem, timer, sock]);
         rows.extend(chains);
     }
+    // One pair without PM QoS, idle (where it matters: an idle core halts),
+    // so the setting's effect is measured in the same run.
+    if pm_hold.is_some() {
+        drop(pm_hold.take());
+        let load = NO_PM_QOS;
+        let base = o.out.join("idle-no-pm-qos");
+        let (set, _) = progress.run(&format!("{load}: the set (iceoryx2)"), o.duration, || {
+            set_row(
+                "rollo set (iceoryx2)",
+                &["cpu_dma_latency_us=\"off\"".to_string()],
+                o,
+                load,
+                &base.join("set"),
+                o.duration,
+                rate,
+            )
+        })?;
+        let sock = progress.run(&format!("{load}: socket pipeline"), o.duration, || {
+            socket_row(&dep, o, load, &base.join("sockets"), rate)
+        })?;
+        rows.extend([set, sock]);
+        pm_hold = rollo_runtime::pm_qos::hold(dep.cpu_dma_latency_us).0;
+    }
     if !o.main_only {
         for (name, set) in PLANS.iter().skip(1) {
             for load in ["idle", "loaded"] {
@@ -614,6 +646,7 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
         }
     }
     progress.bar.finish_and_clear();
+    drop(pm_hold);
     // The references' iceoryx2 domain (probe, sockets, wake chains): the
     // node counter every node of a domain shares outlives its nodes.
     for f in rollo_runtime::ipc::leftover_files(&format!("rollobench{}", std::process::id())) {
@@ -628,7 +661,11 @@ pub fn bench(o: &BenchOptions) -> Result<Vec<Row>> {
             dep.period_us as f64,
         )?;
     }
-    let table = format_table(&rows, dep.period_us);
+    let table = format!(
+        "PM QoS: {} (the pair `{NO_PM_QOS}` without it)\n{}",
+        pm_qos.summary(),
+        format_table(&rows, dep.period_us)
+    );
     print!("{table}");
     std::fs::write(o.out.join("bench.txt"), &table)?;
     std::fs::write(
@@ -748,22 +785,20 @@ pub fn format_table(rows: &[Row], period_us: u64) -> String {
         }
     }
     s += "\nratios (same run):\n";
-    for load in ["idle", "loaded"] {
+    for load in ["idle", "loaded", NO_PM_QOS] {
         let find = |w: &str| {
             rows.iter()
                 .find(|r| r.load == load && r.what == w && r.rate_hz == 1_000_000 / period_us)
         };
-        if let (Some(pr), Some(set), Some(so)) = (
-            find("bare timer probe"),
-            find("rollo set (iceoryx2)"),
-            find("socket pipeline"),
-        ) {
-            s += &format!(
-                "  {load}: set wake p99.9 / probe wake p99.9 = {:.2} (target ≤ 1.2); set misses {} vs probe misses {}\n",
-                set.wake.p999_us / pr.wake.p999_us.max(1e-9),
-                set.deadline_misses,
-                pr.deadline_misses
-            );
+        if let (Some(set), Some(so)) = (find("rollo set (iceoryx2)"), find("socket pipeline")) {
+            if let Some(pr) = find("bare timer probe") {
+                s += &format!(
+                    "  {load}: set wake p99.9 / probe wake p99.9 = {:.2} (target ≤ 1.2); set misses {} vs probe misses {}\n",
+                    set.wake.p999_us / pr.wake.p999_us.max(1e-9),
+                    set.deadline_misses,
+                    pr.deadline_misses
+                );
+            }
             if let (Some(a), Some(b)) = (&set.end_to_end, &so.end_to_end) {
                 s += &format!(
                     "  {load}: end-to-end p99 sockets / iceoryx2 = {:.2} (> 1: iceoryx2 ahead); p50 {:.2}\n",

@@ -107,6 +107,71 @@ fn out_of_range_and_mistyped_values_are_refused_with_the_key() {
         &["ros2.imu_rate_hz", "(0, 100]"],
     );
     deployment_refused("[ros2]\ndomian_id = 3\n", &["line 2", "domian_id"]);
+    deployment_refused(
+        "cpu_dma_latency_us = \"low\"\n",
+        &["line 1", "cpu_dma_latency_us", "\"off\""],
+    );
+}
+
+/// `rollo pm-qos` holds the run file's CPU latency QoS until SIGTERM, and
+/// refuses, naming the file and why, a run file that asks for none.
+#[test]
+fn pm_qos_holds_until_stopped_and_refuses_a_run_file_that_asks_for_none() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let write = |name: &str, set: &[&str]| {
+        let out = dir.path().join(name);
+        let cfg = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&cfg, set.join("\n") + "\n").unwrap();
+        let o = rollo(&[
+            "run-file",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out.join("run.toml")
+    };
+    let off = write("off", &["cpu_dma_latency_us = \"off\""]);
+    let msg = refused(&["pm-qos", "--run", off.to_str().unwrap()]);
+    assert_names(&msg, &[off.to_str().unwrap(), "not asked"]);
+    // Built-in sim.toml's 0, laid under the file.
+    let zero = write("zero", &[]);
+    let writable = std::fs::OpenOptions::new()
+        .write(true)
+        .open(rollo_runtime::pm_qos::DEVICE)
+        .is_ok();
+    if !writable {
+        let msg = refused(&["pm-qos", "--run", zero.to_str().unwrap()]);
+        assert_names(&msg, &["0 µs refused", rollo_runtime::pm_qos::DEVICE]);
+        return;
+    }
+    let mut held = std::process::Command::new(common::ROLLO)
+        .args(["pm-qos", "--run", zero.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("rollo pm-qos");
+    let mut line = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(held.stdout.as_mut().unwrap()),
+        &mut line,
+    )
+    .unwrap();
+    assert!(line.contains("held at 0 µs"), "{line}");
+    let mut now = [0u8; 4];
+    std::io::Read::read_exact(
+        &mut std::fs::File::open(rollo_runtime::pm_qos::DEVICE).unwrap(),
+        &mut now,
+    )
+    .unwrap();
+    assert_eq!(i32::from_ne_bytes(now), 0, "the kernel's effective request");
+    let kill = std::process::Command::new("kill")
+        .args(["-TERM", &held.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(kill.success());
+    let status = held.wait().unwrap();
+    assert!(status.success(), "stopped by SIGTERM: {status}");
 }
 
 #[test]

@@ -330,6 +330,17 @@ fn real_time_run_reports_everything_and_leaves_nothing() {
             plan[name]
         );
     }
+    // PM QoS (deploy/sim.toml: 0 µs) was held exactly where this user may
+    // open the kernel's device, and the refusal says why where not.
+    let pm = &report["pm_qos"];
+    assert_eq!(pm["requested_us"], 0, "{pm}");
+    let permitted = std::fs::OpenOptions::new()
+        .write(true)
+        .open(rollo_runtime::pm_qos::DEVICE)
+        .is_ok();
+    assert_eq!(pm["held"], permitted, "{pm}");
+    assert_eq!(pm["refused"].is_string(), !permitted, "{pm}");
+    assert!(stdout.contains("PM QoS: "), "{stdout}");
     assert_eq!(report["leftover_iceoryx2_files"], 0);
     assert!(
         shm_entries(&p).is_empty(),

@@ -297,3 +297,18 @@ pub fn run_file(a: &RunFileArgs) -> Result<()> {
     println!("wrote {}", p.display());
     Ok(())
 }
+
+/// `rollo pm-qos`: holds the run file's CPU latency QoS until SIGTERM or
+/// Ctrl-C; a refusal (or no `cpu_dma_latency_us`) is an error naming why.
+pub fn pm_qos(a: &crate::PmQosArgs) -> Result<()> {
+    install_signal_handlers();
+    let run = rollo_runtime::config::RunConfig::load(&a.run)?;
+    let (hold, report) = rollo_runtime::pm_qos::hold(run.deployment.cpu_dma_latency_us);
+    if hold.is_none() {
+        anyhow::bail!("PM QoS of {}: {}", a.run.display(), report.summary());
+    }
+    println!("PM QoS {} until stopped", report.summary());
+    rollo_runtime::lifecycle::wait_for_termination();
+    drop(hold);
+    Ok(())
+}

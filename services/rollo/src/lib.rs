@@ -64,6 +64,10 @@ pub enum Command {
     },
     /// Write the run file for a set started by hand or by systemd.
     RunFile(RunFileArgs),
+    /// Hold the kernel's CPU latency QoS at the run file's
+    /// `cpu_dma_latency_us` until stopped (what `rollo up` does for its
+    /// run; the `rollo-pm-qos` unit under systemd).
+    PmQos(PmQosArgs),
     /// Ask a running set's PX4 driver to arm, switch to offboard or disarm
     /// PX4 (the set never does by itself).
     Px4 {
@@ -292,6 +296,14 @@ pub struct PlotArgs {
     pub out: PathBuf,
 }
 
+/// Arguments of `rollo pm-qos`.
+#[derive(Debug, Args)]
+pub struct PmQosArgs {
+    /// The run file (`rollo run-file`); its deployment's `cpu_dma_latency_us`.
+    #[arg(long)]
+    pub run: PathBuf,
+}
+
 /// Arguments of `rollo run-file`.
 #[derive(Debug, Args)]
 pub struct RunFileArgs {
@@ -346,6 +358,7 @@ pub fn run(command: Option<Command>) -> Result<()> {
         Some(Command::Plot(a)) => inspect::plot(&a.file, &a.out),
         Some(Command::Terrain { command }) => terrain::run(&command),
         Some(Command::RunFile(a)) => c::run_file(&a),
+        Some(Command::PmQos(a)) => c::pm_qos(&a),
         Some(Command::Px4 { command }) => px4::run(&command),
     }
 }

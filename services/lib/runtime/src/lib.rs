@@ -12,6 +12,7 @@ pub mod histogram;
 pub mod ipc;
 pub mod lifecycle;
 pub mod observe;
+pub mod pm_qos;
 pub mod record;
 pub mod results;
 pub mod rt;

@@ -64,6 +64,11 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     let prefix = opts.prefix.clone().unwrap_or_else(unique_prefix);
     // One set per prefix, held until this launcher ends (however it ends).
     let _one_set = rollo_runtime::ipc::SetLock::acquire(&rollo_runtime::ipc::lock_dir(), &prefix)?;
+    // PM QoS for the run's life, held before the first process starts.
+    let (_pm_qos, pm_qos) = rollo_runtime::pm_qos::hold(deployment.cpu_dma_latency_us);
+    if !pm_qos.held && pm_qos.requested_us.is_some() {
+        eprintln!("rollo up: PM QoS {}", pm_qos.summary());
+    }
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let out = out.canonicalize()?;
     let run = RunConfig {
@@ -244,6 +249,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     }
     report.interrupted = rollo_runtime::lifecycle::termination_signal().map(str::to_string);
     report.restarts = faults.iter().filter(|f| f.restarted).count();
+    report.pm_qos = pm_qos;
     report.faults = faults;
     std::fs::write(
         out.join("report.json"),

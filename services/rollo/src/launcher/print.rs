@@ -132,6 +132,7 @@ pub fn print_report(r: &Report) {
             g.reference_speed
         );
     }
+    println!("  PM QoS: {}", r.pm_qos.summary());
     for p in &r.processes {
         let core = p.core.map_or("-".to_string(), |c| c.to_string());
         let refused = if p.refused.is_empty() {

@@ -252,6 +252,8 @@ pub struct Report {
     pub faults: Vec<FaultRecord>,
     /// Restarts (count).
     pub restarts: usize,
+    /// The CPU latency QoS the launcher held for the run, or why not.
+    pub pm_qos: rollo_runtime::pm_qos::PmQosReport,
     /// Inputs refused by their receivers, `process/input/reason` → count
     /// (non-zero only; sequence gaps are counted apart, they refuse nothing).
     pub inputs_rejected: std::collections::BTreeMap<String, u64>,
@@ -445,6 +447,7 @@ pub(crate) fn make_report(
         dead_nodes_cleaned: cleaned,
         faults: vec![],
         restarts: 0,
+        pm_qos: Default::default(),
         inputs_rejected_total: inputs_rejected.values().sum(),
         inputs_rejected,
         sequence_gaps,

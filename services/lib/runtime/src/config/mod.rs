@@ -80,6 +80,15 @@ pub struct Deployment {
     /// So by default a lockstep set runs unpinned under the normal
     /// scheduler ([`Self::for_lockstep`]).
     pub lockstep_realtime: bool,
+    /// Hold the kernel's CPU latency QoS (`/dev/cpu_dma_latency`) at this
+    /// many µs for the run's life (the launcher, or the `rollo-pm-qos`
+    /// unit under systemd): no core enters an idle state slower to leave
+    /// than this, so wake-ups do not pay to leave a deep halt, at the cost
+    /// of power and heat. 0 in `deploy/sim.toml` and `robot.toml`;
+    /// `"off"` (or absent from a file read alone): not held
+    /// ([`crate::pm_qos`]).
+    #[serde(with = "crate::pm_qos::setting")]
+    pub cpu_dma_latency_us: Option<u32>,
     /// Plant settings.
     pub plant: PlantConfig,
     /// Estimator settings.
@@ -120,6 +129,7 @@ impl Default for Deployment {
     fn default() -> Self {
         Self {
             scenario: None,
+            cpu_dma_latency_us: None,
             period_us: 1000,
             events: crate::ipc::EventKind::Socket,
             processes: BTreeMap::new(),
