@@ -67,9 +67,17 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
     // Below the chain even when it runs without real-time priority.
     // Nice 10: the recorder gives way to everything else on its core.
     let _ = rustix::process::setpriority_process(None, 10);
-    let file = File::create(&o.file).with_context(|| format!("creating {}", o.file.display()))?;
-    let mut w = mcap::Writer::new(BufWriter::new(file))
-        .map_err(|e| anyhow!("{}: {e}", o.file.display()))?;
+    let path = continued_path(&o.file, rollo_runtime::lifecycle::restarted());
+    if path != o.file {
+        eprintln!(
+            "rollo record: restarted: {} is kept, recording on in {}",
+            o.file.display(),
+            path.display()
+        );
+    }
+    let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w =
+        mcap::Writer::new(BufWriter::new(file)).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     let node = SetNode::new(&o.prefix, "recorder")?;
     let mut tap = Tap::new();
     let mut channels = Vec::new();
@@ -152,10 +160,27 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
         for (topic, c) in tap.counts() {
             r.count(&format!("{}.missed", topic.replace('/', "_")), c.missed);
         }
-        r.notes.push(o.file.display().to_string());
+        r.notes.push(path.display().to_string());
         r.write(dir, started)?;
     }
     Ok((messages, missed))
+}
+
+/// Where a recorder writes: `file`, or for a restarted recorder whose
+/// `file` exists (what its dead predecessor recorded), the first free
+/// `STEM.N.mcap` beside it, so that a restart loses nothing.
+pub fn continued_path(file: &Path, restarted: bool) -> PathBuf {
+    if !restarted || !file.exists() {
+        return file.to_path_buf();
+    }
+    let stem = file.file_stem().unwrap_or_default().to_string_lossy();
+    let ext = file
+        .extension()
+        .map_or(String::new(), |e| format!(".{}", e.to_string_lossy()));
+    (1u32..)
+        .map(|n| file.with_file_name(format!("{stem}.{n}{ext}")))
+        .find(|p| !p.exists())
+        .expect("a free name")
 }
 
 /// One message read back from a recording.
@@ -178,6 +203,9 @@ pub struct Recording {
     pub messages: Vec<Recorded>,
     /// Metadata records by name.
     pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Why the file ended before its end (a recorder killed before it
+    /// finished): the messages before are kept. `None` for a whole file.
+    pub cut_short: Option<String>,
 }
 
 impl Recording {
@@ -192,13 +220,21 @@ impl Recording {
             );
         }
         let mut r = Recording::default();
+        // A file that ends early (its recorder killed before it finished,
+        // a copy cut short) is read up to where it ends: the records
+        // before are kept, and `cut_short` says where and why.
         for rec in
             mcap::read::LinearReader::new(&buf).map_err(|e| anyhow!("{}: {e}", path.display()))?
         {
-            if let mcap::records::Record::Metadata(m) =
-                rec.map_err(|e| anyhow!("{}: {e}", path.display()))?
-            {
-                r.metadata.insert(m.name, m.metadata);
+            match rec {
+                Ok(mcap::records::Record::Metadata(m)) => {
+                    r.metadata.insert(m.name, m.metadata);
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    r.cut_short = Some(e.to_string());
+                    break;
+                }
             }
         }
         r.prefix = r
@@ -209,7 +245,13 @@ impl Recording {
             .unwrap_or_default();
         let strip = format!("{}/", r.prefix);
         for m in mcap::MessageStream::new(&buf).map_err(|e| anyhow!("{}: {e}", path.display()))? {
-            let m = m.map_err(|e| anyhow!("{}: {e}", path.display()))?;
+            let m = match m {
+                Ok(m) => m,
+                Err(e) => {
+                    r.cut_short.get_or_insert_with(|| e.to_string());
+                    break;
+                }
+            };
             let topic = m
                 .channel
                 .topic
@@ -339,6 +381,11 @@ pub fn summary(path: &Path) -> Result<String> {
             m.get("missed").map_or("?", String::as_str)
         ));
     }
+    if let Some(why) = &rec.cut_short {
+        s.push_str(&format!(
+            "  cut short ({why}): its recorder did not finish it; the messages above are what it holds\n"
+        ));
+    }
     Ok(s)
 }
 
@@ -360,4 +407,87 @@ pub fn print_flush(s: &str) {
     let mut out = std::io::stdout().lock();
     let _ = out.write_all(s.as_bytes());
     let _ = out.flush();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_restarted_recorder_keeps_what_its_predecessor_wrote() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("run.mcap");
+        assert_eq!(continued_path(&f, true), f, "nothing to keep yet");
+        std::fs::write(&f, b"first").unwrap();
+        assert_eq!(continued_path(&f, false), f, "a new run overwrites");
+        let next = continued_path(&f, true);
+        assert_eq!(next, dir.path().join("run.1.mcap"));
+        std::fs::write(&next, b"second").unwrap();
+        assert_eq!(continued_path(&f, true), dir.path().join("run.2.mcap"));
+    }
+
+    #[test]
+    fn a_recording_cut_short_is_read_up_to_where_it_ends() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("cut.mcap");
+        let mut w = mcap::Writer::new(BufWriter::new(File::create(&f).unwrap())).unwrap();
+        let ch = w
+            .add_channel(0, "p/state/imu", "cdr", &BTreeMap::new())
+            .unwrap();
+        w.write_metadata(&Metadata {
+            name: "rollo.run".into(),
+            metadata: BTreeMap::from([("prefix".to_string(), "p".to_string())]),
+        })
+        .unwrap();
+        // Incompressible bytes, so that the chunks, not the summary, make the file.
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut noise = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x.to_le_bytes()
+        };
+        for i in 0..2000u32 {
+            let data: Vec<u8> = (0..8).flat_map(|_| noise()).collect();
+            w.write_to_known_channel(
+                &MessageHeader {
+                    channel_id: ch,
+                    sequence: i,
+                    log_time: u64::from(i),
+                    publish_time: u64::from(i),
+                },
+                &data,
+            )
+            .unwrap();
+            if i == 999 {
+                // A chunk boundary: what a recorder killed later has on disk.
+                w.flush().unwrap();
+            }
+        }
+        w.finish().unwrap();
+        drop(w);
+        let whole = Recording::read(&f).unwrap();
+        assert_eq!(
+            (whole.messages.len(), whole.cut_short.as_deref()),
+            (2000, None)
+        );
+        let bytes = std::fs::read(&f).unwrap();
+        std::fs::write(&f, &bytes[..bytes.len() * 3 / 4]).unwrap();
+        let cut = Recording::read(&f).unwrap();
+        assert!(cut.cut_short.is_some(), "the cut is said");
+        assert_eq!(cut.prefix, "p");
+        assert!(
+            (1000..2000).contains(&cut.messages.len()),
+            "the messages before the cut are kept: {}",
+            cut.messages.len()
+        );
+        assert!(
+            cut.messages
+                .iter()
+                .enumerate()
+                .all(|(i, m)| m.log_time == i as u64),
+            "in order, none invented"
+        );
+        assert!(summary(&f).unwrap().contains("cut short"));
+    }
 }

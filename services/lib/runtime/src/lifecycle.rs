@@ -185,6 +185,16 @@ pub fn service_main(
 /// processes it starts its PID.
 pub const LAUNCHER_PID_ENV: &str = "ROLLO_LAUNCHER_PID";
 
+/// The environment variable the launcher sets (to `1`) for a process it
+/// restarts after a death: what the dead one left (a recording, a plant's
+/// state) is kept, not overwritten.
+pub const RESTARTED_ENV: &str = "ROLLO_RESTARTED";
+
+/// True for a process the launcher restarted after a death.
+pub fn restarted() -> bool {
+    std::env::var_os(RESTARTED_ENV).is_some_and(|v| v == "1")
+}
+
 fn launcher_pid() -> Option<i32> {
     std::env::var(LAUNCHER_PID_ENV).ok()?.parse().ok()
 }

@@ -46,7 +46,11 @@ impl Running {
             .append(append)
             .truncate(!append)
             .open(out.join(format!("{name}.log")))?;
-        let mut child = Command::new(super::executable(exe, name))
+        let mut command = Command::new(super::executable(exe, name));
+        if append {
+            command.env(rollo_runtime::lifecycle::RESTARTED_ENV, "1");
+        }
+        let mut child = command
             .args(args)
             .env(LAUNCHER_PID_ENV, std::process::id().to_string())
             .stdin(Stdio::piped())
