@@ -1,11 +1,12 @@
 //! `rollo-bench`: the measurements of the set, apart from the robot's
 //! `rollo` binary — the latency benchmark against its references (a bare
 //! timer probe and a Unix-socket pipeline, [`bench`], [`reference`]), the
-//! soak ([`soak`]), the CPU hog of the loaded runs, and the permission
+//! soak ([`soak`]), the crash soak ([`crash_soak`]), the CPU hog of the loaded runs, and the permission
 //! test's intruder. The binary also speaks every `rollo` command, because
 //! the benchmark starts the set's processes from its own executable.
 
 pub mod bench;
+pub mod crash_soak;
 pub mod gateway;
 pub mod reference;
 pub mod soak;
@@ -36,6 +37,13 @@ pub enum Command {
     /// The set in real time for a long run (default an hour), sampling
     /// resident memory, file descriptors and /dev/shm entries.
     Soak(SoakArgs),
+    /// 100 crash cycles: one real-time run with the recorder, the live view
+    /// and the gateway attached, under the bench's CPU load, in which a
+    /// random process is killed (SIGKILL) at a random time again and again;
+    /// detection, safe output and control-back percentiles, the launcher's
+    /// memory and descriptors, files left, and every recorded rotor command
+    /// checked. Needs `rollo-gateway` beside this executable.
+    CrashSoak(CrashSoakArgs),
     /// The gateway's cost to the chain: the set without the gateway, with
     /// it and a far client, and with the far client stalled (the link
     /// cut), alternated; with the telemetry latency across the link. Needs
@@ -158,6 +166,26 @@ pub struct SoakArgs {
     pub out: Option<PathBuf>,
 }
 
+/// Arguments of `rollo-bench crash-soak`.
+#[derive(Debug, Args)]
+pub struct CrashSoakArgs {
+    /// Kills (count).
+    #[arg(long, default_value_t = 100)]
+    pub kills: usize,
+    /// Seed of the victims and the times.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Scenario (bounded rotors: the recorded commands are checked against them).
+    #[arg(long, default_value = "robot-trajectory")]
+    pub scenario: String,
+    /// Without the CPU hogs.
+    #[arg(long)]
+    pub idle: bool,
+    /// Output folder; default a fresh one under ./runs.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
 /// Arguments of `rollo-bench publish-rotors`.
 #[derive(Debug, Args)]
 pub struct PublishRotorsArgs {
@@ -199,6 +227,19 @@ pub fn run(command: Command) -> Result<()> {
                 out: a.out.unwrap_or_else(|| rollo::sim::fresh_out_dir("soak")),
             })?;
             soak::print(&r);
+            Ok(())
+        }
+        Command::CrashSoak(a) => {
+            let r = crash_soak::crash_soak(&crash_soak::CrashSoakOptions {
+                kills: a.kills,
+                seed: a.seed,
+                scenario: a.scenario,
+                loaded: !a.idle,
+                out: a
+                    .out
+                    .unwrap_or_else(|| rollo::sim::fresh_out_dir("crash-soak")),
+            })?;
+            crash_soak::print(&r);
             Ok(())
         }
         Command::GatewayCost(a) => {
