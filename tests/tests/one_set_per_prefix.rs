@@ -43,6 +43,17 @@ fn a_second_set_on_a_held_prefix_is_refused_and_the_first_runs_undisturbed() {
         "{err}"
     );
     assert!(!second_out.exists(), "the refused set made its run folder");
+    // A publishing tool is refused on it too, before it opens anything.
+    let replay = common::rollo(&["replay", "no-such.mcap", "--prefix", &prefix]);
+    let err = String::from_utf8_lossy(&replay.stderr);
+    assert!(!replay.status.success(), "replayed into a live set: {err}");
+    assert!(
+        err.contains(&format!(
+            "rollo replay: prefix `{prefix}` is held by a running set (launcher PID {})",
+            first.id()
+        )),
+        "{err}"
+    );
     let first_stderr = {
         let o = first.wait_with_output().unwrap();
         let e = String::from_utf8_lossy(&o.stderr).into_owned();
@@ -75,5 +86,27 @@ fn a_second_set_on_a_held_prefix_is_refused_and_the_first_runs_undisturbed() {
     assert_eq!(controller["conflicting_estimates"].as_u64(), Some(0));
     // And the lock is gone with it.
     assert!(!rollo_runtime::ipc::SetLock::path(&rollo_runtime::ipc::lock_dir(), &prefix).exists());
+    assert!(rollo_runtime::ipc::leftover_files(&prefix).is_empty());
+    // With no set left, the read-only tools say so instead of waiting or
+    // showing an empty table, and leave nothing behind.
+    for args in [
+        vec!["top", "--prefix", &prefix, "--frames", "1"],
+        vec![
+            "echo",
+            "state/estimate",
+            "--prefix",
+            &prefix,
+            "--count",
+            "1",
+        ],
+    ] {
+        let o = common::rollo(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}: {err}");
+        assert!(
+            err.contains(&format!("no live set on prefix `{prefix}`")),
+            "{args:?}: {err}"
+        );
+    }
     assert!(rollo_runtime::ipc::leftover_files(&prefix).is_empty());
 }

@@ -200,6 +200,15 @@ pub fn record(a: &RecordArgs) -> Result<()> {
     }
     install_signal_handlers();
     rollo_runtime::lifecycle::follow_launcher();
+    // On its own (not the launcher's, which starts it before the set):
+    // say so when nothing runs on the prefix yet, instead of a silent wait.
+    if std::env::var_os(rollo_runtime::lifecycle::LAUNCHER_PID_ENV).is_none()
+        && !rollo_runtime::ipc::LiveSet::of(&prefix).is_live()
+    {
+        eprintln!(
+            "rollo record: no live set on prefix `{prefix}` yet: recording what it publishes once one starts (Ctrl-C stops)"
+        );
+    }
     let (n, missed) = recording::record(&recording::RecorderOptions {
         prefix,
         look_every_ms: if run_cfg.as_ref().is_some_and(|r| r.lockstep) {
@@ -230,6 +239,8 @@ pub fn replay(a: ReplayArgs) -> Result<()> {
         return Ok(());
     }
     let prefix = a.prefix.unwrap_or_else(launcher::unique_prefix);
+    // A replay publishes: never into a live set's processes.
+    rollo_runtime::ipc::LiveSet::refuse(&prefix, "rollo replay")?;
     install_signal_handlers();
     if a.check_controller {
         let dir = std::env::temp_dir().join(format!("rollo-replay-{}", std::process::id()));
@@ -272,6 +283,7 @@ pub fn top(a: &TopArgs) -> Result<()> {
     if !(a.interval.is_finite() && a.interval > 0.0) {
         bail!("--interval must be a positive number of seconds");
     }
+    rollo_runtime::ipc::LiveSet::require(&a.prefix)?;
     inspect::top(
         &a.prefix,
         std::time::Duration::from_secs_f64(a.interval),
@@ -282,6 +294,7 @@ pub fn top(a: &TopArgs) -> Result<()> {
 /// `rollo echo`.
 pub fn echo(a: &EchoArgs) -> Result<()> {
     install_signal_handlers();
+    rollo_runtime::ipc::LiveSet::require(&a.prefix)?;
     inspect::echo(&a.prefix, &a.service, a.count)
 }
 

@@ -552,6 +552,57 @@ pub fn alive_nodes(prefix: &str) -> Result<usize> {
     Ok(n)
 }
 
+/// What lives on a prefix: the launcher holding its [`SetLock`] and the
+/// iceoryx2 nodes alive in its domain (a set under systemd has no launcher).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LiveSet {
+    /// The PID of the launcher holding the prefix, if one does.
+    pub launcher: Option<u32>,
+    /// Alive iceoryx2 nodes of the prefix (count).
+    pub nodes: usize,
+}
+
+impl LiveSet {
+    /// What lives on `prefix` now (reads only: takes no lock, opens no node).
+    pub fn of(prefix: &str) -> Self {
+        Self {
+            launcher: SetLock::holder(&lock_dir(), prefix),
+            nodes: alive_nodes(prefix).unwrap_or(0),
+        }
+    }
+
+    /// Whether anything of a set runs there.
+    pub fn is_live(&self) -> bool {
+        self.launcher.is_some() || self.nodes > 0
+    }
+
+    /// For a read-only tool: an error saying the prefix has no live set.
+    pub fn require(prefix: &str) -> Result<Self> {
+        let s = Self::of(prefix);
+        if !s.is_live() {
+            anyhow::bail!(
+                "no live set on prefix `{prefix}`: no launcher holds it and no process of it runs (start one with `rollo up --prefix {prefix}`, or check the prefix: `rollo up` prints it)"
+            );
+        }
+        Ok(s)
+    }
+
+    /// For a publishing tool: an error naming what runs on the prefix, so
+    /// that it never joins a live set and feeds its processes.
+    pub fn refuse(prefix: &str, what: &str) -> Result<()> {
+        let s = Self::of(prefix);
+        match (s.launcher, s.nodes) {
+            (Some(pid), _) => anyhow::bail!(
+                "{what}: prefix `{prefix}` is held by a running set (launcher PID {pid}): choose another --prefix, or stop that set first"
+            ),
+            (None, n) if n > 0 => anyhow::bail!(
+                "{what}: prefix `{prefix}` has a live set ({n} processes, no launcher: systemd?): choose another --prefix, or stop that set first"
+            ),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// iceoryx2 creates its node counter (`…node.…global_mgmt`, 16 bytes)
 /// readable and writable by everyone, so that processes of different users
 /// may share a domain; a set's domain is its own user's: every node of

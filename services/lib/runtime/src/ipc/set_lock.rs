@@ -94,6 +94,27 @@ impl SetLock {
     }
 }
 
+impl SetLock {
+    /// The PID of the process holding `prefix`'s lock in `dir`, if a live
+    /// one does. Read from the kernel's table of locks (`/proc/locks`), so
+    /// that looking never takes the lock, not even for an instant in which
+    /// a launcher starting would find it held.
+    pub fn holder(dir: &Path, prefix: &str) -> Option<u32> {
+        let meta = std::fs::metadata(Self::path(dir, prefix)).ok()?;
+        let (dev, ino) = (meta.dev(), meta.ino());
+        let (major, minor) = (libc::major(dev), libc::minor(dev));
+        let want = format!("{major:02x}:{minor:02x}:{ino}");
+        let locks = std::fs::read_to_string("/proc/locks").ok()?;
+        locks.lines().find_map(|l| {
+            // `1: FLOCK  ADVISORY  WRITE 1234 08:01:5678 0 EOF`
+            let f: Vec<&str> = l.split_whitespace().collect();
+            (f.get(1) == Some(&"FLOCK") && f.get(5) == Some(&want.as_str()))
+                .then(|| f.get(4)?.parse().ok())
+                .flatten()
+        })
+    }
+}
+
 impl Drop for SetLock {
     fn drop(&mut self) {
         // Removed while still held, so nobody takes a lock on a file
@@ -106,6 +127,19 @@ impl Drop for SetLock {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_holder_is_read_without_taking_the_lock() {
+        let dir = tempfile::tempdir().unwrap();
+        assert_eq!(SetLock::holder(dir.path(), "h"), None, "no file");
+        let held = SetLock::acquire(dir.path(), "h").unwrap();
+        assert_eq!(SetLock::holder(dir.path(), "h"), Some(std::process::id()));
+        drop(held);
+        assert_eq!(SetLock::holder(dir.path(), "h"), None, "released");
+        // A file left by a dead holder is no holder.
+        std::fs::write(SetLock::path(dir.path(), "h"), "1\n").unwrap();
+        assert_eq!(SetLock::holder(dir.path(), "h"), None);
+    }
 
     #[test]
     fn a_second_set_on_a_held_prefix_is_refused_with_the_holders_pid() {
