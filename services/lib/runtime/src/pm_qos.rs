@@ -21,8 +21,8 @@ pub const DEVICE: &str = "/dev/cpu_dma_latency";
 /// What a run asked of PM QoS and what it got.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PmQosReport {
-    /// The latency asked for (µs); `None`: not asked (the deployment has no
-    /// `cpu_dma_latency_us`).
+    /// The latency asked for (µs); `None`: not asked (the deployment's
+    /// `cpu_dma_latency_us` is `"off"`).
     pub requested_us: Option<u32>,
     /// Whether the request is held for the run's life.
     pub held: bool,
@@ -34,7 +34,7 @@ impl PmQosReport {
     /// One line: `held at 0 µs`, `refused (…)` or `not asked`.
     pub fn summary(&self) -> String {
         match (self.requested_us, self.held, &self.refused) {
-            (None, ..) => "not asked (no cpu_dma_latency_us)".into(),
+            (None, ..) => "not asked (cpu_dma_latency_us = \"off\")".into(),
             (Some(us), true, _) => format!("held at {us} µs ({DEVICE})"),
             (Some(us), false, why) => format!(
                 "{us} µs refused: {}",
@@ -118,6 +118,7 @@ pub fn hold(requested: Option<u32>) -> (Option<CpuLatencyHold>, PmQosReport) {
 
 /// The deployment key `cpu_dma_latency_us`: a number of µs, or `"off"`
 /// (not held; what a file laid over `sim.toml` writes to undo its 0).
+/// A file that leaves the key out gets the default, 0.
 pub mod setting {
     use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
@@ -185,7 +186,6 @@ mod tests {
         assert_eq!(read("cpu_dma_latency_us = 0").unwrap(), Some(0));
         assert_eq!(read("cpu_dma_latency_us = 50").unwrap(), Some(50));
         assert_eq!(read("cpu_dma_latency_us = \"off\"").unwrap(), None);
-        assert_eq!(read("").unwrap(), None);
         for bad in ["cpu_dma_latency_us = -1", "cpu_dma_latency_us = \"on\""] {
             let e = read(bad).unwrap_err().to_string();
             assert!(e.contains("expected a number of µs"), "{bad}: {e}");

@@ -84,9 +84,8 @@ pub struct Deployment {
     /// many µs for the run's life (the launcher, or the `rollo-pm-qos`
     /// unit under systemd): no core enters an idle state slower to leave
     /// than this, so wake-ups do not pay to leave a deep halt, at the cost
-    /// of power and heat. 0 in `deploy/sim.toml` and `robot.toml`;
-    /// `"off"` (or absent from a file read alone): not held
-    /// ([`crate::pm_qos`]).
+    /// of power and heat. 0 by default (as in `deploy/sim.toml` and
+    /// `robot.toml`); `"off"`: not held ([`crate::pm_qos`]).
     #[serde(with = "crate::pm_qos::setting")]
     pub cpu_dma_latency_us: Option<u32>,
     /// Plant settings.
@@ -129,7 +128,7 @@ impl Default for Deployment {
     fn default() -> Self {
         Self {
             scenario: None,
-            cpu_dma_latency_us: None,
+            cpu_dma_latency_us: Some(0),
             period_us: 1000,
             events: crate::ipc::EventKind::Socket,
             processes: BTreeMap::new(),
