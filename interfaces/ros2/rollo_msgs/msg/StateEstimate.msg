@@ -30,8 +30,10 @@
 #   counted (`conflicting_estimates`) while the current one is fresh; once it
 #   has been silent for the staleness bound and another has published that
 #   many estimates in a row, the other takes over (a hot swap; the gap is
-#   reported in cycles as `last_gap_cycles`, the recovery — at most
-#   `stale_estimate_cycles` + 1 — as `max_recovery_cycles`).
+#   reported in cycles as `last_gap_cycles`; control resumes on the new
+#   one's `stale_estimate_cycles`-th estimate, reported as
+#   `max_recovery_samples` sample periods after its first — that bound
+#   − 1 when it answers every sample — and `max_recovery_cycles`).
 
 # Common header; `origin_ns` is the IMU sample's.
 rollo_msgs/Header header
