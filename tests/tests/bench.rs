@@ -41,9 +41,26 @@ fn bench_writes_its_table_histograms_and_plots() {
     let rows: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
     let rows = rows.as_array().unwrap();
+    // Under PM QoS where it may be held, and then one idle pair without it.
+    let held = table.starts_with("PM QoS: held at 0 µs");
+    let without: Vec<&str> = rows
+        .iter()
+        .filter(|r| r["load"] == "idle, no PM QoS")
+        .map(|r| r["what"].as_str().unwrap())
+        .collect();
+    if held {
+        assert_eq!(without, ["rollo set (iceoryx2)", "socket pipeline"]);
+        assert!(
+            table.contains("idle, no PM QoS: end-to-end p99 sockets / iceoryx2"),
+            "{table}"
+        );
+    } else {
+        assert!(without.is_empty(), "{without:?}");
+        assert!(table.starts_with("PM QoS: "), "{table}");
+    }
     assert_eq!(
         rows.len(),
-        14,
+        14 + without.len(),
         "probe, set, set with semaphores, set phase-timed, sockets, two wake chains × idle, loaded"
     );
     for r in rows {
