@@ -145,20 +145,6 @@ pub fn schedule(kills: usize, seed: u64) -> Vec<(String, f64)> {
     out
 }
 
-fn status_kib(pid: u32, key: &str) -> Option<u64> {
-    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    s.lines()
-        .find(|l| l.starts_with(key))?
-        .split_whitespace()
-        .nth(1)?
-        .parse()
-        .ok()
-}
-
-fn fds(pid: u32) -> Option<u64> {
-    Some(std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count() as u64)
-}
-
 /// The figures of `faults`; `control` false for deaths that never stop
 /// control (the observers'), whose "control back" would measure nothing.
 fn figures(faults: &[serde_json::Value], control: bool) -> DeathFigures {
@@ -176,13 +162,14 @@ fn figures(faults: &[serde_json::Value], control: bool) -> DeathFigures {
             Some(s) => safe.record_ns((s * 1e3) as u64),
             None => f.without_safe_output += usize::from(control),
         }
-        match us("control_resumed_after_us").filter(|_| control) {
-            _ if !control => {}
-            Some(c) => {
-                back.record_ns((c * 1e3) as u64);
-                f.control_back_over_100_ms += usize::from(c > 100_000.0);
+        if control {
+            match us("control_resumed_after_us") {
+                Some(c) => {
+                    back.record_ns((c * 1e3) as u64);
+                    f.control_back_over_100_ms += usize::from(c > 100_000.0);
+                }
+                None => f.control_back_over_100_ms += 1,
             }
-            None => f.control_back_over_100_ms += 1,
         }
         f.not_restarted += usize::from(x["restarted"] != true);
     }
@@ -282,7 +269,7 @@ pub fn crash_soak(o: &CrashSoakOptions) -> Result<CrashSoakReport> {
         if started.elapsed() < Duration::from_secs(3) {
             continue;
         }
-        if let (Some(r), Some(f)) = (status_kib(pid, "VmRSS:"), fds(pid)) {
+        if let (Some((r, _)), Some(f)) = (crate::soak::rss_kib(pid), crate::soak::fd_count(pid)) {
             if rss[0] == 0 {
                 (rss[0], fd[0]) = (r, f);
             }

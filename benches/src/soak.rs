@@ -90,7 +90,7 @@ fn dev_shm_entries() -> usize {
 }
 
 /// (VmRSS, VmHWM) in KiB of `pid`.
-fn rss_kib(pid: u32) -> Option<(u64, u64)> {
+pub(crate) fn rss_kib(pid: u32) -> Option<(u64, u64)> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let field = |k: &str| {
         s.lines()
@@ -101,7 +101,8 @@ fn rss_kib(pid: u32) -> Option<(u64, u64)> {
     Some((field("VmRSS:")?, field("VmHWM:")?))
 }
 
-fn fd_count(pid: u32) -> Option<u64> {
+/// Open file descriptors of `pid` (count).
+pub(crate) fn fd_count(pid: u32) -> Option<u64> {
     Some(std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count() as u64)
 }
 

@@ -202,8 +202,7 @@ pub fn record(a: &RecordArgs) -> Result<()> {
     rollo_runtime::lifecycle::follow_launcher();
     // On its own (not the launcher's, which starts it before the set):
     // say so when nothing runs on the prefix yet, instead of a silent wait.
-    if std::env::var_os(rollo_runtime::lifecycle::LAUNCHER_PID_ENV).is_none()
-        && !rollo_runtime::ipc::LiveSet::of(&prefix).is_live()
+    if !rollo_runtime::lifecycle::launched() && !rollo_runtime::ipc::LiveSet::of(&prefix).is_live()
     {
         eprintln!(
             "rollo record: no live set on prefix `{prefix}` yet: recording what it publishes once one starts (Ctrl-C stops)"

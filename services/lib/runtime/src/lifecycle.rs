@@ -199,6 +199,12 @@ fn launcher_pid() -> Option<i32> {
     std::env::var(LAUNCHER_PID_ENV).ok()?.parse().ok()
 }
 
+/// True when a launcher started this process (`rollo up`), not a person
+/// or systemd.
+pub fn launched() -> bool {
+    launcher_pid().is_some()
+}
+
 /// True when this process was started by a launcher that is gone.
 pub fn launcher_gone() -> bool {
     launcher_pid()

@@ -593,7 +593,11 @@ impl LiveSet {
         let s = Self::of(prefix);
         match (s.launcher, s.nodes) {
             (Some(pid), _) => anyhow::bail!(
-                "{what}: prefix `{prefix}` is held by a running set (launcher PID {pid}): choose another --prefix, or stop that set first"
+                "{what}: {}",
+                SetLockError::Held {
+                    prefix: prefix.to_string(),
+                    pid,
+                }
             ),
             (None, n) if n > 0 => anyhow::bail!(
                 "{what}: prefix `{prefix}` has a live set ({n} processes, no launcher: systemd?): choose another --prefix, or stop that set first"
