@@ -21,7 +21,7 @@ use rollo_runtime::results::ServiceResult;
 use rollo_runtime::scenario::ScenarioConfig;
 use serde::Serialize;
 
-use crate::reference::SOCKET_STAGES;
+use crate::reference::{SOCKET_STAGES, StageCounts};
 use rollo::launcher::{DEFAULT_DEPLOYMENT, UpOptions, launch};
 
 /// What to run.
@@ -236,6 +236,7 @@ fn probe_row(dep: &Deployment, o: &BenchOptions, load: &str, out: &Path, rate: u
     let p = ServiceResult::read(out, "probe")?;
     let wake = p.latency("wake");
     wake.write_hgrm(&out.join("wake.hgrm"))?;
+    let counts: StageCounts = p.counts();
     Ok(Row {
         what: "bare timer probe".into(),
         load: load.into(),
@@ -244,8 +245,8 @@ fn probe_row(dep: &Deployment, o: &BenchOptions, load: &str, out: &Path, rate: u
         cycle: None,
         terrain_query: None,
         end_to_end: None,
-        deadline_misses: p.counters.get("deadline_misses").copied().unwrap_or(0),
-        cycles: p.counters.get("cycles").copied().unwrap_or(0),
+        deadline_misses: counts.deadline_misses.unwrap_or(0),
+        cycles: counts.cycles.unwrap_or(0),
         cpu_percent: vec![("probe".into(), p.cpu_percent_of_one_core())],
         hops: Vec::new(),
     })
@@ -303,7 +304,7 @@ fn wake_chain_row(
         terrain_query: None,
         end_to_end: Some(e2e.summary()),
         deadline_misses: 0,
-        cycles: res[3].counters.get("samples").copied().unwrap_or(0),
+        cycles: res[3].counts::<StageCounts>().samples.unwrap_or(0),
         cpu_percent: res
             .iter()
             .map(|r| (r.name.clone(), r.cpu_percent_of_one_core()))
@@ -348,6 +349,7 @@ fn socket_row(
         .map(|s| ServiceResult::read(out, &format!("uds-{s}")))
         .collect::<Result<_>>()?;
     let ctl = &res[2];
+    let ctl_counts: StageCounts = ctl.counts();
     let alloc = &res[3];
     let (wake, cycle, e2e) = (
         ctl.latency("wake"),
@@ -365,8 +367,8 @@ fn socket_row(
         cycle: Some(cycle.summary()),
         terrain_query: None,
         end_to_end: Some(e2e.summary()),
-        deadline_misses: ctl.counters.get("deadline_misses").copied().unwrap_or(0),
-        cycles: ctl.counters.get("cycles").copied().unwrap_or(0),
+        deadline_misses: ctl_counts.deadline_misses.unwrap_or(0),
+        cycles: ctl_counts.cycles.unwrap_or(0),
         cpu_percent: res
             .iter()
             .map(|r| (r.name.clone(), r.cpu_percent_of_one_core()))

@@ -16,7 +16,9 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use rollo_runtime::counts::PlantCounts;
 use rollo_runtime::histogram::{Latency, Percentiles};
+use rollo_runtime::results::ServiceResult;
 use serde::Serialize;
 
 /// What may be killed: the chain, the plant, and the observers.
@@ -299,11 +301,8 @@ pub fn crash_soak(o: &CrashSoakOptions) -> Result<CrashSoakReport> {
     let rotors = run.scenario()?.rotors;
     let (recordings, rotor_commands, bad, cut) =
         check_recordings(&run_dir, rotors.thrust_min, rotors.thrust_max)?;
-    let plant_failsafe_ticks = report["processes"]
-        .as_array()
-        .and_then(|p| p.iter().find(|p| p["name"] == "plant"))
-        .and_then(|p| p["counters"]["failsafe_ticks"].as_u64())
-        .unwrap_or(0);
+    let plant_failsafe_ticks =
+        ServiceResult::read_counts::<PlantCounts>(&run_dir).map_or(0, |c| c.failsafe_ticks);
     let mut by_victim = std::collections::BTreeMap::new();
     for (v, _) in &kills {
         *by_victim.entry(v.clone()).or_default() += 1;

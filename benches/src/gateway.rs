@@ -13,6 +13,7 @@ use std::sync::{Arc, Mutex};
 use anyhow::{Context, Result};
 use rollo::launcher::UpOptions;
 use rollo_runtime::clock::now_ns;
+use rollo_runtime::counts::GatewayCounts;
 use rollo_runtime::histogram::{Latency, Percentiles as Summary};
 use rollo_runtime::results::ServiceResult;
 use serde::Serialize;
@@ -157,7 +158,7 @@ fn run_one(o: &GatewayBenchOptions, what: &str, round: u32, out: &Path) -> Resul
         gateway_cpu_percent: gw.as_ref().map(ServiceResult::cpu_percent_of_one_core),
         gateway_queue_dropped: gw
             .as_ref()
-            .and_then(|g| g.counters.get("queue_dropped").copied()),
+            .map(|g| g.counts::<GatewayCounts>().queue_dropped),
         telemetry,
         received,
     })

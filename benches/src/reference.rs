@@ -28,6 +28,28 @@ use rollo_runtime::histogram::Latency;
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
 
+/// The counters of the bench's own processes (the probe, the socket
+/// pipeline's stages and the wake chain's), each filling what it counts.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct StageCounts {
+    /// The probe's and the socket controller's cycles.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cycles: Option<u64>,
+    /// Their deadline misses (by the set's rules, `rollo_runtime::counts::ControllerCounts`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub deadline_misses: Option<u64>,
+    /// The socket plant's steps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steps: Option<u64>,
+    /// The socket estimator's estimates.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub estimates: Option<u64>,
+    /// The samples a wake-chain stage handed on.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub samples: Option<u64>,
+}
+
 /// The stages of the socket pipeline, in start order.
 pub const SOCKET_STAGES: [&str; 4] = ["plant", "estimator", "controller", "allocator"];
 
@@ -140,7 +162,10 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
                 send(&sock, dir, "estimator", &out);
                 step += 1;
             }
-            r.count("steps", step);
+            r.set_counts(&StageCounts {
+                steps: Some(step),
+                ..StageCounts::default()
+            });
         }
         "estimator" => {
             sock.set_read_timeout(Some(Duration::from_millis(100)))?;
@@ -180,7 +205,10 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
                     _ => {}
                 }
             }
-            r.count("estimates", seq);
+            r.set_counts(&StageCounts {
+                estimates: Some(seq),
+                ..StageCounts::default()
+            });
         }
         "controller" => {
             // Sensor-synchronous, as the set's default: a blocking receive
@@ -234,8 +262,11 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
                     }
                 }
             }
-            r.count("cycles", cycles);
-            r.count("deadline_misses", misses);
+            r.set_counts(&StageCounts {
+                cycles: Some(cycles),
+                deadline_misses: Some(misses),
+                ..StageCounts::default()
+            });
             r.histogram("wake", &wake);
             r.histogram("cycle", &cycle);
         }
@@ -290,8 +321,11 @@ pub fn run_probe(cfg: &RunConfig) -> Result<()> {
         }
     }
     let mut r = ServiceResult::new("probe", realtime);
-    r.count("cycles", cycles);
-    r.count("deadline_misses", misses);
+    r.set_counts(&StageCounts {
+        cycles: Some(cycles),
+        deadline_misses: Some(misses),
+        ..StageCounts::default()
+    });
     r.histogram("wake", &wake);
     r.write(&cfg.out_dir, started)
 }

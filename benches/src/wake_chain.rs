@@ -139,7 +139,10 @@ fn run<S: Service>(stage: &str, flavour: &str, cfg: &RunConfig) -> Result<()> {
             }
         },
     }
-    r.count("samples", count);
+    r.set_counts(&crate::reference::StageCounts {
+        samples: Some(count),
+        ..Default::default()
+    });
     r.histogram("wake", &wake);
     r.histogram("notify", &notify);
     r.histogram("end_to_end", &end_to_end);

@@ -3,6 +3,8 @@
 //! under its own prefix; the estimators are started by the test, outside the
 //! launcher (`rollo up --without estimator`).
 
+use rollo_runtime::counts::{ControllerCounts, EstimatorCounts};
+use rollo_runtime::results::ServiceResult;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -97,11 +99,8 @@ fn stop(mut c: Child) {
     let _ = c.wait();
 }
 
-fn counters(out: &Path) -> serde_json::Value {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
-            .unwrap();
-    v["counters"].clone()
+fn counters(out: &Path) -> ControllerCounts {
+    ServiceResult::read_counts(out).unwrap()
 }
 
 /// `rollo up --without estimator` plus the Python estimator runs the set
@@ -216,17 +215,13 @@ fn python_estimator_run(python: &common::python::Python, tag: &str) {
     // Every step's sample answered, those before the first fix too (the
     // lockstep chain waits for each: one unanswered would stop the run).
     assert!(
-        published >= c["cycles"].as_u64().unwrap(),
+        published >= c.cycles,
         "{published} estimates for {} cycles",
-        c["cycles"]
+        c.cycles
     );
-    assert_eq!(c["active_estimator_id"], 2);
-    assert_eq!(c["conflicting_estimates"], 0);
-    assert!(
-        c["cycles"].as_u64().unwrap() >= 3000,
-        "every step ran: {}",
-        c["cycles"]
-    );
+    assert_eq!(c.active_estimator_id, 2);
+    assert_eq!(c.conflicting_estimates, 0);
+    assert!(c.cycles >= 3000, "every step ran: {}", c.cycles);
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let after = report["tracking"]["max_error_after_settle"]
@@ -262,19 +257,16 @@ fn hot_swap_of_the_estimator_while_the_set_runs() {
     finish(set, &out);
     stop(second);
     let c = counters(&out);
-    assert_eq!(c["estimator_switches"], 1, "{c}");
-    assert_eq!(c["active_estimator_id"], 7);
-    let gap = c["last_gap_cycles"].as_u64().unwrap();
+    assert_eq!(c.estimator_switches, 1, "{c:?}");
+    assert_eq!(c.active_estimator_id, 7);
+    let gap = c.last_gap_cycles;
     assert!(
         (400..3000).contains(&gap),
         "gap of {gap} cycles for a ~500 ms swap"
     );
-    assert!(
-        c["holds_stale_estimate"].as_u64().unwrap() > 300,
-        "held through the gap: {c}"
-    );
-    let recovery = c["max_recovery_cycles"].as_u64().unwrap();
-    let samples = c["max_recovery_samples"].as_u64().unwrap();
+    assert!(c.holds_stale_estimate > 300, "held through the gap: {c:?}");
+    let recovery = c.max_recovery_cycles;
+    let samples = c.max_recovery_samples;
     eprintln!("hot swap: gap {gap} cycles, recovery {recovery} cycles, {samples} sample periods");
     assert_eq!(
         samples, 19,
@@ -299,9 +291,9 @@ fn two_estimators_at_once_are_reported_not_mixed() {
     stop(a);
     stop(b);
     let c = counters(&out);
-    assert_eq!(c["estimator_switches"], 0, "{c}");
-    assert_eq!(c["active_estimator_id"], 1);
-    assert!(c["conflicting_estimates"].as_u64().unwrap() > 1000, "{c}");
+    assert_eq!(c.estimator_switches, 0, "{c:?}");
+    assert_eq!(c.active_estimator_id, 1);
+    assert!(c.conflicting_estimates > 1000, "{c:?}");
 }
 
 fn lockstep_report(scenario: &str, ideal: bool, dir: &Path) -> serde_json::Value {
@@ -360,19 +352,11 @@ fn the_kalman_filter_in_the_loop_tracks_as_the_noiseless_run_plus_its_error() {
             e_mems <= bound,
             "{scenario}: steady tracking rms {e_mems} with noise, {e_ideal} without, bound {bound}"
         );
-        let counters = |name: &str| {
-            mems["processes"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .find(|p| p["name"] == name)
-                .unwrap()["counters"]
-                .clone()
-        };
-        let c = counters("estimator");
-        assert_eq!(c["update_failures"], 0, "{c}");
-        assert!(c["terrain_exact_queries"].as_u64().unwrap() > 0, "{c}");
-        assert!(c["accel_fused"].as_u64().unwrap() > 0, "{c}");
+        let out = mems["out_dir"].as_str().unwrap();
+        let c: EstimatorCounts = ServiceResult::read_counts(Path::new(out)).unwrap();
+        assert_eq!(c.update_failures, 0, "{c:?}");
+        assert!(c.terrain_exact_queries.unwrap() > 0, "{c:?}");
+        assert!(c.accel_fused.unwrap() > 0, "{c:?}");
     }
 }
 

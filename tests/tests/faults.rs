@@ -10,6 +10,10 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use common::{ROLLO, ok, rollo};
+use rollo_runtime::counts::{
+    AllocatorCounts, ControllerCounts, Counts, EstimatorCounts, PlantCounts,
+};
+use rollo_runtime::results::ServiceResult;
 use serde_json::Value;
 
 /// Real-time sets run one at a time: two at once on two cores starve each
@@ -37,14 +41,17 @@ fn pids(dir: &Path) -> BTreeMap<String, u32> {
 }
 
 /// Counter `key` of `process` in a report (0 if absent).
-fn counter(r: &Value, process: &str, key: &str) -> u64 {
+/// A process's typed counters in the report `r` (all 0 if it is absent).
+fn counts<C: Counts>(r: &Value) -> C {
     r["processes"]
         .as_array()
         .unwrap()
         .iter()
-        .find(|x| x["name"] == process)
-        .and_then(|x| x["counters"][key].as_u64())
-        .unwrap_or(0)
+        .find(|x| x["name"] == C::PROCESS)
+        .map(|x| {
+            rollo_runtime::counts::from_map(&serde_json::from_value(x["counters"].clone()).unwrap())
+        })
+        .unwrap_or_default()
 }
 
 fn now_ns() -> u64 {
@@ -185,17 +192,9 @@ fn every_process_killed_is_detected_restarted_and_control_resumes() {
     }
     // The allocator died last: the plant (the rotors' driver) saw the
     // commands go stale and fell to the failsafe thrust.
-    let plant = r["processes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|p| p["name"] == "plant")
-        .unwrap();
-    assert!(
-        plant["counters"]["failsafe_ticks"].as_u64().unwrap() >= 1,
-        "{plant}"
-    );
-    assert!(plant["counters"]["resumed_ticks"].as_u64().unwrap() >= 1);
+    let plant: PlantCounts = counts(&r);
+    assert!(plant.failsafe_ticks >= 1, "{plant:?}");
+    assert!(plant.resumed_ticks >= 1, "{plant:?}");
     assert_eq!(r["restarts"], 5);
     // Nothing non-finite reached the rotors.
     assert!(thrusts(dir.path()).iter().flatten().all(|f| f.is_finite()));
@@ -373,11 +372,9 @@ fn bad_data_on_every_input_is_refused_counted_and_never_reaches_the_rotors() {
             })
             .sum();
         let held_invalid = if process == "controller" {
-            let c: serde_json::Value = serde_json::from_str(
-                &std::fs::read_to_string(dir.path().join("controller.json")).unwrap(),
-            )
-            .unwrap();
-            c["counters"]["holds_invalid_estimate"].as_u64().unwrap()
+            ServiceResult::read_counts::<ControllerCounts>(dir.path())
+                .unwrap()
+                .holds_invalid_estimate
         } else {
             0
         };
@@ -613,7 +610,13 @@ fn a_killed_launcher_takes_the_set_down_safely() {
     let a: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("allocator.json")).unwrap())
             .unwrap();
-    assert_eq!(a["counters"]["final_safe_output"], 1, "{a}");
+    assert_eq!(
+        ServiceResult::read_counts::<AllocatorCounts>(dir.path())
+            .unwrap()
+            .final_safe_output,
+        1,
+        "{a}"
+    );
     let safe_ns = a["marks_ns"]["final_safe_output"].as_u64().expect("mark");
     assert!(
         killed_ns <= safe_ns && safe_ns <= exited_ns["allocator"],
@@ -657,11 +660,10 @@ fn a_refused_imu_sample_in_lockstep_is_answered_down_the_chain_and_the_run_goes_
     assert_eq!(r["cycles"], 10_001, "every step had its command");
     assert_eq!(r["faults_injected"]["plant"], 3);
     assert_eq!(r["inputs_rejected"]["estimator/imu/non_finite"], 3);
-    let counter = |process: &str, key: &str| counter(&r, process, key);
-    assert_eq!(counter("estimator", "invalid_estimates_published"), 3);
-    assert_eq!(counter("controller", "holds_invalid_estimate"), 3);
-    assert_eq!(counter("allocator", "safe_outputs"), 3);
-    assert_eq!(counter("plant", "failsafe_ticks"), 0);
+    assert_eq!(counts::<EstimatorCounts>(&r).invalid_estimates_published, 3);
+    assert_eq!(counts::<ControllerCounts>(&r).holds_invalid_estimate, 3);
+    assert_eq!(counts::<AllocatorCounts>(&r).safe_outputs, 3);
+    assert_eq!(counts::<PlantCounts>(&r).failsafe_ticks, 0);
     assert_clean(&p);
 }
 
@@ -702,12 +704,12 @@ fn holds_on_its_watchdog(events: &str, tag: &str) {
         dir.path().to_str().unwrap(),
     ]));
     let r = report(dir.path());
-    let counter = |process: &str, key: &str| counter(&r, process, key);
-    let cycles = counter("controller", "cycles");
+    let c: ControllerCounts = counts(&r);
+    let cycles = c.cycles;
     assert!(cycles > 0);
-    assert_eq!(counter("controller", "estimate_deadline_holds"), cycles);
+    assert_eq!(c.estimate_deadline_holds, cycles);
     // None ever came: no estimate, not a stale one, and the summary says so.
-    assert_eq!(counter("controller", "holds_no_estimate"), cycles);
+    assert_eq!(c.holds_no_estimate, cycles);
     assert!(
         printed.contains(&format!(
             "holds: {cycles} of {cycles} cycles (no estimate {cycles})"

@@ -152,10 +152,9 @@ fn the_set_is_live_in_foxglove_s_own_client_and_bad_clients_leave_it_untouched()
         .iter()
         .find(|p| p["name"] == "foxglove")
         .expect("the live view in the report");
-    assert!(
-        fox["counters"]["clients_connected"].as_u64().unwrap() >= 3,
-        "{fox}"
-    );
-    assert!(fox["counters"]["forwarded"].as_u64().unwrap() > 0, "{fox}");
+    let c: rollo_runtime::counts::FoxgloveCounts =
+        rollo_runtime::counts::from_map(&serde_json::from_value(fox["counters"].clone()).unwrap());
+    assert!(c.clients_connected >= 3, "{fox}");
+    assert!(c.forwarded > 0, "{fox}");
     assert!(out.join("scene.svg").is_file());
 }

@@ -14,6 +14,10 @@ use std::process::{Command, Stdio};
 use common::ROLLO;
 use rollo_interfaces::schema::header_of;
 use rollo_model::terrain::Terrain;
+use rollo_runtime::counts::{
+    ControllerCounts, EstimatorCounts, GatewayCounts, PlantCounts, TerrainMapCounts,
+};
+use rollo_runtime::results::ServiceResult;
 use serde_json::Value;
 
 /// The gateway built with the tests (the launcher runs the one named here).
@@ -280,9 +284,9 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
 
     // The path command changed the controller's target: from its start
     // time the relayed reference is the new circle's, in the path's time.
-    let ctl = json(&out.join("controller.json"));
-    assert_eq!(ctl["counters"]["paths_taken"], 1);
-    assert_eq!(ctl["counters"]["active_path_id"], 7);
+    let ctl: ControllerCounts = ServiceResult::read_counts(&out).unwrap();
+    assert_eq!(ctl.paths_taken, 1);
+    assert_eq!(ctl.active_path_id, 7);
     let start = f["path"]["start_time_s"].as_f64().unwrap();
     let (mut before, mut after) = (0, 0);
     for r in f["references"].as_array().unwrap() {
@@ -318,39 +322,35 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
     // counted (superseded by a newer one when the estimator stalled a fix
     // period, expired, evicted, too old by its own time). A NaN fix was
     // refused at the gateway, counted.
-    let est = json(&out.join("estimator.json"))["counters"].clone();
-    let n = |k: &str| est[k].as_u64().unwrap();
+    let est: EstimatorCounts = ServiceResult::read_counts(&out).unwrap();
     let sent = f["fixes_sent"].as_u64().unwrap();
-    let fused = n("async_fixes_fused");
-    let lost = n("fixes_superseded") + n("fixes_expired") + n("fixes_evicted") + n("fixes_too_old");
+    let fused = est.async_fixes_fused;
+    let lost = est.fixes_superseded + est.fixes_expired + est.fixes_evicted + est.fixes_too_old;
     assert!(sent >= 8, "{sent} fixes sent");
-    assert_eq!(fused + lost, sent, "{fused} of {sent} fused, {est}");
-    assert!(2 * fused >= sent, "{fused} of {sent} fused, {est}");
-    assert_eq!(est["fixes_rejected"], 0);
+    assert_eq!(fused + lost, sent, "{fused} of {sent} fused, {est:?}");
+    assert!(2 * fused >= sent, "{fused} of {sent} fused, {est:?}");
+    assert_eq!(est.fixes_rejected, Some(0));
 
     // The restarted gateway counted everything the far side sent: every
     // fix, the NaN fix refused, the path, the map and the non-map.
-    let gw = json(&out.join("gateway.json"))["counters"].clone();
-    assert_eq!(gw["in.sensors/position.admitted"], sent);
-    assert_eq!(gw["in.sensors/position.refused.non_finite"], 1);
-    assert_eq!(gw["in.control/path.admitted"], 1);
-    assert_eq!(gw["in.terrain/map.admitted"], 1);
-    assert_eq!(gw["in.terrain/map.refused"], 1);
-    assert_eq!(gw["terrain.answered"], 4);
-    assert_eq!(gw["terrain.undecodable"], 1);
-    assert_eq!(gw["queue_dropped"], 0);
+    let gw: GatewayCounts = ServiceResult::read_counts(&out).unwrap();
+    let topic = |k: &str| gw.per_topic.get(k).copied();
+    assert_eq!(topic("in.sensors/position.admitted"), Some(sent));
+    assert_eq!(topic("in.sensors/position.refused.non_finite"), Some(1));
+    assert_eq!(topic("in.control/path.admitted"), Some(1));
+    assert_eq!(gw.maps_admitted, 1);
+    assert_eq!(gw.maps_refused, 1);
+    assert_eq!(gw.terrain_answered, 4);
+    assert_eq!(gw.terrain_undecodable, 1);
+    assert_eq!(gw.queue_dropped, 0);
 
     // The map sent as a file was loaded between answers: the answer after
     // it carries the fit's uncertainty (the analytic terrain's is 0) and
     // matches the map file's own jet.
-    let tm = json(&out.join("terrain-map.json"))["counters"].clone();
+    let tm: TerrainMapCounts = ServiceResult::read_counts(&out).unwrap();
     assert_eq!(
-        (
-            &tm["maps_loaded"],
-            &tm["maps_refused"],
-            &tm["map_generation"]
-        ),
-        (&1.into(), &0.into(), &1.into())
+        (tm.maps_loaded, tm.maps_refused, tm.map_generation),
+        (1, 0, 1)
     );
     let after = &f["terrain_after_map"];
     let map = rollo_cloud::spline::SplineMap::load(&map_file).unwrap();
@@ -395,10 +395,10 @@ fn two_computers_telemetry_commands_fixes_terrain_intruders_and_link_loss() {
     // Nothing the allow-list forbids came in: no 99 N rotor command reached
     // the rotors (the far side sent 120 on the rotor, wrench and IMU keys).
     assert!(rotor_thrusts.iter().all(|f| *f != 99.0));
-    let plant = json(&out.join("plant.json"));
-    for (k, v) in plant["counters"].as_object().unwrap() {
+    let plant: PlantCounts = ServiceResult::read_counts(&out).unwrap();
+    for (k, v) in &plant.inputs {
         if k.starts_with("input.rotors.") && k != "input.rotors.sequence_gaps" {
-            assert_eq!(v, 0, "{k}");
+            assert_eq!(*v, 0, "{k}");
         }
     }
     assert!(rollo_runtime::ipc::leftover_files(&prefix).is_empty());
@@ -480,8 +480,8 @@ fn the_ground_station_example_watches_and_sends_a_circle() {
     let c = &last["contact"];
     let r = (c[0].as_f64().unwrap().powi(2) + c[1].as_f64().unwrap().powi(2)).sqrt();
     assert!((r - 2.0).abs() < 0.3, "at radius {r} m: {last}");
-    let ctl = json(&out.join("controller.json"));
-    assert_eq!(ctl["counters"]["paths_taken"], 1);
+    let ctl: ControllerCounts = ServiceResult::read_counts(&out).unwrap();
+    assert_eq!(ctl.paths_taken, 1);
     assert!(rollo_runtime::ipc::leftover_files(&prefix).is_empty());
 }
 

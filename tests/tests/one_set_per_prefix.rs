@@ -4,6 +4,8 @@
 
 mod common;
 
+use rollo_runtime::counts::{ControllerCounts, EstimatorCounts, PlantCounts};
+use rollo_runtime::results::ServiceResult;
 use std::process::{Command, Stdio};
 
 #[test]
@@ -67,23 +69,12 @@ fn a_second_set_on_a_held_prefix_is_refused_and_the_first_runs_undisturbed() {
         first_stderr.contains(&format!("on prefix `{prefix}`")),
         "{first_stderr}"
     );
-    let counters = |name: &str| -> serde_json::Value {
-        let text = std::fs::read_to_string(first_out.join(format!("{name}.json"))).unwrap();
-        serde_json::from_str::<serde_json::Value>(&text).unwrap()["counters"].clone()
-    };
-    let (plant, estimator, controller) = (
-        counters("plant"),
-        counters("estimator"),
-        counters("controller"),
-    );
-    let steps = plant["steps"].as_u64().unwrap();
-    assert_eq!(
-        estimator["estimates"].as_u64().unwrap(),
-        steps + 1,
-        "{estimator}"
-    );
-    assert_eq!(estimator["input.imu.sequence_gaps"].as_u64(), Some(0));
-    assert_eq!(controller["conflicting_estimates"].as_u64(), Some(0));
+    let plant: PlantCounts = ServiceResult::read_counts(&first_out).unwrap();
+    let estimator: EstimatorCounts = ServiceResult::read_counts(&first_out).unwrap();
+    let controller: ControllerCounts = ServiceResult::read_counts(&first_out).unwrap();
+    assert_eq!(estimator.estimates, plant.steps + 1, "{estimator:?}");
+    assert_eq!(estimator.inputs.get("input.imu.sequence_gaps"), Some(&0));
+    assert_eq!(controller.conflicting_estimates, 0);
     // And the lock is gone with it.
     assert!(!rollo_runtime::ipc::SetLock::path(&rollo_runtime::ipc::lock_dir(), &prefix).exists());
     assert!(rollo_runtime::ipc::leftover_files(&prefix).is_empty());

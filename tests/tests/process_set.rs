@@ -6,6 +6,8 @@ use std::process::Command;
 
 mod common;
 use common::{ROLLO, ok, rollo};
+use rollo_runtime::counts::{ControllerCounts, PlantCounts};
+use rollo_runtime::results::ServiceResult;
 
 /// The real-time test takes this exclusively, the lockstep tests share it:
 /// a real-time run measures timing, and on two cores five other sets of
@@ -258,12 +260,10 @@ fn real_time_run_reports_everything_and_leaves_nothing() {
     );
     // Misses are the controller's own count, skipped cycles included, and
     // no more than the cycles that could miss.
-    let controller: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("controller.json")).unwrap())
-            .unwrap();
+    let controller: ControllerCounts = ServiceResult::read_counts(&out).unwrap();
     let misses = report["deadline_misses"].as_u64().unwrap();
-    let skipped = controller["counters"]["skipped_cycles"].as_u64().unwrap();
-    assert_eq!(misses, controller["counters"]["deadline_misses"]);
+    let skipped = controller.skipped_cycles;
+    assert_eq!(misses, controller.deadline_misses);
     assert!(
         misses >= skipped && misses <= report["cycles"].as_u64().unwrap() + skipped,
         "{misses} misses, {skipped} skipped of {} cycles",
@@ -628,17 +628,9 @@ fn paced_real_time_runs_step_the_same_commands() {
             "--set",
             "plant.command_wait_us=2500",
         ]));
-        let plant: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("plant.json")).unwrap())
-                .unwrap();
-        let c = &plant["counters"];
-        let unpaced = c["late_rotor_commands"].as_u64().unwrap()
-            + c["stalled_ticks_caught_up"].as_u64().unwrap();
-        (
-            out,
-            unpaced,
-            c["ticks_waited_for_command"].as_u64().unwrap(),
-        )
+        let c: PlantCounts = ServiceResult::read_counts(&out).unwrap();
+        let unpaced = c.late_rotor_commands + c.stalled_ticks_caught_up;
+        (out, unpaced, c.ticks_waited_for_command)
     };
     let mut attempts = Vec::new();
     for i in 0..3 {

@@ -9,6 +9,8 @@ use std::path::Path;
 use std::process::Output;
 
 use rollo_interfaces::{ImuSample, RotorCommand, rotor_flags, topics};
+use rollo_runtime::counts::Px4Counts;
+use rollo_runtime::results::ServiceResult;
 use serde_json::Value;
 
 const PX4_EXE: &str = env!("CARGO_BIN_EXE_px4-under-test");
@@ -51,7 +53,8 @@ struct Run {
     prefix: String,
     out: std::path::PathBuf,
     fake: Value,
-    px4: Value,
+    /// The driver's counters (its `px4.json`).
+    counts: Px4Counts,
     shell: String,
 }
 
@@ -120,7 +123,7 @@ fn run(name: &str, rate_hz: f64, duration: f64, fake_args: &str, ops: &str) -> O
         prefix,
         fake: json(&dir.path().join("fake.json")),
         out: out.clone(),
-        px4: json(&out.join("px4.json")),
+        counts: ServiceResult::read_counts(&out).unwrap(),
         dir,
         shell,
     })
@@ -242,7 +245,7 @@ fn check_driver_against_fake(rate_hz: f64) {
             near <= 0.1,
             "a driven command {near} s from any heartbeat ({m}): {} received of {} sent, largest gap {} s",
             beats.len(),
-            r.px4["counters"]["heartbeats"],
+            r.counts.heartbeats,
             gaps.last().unwrap()
         );
     }
@@ -348,41 +351,37 @@ fn check_driver_against_fake(rate_hz: f64) {
         .iter()
         .filter(|t| (first - 500_000..=last + 500_000).contains(*t))
         .count();
-    let stale_good = r.px4["counters"]["refused_stale"]
-        .as_u64()
-        .unwrap()
-        .saturating_sub(1000);
+    let c = &r.counts;
+    let stale_good = c.refused_stale.saturating_sub(1000);
     assert!(
         (imu.len() as u64 + stale_good) as f64 >= 0.99 * sent as f64,
-        "the driver took {} and refused {stale_good} as stale of the {sent} samples sent while it ran: {}",
+        "the driver took {} and refused {stale_good} as stale of the {sent} samples sent while it ran: {:?}",
         imu.len(),
-        r.px4["counters"]
+        c
     );
     eprintln!(
         "rate {rate_hz} Hz: {} of {sent} samples taken, {stale_good} refused as stale",
         imu.len()
     );
-    let refused = |k: &str| r.px4["counters"][k].as_u64().unwrap();
     // Each bad kind is refused for its own reason, 1000 sent of each
     // (best-effort: at most 5 % lost): another layout malformed; NaN and
     // infinity non-finite; 40 rad/s, an invalid accelerometer and a zero
     // stamp out of range; stamps 5 s old stale (good samples delayed past
     // 3 periods by the load are stale too: no upper bound there).
-    let c = &r.px4["counters"];
-    for (reason, sent) in [
-        ("refused_malformed", 1000),
-        ("refused_non_finite", 2000),
-        ("refused_out_of_range", 3000),
+    for (reason, refused, sent) in [
+        ("malformed", c.refused_malformed, 1000),
+        ("non-finite", c.refused_non_finite, 2000),
+        ("out of range", c.refused_out_of_range, 3000),
     ] {
         assert!(
-            (sent * 95 / 100..=sent).contains(&refused(reason)),
-            "{reason} of {sent}: {c}"
+            (sent * 95 / 100..=sent).contains(&refused),
+            "{reason} of {sent}: {c:?}"
         );
     }
-    assert!(refused("refused_stale") >= 950, "{c}");
-    assert_eq!(refused("refused_out_of_order"), 0, "{c}");
+    assert!(c.refused_stale >= 950, "{c:?}");
+    assert_eq!(c.refused_out_of_order, 0, "{c:?}");
     assert_eq!(
-        refused("imu_samples") as usize,
+        c.imu_samples as usize,
         imu.len(),
         "every IMU sample the driver took is in the recording"
     );
@@ -428,7 +427,7 @@ fn a_silent_px4_ends_in_the_safe_output() {
         beats_after, 0,
         "the heartbeat went on after PX4 fell silent"
     );
-    assert!(r.px4["counters"]["disarms"].as_u64().unwrap() >= 1);
+    assert!(r.counts.disarms >= 1);
     let after: Vec<RotorCommand> = recorded::<RotorCommand>(&r, topics::ROTORS)
         .into_iter()
         .filter(|c| c.header.publish_ns as f64 * 1e-9 > silent_at + 0.05)

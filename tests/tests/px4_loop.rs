@@ -14,6 +14,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::counts::{EstimatorCounts, PlantCounts, Px4Counts};
 use rollo_runtime::results::ServiceResult;
 use serde_json::Value;
 
@@ -365,8 +366,8 @@ fn attempt(py: &common::python::Python, n: u32) -> Attempt {
     let unpaced = [&direct, &plant_out]
         .iter()
         .map(|dir| {
-            let r = ServiceResult::read(dir, "plant").unwrap();
-            r.counters["late_rotor_commands"] + r.counters["stalled_ticks_caught_up"]
+            let r: PlantCounts = ServiceResult::read_counts(dir).unwrap();
+            r.late_rotor_commands + r.stalled_ticks_caught_up
         })
         .sum();
     // Samples and fixes the link carried that the driver did not pass on:
@@ -374,11 +375,12 @@ fn attempt(py: &common::python::Python, n: u32) -> Attempt {
     // buffer loses what came meanwhile; and the driver refuses what comes
     // stale after a stall. A run without them is not the direct run's.
     let carried = |k: &str| link[k].as_u64().unwrap();
-    let lost = carried("samples").saturating_sub(px4.counters["imu_samples"])
-        + carried("fixes").saturating_sub(px4.counters["fixes"]);
-    let est = ServiceResult::read(&dds, "estimator").unwrap();
-    let async_fixes = est.counters["async_fixes_fused"];
-    let waiting = est.counters["samples_before_first_fix"];
+    let px4_counts: Px4Counts = px4.counts();
+    let lost = carried("samples").saturating_sub(px4_counts.imu_samples)
+        + carried("fixes").saturating_sub(px4_counts.fixes);
+    let est: EstimatorCounts = ServiceResult::read_counts(&dds).unwrap();
+    let async_fixes = est.async_fixes_fused;
+    let waiting = est.samples_before_first_fix;
     let refused: Vec<String> = px4
         .counters
         .iter()

@@ -13,6 +13,7 @@ use std::process::Stdio;
 use nalgebra::{UnitQuaternion, Vector3};
 use rollo_interfaces::schema::from_cdr;
 use rollo_interfaces::{ImuSample, RotorCommand, StateEstimate, topics};
+use rollo_runtime::counts::{ControllerCounts, EstimatorCounts, Ros2Counts};
 use rollo_runtime::results::ServiceResult;
 use serde_json::Value;
 
@@ -91,7 +92,8 @@ fn a_ros_2_side_sees_odometry_tf_imu_contact_rotors_and_diagnostics_and_its_fixe
     // sample's own time, as ROS time by the bridge's one offset), field for
     // field with the frame conversion.
     let bridge = ServiceResult::read(&up, "ros2").unwrap();
-    let offset = bridge.counters["ros_time_offset_ns"] as i128;
+    let bridge: Ros2Counts = bridge.counts();
+    let offset = bridge.ros_time_offset_ns as i128;
     let real_now = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .unwrap()
@@ -232,7 +234,7 @@ fn a_ros_2_side_sees_odometry_tf_imu_contact_rotors_and_diagnostics_and_its_fixe
     // reliability), never more than it received.
     let sent = &seen["sent"];
     let r = bridge;
-    let n = |k: &str| r.counters[k];
+    let n = |k: &str| r.per_topic[k];
     let good = sent["good"].as_u64().unwrap();
     assert!(good >= 10, "{sent}");
     eprintln!(
@@ -240,30 +242,29 @@ fn a_ros_2_side_sees_odometry_tf_imu_contact_rotors_and_diagnostics_and_its_fixe
         odom.len(),
         imu.len(),
         rotors.len(),
-        r.counters
+        r.per_topic
     );
     assert!(
         n("in.fix.admitted") <= good && n("in.fix.admitted") * 10 >= good * 9,
         "{:?}",
-        r.counters
+        r.per_topic
     );
     assert!(n("in.fix.refused_non_finite") * 10 >= sent["nan"].as_u64().unwrap() * 9);
     assert!(n("in.fix.refused_frame") * 10 >= sent["frame"].as_u64().unwrap() * 9);
     assert!(
         n("in.fix.undecodable") >= 900 && n("in.fix.undecodable") <= 1000,
         "{:?}",
-        r.counters
+        r.per_topic
     );
     // What the bridge let in reached the estimator's delayed-fix path (ROS
     // stamps are the poses' own times, behind the IMU); nothing it refused
     // reached the estimator's input checks.
-    let est = ServiceResult::read(&up, "estimator").unwrap();
+    let est: EstimatorCounts = ServiceResult::read_counts(&up).unwrap();
     assert!(
-        est.counters["async_fixes_fused"] * 10 >= n("in.fix.admitted") * 9,
-        "{:?}",
-        est.counters
+        est.async_fixes_fused * 10 >= n("in.fix.admitted") * 9,
+        "{est:?}"
     );
-    for (k, v) in &est.counters {
+    for (k, v) in &est.inputs {
         if k.starts_with("input.position.") && k != "input.position.sequence_gaps" {
             assert_eq!(*v, 0, "{k}");
         }
@@ -299,8 +300,8 @@ fn a_ros_2_side_sees_odometry_tf_imu_contact_rotors_and_diagnostics_and_its_fixe
 
     // Paths: the good one passed on and taken by the controller as its
     // trajectory; the NaN, unordered and 33-pose ones refused by reason.
-    let get = |k: &str| r.counters.get(k).copied().unwrap_or(0);
-    assert_eq!(get("in.path.admitted"), 1, "{:?}", r.counters);
+    let get = |k: &str| r.per_topic.get(k).copied().unwrap_or(0);
+    assert_eq!(get("in.path.admitted"), 1, "{:?}", r.per_topic);
     assert_eq!(
         [
             get("in.path.refused_non_finite"),
@@ -309,15 +310,10 @@ fn a_ros_2_side_sees_odometry_tf_imu_contact_rotors_and_diagnostics_and_its_fixe
         ],
         [1, 1, 1],
         "{:?}",
-        r.counters
+        r.per_topic
     );
-    let ctl = ServiceResult::read(&up, "controller").unwrap();
-    assert_eq!(
-        (ctl.counters["paths_taken"], ctl.counters["active_path_id"]),
-        (1, 1),
-        "{:?}",
-        ctl.counters
-    );
+    let ctl: ControllerCounts = ServiceResult::read_counts(&up).unwrap();
+    assert_eq!((ctl.paths_taken, ctl.active_path_id), (1, 1), "{ctl:?}");
     // From the path's end on, the reference the controller follows is its
     // last waypoint, exactly (the spline holds its end point).
     let path = &seen["path"];

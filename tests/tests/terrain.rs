@@ -6,6 +6,8 @@ use std::path::Path;
 
 mod common;
 use common::{ok, rollo};
+use rollo_runtime::counts::TerrainMapCounts;
+use rollo_runtime::results::ServiceResult;
 
 fn rows(path: &Path) -> Vec<Vec<f64>> {
     std::fs::read_to_string(path)
@@ -289,18 +291,14 @@ fn the_paper_circle_on_a_map_fitted_from_a_laz_survey_in_utm_coordinates() {
         }
         ok(&rollo(&args));
         if tag == "tiled" {
-            let tm: serde_json::Value = serde_json::from_str(
-                &std::fs::read_to_string(out.join("terrain-map.json")).unwrap(),
-            )
-            .unwrap();
-            let c = &tm["counters"];
-            assert_eq!(c["invalid_queries"], 0, "{tm}");
-            assert_eq!(c["tiles_bad"], 0, "{tm}");
+            let c: TerrainMapCounts = ServiceResult::read_counts(&out).unwrap();
+            assert_eq!(c.invalid_queries, 0, "{c:?}");
+            assert_eq!(c.tiles_bad, Some(0), "{c:?}");
             // Around the circle: brought in and let go, never more than the
             // 3 × 3 square at once.
-            assert!(c["tiles_released"].as_u64().unwrap() > 0, "{tm}");
-            assert!(c["tiles_loaded"].as_u64().unwrap() > 9, "{tm}");
-            assert!(c["tiles_resident_max"].as_u64().unwrap() <= 9, "{tm}");
+            assert!(c.tiles_released.unwrap() > 0, "{c:?}");
+            assert!(c.tiles_loaded.unwrap() > 9, "{c:?}");
+            assert!(c.tiles_resident_max.unwrap() <= 9, "{c:?}");
         }
         if tag == "survey" {
             let tm: serde_json::Value = serde_json::from_str(
@@ -309,7 +307,8 @@ fn the_paper_circle_on_a_map_fitted_from_a_laz_survey_in_utm_coordinates() {
             .unwrap();
             let notes = tm["notes"].to_string();
             assert!(notes.contains("EPSG:32611"), "{notes}");
-            assert_eq!(tm["counters"]["invalid_queries"], 0, "{tm}");
+            let c: TerrainMapCounts = ServiceResult::read_counts(&out).unwrap();
+            assert_eq!(c.invalid_queries, 0, "{tm}");
         }
         paths.push(rows(&out.join("trajectory.csv")));
     }

@@ -23,6 +23,7 @@ use rollo_model::allocation::bounded::{Allocator, ContactModel};
 use rollo_model::simulation::Actuation;
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::counts::AllocatorCounts;
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
@@ -268,20 +269,20 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     rotor_notify.notify().context("notifying rotor command")?;
     let mut r = ServiceResult::new("allocator", realtime);
     r.mark("final_safe_output", now);
-    r.count("commands", commands);
-    r.count("final_safe_output", 1);
-    r.count("rejected_requests", inbox.rejections.total());
-    for (k, v) in inbox.counters("wrench") {
-        r.count(&k, v);
-    }
-    r.count("faults_injected", inject.injected);
-    r.count("safe_outputs", safe_outputs);
+    r.set_counts(&AllocatorCounts {
+        commands,
+        final_safe_output: 1,
+        rejected_requests: inbox.rejections.total(),
+        faults_injected: inject.injected,
+        safe_outputs,
+        saturated_commands: saturated,
+        inputs: inbox.counters("wrench").collect(),
+    });
     r.histogram("end_to_end", &end_to_end);
     r.histogram("allocation_compute", &compute);
     r.histogram("wrench_hop", &hop);
     r.histogram("stage", &stage);
     r.histogram("allocation_iterations", &iterations);
-    r.count("saturated_commands", saturated);
     r.write(&cfg.out_dir, started)
 }
 

@@ -46,6 +46,7 @@ use rollo_model::simulation::Sample;
 use rollo_model::terrain::JetSource;
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::{ControllerTrigger, RunConfig, TerrainQueryMode};
+use rollo_runtime::counts::{ControllerCounts, InputRefusals};
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
@@ -716,68 +717,61 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     let c = ctl.counts;
     let (h, l) = (ctl.holds, ctl.lock.counts());
-    let mut r = ServiceResult::new("controller", realtime);
-    for (k, v) in [
-        ("cycles", c.cycles),
-        ("deadline_misses", c.deadline_misses),
-        ("skipped_cycles", c.skipped_cycles),
-        ("holds_no_estimate", h.no_estimate),
-        ("holds_stale_estimate", h.stale_estimate),
-        ("holds_invalid_estimate", h.invalid_estimate),
-        ("holds_no_terrain", h.no_terrain),
-        ("holds_too_concave", h.too_concave),
-        ("terrain_fallbacks", c.terrain_fallbacks),
-        ("terrain_predicted_hits", ctl.terrain.taylor_hits),
-        ("terrain_exact_queries", ctl.terrain.exact_queries),
-        ("repeated_estimates", c.repeated_estimates),
-        ("estimate_deadline_holds", c.estimate_deadline_holds),
-        ("estimator_switches", l.switches),
-        ("conflicting_estimates", l.conflicting),
-        ("last_gap_cycles", l.last_gap_cycles),
-        ("max_gap_cycles", l.max_gap_cycles),
-        ("max_recovery_cycles", l.max_recovery_cycles),
-        ("max_recovery_samples", l.max_recovery_samples),
-        (
-            "active_estimator_id",
-            u64::from(ctl.lock.active().unwrap_or(0)),
-        ),
-        ("period_ns", cfg.period_ns()),
-        ("paths_taken", ctl.paths.taken),
-        ("paths_refused_wrong_law", ctl.paths.wrong_law),
-        ("paths_refused_in_the_past", ctl.paths.in_the_past),
-        ("paths_superseded", ctl.paths.superseded),
-        ("paths_refused_governed", ctl.paths_governed),
-        ("active_path_id", u64::from(ctl.paths.active())),
-    ] {
-        r.count(k, v);
-    }
-    for (k, v) in ctl
+    let mut inputs: InputRefusals = ctl
         .est_inbox
         .counters("estimate")
         .chain(ctl.rotor_inbox.counters("rotors"))
         .chain(ctl.path_inbox.counters("path_command"))
         .chain(ctl.waypoint_inbox.counters("waypoint_command"))
-    {
-        r.count(&k, v);
-    }
+        .collect();
     for (reason, v) in ctl.terrain.answer_rejections.named() {
         if reason != "sequence_gaps" {
-            r.count(&format!("input.terrain_answer.{reason}"), v);
+            inputs.insert(format!("input.terrain_answer.{reason}"), v);
         }
     }
-    r.count("faults_injected", ctl.inject.injected);
+    let progress = ctl.governor.as_ref().and_then(Governor::progress);
+    let mut r = ServiceResult::new("controller", realtime);
+    r.set_counts(&ControllerCounts {
+        cycles: c.cycles,
+        deadline_misses: c.deadline_misses,
+        skipped_cycles: c.skipped_cycles,
+        holds_no_estimate: h.no_estimate,
+        holds_stale_estimate: h.stale_estimate,
+        holds_invalid_estimate: h.invalid_estimate,
+        holds_no_terrain: h.no_terrain,
+        holds_too_concave: h.too_concave,
+        terrain_fallbacks: c.terrain_fallbacks,
+        terrain_predicted_hits: ctl.terrain.taylor_hits,
+        terrain_exact_queries: ctl.terrain.exact_queries,
+        repeated_estimates: c.repeated_estimates,
+        estimate_deadline_holds: c.estimate_deadline_holds,
+        estimator_switches: l.switches,
+        conflicting_estimates: l.conflicting,
+        last_gap_cycles: l.last_gap_cycles,
+        max_gap_cycles: l.max_gap_cycles,
+        max_recovery_cycles: l.max_recovery_cycles,
+        max_recovery_samples: l.max_recovery_samples,
+        active_estimator_id: u64::from(ctl.lock.active().unwrap_or(0)),
+        period_ns: cfg.period_ns(),
+        paths_taken: ctl.paths.taken,
+        paths_refused_wrong_law: ctl.paths.wrong_law,
+        paths_refused_in_the_past: ctl.paths.in_the_past,
+        paths_superseded: ctl.paths.superseded,
+        paths_refused_governed: ctl.paths_governed,
+        active_path_id: u64::from(ctl.paths.active()),
+        faults_injected: ctl.inject.injected,
+        // When the transition ended, in µs of sample time (the report's
+        // path error counts from there).
+        governor_transition_end_us: progress
+            .map(|p| (p.transition_end * 1e6).round().max(0.0) as u64),
+        inputs,
+    });
     r.histogram("wake", &ctl.wake);
     r.histogram("cycle", &ctl.cycle);
     r.histogram("terrain_query", &ctl.terrain_query);
     r.histogram("terrain_turnaround", &ctl.terrain.turnaround);
-    if let Some(p) = ctl.governor.as_ref().and_then(Governor::progress) {
+    if progress.is_some() {
         r.histogram("governor", &ctl.governor_time);
-        // When the transition ended, in µs of sample time (the report's
-        // path error counts from there).
-        r.count(
-            "governor_transition_end_us",
-            (p.transition_end * 1e6).round().max(0.0) as u64,
-        );
     }
     rollo_runtime::record::write_csv(&cfg.out_dir.join("control.csv"), &ctl.rows)?;
     r.write(&cfg.out_dir, started)

@@ -18,6 +18,7 @@ use rollo_model::terrain::{AnalyticTerrain, Jet, JetSource, JetUnavailable};
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::config::{EstimatorFilter, EstimatorTerrain};
+use rollo_runtime::counts::EstimatorCounts;
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
@@ -375,52 +376,53 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         }
     }
     let mut r = ServiceResult::new("estimator", realtime);
-    r.count("estimates", seq);
-    r.count(
-        "rejected_inputs",
-        imu_inbox.rejections.total() + fix_inbox.rejections.total(),
-    );
-    for (k, v) in imu_inbox
-        .counters("imu")
-        .chain(fix_inbox.counters("position"))
-    {
-        r.count(&k, v);
-    }
-    r.count("faults_injected", inject.injected);
-    r.count("samples_before_first_fix", waiting);
-    r.count("imu_watchdog_fired", watchdog_fired);
-    r.count("imu_watchdog_found", watchdog_found);
     let fc = fixes.counts();
-    r.count("own_fixes_fused", fc.own_fused);
-    r.count("async_fixes_fused", fc.async_fused);
-    r.count("fixes_superseded", fc.superseded);
-    r.count("fixes_expired", fc.expired);
-    r.count("fixes_evicted", fc.evicted);
-    r.count("fixes_orphaned", fc.orphaned);
-    r.count("fixes_too_old", fc.too_old);
-    r.count("update_failures", failures);
-    r.count("invalid_estimates_published", invalid_published);
+    let mut counts = EstimatorCounts {
+        estimates: seq,
+        rejected_inputs: imu_inbox.rejections.total() + fix_inbox.rejections.total(),
+        faults_injected: inject.injected,
+        samples_before_first_fix: waiting,
+        imu_watchdog_fired: watchdog_fired,
+        imu_watchdog_found: watchdog_found,
+        own_fixes_fused: fc.own_fused,
+        async_fixes_fused: fc.async_fused,
+        fixes_superseded: fc.superseded,
+        fixes_expired: fc.expired,
+        fixes_evicted: fc.evicted,
+        fixes_orphaned: fc.orphaned,
+        fixes_too_old: fc.too_old,
+        update_failures: failures,
+        invalid_estimates_published: invalid_published,
+        inputs: imu_inbox
+            .counters("imu")
+            .chain(fix_inbox.counters("position"))
+            .collect(),
+        ..EstimatorCounts::default()
+    };
     r.histogram("update_compute", &compute);
     r.histogram("imu_hop", &hop);
     r.histogram("stage", &stage);
     if let Filter::Eskf(f) = &mut filter {
         let c = f.counts();
-        r.count("fixes_fused", c.fixes_fused);
-        r.count("fixes_rejected", c.fixes_rejected);
-        r.count("accel_fused", c.accel_fused);
-        r.count("accel_rejected", c.accel_rejected);
-        r.count("reinitialisations", c.reinitialisations);
+        counts.fixes_fused = Some(c.fixes_fused);
+        counts.fixes_rejected = Some(c.fixes_rejected);
+        counts.accel_fused = Some(c.accel_fused);
+        counts.accel_rejected = Some(c.accel_rejected);
+        counts.reinitialisations = Some(c.reinitialisations);
     }
     if let Jets::Served(s) = filter.jets() {
-        r.count("terrain_taylor_hits", s.taylor_hits);
-        r.count("terrain_exact_queries", s.exact_queries);
+        counts.terrain_taylor_hits = Some(s.taylor_hits);
+        counts.terrain_exact_queries = Some(s.exact_queries);
         for (reason, v) in s.answer_rejections.named() {
             if reason != "sequence_gaps" {
-                r.count(&format!("input.terrain_answer.{reason}"), v);
+                counts
+                    .inputs
+                    .insert(format!("input.terrain_answer.{reason}"), v);
             }
         }
         r.histogram("terrain_turnaround", &s.turnaround);
     }
+    r.set_counts(&counts);
     if let Some(f) = &last_failure {
         r.notes.push(format!("last update failure: {f}"));
     }

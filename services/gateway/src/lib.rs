@@ -41,6 +41,7 @@ use rollo_interfaces::{
 use rollo_relay::{Inbound, KeySpace, SendQueue, SessionSettings, encoding};
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::{GatewayConfig, RunConfig};
+use rollo_runtime::counts::GatewayCounts;
 use rollo_runtime::ipc::{SetNode, wait_event_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::observe::{Rate, Tap};
@@ -582,10 +583,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     if let Some(e) = &inc.ended_with {
         eprintln!("rollo-gateway: the inbound relay stopped: {e}");
     }
-    let mut r = ServiceResult::new("gateway", realtime);
-    r.count("looks", looks);
-    r.count("queue_dropped", queue.dropped());
-    r.count("put_errors", put_errors);
+    let mut per_topic = std::collections::BTreeMap::new();
     for (topic, c) in tap.counts() {
         for (k, v) in [
             ("received", c.received),
@@ -593,26 +591,33 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             ("decimated", c.decimated),
             ("missed", c.missed),
         ] {
-            r.count(&format!("out.{topic}.{k}"), v);
+            per_topic.insert(format!("out.{topic}.{k}"), v);
         }
     }
     for (topic, i) in [
         (topics::POSITION, &inc.fixes),
         (topics::PATH_COMMAND, &inc.paths),
     ] {
-        r.count(&format!("in.{topic}.admitted"), i.admitted);
-        r.count(&format!("in.{topic}.undecodable"), i.undecodable);
+        per_topic.insert(format!("in.{topic}.admitted"), i.admitted);
+        per_topic.insert(format!("in.{topic}.undecodable"), i.undecodable);
         for (reason, v) in i.refused.named() {
             if reason != "sequence_gaps" {
-                r.count(&format!("in.{topic}.refused.{reason}"), v);
+                per_topic.insert(format!("in.{topic}.refused.{reason}"), v);
             }
         }
     }
-    r.count("in.terrain/map.admitted", inc.maps_admitted);
-    r.count("in.terrain/map.refused", inc.maps_refused);
-    r.count("terrain.answered", tc.answered);
-    r.count("terrain.undecodable", tc.undecodable);
-    r.count("terrain.late", tc.late);
+    let mut r = ServiceResult::new("gateway", realtime);
+    r.set_counts(&GatewayCounts {
+        looks,
+        queue_dropped: queue.dropped(),
+        put_errors,
+        maps_admitted: inc.maps_admitted,
+        maps_refused: inc.maps_refused,
+        terrain_answered: tc.answered,
+        terrain_undecodable: tc.undecodable,
+        terrain_late: tc.late,
+        per_topic,
+    });
     r.write(&cfg.out_dir, started)
 }
 

@@ -30,6 +30,7 @@ use rollo_model::plant::Plant;
 use rollo_model::robot::{CommandWatchdog, SensorModel, SimulatedRobot};
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::counts::PlantCounts;
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
@@ -478,28 +479,25 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         .collect();
     rollo_runtime::record::write_poses(&out.join("truth.csv"), &truth)?;
     let mut r = ServiceResult::new("plant", realtime);
-    r.count("steps", p.robot.step);
-    r.count("fixes_published", p.fix_seq);
-    r.count("rejected_rotor_commands", p.robot.rejected);
     let c = p.robot.contact;
-    r.count("contact_checks", c.checks);
-    r.count("contact_lost_samples", c.lost);
-    r.count("contact_lost_episodes", c.lost_episodes);
-    r.count("slip_samples", c.slipping);
-    r.count("slip_episodes", c.slip_episodes);
-    r.count("late_rotor_commands", p.late);
-    r.count("ticks_waited_for_command", p.waited_ticks);
-    r.count("stalled_ticks_caught_up", p.stalled);
-    r.count("failsafe_ticks", p.failsafe_ticks);
-    r.count("resumed_ticks", p.resumed_ticks);
-    r.count("resumed_at_step", resume.map_or(0, |r| r.step));
-    r.count(
-        "faults_injected",
-        p.imu_inject.injected + p.fix_inject.injected,
-    );
-    for (k, v) in p.rotor_inbox.counters("rotors") {
-        r.count(&k, v);
-    }
+    r.set_counts(&PlantCounts {
+        steps: p.robot.step,
+        fixes_published: p.fix_seq,
+        rejected_rotor_commands: p.robot.rejected,
+        contact_checks: c.checks,
+        contact_lost_samples: c.lost,
+        contact_lost_episodes: c.lost_episodes,
+        slip_samples: c.slipping,
+        slip_episodes: c.slip_episodes,
+        late_rotor_commands: p.late,
+        ticks_waited_for_command: p.waited_ticks,
+        stalled_ticks_caught_up: p.stalled,
+        failsafe_ticks: p.failsafe_ticks,
+        resumed_ticks: p.resumed_ticks,
+        resumed_at_step: resume.map_or(0, |r| r.step),
+        faults_injected: p.imu_inject.injected + p.fix_inject.injected,
+        inputs: p.rotor_inbox.counters("rotors").collect(),
+    });
     r.histogram("step_compute", &p.step_time);
     r.histogram("command_wait", &p.command_wait);
     if let Some(f) = &failure {

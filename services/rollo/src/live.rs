@@ -45,6 +45,7 @@ use rollo_interfaces::{
 use rollo_model::terrain::Terrain;
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::counts::FoxgloveCounts;
 use rollo_runtime::ipc::SetNode;
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::observe::{Rate, Tap};
@@ -505,29 +506,27 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
     server.stop().wait_blocking();
     let mut r = ServiceResult::new("foxglove", realtime);
     let mut totals = [0u64; 4];
+    let mut per_topic = std::collections::BTreeMap::new();
     for ((topic, c), fwd) in tap.counts().zip(forwarded) {
         let k = topic.replace('/', "_");
-        r.count(&format!("{k}.forwarded"), fwd);
-        r.count(&format!("{k}.missed"), c.missed);
+        per_topic.insert(format!("{k}.forwarded"), fwd);
+        per_topic.insert(format!("{k}.missed"), c.missed);
         // Handed on while no client listened counts as decimated too.
         let dec = c.decimated + (c.delivered - fwd);
         for (t, v) in totals.iter_mut().zip([c.received, fwd, dec, c.missed]) {
             *t += v;
         }
     }
-    r.count("received", totals[0]);
-    r.count("forwarded", totals[1]);
-    r.count("decimated", totals[2]);
-    r.count("missed", totals[3]);
-    r.count("scene_updates", scene_updates);
-    r.count(
-        "clients_connected",
-        clients.connected.load(Ordering::Relaxed),
-    );
-    r.count(
-        "subscriptions",
-        clients.subscriptions.load(Ordering::Relaxed),
-    );
+    r.set_counts(&FoxgloveCounts {
+        received: totals[0],
+        forwarded: totals[1],
+        decimated: totals[2],
+        missed: totals[3],
+        scene_updates,
+        clients_connected: clients.connected.load(Ordering::Relaxed),
+        subscriptions: clients.subscriptions.load(Ordering::Relaxed),
+        per_topic,
+    });
     r.notes.push(format!("ws://{addr}"));
     r.write(&run.out_dir, started)
 }

@@ -30,6 +30,7 @@ use rollo_interfaces::service_name;
 use rollo_interfaces::topic_types::{self, OBSERVED};
 use rollo_interfaces::with_topic_type;
 use rollo_runtime::clock::{FixedRate, now_ns};
+use rollo_runtime::counts::RecorderCounts;
 use rollo_runtime::ipc::SetNode;
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::observe::{Rate, Tap};
@@ -155,11 +156,14 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
     drop(w);
     if let Some(dir) = &o.results_dir {
         let mut r = ServiceResult::new("recorder", realtime);
-        r.count("messages", messages);
-        r.count("missed", missed);
-        for (topic, c) in tap.counts() {
-            r.count(&format!("{}.missed", topic.replace('/', "_")), c.missed);
-        }
+        r.set_counts(&RecorderCounts {
+            messages,
+            missed,
+            per_topic: tap
+                .counts()
+                .map(|(topic, c)| (format!("{}.missed", topic.replace('/', "_")), c.missed))
+                .collect(),
+        });
         r.notes.push(path.display().to_string());
         r.write(dir, started)?;
     }

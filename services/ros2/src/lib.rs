@@ -39,10 +39,12 @@ use rollo_ros2_msgs::names::{self, Qos, dds_topic};
 use rollo_ros2_msgs::time::RosClock;
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::counts::Ros2Counts;
 use rollo_runtime::ipc::{SetNode, wait_fds_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::observe::{Rate, Tap};
 use rollo_runtime::results::ServiceResult;
+use std::collections::BTreeMap;
 
 /// How often the bridge takes what the set's services hold (ns).
 const LOOK_EVERY_NS: u64 = 10_000_000;
@@ -76,7 +78,7 @@ struct InCounts {
     admitted: u64,
     undecodable: u64,
     big_endian: u64,
-    refused: std::collections::BTreeMap<String, u64>,
+    refused: BTreeMap<String, u64>,
 }
 
 impl InCounts {
@@ -97,12 +99,12 @@ impl InCounts {
         m
     }
 
-    fn report(&self, r: &mut ServiceResult, topic: &str) {
-        r.count(&format!("in.{topic}.admitted"), self.admitted);
-        r.count(&format!("in.{topic}.undecodable"), self.undecodable);
-        r.count(&format!("in.{topic}.big_endian"), self.big_endian);
+    fn report(&self, into: &mut BTreeMap<String, u64>, topic: &str) {
+        into.insert(format!("in.{topic}.admitted"), self.admitted);
+        into.insert(format!("in.{topic}.undecodable"), self.undecodable);
+        into.insert(format!("in.{topic}.big_endian"), self.big_endian);
         for (k, v) in &self.refused {
-            r.count(&format!("in.{topic}.{k}"), *v);
+            into.insert(format!("in.{topic}.{k}"), *v);
         }
     }
 }
@@ -422,14 +424,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         wait_fds_until(&[dds.wait_fd()], next_look);
     }
 
-    let mut r = ServiceResult::new("ros2", realtime);
-    r.count("looks", looks);
+    let mut per_topic = BTreeMap::new();
     // ROS time − CLOCK_MONOTONIC, the one offset of every stamp (ns; the
     // system clock is after boot, so it is positive).
-    r.count(
-        "ros_time_offset_ns",
-        u64::try_from(clock.offset_ns()).unwrap_or(0),
-    );
+    let ros_time_offset_ns = u64::try_from(clock.offset_ns()).unwrap_or(0);
     for (name, o) in [
         ("odom", &mut odom),
         ("tf", &mut tf),
@@ -440,12 +438,12 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         ("diagnostics", &mut diagnostics),
         ("reference", &mut reference),
     ] {
-        r.count(&format!("out.{name}.written"), o.written);
-        r.count(&format!("out.{name}.matched"), o.writer.matched() as u64);
+        per_topic.insert(format!("out.{name}.written"), o.written);
+        per_topic.insert(format!("out.{name}.matched"), o.writer.matched() as u64);
     }
     for (name, w, n) in &mut raw {
-        r.count(&format!("out.raw.{name}.written"), *n);
-        r.count(&format!("out.raw.{name}.matched"), w.matched() as u64);
+        per_topic.insert(format!("out.raw.{name}.written"), *n);
+        per_topic.insert(format!("out.raw.{name}.matched"), w.matched() as u64);
     }
     for (i, (topic, tc)) in tap.counts().enumerate() {
         let k = if i < RAW_FROM {
@@ -453,16 +451,22 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         } else {
             format!("tap.raw.{topic}")
         };
-        r.count(&format!("{k}.received"), tc.received);
-        r.count(&format!("{k}.missed"), tc.missed);
+        per_topic.insert(format!("{k}.received"), tc.received);
+        per_topic.insert(format!("{k}.missed"), tc.missed);
     }
-    fixes.report(&mut r, "fix");
-    paths.report(&mut r, "path");
+    fixes.report(&mut per_topic, "fix");
+    paths.report(&mut per_topic, "path");
     if let Some(rd) = fixes_in.as_mut() {
-        r.count("in.fix.matched", rd.matched() as u64);
+        per_topic.insert("in.fix.matched".into(), rd.matched() as u64);
     }
     if let Some(rd) = paths_in.as_mut() {
-        r.count("in.path.matched", rd.matched() as u64);
+        per_topic.insert("in.path.matched".into(), rd.matched() as u64);
     }
+    let mut r = ServiceResult::new("ros2", realtime);
+    r.set_counts(&Ros2Counts {
+        looks,
+        ros_time_offset_ns,
+        per_topic,
+    });
     r.write(&cfg.out_dir, started)
 }

@@ -28,6 +28,7 @@ use rollo_model::terrain::{AnalyticTerrain, Jet, Shifted, Terrain, TerrainError}
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::config::TerrainMapSource;
+use rollo_runtime::counts::TerrainMapCounts;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::{SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
@@ -476,23 +477,24 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     }
     let mut r = ServiceResult::new("terrain-map", realtime);
     r.notes.push(format!("serving {}", terrain.frame()));
-    r.count("answers", seq);
-    r.count("maps_loaded", maps_loaded);
-    r.count("maps_refused", maps_refused);
-    r.count("map_generation", generation);
-    r.count("invalid_queries", invalid);
-    for (reason, v) in refused.named() {
-        if reason != "sequence_gaps" {
-            r.count(&format!("input.terrain_query.{reason}"), v);
-        }
-    }
-    if tiled {
-        r.count("tiles_loaded", tile_counts.loaded);
-        r.count("tiles_locked", tile_counts.locked);
-        r.count("tiles_released", tile_counts.released);
-        r.count("tiles_bad", tile_counts.bad);
-        r.count("tiles_resident_max", tile_counts.resident_max);
-    }
+    let tiles = |n: u64| tiled.then_some(n);
+    r.set_counts(&TerrainMapCounts {
+        answers: seq,
+        maps_loaded,
+        maps_refused,
+        map_generation: generation,
+        invalid_queries: invalid,
+        tiles_loaded: tiles(tile_counts.loaded),
+        tiles_locked: tiles(tile_counts.locked),
+        tiles_released: tiles(tile_counts.released),
+        tiles_bad: tiles(tile_counts.bad),
+        tiles_resident_max: tiles(tile_counts.resident_max),
+        inputs: refused
+            .named()
+            .filter(|(reason, _)| *reason != "sequence_gaps")
+            .map(|(reason, v)| (format!("input.terrain_query.{reason}"), v))
+            .collect(),
+    });
     r.histogram("answer_compute", &compute);
     r.write(&cfg.out_dir, started)
 }

@@ -17,6 +17,7 @@ use rollo_px4::outbound::{
 use rollo_px4::release::{self, Topic};
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::counts::Px4Counts;
 use rollo_runtime::ipc::{SetNode, listener_fd, take_pending, wait_fds_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::results::ServiceResult;
@@ -323,25 +324,23 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     publish_status(&mut status, now_ns())?;
 
     let mut result = ServiceResult::new("px4", realtime);
-    for (k, v) in [
-        ("imu_samples", imu_n),
-        ("fixes", fix_n),
-        ("rotor_commands", cmd_n),
-        ("heartbeats", beats),
-        ("disarms", disarms),
-        ("operator_requests", requests_n),
-        ("clock_resets", inbound.clock().resets()),
-        ("refused_malformed", refused.malformed),
-        ("refused_non_finite", refused.non_finite),
-        ("refused_out_of_range", refused.out_of_range),
-        ("refused_stale", refused.stale),
-        ("refused_out_of_order", refused.out_of_order),
-        ("refused_resets", refused.resets),
-        ("refused_clock_unknown", refused.clock_unknown),
-        ("refused_before_run", refused.before_run),
-    ] {
-        result.count(k, v);
-    }
+    result.set_counts(&Px4Counts {
+        imu_samples: imu_n,
+        fixes: fix_n,
+        rotor_commands: cmd_n,
+        heartbeats: beats,
+        disarms,
+        operator_requests: requests_n,
+        clock_resets: inbound.clock().resets(),
+        refused_malformed: refused.malformed,
+        refused_non_finite: refused.non_finite,
+        refused_out_of_range: refused.out_of_range,
+        refused_stale: refused.stale,
+        refused_out_of_order: refused.out_of_order,
+        refused_resets: refused.resets,
+        refused_clock_unknown: refused.clock_unknown,
+        refused_before_run: refused.before_run,
+    });
     let expected_hz = 1e9 / period_ns as f64;
     result.notes.push(format!(
         "PX4 {:?} on domain {}: arming_state {}, nav_state {}, IMU at {:.1} Hz (the set's period is {:.1} Hz)",

@@ -2,11 +2,13 @@
 //! ([`ipc`]), the fixed-rate loop on absolute deadlines ([`clock`]), core
 //! pinning, SCHED_FIFO and mlockall ([`rt`]), latency histograms
 //! ([`histogram`]), configuration with unknown keys rejected ([`config`],
-//! [`scenario`]), start and stop ([`lifecycle`]), run records ([`record`]), the one observer tap ([`observe`]) and the one
+//! [`scenario`]), start and stop ([`lifecycle`]), run records ([`record`]), each process's
+//! results and typed counters ([`results`], [`counts`]), the one observer tap ([`observe`]) and the one
 //! client of the terrain-map server ([`terrain`]).
 
 pub mod clock;
 pub mod config;
+pub mod counts;
 pub mod faults;
 pub mod histogram;
 pub mod ipc;

@@ -6,7 +6,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
+
+use crate::counts::Counts;
 
 use crate::histogram::Latency;
 use crate::rt::RealtimeReport;
@@ -54,9 +57,21 @@ impl ServiceResult {
         self.histograms.insert(name.into(), h.to_pairs());
     }
 
-    /// Stores a counter.
-    pub fn count(&mut self, name: &str, v: u64) {
-        self.counters.insert(name.into(), v);
+    /// Stores the process's typed counters ([`crate::counts`]) as the flat
+    /// map of the file, replacing what was there.
+    pub fn set_counts<C: Serialize>(&mut self, counts: &C) {
+        self.counters = crate::counts::to_map(counts);
+    }
+
+    /// The process's typed counters ([`crate::counts`]); a counter the file
+    /// lacks is 0 (or `None`).
+    pub fn counts<C: DeserializeOwned>(&self) -> C {
+        crate::counts::from_map(&self.counters)
+    }
+
+    /// Reads `<dir>/<process>.json`'s typed counters.
+    pub fn read_counts<C: Counts>(dir: &Path) -> Result<C> {
+        Ok(Self::read(dir, C::PROCESS)?.counts())
     }
 
     /// Stores a moment of the run (CLOCK_MONOTONIC ns).

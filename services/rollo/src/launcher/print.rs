@@ -1,6 +1,7 @@
 //! The report printed for a person: each latency against the period.
 
 use super::report::Report;
+use rollo_runtime::counts::ControllerCounts;
 use rollo_runtime::histogram::Percentiles;
 
 /// Prints the report for a person: each latency against the period.
@@ -44,15 +45,15 @@ pub fn print_report(r: &Report) {
     println!("  deadline misses: {}", r.deadline_misses);
     // The controller's holds (τ = 0, the allocator's safe output), by why.
     let controller = r.processes.iter().find(|p| p.name == "controller");
-    if let Some(c) = controller {
+    let controller = controller.map(|c| c.counts::<ControllerCounts>());
+    if let Some(c) = &controller {
         let why = [
-            ("no estimate", "holds_no_estimate"),
-            ("stale estimate", "holds_stale_estimate"),
-            ("invalid estimate", "holds_invalid_estimate"),
-            ("no terrain", "holds_no_terrain"),
-            ("too concave", "holds_too_concave"),
-        ]
-        .map(|(label, key)| (label, c.counters.get(key).copied().unwrap_or(0)));
+            ("no estimate", c.holds_no_estimate),
+            ("stale estimate", c.holds_stale_estimate),
+            ("invalid estimate", c.holds_invalid_estimate),
+            ("no terrain", c.holds_no_terrain),
+            ("too concave", c.holds_too_concave),
+        ];
         let total: u64 = why.iter().map(|w| w.1).sum();
         if total > 0 {
             let parts: Vec<String> = why
@@ -68,7 +69,7 @@ pub fn print_report(r: &Report) {
         }
     }
     if r.without.iter().any(|w| w == "estimator")
-        && controller.is_some_and(|c| c.counters.get("active_estimator_id") == Some(&0))
+        && controller.is_some_and(|c| c.active_estimator_id == 0)
     {
         println!("  no estimator took the estimator's place: the controller held every cycle");
     }

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use rollo_model::simulation::{Sample, Scenario, Summary, saturated_time, tracked_norm};
 use rollo_runtime::config::RunConfig;
+use rollo_runtime::counts::{ControllerCounts, PlantCounts, RecorderCounts};
 use rollo_runtime::histogram::{Latency, Percentiles};
 use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
@@ -35,6 +36,13 @@ pub struct ProcessReport {
     pub cpu_percent_of_one_core: f64,
     /// Its counters.
     pub counters: std::collections::BTreeMap<String, u64>,
+}
+
+impl ProcessReport {
+    /// Its typed counters (`rollo_runtime::counts`).
+    pub fn counts<C: serde::de::DeserializeOwned>(&self) -> C {
+        rollo_runtime::counts::from_map(&self.counters)
+    }
 }
 
 /// Tracking figures over the axes with feedback.
@@ -283,6 +291,7 @@ pub(crate) fn make_report(
     let get = |n: &str| results.iter().find(|r| r.name == n);
     let empty = ServiceResult::default();
     let ctl = get("controller").unwrap_or(&empty);
+    let ctl_counts: ControllerCounts = ctl.counts();
     let alloc = get("allocator").unwrap_or(&empty);
     let hist = |r: &ServiceResult, h: &str, file: &str| -> Result<Latency> {
         let l = r.latency(h);
@@ -345,7 +354,7 @@ pub(crate) fn make_report(
         .filter(|_| source == "truth" && !samples.is_empty())
         .map(|p| contact_figures(p, &samples, scenario));
     let path = scenario.governor.and_then(|settings| {
-        let end_us = *ctl.counters.get("governor_transition_end_us")?;
+        let end_us = ctl_counts.governor_transition_end_us?;
         // The controller's path time at each record instant.
         let control = rollo_runtime::record::read_csv(&out.join("control.csv")).ok()?;
         let by_t: std::collections::HashMap<u64, (f64, f64)> = control
@@ -406,8 +415,8 @@ pub(crate) fn make_report(
         duration_s: run.duration_s,
         ran_s: run.duration_s,
         interrupted: None,
-        cycles: ctl.counters.get("cycles").copied().unwrap_or(0),
-        deadline_misses: ctl.counters.get("deadline_misses").copied().unwrap_or(0),
+        cycles: ctl_counts.cycles,
+        deadline_misses: ctl_counts.deadline_misses,
         period_us: run.deployment.period_us,
         latency_us: Latencies {
             wake: wake.summary(),
@@ -430,10 +439,13 @@ pub(crate) fn make_report(
             (Ok(t), Ok(e)) => estimation_errors(&t, &e),
             _ => None,
         },
-        recording: get("recorder").map(|r| RecordingReport {
-            file: r.notes.first().cloned().unwrap_or_default(),
-            messages: r.counters.get("messages").copied().unwrap_or(0),
-            missed: r.counters.get("missed").copied().unwrap_or(0),
+        recording: get("recorder").map(|r| {
+            let c: RecorderCounts = r.counts();
+            RecordingReport {
+                file: r.notes.first().cloned().unwrap_or_default(),
+                messages: c.messages,
+                missed: c.missed,
+            }
         }),
         chain_cpu_percent: processes
             .iter()
@@ -462,14 +474,14 @@ fn contact_figures(
     samples: &[Sample],
     scenario: &Scenario,
 ) -> ContactFigures {
-    let count = |k: &str| plant.counters.get(k).copied().unwrap_or(0);
+    let c: PlantCounts = plant.counts();
     let summary = Summary::of(samples, 0.02, scenario.law.tracked_axes());
     ContactFigures {
-        checks: count("contact_checks"),
-        lift_off_samples: count("contact_lost_samples"),
-        lift_off_episodes: count("contact_lost_episodes"),
-        slip_samples: count("slip_samples"),
-        slip_episodes: count("slip_episodes"),
+        checks: c.contact_checks,
+        lift_off_samples: c.contact_lost_samples,
+        lift_off_episodes: c.contact_lost_episodes,
+        slip_samples: c.slip_samples,
+        slip_episodes: c.slip_episodes,
         min_normal_force_n: summary.map_or(f64::NAN, |s| s.min_normal_force),
         max_required_friction: summary.map_or(f64::NAN, |s| s.max_required_friction),
         saturated_time_s: saturated_time(samples, scenario.primary_axes(), 1e-6),
