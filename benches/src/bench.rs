@@ -122,7 +122,11 @@ impl Row {
     fn chain_cpu(&self) -> f64 {
         self.cpu_percent
             .iter()
-            .filter(|c| rollo::launcher::report::CHAIN.contains(&c.0.as_str()))
+            .filter(|c| {
+                rollo::launcher::report::CHAIN
+                    .iter()
+                    .any(|p| p.name() == c.0)
+            })
             .map(|c| c.1)
             .sum()
     }

@@ -18,19 +18,20 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use rollo_runtime::counts::PlantCounts;
 use rollo_runtime::histogram::{Latency, Percentiles};
+use rollo_runtime::process::{Process, Role};
 use rollo_runtime::results::ServiceResult;
 use serde::Serialize;
 
 /// What may be killed: the chain, the plant, and the observers.
-pub const VICTIMS: [&str; 8] = [
-    "plant",
-    "estimator",
-    "terrain-map",
-    "controller",
-    "allocator",
-    "recorder",
-    "foxglove",
-    "gateway",
+pub const VICTIMS: [Process; 8] = [
+    Process::Plant,
+    Process::Estimator,
+    Process::TerrainMap,
+    Process::Controller,
+    Process::Allocator,
+    Process::Recorder,
+    Process::Foxglove,
+    Process::Gateway,
 ];
 
 /// What `rollo-bench crash-soak` is asked to do.
@@ -130,7 +131,7 @@ impl Rng {
 /// The kills: (victim, seconds after the start). The first after 2 s, then
 /// every 1–2 s, never the same victim twice in a row (a restart takes
 /// 40–200 ms; the next kill of one victim is at least 2 s later).
-pub fn schedule(kills: usize, seed: u64) -> Vec<(String, f64)> {
+pub fn schedule(kills: usize, seed: u64) -> Vec<(Process, f64)> {
     let mut rng = Rng(seed.max(1));
     let mut t = 2.0;
     let mut last = usize::MAX;
@@ -141,7 +142,7 @@ pub fn schedule(kills: usize, seed: u64) -> Vec<(String, f64)> {
             v = (v + 1) % VICTIMS.len();
         }
         last = v;
-        out.push((VICTIMS[v].to_string(), (t * 1000.0_f64).round() / 1000.0));
+        out.push((VICTIMS[v], (t * 1000.0_f64).round() / 1000.0));
         t += 1.0 + rng.unit();
     }
     out
@@ -295,7 +296,10 @@ pub fn crash_soak(o: &CrashSoakOptions) -> Result<CrashSoakReport> {
             .cloned()
             .collect()
     };
-    let observer = |n: &str| rollo_runtime::config::OBSERVERS.contains(&n);
+    let observer = |n: &str| {
+        n.parse::<Process>()
+            .is_ok_and(|p| p.role() == Role::Observer)
+    };
     let observers = group(&observer);
     let run = rollo_runtime::config::RunConfig::load(&run_dir.join("run.toml"))?;
     let rotors = run.scenario()?.rotors;
@@ -305,7 +309,7 @@ pub fn crash_soak(o: &CrashSoakOptions) -> Result<CrashSoakReport> {
         ServiceResult::read_counts::<PlantCounts>(&run_dir).map_or(0, |c| c.failsafe_ticks);
     let mut by_victim = std::collections::BTreeMap::new();
     for (v, _) in &kills {
-        *by_victim.entry(v.clone()).or_default() += 1;
+        *by_victim.entry(v.to_string()).or_default() += 1;
     }
     let r = CrashSoakReport {
         kills: o.kills,

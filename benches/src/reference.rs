@@ -26,6 +26,7 @@ use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::process::Process;
 use rollo_runtime::results::ServiceResult;
 
 /// The counters of the bench's own processes (the probe, the socket
@@ -99,7 +100,7 @@ fn send(s: &UnixDatagram, dir: &Path, to: &str, buf: &[u8]) {
 pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
     let started = now_ns();
     let scenario = cfg.scenario()?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(name));
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(name.parse()?));
     let sock = socket(dir, name)?;
     let mut buf = vec![0u8; 1024];
     let mut out = Vec::with_capacity(1024);
@@ -303,7 +304,7 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
 /// the controller's period, core and priority, for the run's duration.
 pub fn run_probe(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("controller"));
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(Process::Controller));
     let epoch = ready_and_wait_for_start("probe")?;
     let period = cfg.period_ns();
     let mut clock = FixedRate::new(epoch, period, cfg.deployment.controller.phase_us * 1000, 0);

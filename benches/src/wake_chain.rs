@@ -46,7 +46,7 @@ fn run<S: Service>(stage: &str, flavour: &str, cfg: &RunConfig) -> Result<()> {
         .iter()
         .position(|s| *s == stage)
         .ok_or_else(|| anyhow!("no wake-chain stage `{stage}`"))?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(stage));
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(stage.parse()?));
     let name = format!("wake-{flavour}-{stage}");
     let data = SetNode::new(&cfg.prefix, &name)?;
     let events = NodeBuilder::new()

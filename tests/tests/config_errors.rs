@@ -82,6 +82,11 @@ fn out_of_range_and_mistyped_values_are_refused_with_the_key() {
         &["processes.controller.priority", "0–99"],
     );
     deployment_refused("period_us = \"fast\"\n", &["line 1", "period_us"]);
+    // A misspelt process would silently get no pinning and no priority.
+    deployment_refused(
+        "period_us = 1000\n[processes.contoller]\npriority = 80\n",
+        &["line 2", "contoller", "no such process", "controller"],
+    );
     deployment_refused(
         "[allocator]\nstale_wrench_cycles = 0\n",
         &["allocator.stale_wrench_cycles", "at least 1"],

@@ -47,7 +47,7 @@ fn counts<C: Counts>(r: &Value) -> C {
         .as_array()
         .unwrap()
         .iter()
-        .find(|x| x["name"] == C::PROCESS)
+        .find(|x| x["name"] == C::PROCESS.name())
         .map(|x| {
             rollo_runtime::counts::from_map(&serde_json::from_value(x["counters"].clone()).unwrap())
         })

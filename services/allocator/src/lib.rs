@@ -29,7 +29,11 @@ use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{SetNode, wait_chain_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::process::Process;
 use rollo_runtime::results::ServiceResult;
+
+/// This process of the set.
+pub const PROCESS: Process = Process::Allocator;
 
 /// Why request `w`, received at `now_ns`, is refused (the contract's
 /// [`validate::wrench`]), or `Ok` if it is usable.
@@ -131,8 +135,8 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     rotors
         .check()
         .map_err(|e| anyhow!("rotor geometry refused: {e}"))?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("allocator"));
-    let node = SetNode::new(&cfg.prefix, "allocator")?;
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
+    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let wrench_sub = node.subscriber::<WrenchRequest>(topics::WRENCH)?;
     let wrench_listener = node.chain_listener(topics::WRENCH, cfg.deployment.events)?;
     let rotor_pub = node.publisher::<RotorCommand>(topics::ROTORS)?;
@@ -146,7 +150,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     };
     let mut iterations = Latency::new();
     let mut saturated = 0u64;
-    let epoch = ready_and_wait_for_start("allocator")?;
+    let epoch = ready_and_wait_for_start(PROCESS.name())?;
     let mut inject = Injector::new(&cfg.deployment.faults, topics::ROTORS, epoch);
     let mut seq = 0u64;
     let mut inbox = Inbox::default();
@@ -239,7 +243,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             diag_pub
                 .send_copy(Diagnostics {
                     header: Header::new(commands / 100, now_ns(), 0),
-                    process: process_name("allocator"),
+                    process: process_name(PROCESS.name()),
                     handled: commands,
                     rejected: inbox.rejections.total(),
                     stale: inbox.rejections.of(Reject::TooOld),
@@ -267,7 +271,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         })
         .context("publishing the final safe output")?;
     rotor_notify.notify().context("notifying rotor command")?;
-    let mut r = ServiceResult::new("allocator", realtime);
+    let mut r = ServiceResult::new(PROCESS.name(), realtime);
     r.mark("final_safe_output", now);
     r.set_counts(&AllocatorCounts {
         commands,

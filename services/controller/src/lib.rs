@@ -52,8 +52,12 @@ use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{ChainNotify, Pub, SetNode, wait_chain_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::process::Process;
 use rollo_runtime::results::ServiceResult;
 use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
+
+/// This process of the set.
+pub const PROCESS: Process = Process::Controller;
 
 /// What the loop counted (the holds and the hand-overs are counted by
 /// their own types).
@@ -385,7 +389,7 @@ impl Controller<'_> {
             .diagnostics
             .send_copy(Diagnostics {
                 header: Header::new(self.diagnostics_seq, now_ns(), 0),
-                process: process_name("controller"),
+                process: process_name(PROCESS.name()),
                 handled: c.cycles,
                 rejected: self.holds.invalid_estimate
                     + self.est_inbox.rejections.total()
@@ -502,8 +506,8 @@ pub fn new_path(m: &PathCommand) -> NewPath {
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
     let scenario = cfg.scenario()?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("controller"));
-    let node = SetNode::new(&cfg.prefix, "controller")?;
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
+    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let est_sub = node.subscriber::<StateEstimate>(topics::ESTIMATE)?;
     let est_listener = node.chain_listener(topics::ESTIMATE, cfg.deployment.events)?;
     let ports = Ports {
@@ -567,7 +571,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         inject: Injector::default(),
         rows: Vec::with_capacity(cfg.steps() as usize / 10 + 2),
     };
-    let epoch = ready_and_wait_for_start("controller")?;
+    let epoch = ready_and_wait_for_start(PROCESS.name())?;
     // The governor's speed envelope, from the terrain-map server's jets
     // along the path (every set member is up now), before the first cycle.
     if let Some(g) = ctl.governor.as_mut() {
@@ -730,7 +734,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         }
     }
     let progress = ctl.governor.as_ref().and_then(Governor::progress);
-    let mut r = ServiceResult::new("controller", realtime);
+    let mut r = ServiceResult::new(PROCESS.name(), realtime);
     r.set_counts(&ControllerCounts {
         cycles: c.cycles,
         deadline_misses: c.deadline_misses,

@@ -24,9 +24,13 @@ use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{SetNode, wait_chain_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::process::Process;
 use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
 use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
+
+/// This process of the set.
+pub const PROCESS: Process = Process::Estimator;
 
 /// The contract's message for estimate `e` of IMU sample `imu`.
 pub fn estimate_message(
@@ -182,8 +186,8 @@ pub fn eskf_params(cfg: &RunConfig, body: &rollo_model::dynamics::Body, margin: 
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
     let scenario = cfg.scenario()?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("estimator"));
-    let node = SetNode::new(&cfg.prefix, "estimator")?;
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
+    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let imu_sub = node.subscriber::<ImuSample>(topics::IMU)?;
     let fix_sub = node.subscriber::<PositionFix>(topics::POSITION)?;
     let imu_listener = node.chain_listener(topics::IMU, cfg.deployment.events)?;
@@ -218,7 +222,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     };
     let id = ec.estimator_id;
     let period = cfg.period_s();
-    let epoch = ready_and_wait_for_start("estimator")?;
+    let epoch = ready_and_wait_for_start(PROCESS.name())?;
     let mut inject = Injector::new(&cfg.deployment.faults, topics::ESTIMATE, epoch);
     let mut seq = 0u64;
     let mut imu_inbox = Inbox::default();
@@ -347,7 +351,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
                 diag_pub
                     .send_copy(rollo_interfaces::Diagnostics {
                         header: Header::new(seq / 100, now_ns(), 0),
-                        process: rollo_interfaces::process_name("estimator"),
+                        process: rollo_interfaces::process_name(PROCESS.name()),
                         handled: seq,
                         rejected: imu_inbox.rejections.total() + fix_inbox.rejections.total(),
                         stale: imu_inbox.rejections.of(contract::Reject::TooOld)
@@ -375,7 +379,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             }
         }
     }
-    let mut r = ServiceResult::new("estimator", realtime);
+    let mut r = ServiceResult::new(PROCESS.name(), realtime);
     let fc = fixes.counts();
     let mut counts = EstimatorCounts {
         estimates: seq,

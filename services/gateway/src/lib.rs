@@ -45,8 +45,12 @@ use rollo_runtime::counts::GatewayCounts;
 use rollo_runtime::ipc::{SetNode, wait_event_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::observe::{Rate, Tap};
+use rollo_runtime::process::Process;
 use rollo_runtime::results::ServiceResult;
 use zenoh::Wait;
+
+/// This process of the set.
+pub const PROCESS: Process = Process::Gateway;
 
 /// The command line of `rollo-gateway`.
 #[derive(Debug, clap::Parser)]
@@ -427,14 +431,14 @@ fn terrain_thread(
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
     let g = cfg.deployment.gateway.clone();
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("gateway"));
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
     // Below everything else on its core, as the recorder.
     let _ = rustix::process::setpriority_process(None, 10);
     let keys = KeySpace::new(&g.robot);
     // Zenoh first: bad credentials or endpoints end the gateway before it
     // opens anything of the set.
     let session = open_session(&g, &cfg.out_dir)?;
-    let node = SetNode::new(&cfg.prefix, "gateway")?;
+    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let mut tap = Tap::new();
     for t in &g.out {
         tap.subscribe(&node, t, Rate::AtMost(g.out_rate_hz))
@@ -556,7 +560,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             .recv()
             .context("a gateway thread ended before it was ready")??;
     }
-    let epoch = ready_and_wait_for_start("gateway")?;
+    let epoch = ready_and_wait_for_start(PROCESS.name())?;
     let mut clock = FixedRate::new(epoch.max(now_ns()), LOOK_EVERY_NS, 0, 0);
     let mut looks = 0u64;
     while !terminating() {
@@ -606,7 +610,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             }
         }
     }
-    let mut r = ServiceResult::new("gateway", realtime);
+    let mut r = ServiceResult::new(PROCESS.name(), realtime);
     r.set_counts(&GatewayCounts {
         looks,
         queue_dropped: queue.dropped(),

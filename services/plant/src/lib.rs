@@ -36,8 +36,12 @@ use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{ChainNotify, Pub, SetNode, wait_event_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::process::Process;
 use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
+
+/// This process of the set.
+pub const PROCESS: Process = Process::Plant;
 
 /// How long lockstep waits for a rotor command before declaring the chain dead.
 const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(10);
@@ -131,7 +135,7 @@ impl PlantProcess<'_> {
         let s = self.step_time.summary();
         p.send_copy(rollo_interfaces::Diagnostics {
             header: Header::new(self.robot.step / 100, now_ns(), 0),
-            process: rollo_interfaces::process_name("plant"),
+            process: rollo_interfaces::process_name(PROCESS.name()),
             handled: self.robot.step,
             rejected: self.rotor_inbox.rejections.total(),
             stale: self.late,
@@ -255,8 +259,8 @@ impl PlantProcess<'_> {
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
     let scenario = cfg.scenario()?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("plant"));
-    let node = SetNode::new(&cfg.prefix, "plant")?;
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
+    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let imu_pub = node.publisher::<ImuSample>(topics::IMU)?;
     let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
     let truth_pub = node.publisher::<TrueState>(topics::TRUTH)?;
@@ -344,7 +348,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     } else {
         None
     };
-    let epoch = ready_and_wait_for_start("plant")?;
+    let epoch = ready_and_wait_for_start(PROCESS.name())?;
     p.imu_inject = Injector::new(&cfg.deployment.faults, topics::IMU, epoch);
     p.fix_inject = Injector::new(&cfg.deployment.faults, topics::POSITION, epoch);
     let steps = cfg.steps();
@@ -478,7 +482,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         })
         .collect();
     rollo_runtime::record::write_poses(&out.join("truth.csv"), &truth)?;
-    let mut r = ServiceResult::new("plant", realtime);
+    let mut r = ServiceResult::new(PROCESS.name(), realtime);
     let c = p.robot.contact;
     r.set_counts(&PlantCounts {
         steps: p.robot.step,

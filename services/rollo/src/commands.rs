@@ -5,8 +5,9 @@ use std::process::ExitCode;
 
 use anyhow::{Result, anyhow, bail};
 use rollo_model::simulation::ControlMode;
-use rollo_runtime::config::{PROCESSES, RunConfig};
+use rollo_runtime::config::RunConfig;
 use rollo_runtime::lifecycle::install_signal_handlers;
+use rollo_runtime::process::{Process, Role};
 use rollo_runtime::scenario::ScenarioConfig;
 
 use crate::{
@@ -72,22 +73,25 @@ pub fn sim(a: &SimArgs) -> Result<()> {
 }
 
 /// `--kill NAME@SECONDS`, checked.
-fn parse_kill(k: &str) -> Result<(String, f64)> {
+fn parse_kill(k: &str) -> Result<(Process, f64)> {
     let (n, t) = k
         .split_once('@')
         .ok_or_else(|| anyhow!("--kill `{k}`: expected NAME@SECONDS"))?;
     let t: f64 = t
         .parse()
         .map_err(|_| anyhow!("--kill `{k}`: `{t}` is not a time in seconds"))?;
-    let observers = rollo_runtime::config::OBSERVERS;
-    if !(PROCESSES.contains(&n) || observers.contains(&n)) || !t.is_finite() || t < 0.0 {
-        bail!(
+    let p = n
+        .parse::<Process>()
+        .ok()
+        .filter(|p| p.role() != Role::Driver);
+    match p {
+        Some(p) if t.is_finite() && t >= 0.0 => Ok((p, t)),
+        _ => bail!(
             "--kill `{k}`: expected one of {}, {} and a time ≥ 0 s",
-            PROCESSES.join(", "),
-            observers.join(", ")
-        );
+            Process::names(&Process::CHAIN),
+            Process::names(&Process::OBSERVERS)
+        ),
     }
-    Ok((n.to_string(), t))
 }
 
 /// `rollo up`.
@@ -142,18 +146,18 @@ pub fn interrupted_exit(report: &launcher::Report) -> Result<()> {
 
 /// `rollo service NAME --run RUN.toml`: one process of the set.
 pub fn service(a: &ServiceArgs) -> Result<()> {
-    let run: fn(&RunConfig) -> Result<()> = match a.name.as_str() {
-        "plant" => rollo_plant::run,
-        "estimator" => rollo_estimator::run,
-        "terrain-map" => rollo_terrain_map::run,
-        "controller" => rollo_controller::run,
-        "allocator" => rollo_allocator::run,
+    let run: fn(&RunConfig) -> Result<()> = match a.name {
+        Process::Plant => rollo_plant::run,
+        Process::Estimator => rollo_estimator::run,
+        Process::TerrainMap => rollo_terrain_map::run,
+        Process::Controller => rollo_controller::run,
+        Process::Allocator => rollo_allocator::run,
         other => bail!(
-            "service `{other}`: no such process (known: {})",
-            PROCESSES.join(", ")
+            "service `{other}`: not a process of the chain (known: {}; the others have programs of their own)",
+            Process::names(&Process::CHAIN)
         ),
     };
-    if rollo_runtime::lifecycle::run_service(&a.name, &a.run, run) == ExitCode::SUCCESS {
+    if rollo_runtime::lifecycle::run_service(a.name.name(), &a.run, run) == ExitCode::SUCCESS {
         Ok(())
     } else {
         // run_service printed the error with the process's name.
@@ -221,7 +225,7 @@ pub fn record(a: &RecordArgs) -> Result<()> {
         results_dir: run_cfg.as_ref().map(|r| r.out_dir.clone()),
         plan: run_cfg
             .as_ref()
-            .map(|r| r.deployment.plan("recorder"))
+            .map(|r| r.deployment.plan(Process::Recorder))
             .unwrap_or_default(),
     })?;
     eprintln!(

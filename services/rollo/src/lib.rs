@@ -132,7 +132,7 @@ pub struct UpArgs {
     pub config: Option<PathBuf>,
     /// Leave a process out so another program can take its place (repeatable).
     #[arg(long)]
-    pub without: Vec<String>,
+    pub without: Vec<rollo_runtime::process::Process>,
     /// Output folder; default a fresh one under ./runs.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -187,7 +187,7 @@ pub struct UpArgs {
 #[derive(Debug, Args)]
 pub struct ServiceArgs {
     /// plant, estimator, terrain-map, controller or allocator.
-    pub name: String,
+    pub name: rollo_runtime::process::Process,
     /// The run file written by `rollo up`.
     #[arg(long)]
     pub run: PathBuf,

@@ -49,6 +49,7 @@ use rollo_runtime::counts::FoxgloveCounts;
 use rollo_runtime::ipc::SetNode;
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::observe::{Rate, Tap};
+use rollo_runtime::process::Process;
 use rollo_runtime::results::ServiceResult;
 use rollo_scene::{ArrowScale, Bounds, RobotState, Scene, Trail};
 
@@ -336,7 +337,7 @@ fn json_channel(
 /// Serves the set of `run` live until terminated.
 pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
     let started = now_ns();
-    let realtime = rollo_runtime::rt::apply(&run.deployment.plan("foxglove"));
+    let realtime = rollo_runtime::rt::apply(&run.deployment.plan(Process::Foxglove));
     // Below everything else on its core, as the recorder.
     let _ = rustix::process::setpriority_process(None, 10);
     let scenario = run.scenario()?;
@@ -365,7 +366,7 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
     let addr = format!("{host}:{}", server.port());
     std::fs::write(run.out_dir.join("foxglove.addr"), &addr).context("writing foxglove.addr")?;
     eprintln!("rollo foxglove: serving the set on ws://{addr}");
-    let node = SetNode::new(&run.prefix, "foxglove")?;
+    let node = SetNode::new(&run.prefix, Process::Foxglove.name())?;
     let mut tap = Tap::new();
     let mut channels = Vec::new();
     for topic in OBSERVED {
@@ -403,7 +404,7 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
             }
         }),
     )?;
-    let epoch = ready_and_wait_for_start("foxglove")?;
+    let epoch = ready_and_wait_for_start(Process::Foxglove.name())?;
     let tick_ns = 10_000_000;
     let scene_every = ((1.0 / o.scene_rate_hz.max(0.1)) / 1e-2).round().max(1.0) as u64;
     let mut clock = FixedRate::new(epoch.max(now_ns()), tick_ns, 0, 0);
@@ -504,7 +505,7 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
         fixed.bounds,
     )?;
     server.stop().wait_blocking();
-    let mut r = ServiceResult::new("foxglove", realtime);
+    let mut r = ServiceResult::new(Process::Foxglove.name(), realtime);
     let mut totals = [0u64; 4];
     let mut per_topic = std::collections::BTreeMap::new();
     for ((topic, c), fwd) in tap.counts().zip(forwarded) {

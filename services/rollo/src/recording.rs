@@ -34,6 +34,7 @@ use rollo_runtime::counts::RecorderCounts;
 use rollo_runtime::ipc::SetNode;
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::observe::{Rate, Tap};
+use rollo_runtime::process::Process;
 use rollo_runtime::results::ServiceResult;
 
 type McapWriter = mcap::Writer<BufWriter<File>>;
@@ -79,7 +80,7 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
     let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
     let mut w =
         mcap::Writer::new(BufWriter::new(file)).map_err(|e| anyhow!("{}: {e}", path.display()))?;
-    let node = SetNode::new(&o.prefix, "recorder")?;
+    let node = SetNode::new(&o.prefix, Process::Recorder.name())?;
     let mut tap = Tap::new();
     let mut channels = Vec::new();
     for topic in OBSERVED {
@@ -121,7 +122,7 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
         metadata: run_meta,
     })
     .map_err(|e| anyhow!("writing metadata: {e}"))?;
-    let epoch = ready_and_wait_for_start("recorder")?;
+    let epoch = ready_and_wait_for_start(Process::Recorder.name())?;
     let end = o.duration_s.map(|d| epoch.max(now_ns()) + (d * 1e9) as u64);
     let mut clock = FixedRate::new(
         epoch.max(now_ns()),
@@ -155,7 +156,7 @@ pub fn record(o: &RecorderOptions) -> Result<(u64, u64)> {
         .map_err(|e| anyhow!("finishing the recording: {e}"))?;
     drop(w);
     if let Some(dir) = &o.results_dir {
-        let mut r = ServiceResult::new("recorder", realtime);
+        let mut r = ServiceResult::new(Process::Recorder.name(), realtime);
         r.set_counts(&RecorderCounts {
             messages,
             missed,

@@ -43,8 +43,12 @@ use rollo_runtime::counts::Ros2Counts;
 use rollo_runtime::ipc::{SetNode, wait_fds_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::observe::{Rate, Tap};
+use rollo_runtime::process::Process;
 use rollo_runtime::results::ServiceResult;
 use std::collections::BTreeMap;
+
+/// This process of the set.
+pub const PROCESS: Process = Process::Ros2;
 
 /// How often the bridge takes what the set's services hold (ns).
 const LOOK_EVERY_NS: u64 = 10_000_000;
@@ -198,7 +202,7 @@ fn reference_points(
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
     let c = cfg.deployment.ros2.clone();
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("ros2"));
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
     // Below everything else on its core, as the recorder.
     let _ = rustix::process::setpriority_process(None, 10);
     let frames = c.frames();
@@ -228,7 +232,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         None
     };
 
-    let node = SetNode::new(&cfg.prefix, "ros2")?;
+    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let mut tap = Tap::new();
     tap.subscribe(&node, topics::ESTIMATE, Rate::AtMost(c.odom_rate_hz))?;
     tap.subscribe(&node, topics::IMU, Rate::AtMost(c.imu_rate_hz))?;
@@ -273,7 +277,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         }
     );
 
-    let epoch = ready_and_wait_for_start("ros2")?;
+    let epoch = ready_and_wait_for_start(PROCESS.name())?;
     let (before, real, after) = (
         now_ns(),
         std::time::SystemTime::now()
@@ -462,7 +466,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     if let Some(rd) = paths_in.as_mut() {
         per_topic.insert("in.path.matched".into(), rd.matched() as u64);
     }
-    let mut r = ServiceResult::new("ros2", realtime);
+    let mut r = ServiceResult::new(PROCESS.name(), realtime);
     r.set_counts(&Ros2Counts {
         looks,
         ros_time_offset_ns,

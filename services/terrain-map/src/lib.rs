@@ -32,7 +32,11 @@ use rollo_runtime::counts::TerrainMapCounts;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::{SetNode, wait_event};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::process::Process;
 use rollo_runtime::results::ServiceResult;
+
+/// This process of the set.
+pub const PROCESS: Process = Process::TerrainMap;
 
 /// The answer to `q` on `terrain` (pure).
 pub fn answer<T: Terrain>(terrain: &T, q: &TerrainQuery, margin: f64, seq: u64) -> TerrainAnswer {
@@ -374,7 +378,7 @@ impl Prefetch {
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
     let scenario = cfg.scenario()?;
-    let plan = cfg.deployment.plan("terrain-map");
+    let plan = cfg.deployment.plan(PROCESS);
     let tm = &cfg.deployment.terrain_map;
     let tiled = match (tm.source, &tm.map_file) {
         (TerrainMapSource::Map, Some(p)) => rollo_cloud::map::is_tiled(p).unwrap_or(false),
@@ -396,7 +400,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         let c = scenario.initial_contact;
         p.near(c.x, c.y);
     }
-    let node = SetNode::new(&cfg.prefix, "terrain-map")?;
+    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let service = node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
     let server = service
         .server_builder()
@@ -417,7 +421,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         .recv()
         .context("the map loader thread ended before it was ready")??;
     let (mut generation, mut maps_loaded, mut maps_refused) = (0u64, 0u64, 0u64);
-    let _epoch = ready_and_wait_for_start("terrain-map")?;
+    let _epoch = ready_and_wait_for_start(PROCESS.name())?;
     let mut seq = 0u64;
     let mut invalid = 0u64;
     let mut refused = rollo_interfaces::validate::Rejections::default();
@@ -475,7 +479,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     if let Some(p) = prefetch.take() {
         p.stop().record(&mut tile_counts);
     }
-    let mut r = ServiceResult::new("terrain-map", realtime);
+    let mut r = ServiceResult::new(PROCESS.name(), realtime);
     r.notes.push(format!("serving {}", terrain.frame()));
     let tiles = |n: u64| tiled.then_some(n);
     r.set_counts(&TerrainMapCounts {

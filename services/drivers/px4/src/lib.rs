@@ -20,7 +20,11 @@ use rollo_runtime::config::RunConfig;
 use rollo_runtime::counts::Px4Counts;
 use rollo_runtime::ipc::{SetNode, listener_fd, take_pending, wait_fds_until};
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::process::Process;
 use rollo_runtime::results::ServiceResult;
+
+/// This process of the set.
+pub const PROCESS: Process = Process::Px4;
 
 /// The driver's DDS endpoints.
 struct Px4Dds {
@@ -126,10 +130,10 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let scenario = cfg.scenario()?;
     let bounds = (scenario.rotors.thrust_min, scenario.rotors.thrust_max);
     px4.check_thrust_range(bounds.1)?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan("px4"));
+    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
     let period_ns = cfg.period_ns();
 
-    let node = SetNode::new(&cfg.prefix, "px4")?;
+    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let imu_pub = node.publisher::<ImuSample>(topics::IMU)?;
     let imu_event = node.chain_notifier(topics::IMU, cfg.deployment.events)?;
     let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
@@ -145,7 +149,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut inbound = Inbound::new(&px4, period_ns, u64::MAX);
     dds.discover(px4.discover_within_s, &px4, &mut inbound)?;
 
-    let epoch = ready_and_wait_for_start("px4")?;
+    let epoch = ready_and_wait_for_start(PROCESS.name())?;
     inbound.start(epoch);
     let mut gate = OutputGate::new(
         GateTiming::of(&px4, period_ns),
@@ -323,7 +327,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     status.disarmed_reason = m.code();
     publish_status(&mut status, now_ns())?;
 
-    let mut result = ServiceResult::new("px4", realtime);
+    let mut result = ServiceResult::new(PROCESS.name(), realtime);
     result.set_counts(&Px4Counts {
         imu_samples: imu_n,
         fixes: fix_n,

@@ -18,10 +18,13 @@ use std::collections::BTreeMap;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use crate::process::Process;
+
 /// A process's typed counters.
 pub trait Counts: Serialize + DeserializeOwned + Default {
-    /// The process whose counters these are (the stem of its results file).
-    const PROCESS: &'static str;
+    /// The process whose counters these are (its results file is
+    /// `<name>.json`).
+    const PROCESS: Process;
 }
 
 /// Refusals of an input, by input and reason: `input.<input>.<reason>`
@@ -107,7 +110,7 @@ pub struct PlantCounts {
 }
 
 impl Counts for PlantCounts {
-    const PROCESS: &'static str = "plant";
+    const PROCESS: Process = Process::Plant;
 }
 
 /// The estimator's counters (`estimator.json`).
@@ -177,7 +180,7 @@ pub struct EstimatorCounts {
 }
 
 impl Counts for EstimatorCounts {
-    const PROCESS: &'static str = "estimator";
+    const PROCESS: Process = Process::Estimator;
 }
 
 /// The controller's counters (`controller.json`).
@@ -255,7 +258,7 @@ pub struct ControllerCounts {
 }
 
 impl Counts for ControllerCounts {
-    const PROCESS: &'static str = "controller";
+    const PROCESS: Process = Process::Controller;
 }
 
 /// The allocator's counters (`allocator.json`).
@@ -280,7 +283,7 @@ pub struct AllocatorCounts {
 }
 
 impl Counts for AllocatorCounts {
-    const PROCESS: &'static str = "allocator";
+    const PROCESS: Process = Process::Allocator;
 }
 
 /// The terrain-map server's counters (`terrain-map.json`).
@@ -318,7 +321,7 @@ pub struct TerrainMapCounts {
 }
 
 impl Counts for TerrainMapCounts {
-    const PROCESS: &'static str = "terrain-map";
+    const PROCESS: Process = Process::TerrainMap;
 }
 
 /// The recorder's counters (`recorder.json`).
@@ -335,7 +338,7 @@ pub struct RecorderCounts {
 }
 
 impl Counts for RecorderCounts {
-    const PROCESS: &'static str = "recorder";
+    const PROCESS: Process = Process::Recorder;
 }
 
 /// The Foxglove live view's counters (`foxglove.json`).
@@ -362,7 +365,7 @@ pub struct FoxgloveCounts {
 }
 
 impl Counts for FoxgloveCounts {
-    const PROCESS: &'static str = "foxglove";
+    const PROCESS: Process = Process::Foxglove;
 }
 
 /// The Zenoh gateway's counters (`gateway.json`).
@@ -397,7 +400,7 @@ pub struct GatewayCounts {
 }
 
 impl Counts for GatewayCounts {
-    const PROCESS: &'static str = "gateway";
+    const PROCESS: Process = Process::Gateway;
 }
 
 /// The ROS 2 bridge's counters (`ros2.json`).
@@ -416,7 +419,7 @@ pub struct Ros2Counts {
 }
 
 impl Counts for Ros2Counts {
-    const PROCESS: &'static str = "ros2";
+    const PROCESS: Process = Process::Ros2;
 }
 
 /// The PX4 driver's counters (`px4.json`).
@@ -457,7 +460,7 @@ pub struct Px4Counts {
 }
 
 impl Counts for Px4Counts {
-    const PROCESS: &'static str = "px4";
+    const PROCESS: Process = Process::Px4;
 }
 
 #[cfg(test)]

@@ -15,6 +15,7 @@ pub mod ipc;
 pub mod lifecycle;
 pub mod observe;
 pub mod pm_qos;
+pub mod process;
 pub mod record;
 pub mod results;
 pub mod rt;

@@ -71,7 +71,7 @@ impl ServiceResult {
 
     /// Reads `<dir>/<process>.json`'s typed counters.
     pub fn read_counts<C: Counts>(dir: &Path) -> Result<C> {
-        Ok(Self::read(dir, C::PROCESS)?.counts())
+        Ok(Self::read(dir, C::PROCESS.name())?.counts())
     }
 
     /// Stores a moment of the run (CLOCK_MONOTONIC ns).

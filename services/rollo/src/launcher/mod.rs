@@ -24,17 +24,18 @@ pub use run_file::write_run_file;
 pub use supervise::{Supervise, launch};
 
 use anyhow::{Context, Result, bail};
-use rollo_runtime::config::{PROCESSES, RunConfig};
+use rollo_runtime::config::RunConfig;
+use rollo_runtime::process::{Process, Role};
 use rollo_runtime::scenario::ScenarioConfig;
 
 /// Runs the set and returns its report.
 pub fn up(opts: &UpOptions) -> Result<Report> {
     rollo_runtime::lifecycle::install_signal_handlers();
     for w in &opts.without {
-        if !PROCESSES.contains(&w.as_str()) {
+        if w.role() != Role::Chain {
             bail!(
-                "--without `{w}`: no such process (known: {})",
-                PROCESSES.join(", ")
+                "--without `{w}`: not a process of the chain (known: {})",
+                Process::names(&Process::CHAIN)
             );
         }
     }
@@ -86,12 +87,11 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     // A plant state left by an earlier run in this folder is not this run's.
     let _ = std::fs::remove_file(rollo_plant::Resume::path(&out));
 
-    let mut names: Vec<&str> = PROCESSES
-        .iter()
-        .copied()
-        .filter(|n| !opts.without.iter().any(|w| w == n))
+    let mut names: Vec<Process> = Process::CHAIN
+        .into_iter()
+        .filter(|n| !opts.without.contains(n))
         .collect();
-    let mut children: Vec<(String, Vec<String>)> = names
+    let mut children: Vec<(Process, Vec<String>)> = names
         .iter()
         .map(|n| {
             let args = vec![
@@ -100,30 +100,29 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
                 "--run".into(),
                 run_path.display().to_string(),
             ];
-            (n.to_string(), args)
+            (*n, args)
         })
         .collect();
     if run.deployment.px4.is_some() {
-        if !opts.without.iter().any(|w| w == "plant") {
+        if !opts.without.contains(&Process::Plant) {
             bail!(
                 "the deployment has [px4]: start it with `--without plant` (the PX4 driver stands in for the plant)"
             );
         }
-        let exe = sibling_executable("px4", "rollo-px4-driver")?;
+        let exe = sibling_executable(Process::Px4, "rollo-px4-driver")?;
         // In the plant's place: before the first process that follows the plant.
-        let plant = PROCESSES.iter().position(|p| *p == "plant");
         let at = children
             .iter()
-            .position(|(n, _)| PROCESSES.iter().position(|p| p == n) > plant)
+            .position(|(n, _)| *n > Process::Plant)
             .unwrap_or(children.len());
         children.insert(
             at,
             (
-                "px4".into(),
+                Process::Px4,
                 vec!["--run".into(), run_path.display().to_string()],
             ),
         );
-        names.push("px4");
+        names.push(Process::Px4);
         eprintln!("rollo up: the PX4 driver is {}", exe.display());
     }
     if let Some(file) = &opts.record {
@@ -131,7 +130,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         children.insert(
             0,
             (
-                "recorder".into(),
+                Process::Recorder,
                 vec![
                     "record".into(),
                     "--run".into(),
@@ -141,14 +140,14 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
                 ],
             ),
         );
-        names.push("recorder");
+        names.push(Process::Recorder);
     }
     if let Some(addr) = &opts.foxglove {
         // Before the set, like the recorder: subscribed before anything is published.
         children.insert(
             0,
             (
-                "foxglove".into(),
+                Process::Foxglove,
                 vec![
                     "foxglove".into(),
                     "--run".into(),
@@ -158,7 +157,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
                 ],
             ),
         );
-        names.push("foxglove");
+        names.push(Process::Foxglove);
     }
     if opts.gateway {
         let exe = gateway_executable()?;
@@ -166,24 +165,24 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         children.insert(
             0,
             (
-                "gateway".into(),
+                Process::Gateway,
                 vec!["--run".into(), run_path.display().to_string()],
             ),
         );
-        names.push("gateway");
+        names.push(Process::Gateway);
         eprintln!("rollo up: the gateway is {}", exe.display());
     }
     if opts.ros2 {
-        let exe = sibling_executable("ros2", "rollo-ros2")?;
+        let exe = sibling_executable(Process::Ros2, "rollo-ros2")?;
         // Before the set, like the recorder: subscribed before anything is published.
         children.insert(
             0,
             (
-                "ros2".into(),
+                Process::Ros2,
                 vec!["--run".into(), run_path.display().to_string()],
             ),
         );
-        names.push("ros2");
+        names.push(Process::Ros2);
         eprintln!("rollo up: the ROS 2 bridge is {}", exe.display());
     }
     // What a user needs while it runs, before it runs.
@@ -199,7 +198,8 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
             out.display()
         );
     }
-    let done_when = (opts.lockstep && names.contains(&"plant")).then_some("plant");
+    let done_when =
+        (opts.lockstep && names.contains(&Process::Plant)).then_some(Process::Plant.name());
     // In lockstep there is no supervision node: make the node counter
     // owner-only before the processes open the domain all the same.
     let counter = if opts.lockstep {
@@ -214,6 +214,10 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
         kills: opts.kill.clone(),
         out: out.clone(),
     });
+    let children: Vec<(String, Vec<String>)> = children
+        .into_iter()
+        .map(|(p, args)| (p.to_string(), args))
+        .collect();
     let (result, stop_result) = launch(
         &out,
         &children,
@@ -268,10 +272,10 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
 /// `ROLLO_PX4`, and the ROS 2 bridge `rollo-ros2`, or `ROLLO_ROS2`; every
 /// other process is a subcommand of rollo.
 pub(crate) fn executable(rollo: &std::path::Path, name: &str) -> std::path::PathBuf {
-    let (env, exe) = match name {
-        "gateway" => (GATEWAY_ENV, GATEWAY_EXE),
-        "px4" => (PX4_ENV, PX4_EXE),
-        "ros2" => (ROS2_ENV, ROS2_EXE),
+    let (env, exe) = match name.parse() {
+        Ok(Process::Gateway) => (GATEWAY_ENV, GATEWAY_EXE),
+        Ok(Process::Px4) => (PX4_ENV, PX4_EXE),
+        Ok(Process::Ros2) => (ROS2_ENV, ROS2_EXE),
         _ => return rollo.to_path_buf(),
     };
     std::env::var_os(env)
@@ -291,9 +295,9 @@ pub const PX4_ENV: &str = "ROLLO_PX4";
 
 /// The executable of process `name` that is not rollo itself (built by
 /// crate `package`), or an error saying how to build it.
-pub fn sibling_executable(name: &str, package: &str) -> Result<std::path::PathBuf> {
+pub fn sibling_executable(name: Process, package: &str) -> Result<std::path::PathBuf> {
     let me = std::env::current_exe().context("locating the rollo executable")?;
-    let exe = executable(&me, name);
+    let exe = executable(&me, name.name());
     if !exe.is_file() {
         bail!(
             "the {name} process needs {} beside rollo (not found); build it with `cargo build --release -p {package}`",
@@ -310,5 +314,5 @@ pub const GATEWAY_ENV: &str = "ROLLO_GATEWAY";
 
 /// `rollo-gateway` beside this executable, or an error saying how to build it.
 pub fn gateway_executable() -> Result<std::path::PathBuf> {
-    sibling_executable("gateway", "rollo-gateway")
+    sibling_executable(Process::Gateway, "rollo-gateway")
 }

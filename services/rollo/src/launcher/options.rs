@@ -1,6 +1,7 @@
 //! What `rollo up` is asked to do: the options, the deployment with its
 //! `--set` overrides and `--faults` file, the prefix.
 
+use rollo_runtime::process::Process;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow};
@@ -26,7 +27,7 @@ pub struct UpOptions {
     /// Deployment file; default `deploy/sim.toml` (built in).
     pub config: Option<PathBuf>,
     /// Processes to leave out.
-    pub without: Vec<String>,
+    pub without: Vec<Process>,
     /// Output folder.
     pub out: Option<PathBuf>,
     /// iceoryx2 prefix; default unique per run.
@@ -48,7 +49,7 @@ pub struct UpOptions {
     /// Print less.
     pub quiet: bool,
     /// `kill -9` of process `name` at `t` s after the start (real time).
-    pub kill: Vec<(String, f64)>,
+    pub kill: Vec<(Process, f64)>,
     /// A TOML file of `[[faults]]` to add to the deployment's.
     pub faults: Option<PathBuf>,
 }
@@ -190,12 +191,17 @@ mod tests {
         let d = over("[controller]\nphase_us = 300\n");
         assert_eq!(d.controller.phase_us, 300);
         assert_eq!(d.processes, sim.processes);
-        assert!(d.plan("controller").priority > 0 && d.plan("controller").core.is_some());
+        assert!(
+            d.plan(Process::Controller).priority > 0 && d.plan(Process::Controller).core.is_some()
+        );
         // One key of one plan changes that key alone.
         let d = over("[processes.plant]\ncore = 0\n");
-        assert_eq!(d.plan("plant").core, Some(0));
-        assert_eq!(d.plan("plant").priority, sim.plan("plant").priority);
-        assert_eq!(d.plan("estimator"), sim.plan("estimator"));
+        assert_eq!(d.plan(Process::Plant).core, Some(0));
+        assert_eq!(
+            d.plan(Process::Plant).priority,
+            sim.plan(Process::Plant).priority
+        );
+        assert_eq!(d.plan(Process::Estimator), sim.plan(Process::Estimator));
     }
 
     #[test]

@@ -3,6 +3,7 @@
 use super::report::Report;
 use rollo_runtime::counts::ControllerCounts;
 use rollo_runtime::histogram::Percentiles;
+use rollo_runtime::process::Process;
 
 /// Prints the report for a person: each latency against the period.
 pub fn print_report(r: &Report) {
@@ -44,7 +45,10 @@ pub fn print_report(r: &Report) {
     row("end to end", &r.latency_us.end_to_end);
     println!("  deadline misses: {}", r.deadline_misses);
     // The controller's holds (τ = 0, the allocator's safe output), by why.
-    let controller = r.processes.iter().find(|p| p.name == "controller");
+    let controller = r
+        .processes
+        .iter()
+        .find(|p| p.name == Process::Controller.name());
     let controller = controller.map(|c| c.counts::<ControllerCounts>());
     if let Some(c) = &controller {
         let why = [
@@ -68,7 +72,7 @@ pub fn print_report(r: &Report) {
             );
         }
     }
-    if r.without.iter().any(|w| w == "estimator")
+    if r.without.contains(&Process::Estimator)
         && controller.is_some_and(|c| c.active_estimator_id == 0)
     {
         println!("  no estimator took the estimator's place: the controller held every cycle");
@@ -152,12 +156,12 @@ pub fn print_report(r: &Report) {
     }
     println!(
         "  cpu: chain ({}) {:.2} % of a core, the whole set {:.2} %",
-        super::report::CHAIN.join(" + "),
+        super::report::CHAIN.map(Process::name).join(" + "),
         r.chain_cpu_percent,
         r.set_cpu_percent
     );
     if !r.without.is_empty() {
-        println!("  left out: {}", r.without.join(", "));
+        println!("  left out: {}", Process::names(&r.without));
     }
     if r.inputs_rejected_total > 0 {
         let list: Vec<String> = r

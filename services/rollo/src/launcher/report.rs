@@ -8,6 +8,7 @@ use rollo_model::simulation::{Sample, Scenario, Summary, saturated_time, tracked
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::counts::{ControllerCounts, PlantCounts, RecorderCounts};
 use rollo_runtime::histogram::{Latency, Percentiles};
+use rollo_runtime::process::Process;
 use rollo_runtime::record::PoseRow;
 use rollo_runtime::results::ServiceResult;
 use serde::Serialize;
@@ -147,7 +148,12 @@ pub fn estimation_errors(truth: &[PoseRow], estimates: &[PoseRow]) -> Option<Est
 
 /// The processes of the chain, whose CPU the report adds up (the plant
 /// stands in for the robot and is not part of it).
-pub const CHAIN: [&str; 4] = ["estimator", "controller", "allocator", "terrain-map"];
+pub const CHAIN: [Process; 4] = [
+    Process::Estimator,
+    Process::Controller,
+    Process::Allocator,
+    Process::TerrainMap,
+];
 
 /// The latency histograms of the report (µs).
 #[derive(Debug, Clone, Serialize)]
@@ -251,7 +257,7 @@ pub struct Report {
     /// CPU of every process of the set (% of one core).
     pub set_cpu_percent: f64,
     /// Processes left out (`--without`).
-    pub without: Vec<String>,
+    pub without: Vec<Process>,
     /// iceoryx2 files of the prefix left after the run (must be 0).
     pub leftover_iceoryx2_files: usize,
     /// Dead nodes whose resources were cleaned.
@@ -278,21 +284,21 @@ pub struct Report {
 pub(crate) fn make_report(
     run: &RunConfig,
     scenario: &Scenario,
-    names: &[&str],
-    without: &[String],
+    names: &[Process],
+    without: &[Process],
     leftovers: usize,
     cleaned: usize,
 ) -> Result<Report> {
     let out = &run.out_dir;
     let results: Vec<ServiceResult> = names
         .iter()
-        .map(|n| ServiceResult::read(out, n))
+        .map(|n| ServiceResult::read(out, n.name()))
         .collect::<Result<_>>()?;
-    let get = |n: &str| results.iter().find(|r| r.name == n);
+    let get = |p: Process| results.iter().find(|r| r.name == p.name());
     let empty = ServiceResult::default();
-    let ctl = get("controller").unwrap_or(&empty);
+    let ctl = get(Process::Controller).unwrap_or(&empty);
     let ctl_counts: ControllerCounts = ctl.counts();
-    let alloc = get("allocator").unwrap_or(&empty);
+    let alloc = get(Process::Allocator).unwrap_or(&empty);
     let hist = |r: &ServiceResult, h: &str, file: &str| -> Result<Latency> {
         let l = r.latency(h);
         l.write_hgrm(&out.join(format!("{file}.hgrm")))?;
@@ -303,7 +309,7 @@ pub(crate) fn make_report(
     let terrain = hist(ctl, "terrain_query", "terrain_query")?;
     let turnaround = hist(ctl, "terrain_turnaround", "terrain_turnaround")?;
     let e2e = hist(alloc, "end_to_end", "end_to_end")?;
-    let est = get("estimator").unwrap_or(&empty);
+    let est = get(Process::Estimator).unwrap_or(&empty);
     let imu_hop = hist(est, "imu_hop", "imu_hop")?;
     let est_stage = hist(est, "stage", "estimator_stage")?;
     let wrench_hop = hist(alloc, "wrench_hop", "wrench_hop")?;
@@ -349,7 +355,7 @@ pub(crate) fn make_report(
         ),
         _ => tracking(&samples, source, run.scenario.settle_fraction, scenario),
     };
-    let plant = get("plant");
+    let plant = get(Process::Plant);
     let contact = plant
         .filter(|_| source == "truth" && !samples.is_empty())
         .map(|p| contact_figures(p, &samples, scenario));
@@ -439,7 +445,7 @@ pub(crate) fn make_report(
             (Ok(t), Ok(e)) => estimation_errors(&t, &e),
             _ => None,
         },
-        recording: get("recorder").map(|r| {
+        recording: get(Process::Recorder).map(|r| {
             let c: RecorderCounts = r.counts();
             RecordingReport {
                 file: r.notes.first().cloned().unwrap_or_default(),
@@ -449,7 +455,7 @@ pub(crate) fn make_report(
         }),
         chain_cpu_percent: processes
             .iter()
-            .filter(|p| CHAIN.contains(&p.name.as_str()))
+            .filter(|p| CHAIN.iter().any(|c| c.name() == p.name))
             .map(|p| p.cpu_percent_of_one_core)
             .sum(),
         set_cpu_percent: processes.iter().map(|p| p.cpu_percent_of_one_core).sum(),

@@ -17,9 +17,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use rollo_interfaces::{RotorCommand, TrueState, rotor_flags, topics};
 use rollo_runtime::clock::now_ns;
-use rollo_runtime::config::{RestartPolicy, SupervisorConfig, stop_stage};
+use rollo_runtime::config::{RestartPolicy, SupervisorConfig};
 use rollo_runtime::ipc::{Listen, SetNode, Sub};
 use rollo_runtime::lifecycle::terminating;
+use rollo_runtime::process::{Process, Role};
 use rustix::process::Signal;
 
 use super::child::{READY_WITHIN_NS, Running, wait};
@@ -40,7 +41,7 @@ pub struct Supervise {
     /// Control period (ns).
     pub period_ns: u64,
     /// `kill -9` of process `name` at `t` seconds after the start.
-    pub kills: Vec<(String, f64)>,
+    pub kills: Vec<(Process, f64)>,
     /// The run folder, where a restarted plant finds its state.
     pub out: PathBuf,
 }
@@ -160,18 +161,18 @@ impl Set<'_> {
 
     /// Stops the drivers of real hardware first (their outputs go to the
     /// hardware's safe state while the chain still runs), then the set,
-    /// then its observers ([`stop_stage`]), so that what the set publishes
+    /// then its observers (by [`role`]), so that what the set publishes
     /// while it stops — the allocator's last safe output — is still
     /// recorded.
     fn stop_all(&mut self) -> Result<()> {
-        let is_driver = |name: &str| stop_stage(name) == 0;
+        let is_driver = |name: &str| role(name) == Role::Driver;
         let began = self.signal_stop(is_driver);
         // When the stop began (CLOCK_MONOTONIC ns: the drivers' SIGTERM),
         // as `started` has the epoch, for whoever times the set's stop from
         // outside; written once the signals are out, not before them.
         let _ = std::fs::write(self.out.join("stopping"), format!("{began}\n"));
         let drivers = self.await_stop(is_driver);
-        let set = self.stop(|name| stop_stage(name) <= 1);
+        let set = self.stop(|name| role(name) <= Role::Chain);
         let observers = self.stop(|_| true);
         drivers.and(set).and(observers)
     }
@@ -226,6 +227,12 @@ impl Set<'_> {
             bail!("{}", failures.join("; "))
         }
     }
+}
+
+/// The role of child `name` in the stop order: a process of the set's, or
+/// the chain's for a child that is none (the bench's own stages).
+fn role(name: &str) -> Role {
+    name.parse::<Process>().map_or(Role::Chain, Process::role)
 }
 
 /// Starts `children` (name, arguments of this executable) with their logs in
@@ -284,7 +291,7 @@ fn run(
         .map(|s| {
             s.kills
                 .iter()
-                .map(|(n, t)| (n.clone(), epoch + (t * 1e9) as u64))
+                .map(|(n, t)| (n.to_string(), epoch + (t * 1e9) as u64))
                 .collect()
         })
         .unwrap_or_default();
@@ -404,7 +411,7 @@ fn run(
         restarts = later;
         for (name, _) in due {
             let s = supervise.expect("restarts only when supervising");
-            if name == "plant"
+            if name == Process::Plant.name()
                 && let Some(t) = watch.as_ref().and_then(|w| w.last_truth.as_ref())
             {
                 std::fs::write(
@@ -439,5 +446,22 @@ fn run(
         if done_when.is_none() && now_ns() >= end_ns {
             return Ok(());
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn children_stop_by_their_role_and_the_benchs_own_with_the_chain() {
+        assert_eq!(role("px4"), Role::Driver);
+        for p in Process::CHAIN {
+            assert_eq!(role(p.name()), Role::Chain, "{p}");
+        }
+        for p in Process::OBSERVERS {
+            assert_eq!(role(p.name()), Role::Observer, "{p}");
+        }
+        assert_eq!(role("uds-plant"), Role::Chain);
     }
 }

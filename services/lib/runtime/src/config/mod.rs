@@ -19,42 +19,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 
+use crate::process::Process;
 use crate::rt::RealtimePlan;
 use crate::scenario::ScenarioConfig;
 
 mod sections;
 pub use sections::*;
-
-/// The names of the processes of the set, in start order.
-pub const PROCESSES: [&str; 5] = [
-    "terrain-map",
-    "plant",
-    "estimator",
-    "controller",
-    "allocator",
-];
-
-/// The drivers that stand in for the plant on a robot (started when the
-/// deployment has their section, with `--without plant`).
-pub const DRIVERS: [&str; 1] = ["px4"];
-
-/// The processes that only watch or relay the set (started on request,
-/// stopped after it).
-pub const OBSERVERS: [&str; 4] = ["recorder", "foxglove", "gateway", "ros2"];
-
-/// When process `name` is stopped, in the launcher's stop order: drivers
-/// of real hardware first (0: their outputs safe while the chain still
-/// runs), then the set (1), then its observers (2: they see the set's last
-/// messages).
-pub fn stop_stage(name: &str) -> u8 {
-    if DRIVERS.contains(&name) {
-        0
-    } else if OBSERVERS.contains(&name) {
-        2
-    } else {
-        1
-    }
-}
 
 /// The deployment: everything about the set except the scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -71,8 +41,9 @@ pub struct Deployment {
     /// default) or `semaphore` (cheaper wake-ups; see
     /// [`crate::ipc::EventKind`]).
     pub events: crate::ipc::EventKind,
-    /// Per-process pinning and priority, by process name.
-    pub processes: BTreeMap<String, RealtimePlan>,
+    /// Per-process pinning and priority, by process (`[processes.NAME]`;
+    /// a name that is no [`Process`] is refused, naming it).
+    pub processes: BTreeMap<Process, RealtimePlan>,
     /// Apply `processes`' plans in lockstep too (default false). A lockstep
     /// set's time is the step, so it gains nothing from SCHED_FIFO, and a
     /// lockstep plant whose chain runs inside its notify never blocks: at
@@ -213,19 +184,6 @@ impl Deployment {
                 "key `period_us`: {} µs is outside 10 µs – 1 s",
                 self.period_us
             );
-        }
-        for name in self.processes.keys() {
-            if !PROCESSES.contains(&name.as_str())
-                && !OBSERVERS.contains(&name.as_str())
-                && !DRIVERS.contains(&name.as_str())
-            {
-                bail!(
-                    "key `processes.{name}`: no such process (known: {}, {}, {})",
-                    PROCESSES.join(", "),
-                    OBSERVERS.join(", "),
-                    DRIVERS.join(", ")
-                );
-            }
         }
         let g = &self.gateway;
         for t in &g.out {
@@ -384,9 +342,9 @@ impl Deployment {
         Ok(())
     }
 
-    /// The plan of process `name` (default: no pinning, normal scheduler).
-    pub fn plan(&self, name: &str) -> RealtimePlan {
-        self.processes.get(name).copied().unwrap_or_default()
+    /// The plan of process `p` (default: no pinning, normal scheduler).
+    pub fn plan(&self, p: Process) -> RealtimePlan {
+        self.processes.get(&p).copied().unwrap_or_default()
     }
 }
 
@@ -475,21 +433,5 @@ impl RunConfig {
     /// Number of plant steps in the run.
     pub fn steps(&self) -> u64 {
         (self.duration_s / self.period_s()).round() as u64
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn drivers_stop_first_and_every_observer_after_the_set() {
-        assert_eq!(stop_stage("px4"), 0);
-        for p in PROCESSES {
-            assert_eq!(stop_stage(p), 1, "{p}");
-        }
-        for o in OBSERVERS {
-            assert_eq!(stop_stage(o), 2, "{o}");
-        }
     }
 }
