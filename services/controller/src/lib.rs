@@ -26,14 +26,14 @@
 use anyhow::{Context, Result};
 use nalgebra::{Quaternion, UnitQuaternion, Vector2, Vector3, Vector6};
 use rollo_control::{
-    Admission, EstimatorLock, Hold, HoldCounts, Integrator, NewPath, NewReference, PathSwitch,
-    TerrainChoice,
+    Admission, Decision, EstimateGate, EstimatorLock, Hold, HoldCounts, Integrator, NewPath,
+    NewReference, PathSwitch, TerrainChoice, Trigger,
 };
 use rollo_interfaces::validate::{self as contract, Inbox, limits};
 use rollo_interfaces::{
     ControlReference, Diagnostics, Header, PathCommand, RotorCommand, StateEstimate,
-    WaypointCommand, WrenchRequest, coordinates, estimate_flags, path_kind, process_name,
-    rotor_flags, topics, wrench_flags,
+    WaypointCommand, WrenchRequest, coordinates, path_kind, process_name, rotor_flags, topics,
+    wrench_flags,
 };
 use rollo_model::control::{
     AngularVelocityReference, ControlOutput, Law, LawInput, Target, TrajectoryReference,
@@ -58,19 +58,6 @@ use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
 
 /// This process of the set.
 pub const PROCESS: Process = Process::Controller;
-
-/// What the loop counted (the holds and the hand-overs are counted by
-/// their own types).
-#[derive(Debug, Default, Clone, Copy)]
-struct Counts {
-    cycles: u64,
-    terrain_fallbacks: u64,
-    deadline_misses: u64,
-    skipped_cycles: u64,
-    repeated_estimates: u64,
-    /// Sensor-synchronous: deadlines passed without an estimate (holds).
-    estimate_deadline_holds: u64,
-}
 
 struct Ports {
     wrench: Pub<WrenchRequest>,
@@ -97,8 +84,8 @@ struct Controller<'a> {
     mode: TerrainQueryMode,
     terrain: TerrainClient,
     integral: Integrator,
-    lock: EstimatorLock,
-    admission: Admission,
+    /// Estimate admission, the lock, the cycle decisions and their counts.
+    gate: EstimateGate,
     holds: HoldCounts,
     /// When the last wrench request was published (ns).
     last_publish_ns: u64,
@@ -107,12 +94,11 @@ struct Controller<'a> {
     diagnostics_seq: u64,
     /// References published (their own sequence: holds publish none).
     reference_seq: u64,
-    counts: Counts,
+    /// Cycles without a fresh terrain jet.
+    terrain_fallbacks: u64,
     wake: Latency,
     cycle: Latency,
     terrain_query: Latency,
-    /// Estimates admitted by the contract's checks.
-    est_inbox: Inbox,
     /// Rotor commands (read for the saturation flag) admitted.
     rotor_inbox: Inbox,
     /// Path commands admitted by the contract's checks.
@@ -137,7 +123,7 @@ impl Controller<'_> {
         let query = self.terrain.jet_at(c.x, c.y);
         let choice = TerrainChoice::of(query, || self.terrain.fallback(c));
         if !matches!(choice, TerrainChoice::Fresh(_)) {
-            self.counts.terrain_fallbacks += 1;
+            self.terrain_fallbacks += 1;
         }
         self.terrain_query.record_ns(now_ns() - t0);
         choice
@@ -225,10 +211,14 @@ impl Controller<'_> {
         Ok(())
     }
 
-    /// One control cycle on estimate `e` (None: no estimate yet).
-    fn cycle(&mut self, ports: &Ports, e: Option<StateEstimate>, now: u64) -> Result<()> {
-        self.counts.cycles += 1;
-        self.take_paths(ports, e.as_ref().map(|e| e.sample_time_s))?;
+    /// One control cycle as the gate decided it: the law on an admitted
+    /// estimate, or a hold.
+    fn cycle(&mut self, ports: &Ports, d: Decision) -> Result<()> {
+        let t = match &d {
+            Decision::Control(e) | Decision::Hold(_, Some(e)) => Some(e.sample_time_s),
+            Decision::Hold(_, None) => None,
+        };
+        self.take_paths(ports, t)?;
         while let Some(s) = ports.rotors.receive().context("receiving rotor command")? {
             let r = *s;
             let check = contract::rotor(
@@ -242,17 +232,10 @@ impl Controller<'_> {
                     .set_saturated(r.flags & rotor_flags::SATURATED != 0);
             }
         }
-        let Some(e) = e else {
-            return self.hold_because(ports, Hold::NoEstimate, None);
+        let e = match d {
+            Decision::Control(e) => e,
+            Decision::Hold(why, e) => return self.hold_because(ports, why, e.as_ref()),
         };
-        let valid = contract::all_finite(&e.contact)
-            && contract::all_finite(&e.omega)
-            && contract::all_finite(&[e.psi, e.sample_time_s])
-            && contract::quaternion(&e.orientation).is_ok()
-            && e.flags & estimate_flags::ALL_VALID == estimate_flags::ALL_VALID;
-        if let Err(why) = self.admission.check(valid, e.header.origin_ns, now) {
-            return self.hold_because(ports, why, Some(&e));
-        }
         let c = Vector2::new(e.contact[0], e.contact[1]);
         let (jet, fallback) = match self.terrain(c) {
             TerrainChoice::Fresh(j) => (j, false),
@@ -305,7 +288,7 @@ impl Controller<'_> {
         // a higher-priority allocator on this core runs inside it.
         self.last_publish_ns = now_ns();
         ports.wrench_notify.notify().context("notifying wrench")?;
-        self.lock.controlled(self.counts.cycles, sample_ns(&e));
+        self.gate.controlled(&e);
         self.record(&e, &out, &geom);
         // Off the critical path from here.
         self.integral
@@ -384,7 +367,7 @@ impl Controller<'_> {
     fn diagnostics(&mut self, ports: &Ports) -> Result<()> {
         let s = self.cycle.summary();
         self.diagnostics_seq += 1;
-        let c = &self.counts;
+        let c = self.gate.counts();
         ports
             .diagnostics
             .send_copy(Diagnostics {
@@ -392,12 +375,12 @@ impl Controller<'_> {
                 process: process_name(PROCESS.name()),
                 handled: c.cycles,
                 rejected: self.holds.invalid_estimate
-                    + self.est_inbox.rejections.total()
+                    + self.gate.inbox().rejections.total()
                     + self.rotor_inbox.rejections.total()
                     + self.terrain.answer_rejections.total(),
                 stale: self.holds.stale_estimate + self.holds.no_estimate,
                 deadline_misses: c.deadline_misses,
-                fallbacks: c.terrain_fallbacks,
+                fallbacks: self.terrain_fallbacks,
                 latency_us: [s.p50_us, s.p99_us, s.p999_us, s.p9999_us, s.max_us],
             })
             .context("publishing diagnostics")?;
@@ -436,12 +419,6 @@ pub fn evaluate_on_estimate(
         &terms,
         target,
     )
-}
-
-/// The scenario time an estimate is for (ns), as the estimator lock counts
-/// samples (a checked estimate's time is finite and not negative).
-fn sample_ns(e: &StateEstimate) -> u64 {
-    (e.sample_time_s * 1e9).round() as u64
 }
 
 /// The wrench request for the law's output `out` on estimate `e`.
@@ -502,6 +479,31 @@ pub fn new_path(m: &PathCommand) -> NewPath {
     }
 }
 
+/// The deployment's estimate gate, its first deadline one period after `epoch_ns`.
+fn gate(cfg: &RunConfig, epoch_ns: u64) -> EstimateGate {
+    let cc = &cfg.deployment.controller;
+    let period_ns = cfg.period_ns();
+    let trigger = if cfg.lockstep {
+        Trigger::Lockstep
+    } else if cc.trigger == ControllerTrigger::Estimate {
+        Trigger::Estimate {
+            period_ns,
+            allowance_ns: cc.estimate_deadline_us * 1000,
+        }
+    } else {
+        Trigger::FixedRate { period_ns }
+    };
+    EstimateGate::new(
+        trigger,
+        EstimatorLock::new(cc.stale_estimate_cycles, period_ns),
+        Admission {
+            stale_ns: cc.stale_estimate_cycles * period_ns,
+            lockstep: cfg.lockstep,
+        },
+        epoch_ns,
+    )
+}
+
 /// Runs the controller until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
     let started = now_ns();
@@ -548,21 +550,16 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         mode: cc.terrain_query,
         terrain,
         integral: Integrator::default(),
-        lock: EstimatorLock::new(cc.stale_estimate_cycles, cfg.period_ns()),
-        admission: Admission {
-            stale_ns: cc.stale_estimate_cycles * cfg.period_ns(),
-            lockstep: cfg.lockstep,
-        },
+        gate: gate(cfg, 0),
         holds: HoldCounts::default(),
         last_publish_ns: 0,
         seq: 0,
         diagnostics_seq: 0,
         reference_seq: 0,
-        counts: Counts::default(),
+        terrain_fallbacks: 0,
         wake: Latency::new(),
         cycle: Latency::new(),
         terrain_query: Latency::new(),
-        est_inbox: Inbox::default(),
         rotor_inbox: Inbox::default(),
         path_inbox: Inbox::default(),
         waypoint_inbox: Inbox::default(),
@@ -583,146 +580,77 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         eprintln!("controller: governor envelope from {samples} terrain jets along the path");
     }
     ctl.inject = Injector::new(&cfg.deployment.faults, topics::WRENCH, epoch);
+    ctl.gate = gate(cfg, epoch);
     let diag_every = (0.1 / cfg.period_s()).round().max(1.0) as u64;
-    let mut latest: Option<StateEstimate> = None;
-    if cfg.lockstep {
-        while !terminating() {
-            wait_chain_until(&est_listener, u64::MAX);
-            while let Some(s) = est_sub.receive().context("receiving estimate")? {
-                let e = *s;
-                let woke = now_ns();
-                let check = contract::estimate(&e, rollo_interfaces::validate::Now::lockstep(woke));
-                if !ctl.est_inbox.admit(origin(&s), e.header.seq, check) {
-                    continue;
-                }
-                if !ctl
-                    .lock
-                    .accept(e.estimator_id, sample_ns(&e), woke, ctl.counts.cycles)
-                {
-                    continue;
-                }
-                ctl.cycle(&ports, Some(e), woke)?;
-                ctl.cycle.record_ns(ctl.last_publish_ns - woke);
-                if ctl.counts.cycles.is_multiple_of(diag_every) {
-                    ctl.diagnostics(&ports)?;
-                }
-            }
+    let period = cfg.period_ns();
+    // Runs the decided cycle, times it from the wake-up, counts a miss.
+    let run_cycle = |ctl: &mut Controller, d: Decision, woke: u64| -> Result<()> {
+        ctl.cycle(&ports, d)?;
+        let published = ctl.last_publish_ns;
+        ctl.cycle.record_ns(published - woke);
+        ctl.gate.published(published);
+        if ctl.gate.counts().cycles.is_multiple_of(diag_every) {
+            ctl.diagnostics(&ports)?;
         }
-    } else if cc.trigger == ControllerTrigger::Estimate {
-        // Sensor-synchronous: woken by each estimate's event, once. The
-        // watchdog is an absolute deadline: the next sample's expected time
-        // (the last estimate's origin + one period) plus the allowance.
-        let period = cfg.period_ns();
-        let allowance = cc.estimate_deadline_us * 1000;
-        let mut deadline = epoch + period + allowance;
+        Ok(())
+    };
+    if cfg.lockstep || cc.trigger == ControllerTrigger::Estimate {
+        // Woken by each estimate's event (lockstep: a cycle for each; else
+        // the newest of a wake-up), with the gate's watchdog deadline as an
+        // absolute one.
         while !terminating() {
-            if now_ns() < deadline {
-                wait_chain_until(&est_listener, deadline);
+            let by = ctl.gate.wake_by_ns();
+            if now_ns() < by {
+                wait_chain_until(&est_listener, by);
             }
             let woke = now_ns();
-            let mut fresh = None;
+            let mut taken_publish_ns = None;
             while let Some(s) = est_sub.receive().context("receiving estimate")? {
-                let e = *s;
-                let check = contract::estimate(&e, woke);
-                if !ctl.est_inbox.admit(origin(&s), e.header.seq, check) {
+                let now = now_ns();
+                if !ctl.gate.offer(origin(&s), &s, now) {
                     continue;
                 }
-                if ctl
-                    .lock
-                    .accept(e.estimator_id, sample_ns(&e), woke, ctl.counts.cycles)
-                {
-                    if fresh.is_some() {
-                        // Two estimates for one wake-up: the older is skipped.
-                        ctl.counts.skipped_cycles += 1;
+                if ctl.gate.per_estimate() {
+                    if let Some(d) = ctl.gate.decide(now, None) {
+                        run_cycle(&mut ctl, d, now)?;
                     }
-                    fresh = Some(e);
+                } else {
+                    taken_publish_ns = Some(s.header.publish_ns);
                 }
             }
-            match fresh {
-                Some(e) => {
-                    // Publish → woken: the hop's wake latency.
-                    ctl.wake.record_ns(woke.saturating_sub(e.header.publish_ns));
-                    latest = Some(e);
-                    ctl.cycle(&ports, latest, woke)?;
-                    let published = ctl.last_publish_ns;
-                    ctl.cycle.record_ns(published - woke);
-                    // The plant takes the command at its next tick.
-                    if published > e.header.origin_ns + period {
-                        ctl.counts.deadline_misses += 1;
-                    }
-                    // Never earlier than half a period from now: an
-                    // estimate of an old sample must not start a burst of
-                    // holds (at most one hold per period, whatever the
-                    // origins say).
-                    deadline = (e.header.origin_ns + period + allowance).max(woke + period / 2);
-                }
-                None if woke >= deadline => {
-                    // No estimate by the deadline: hold, as for a stale one,
-                    // and keep the rate (the next deadline one period on).
-                    ctl.counts.estimate_deadline_holds += 1;
-                    ctl.counts.cycles += 1;
-                    // Never one yet (an estimator left out and not yet
-                    // replaced) is not a stale one.
-                    let why = if latest.is_some() {
-                        Hold::StaleEstimate
-                    } else {
-                        Hold::NoEstimate
-                    };
-                    ctl.hold_because(&ports, why, latest.as_ref())?;
-                    deadline = (deadline + period).max(woke + period / 2);
-                }
-                // An event without an admitted estimate (refused, or from an
-                // estimator not in control): wait again, same deadline.
-                None => continue,
+            if ctl.gate.per_estimate() {
+                continue;
             }
-            if ctl.counts.cycles.is_multiple_of(diag_every) {
-                ctl.diagnostics(&ports)?;
+            if let Some(p) = taken_publish_ns {
+                // Publish → woken: the hop's wake latency.
+                ctl.wake.record_ns(woke.saturating_sub(p));
+            }
+            // None: an event without a taken estimate (refused, or from an
+            // estimator not in control) before the deadline; wait again.
+            if let Some(d) = ctl.gate.decide(woke, None) {
+                run_cycle(&mut ctl, d, woke)?;
             }
         }
     } else {
-        let period = cfg.period_ns();
         let mut clock = FixedRate::new(epoch, period, cc.phase_us * 1000, cc.spin_margin_us * 1000);
         while let Some(tick) = clock.wait() {
             ctl.wake.record_ns(tick.lateness_ns());
-            ctl.counts.skipped_cycles += tick.skipped;
-            ctl.counts.deadline_misses += tick.skipped;
-            let mut fresh = false;
+            ctl.gate.ticks_skipped(tick.skipped);
             while let Some(s) = est_sub.receive().context("receiving estimate")? {
-                let e = *s;
-                let check = contract::estimate(&e, now_ns());
-                if !ctl.est_inbox.admit(origin(&s), e.header.seq, check) {
-                    continue;
-                }
-                if ctl.lock.accept(
-                    e.estimator_id,
-                    sample_ns(&e),
-                    tick.woke_ns,
-                    ctl.counts.cycles,
-                ) {
-                    latest = Some(e);
-                    fresh = true;
-                }
+                ctl.gate.offer(origin(&s), &s, now_ns());
             }
-            if !fresh && latest.is_some() {
-                ctl.counts.repeated_estimates += 1;
-            }
-            ctl.cycle(&ports, latest, tick.woke_ns)?;
-            let published = ctl.last_publish_ns;
-            ctl.cycle.record_ns(published - tick.woke_ns);
-            // The plant takes the command at its next tick: later than that is a miss.
-            let plant_next_tick = tick.deadline_ns - cc.phase_us * 1000 + period;
-            if published > plant_next_tick {
-                ctl.counts.deadline_misses += 1;
-            }
-            if ctl.counts.cycles.is_multiple_of(diag_every) {
-                ctl.diagnostics(&ports)?;
+            // The plant's tick this cycle answers: the clock's, less the phase.
+            let plant_tick = tick.deadline_ns - cc.phase_us * 1000;
+            if let Some(d) = ctl.gate.decide(tick.woke_ns, Some(plant_tick)) {
+                run_cycle(&mut ctl, d, tick.woke_ns)?;
             }
         }
     }
-    let c = ctl.counts;
-    let (h, l) = (ctl.holds, ctl.lock.counts());
+    let c = ctl.gate.counts();
+    let (h, l) = (ctl.holds, ctl.gate.lock().counts());
     let mut inputs: InputRefusals = ctl
-        .est_inbox
+        .gate
+        .inbox()
         .counters("estimate")
         .chain(ctl.rotor_inbox.counters("rotors"))
         .chain(ctl.path_inbox.counters("path_command"))
@@ -744,7 +672,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         holds_invalid_estimate: h.invalid_estimate,
         holds_no_terrain: h.no_terrain,
         holds_too_concave: h.too_concave,
-        terrain_fallbacks: c.terrain_fallbacks,
+        terrain_fallbacks: ctl.terrain_fallbacks,
         terrain_predicted_hits: ctl.terrain.taylor_hits,
         terrain_exact_queries: ctl.terrain.exact_queries,
         repeated_estimates: c.repeated_estimates,
@@ -755,7 +683,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         max_gap_cycles: l.max_gap_cycles,
         max_recovery_cycles: l.max_recovery_cycles,
         max_recovery_samples: l.max_recovery_samples,
-        active_estimator_id: u64::from(ctl.lock.active().unwrap_or(0)),
+        active_estimator_id: u64::from(ctl.gate.lock().active().unwrap_or(0)),
         period_ns: cfg.period_ns(),
         paths_taken: ctl.paths.taken,
         paths_refused_wrong_law: ctl.paths.wrong_law,

@@ -1,4 +1,6 @@
 //! What the controller decides each cycle, apart from its messages: which
+//! estimate a cycle runs on or why it holds, whatever woke it
+//! ([`EstimateGate`], [`Trigger`]), which
 //! estimator it listens to and when another takes over
 //! ([`EstimatorLock`]), whether an estimate may drive the law
 //! ([`Admission`]), which terrain jet the cycle uses ([`TerrainChoice`]),
@@ -9,6 +11,9 @@
 //! controller process turns its messages into these calls.
 
 use nalgebra::Vector3;
+
+pub mod gate;
+pub use gate::{Decision, EstimateGate, GateCounts, Trigger};
 use rollo_model::control::{AngularVelocityReference, Law, TrajectoryReference};
 use rollo_model::terrain::{Jet, JetUnavailable};
 

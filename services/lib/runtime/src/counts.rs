@@ -189,7 +189,8 @@ impl Counts for EstimatorCounts {
 pub struct ControllerCounts {
     /// Control cycles run.
     pub cycles: u64,
-    /// Cycles whose command was published after the plant's next tick.
+    /// Cycles published after the plant's tick that follows the one they
+    /// answer, and ticks the timer skipped (`rollo_control::GateCounts`).
     pub deadline_misses: u64,
     /// Estimates skipped (two for one wake-up: the older), and periods the
     /// fixed-rate clock skipped.
