@@ -198,6 +198,10 @@ pub struct PublishRotorsArgs {
     /// Thrust of every rotor (N).
     #[arg(long, default_value_t = 1.0)]
     pub thrust: f64,
+    /// Publish into a live set, as an intruder would (what the permission
+    /// test does); without it a live prefix is refused, naming its set.
+    #[arg(long)]
+    pub into_live_set: bool,
 }
 
 /// Entry point of `rollo-bench`.
@@ -293,6 +297,9 @@ pub fn run(command: Command) -> Result<()> {
 fn publish_rotors(a: &PublishRotorsArgs) -> Result<()> {
     use rollo_interfaces::{Header, RotorCommand, topics};
     use rollo_runtime::clock::now_ns;
+    if !a.into_live_set {
+        rollo_runtime::ipc::LiveSet::refuse(&a.prefix, "rollo-bench publish-rotors")?;
+    }
     let node = rollo_runtime::ipc::SetNode::new(&a.prefix, "intruder")?;
     let p = node.publisher::<RotorCommand>(topics::ROTORS)?;
     let n = node.notifier(topics::ROTORS)?;

@@ -455,7 +455,14 @@ fn another_user_cannot_publish_rotor_commands() {
     std::fs::set_permissions(&exe, std::fs::Permissions::from_mode(0o755)).unwrap();
     use std::os::unix::process::CommandExt;
     let intruder = Command::new(&exe)
-        .args(["publish-rotors", "--prefix", &prefix, "--count", "10"])
+        .args([
+            "publish-rotors",
+            "--into-live-set",
+            "--prefix",
+            &prefix,
+            "--count",
+            "10",
+        ])
         .uid(65534)
         .gid(65534)
         .current_dir(bin.path())
@@ -470,10 +477,28 @@ fn another_user_cannot_publish_rotor_commands() {
     // The same program as the set's user can: the refusal above is the
     // permissions', not a broken intruder.
     let owner = Command::new(&exe)
-        .args(["publish-rotors", "--prefix", &prefix, "--count", "1"])
+        .args([
+            "publish-rotors",
+            "--into-live-set",
+            "--prefix",
+            &prefix,
+            "--count",
+            "1",
+        ])
         .output()
         .expect("run as owner");
     ok(&owner);
+    // Without being told to intrude, the tool refuses the live set, naming
+    // its launcher, and publishes nothing.
+    let told_not = Command::new(&exe)
+        .args(["publish-rotors", "--prefix", &prefix, "--count", "1"])
+        .output()
+        .expect("run as owner");
+    let said = String::from_utf8_lossy(&told_not.stderr);
+    assert!(
+        !told_not.status.success() && said.contains(&format!("PID {}", up.id())),
+        "{said}"
+    );
     let out = up.wait_with_output().expect("rollo up");
     ok(&out);
     assert_clean(&prefix);

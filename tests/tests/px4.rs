@@ -473,3 +473,46 @@ fn without_px4_the_set_does_not_start_and_says_what_is_missing() {
         "the run started without PX4"
     );
 }
+
+/// A second PX4 driver on a prefix where one runs is refused before it
+/// opens DDS, naming the first one's PID: it would feed the chain a second
+/// IMU stream and command the same motors.
+#[test]
+fn a_second_driver_on_a_prefix_is_refused_naming_the_first() {
+    if !common::netns::possible() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let prefix = format!("px4twice{}", std::process::id());
+    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/px4.toml");
+    common::ok(&common::rollo(&[
+        "run-file",
+        "--config",
+        config.to_str().unwrap(),
+        "--prefix",
+        &prefix,
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]));
+    // The first driver's node, as a running driver has it.
+    let first = rollo_runtime::ipc::SetNode::new(&prefix, "px4").unwrap();
+    let o = in_netns(&format!(
+        "{PX4_EXE} --run {}",
+        dir.path().join("run.toml").display()
+    ));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "a second driver ran: {err}");
+    assert!(
+        err.contains(&format!(
+            "another `px4` (PID {}) runs on prefix `{prefix}`",
+            std::process::id()
+        )),
+        "{err}"
+    );
+    drop(first);
+    // Only iceoryx2's node counter stays (kept per domain).
+    for f in rollo_runtime::ipc::leftover_files(&prefix) {
+        assert!(f.to_string_lossy().ends_with(".global_mgmt"), "{f:?}");
+        std::fs::remove_file(f).unwrap();
+    }
+}

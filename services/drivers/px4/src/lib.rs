@@ -133,7 +133,9 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
     let period_ns = cfg.period_ns();
 
-    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
+    // One driver of the hardware per set: a second would feed the chain a
+    // second IMU stream and command the same motors.
+    let node = SetNode::sole(&cfg.prefix, PROCESS.name())?;
     let imu_pub = node.publisher::<ImuSample>(topics::IMU)?;
     let imu_event = node.chain_notifier(topics::IMU, cfg.deployment.events)?;
     let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;

@@ -6,12 +6,13 @@
 //! iceoryx2's own signal handling is disabled: [`crate::lifecycle`] owns
 //! SIGTERM/SIGINT.
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Context, Result, anyhow, bail};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use iceoryx2::node::NodeView;
 use rollo_interfaces::service_name;
 
 pub mod semaphore;
@@ -139,6 +140,25 @@ impl SetNode {
             prefix: prefix.to_string(),
             semaphore_node: std::cell::OnceCell::new(),
         })
+    }
+
+    /// [`Self::new`] for a process of which a set has one only (a driver of
+    /// hardware): refused, naming its PID, while another process of that
+    /// name is alive on `prefix`. The check follows this node's creation,
+    /// so of two started at once neither drives.
+    pub fn sole(prefix: &str, name: &str) -> Result<Self> {
+        let node = Self::new(prefix, name)?;
+        let me = std::process::id();
+        let others: Vec<u32> = alive_nodes_named(prefix, name)?
+            .into_iter()
+            .filter(|&pid| pid != me)
+            .collect();
+        if let Some(pid) = others.first() {
+            bail!(
+                "another `{name}` (PID {pid}) runs on prefix `{prefix}`: a set has one; stop it first, or start this one on another prefix"
+            );
+        }
+        Ok(node)
     }
 
     fn name(&self, topic: &str) -> Result<ServiceName> {
@@ -550,6 +570,23 @@ pub fn alive_nodes(prefix: &str) -> Result<usize> {
     })
     .context("listing iceoryx2 nodes")?;
     Ok(n)
+}
+
+/// The PIDs of the alive nodes of `prefix` named `name`.
+pub fn alive_nodes_named(prefix: &str, name: &str) -> Result<Vec<u32>> {
+    let config = config_for(prefix)?;
+    let mut pids = Vec::new();
+    Node::<Svc>::list(&config, |state| {
+        if let NodeState::Alive(view) = state
+            && let Some(d) = view.details()
+            && d.name().as_str() == name
+        {
+            pids.push(u32::try_from(d.process_id().value()).unwrap_or(0));
+        }
+        CallbackProgression::Continue
+    })
+    .context("listing iceoryx2 nodes")?;
+    Ok(pids)
 }
 
 /// What lives on a prefix: the launcher holding its [`SetLock`] and the
