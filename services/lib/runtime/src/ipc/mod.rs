@@ -7,12 +7,12 @@
 //! SIGTERM/SIGINT.
 
 use anyhow::{Context, Result, anyhow, bail};
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::node::NodeView;
 use rollo_interfaces::service_name;
 
 pub mod semaphore;
