@@ -27,27 +27,33 @@
 //!   `rollo/{robot}/terrain/jet` a [`TerrainQuery`] (CDR) with the
 //!   terrain-map server's [`TerrainAnswer`] (CDR).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::mpsc;
 
 use anyhow::{Context, Result, anyhow};
-use rollo_interfaces::schema::{Message, idl, to_cdr};
-use rollo_interfaces::validate::{self as contract};
-use rollo_interfaces::{
-    ControlReference, Diagnostics, Header, MapUpdate, PathCommand, PositionFix, RotorCommand,
-    StateEstimate, TerrainAnswer, TerrainQuery, TrueState, fnv1a64, map_file_name, topics,
-};
-use rollo_relay::{Inbound, KeySpace, SendQueue, SessionSettings, encoding};
+use rollo_interfaces::topics;
+use rollo_relay::{KeySpace, SendQueue, encoding};
 use rollo_runtime::clock::{FixedRate, now_ns};
-use rollo_runtime::config::{GatewayConfig, RunConfig};
+use rollo_runtime::config::RunConfig;
 use rollo_runtime::counts::GatewayCounts;
-use rollo_runtime::ipc::{SetNode, wait_event_until};
+use rollo_runtime::ipc::SetNode;
 use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
 use rollo_runtime::observe::{Rate, Tap};
 use rollo_runtime::process::Process;
 use rollo_runtime::results::ServiceResult;
 use zenoh::Wait;
+
+mod inbound;
+mod maps;
+mod session;
+mod terrain;
+
+use inbound::{InMessage, inbound_thread};
+pub use maps::store_map;
+use session::schemas;
+pub use session::{description, open_session};
+use terrain::terrain_thread;
 
 /// This process of the set.
 pub const PROCESS: Process = Process::Gateway;
@@ -90,342 +96,6 @@ const LOOK_EVERY_NS: u64 = 10_000_000;
 const QUEUE: usize = 512;
 /// How long a remote terrain query waits for the terrain-map server (ns).
 const TERRAIN_DEADLINE_NS: u64 = 100_000_000;
-
-/// The Zenoh session of `g`: a router on the listen endpoints (other
-/// computers connect to it as clients or peers), connected where told,
-/// multicast scouting as told (off by default), user/password
-/// authentication when a credentials file is given (checked here first, so
-/// that a bad file is named with its line).
-pub fn open_session(g: &GatewayConfig, run_dir: &Path) -> Result<zenoh::Session> {
-    let dictionary = match &g.credentials_file {
-        Some(f) => {
-            let text = std::fs::read_to_string(f).with_context(|| {
-                format!("key `gateway.credentials_file`: reading {}", f.display())
-            })?;
-            let users = rollo_relay::parse_credentials(&text, &f.display().to_string())?;
-            // Zenoh's own reader takes bare `user:password` lines only: it
-            // gets the parsed list, owner-only, in the run folder.
-            let clean = run_dir.join("gateway-credentials");
-            let body: String = users.iter().map(|(u, p)| format!("{u}:{p}\n")).collect();
-            write_private(&clean, body.as_bytes())?;
-            Some(clean.display().to_string())
-        }
-        None => None,
-    };
-    let settings = SessionSettings {
-        mode: "router".into(),
-        listen: g.listen.clone(),
-        connect: g.connect.clone(),
-        multicast_scouting: g.multicast_scouting,
-        user: g.user.clone().zip(g.password.clone()),
-        dictionary_file: dictionary,
-    };
-    let json = rollo_relay::zenoh_config(&settings);
-    let config = zenoh::Config::from_json5(&json)
-        .map_err(|e| anyhow!("the gateway's Zenoh configuration: {e}"))?;
-    zenoh::open(config).wait().map_err(|e| {
-        anyhow!(
-            "opening the Zenoh session (listen {:?}, connect {:?}): {e}",
-            g.listen,
-            g.connect
-        )
-    })
-}
-
-/// Writes `bytes` to `path`, readable by its owner only.
-fn write_private(path: &Path, bytes: &[u8]) -> Result<()> {
-    use std::io::Write;
-    use std::os::unix::fs::OpenOptionsExt;
-    let _ = std::fs::remove_file(path);
-    let mut f = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .mode(0o600)
-        .open(path)
-        .with_context(|| format!("writing {}", path.display()))?;
-    f.write_all(bytes)
-        .with_context(|| format!("writing {}", path.display()))
-}
-
-/// The types the gateway answers schemas for: (type name, IDL).
-fn schemas() -> Vec<(&'static str, String)> {
-    fn s<T: Message>() -> (&'static str, String) {
-        (T::TYPE_NAME, idl::<T>())
-    }
-    vec![
-        s::<StateEstimate>(),
-        s::<ControlReference>(),
-        s::<RotorCommand>(),
-        s::<Diagnostics>(),
-        s::<TrueState>(),
-        s::<PositionFix>(),
-        s::<TerrainAnswer>(),
-        s::<TerrainQuery>(),
-        s::<PathCommand>(),
-    ]
-}
-
-/// The type name carried on an inbound topic.
-fn inbound_type(topic: &str) -> &'static str {
-    match topic {
-        t if t == topics::POSITION => PositionFix::TYPE_NAME,
-        t if t == topics::PATH_COMMAND => PathCommand::TYPE_NAME,
-        _ => "rollo.MapFile.v1",
-    }
-}
-
-/// The relay's description, answered at `rollo/{robot}/@topics`.
-pub fn description(g: &GatewayConfig, keys: &KeySpace, out_types: &[(&str, &str)]) -> String {
-    let out: Vec<_> = out_types
-        .iter()
-        .map(|(topic, ty)| {
-            serde_json::json!({"topic": topic, "key": keys.topic(topic), "type": ty,
-                "encoding": encoding(ty), "schema_key": keys.schema(ty), "rate_hz": g.out_rate_hz})
-        })
-        .collect();
-    let inbound: Vec<_> = g
-        .inbound
-        .iter()
-        .map(|topic| {
-            let ty = inbound_type(topic);
-            serde_json::json!({"topic": topic, "key": keys.inbound(topic), "type": ty,
-                "schema_key": keys.schema(ty)})
-        })
-        .collect();
-    serde_json::json!({
-        "robot": g.robot,
-        "out": out,
-        "in": inbound,
-        "terrain": g.terrain_queryable.then(|| serde_json::json!({
-            "key": keys.terrain(),
-            "query_type": TerrainQuery::TYPE_NAME,
-            "answer_type": TerrainAnswer::TYPE_NAME,
-        })),
-    })
-    .to_string()
-}
-
-/// What the inbound thread counted.
-#[derive(Debug, Default)]
-struct InCounts {
-    fixes: Inbound,
-    paths: Inbound,
-    maps_admitted: u64,
-    maps_refused: u64,
-    ended_with: Option<String>,
-}
-
-/// An inbound message: its topic and payload.
-type InMessage = (&'static str, Vec<u8>);
-
-/// The next map generation: after every map already in `dir`.
-fn next_generation(dir: &Path) -> u64 {
-    let Ok(rd) = std::fs::read_dir(dir) else {
-        return 1;
-    };
-    rd.filter_map(|e| {
-        let n = e.ok()?.file_name().into_string().ok()?;
-        n.strip_prefix("map-")?
-            .strip_suffix(".rmap")?
-            .parse::<u64>()
-            .ok()
-    })
-    .max()
-    .map_or(1, |g| g + 1)
-}
-
-/// Checks a map file's bytes, writes them as `maps/map-{generation}.rmap`
-/// (written aside and renamed: the server never sees half a file) and
-/// returns the update that announces it.
-pub fn store_map(maps: &Path, generation: u64, bytes: &[u8]) -> Result<MapUpdate> {
-    let name = map_file_name(generation);
-    let path = maps.join(&name);
-    if bytes.len() as u64 > contract::limits::MAP_BYTES {
-        anyhow::bail!(
-            "map of {} bytes: larger than the contract's limit",
-            bytes.len()
-        );
-    }
-    rollo_cloud::spline::SplineMap::from_bytes(&path, bytes)?;
-    std::fs::create_dir_all(maps).with_context(|| format!("creating {}", maps.display()))?;
-    let tmp = maps.join(format!("{name}.part"));
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, &path).with_context(|| format!("renaming to {}", path.display()))?;
-    let now = now_ns();
-    Ok(MapUpdate {
-        header: Header::new(generation, now, now),
-        generation,
-        checksum: fnv1a64(bytes),
-        size_bytes: bytes.len() as u64,
-    })
-}
-
-fn inbound_thread(
-    prefix: String,
-    maps: PathBuf,
-    rx: mpsc::Receiver<InMessage>,
-    ready: mpsc::SyncSender<Result<()>>,
-) -> std::thread::JoinHandle<InCounts> {
-    std::thread::spawn(move || {
-        let mut c = InCounts::default();
-        let ports = (|| -> Result<_> {
-            let node = SetNode::new(&prefix, "gateway-in")?;
-            Ok((
-                node.publisher::<PositionFix>(topics::POSITION)?,
-                node.publisher::<PathCommand>(topics::PATH_COMMAND)?,
-                node.publisher::<MapUpdate>(topics::MAP_UPDATE)?,
-                node.notifier(topics::MAP_UPDATE)?,
-                node,
-            ))
-        })();
-        let (fix_pub, path_pub, map_pub, map_notify, _node) = match ports {
-            Ok(p) => {
-                let _ = ready.send(Ok(()));
-                p
-            }
-            Err(e) => {
-                let _ = ready.send(Err(e));
-                return c;
-            }
-        };
-        let mut generation = next_generation(&maps);
-        // Ends when the session is closed (the senders are dropped).
-        while let Ok((topic, payload)) = rx.recv() {
-            let now = now_ns();
-            let sent = if topic == topics::POSITION {
-                c.fixes
-                    .admit::<PositionFix>(&payload, now, |m| &mut m.header, contract::fix)
-                    .map(|m| fix_pub.send_copy(m).map(|_| ()))
-            } else if topic == topics::PATH_COMMAND {
-                c.paths
-                    .admit::<PathCommand>(&payload, now, |m| &mut m.header, contract::path_command)
-                    .map(|m| path_pub.send_copy(m).map(|_| ()))
-            } else {
-                match store_map(&maps, generation, &payload) {
-                    Ok(u) => {
-                        generation += 1;
-                        c.maps_admitted += 1;
-                        eprintln!(
-                            "rollo-gateway: map {} received ({} bytes)",
-                            u.generation, u.size_bytes
-                        );
-                        let r = map_pub.send_copy(u).map(|_| ());
-                        let _ = map_notify.notify();
-                        Some(r)
-                    }
-                    Err(e) => {
-                        c.maps_refused += 1;
-                        eprintln!("rollo-gateway: map refused: {e:#}");
-                        None
-                    }
-                }
-            };
-            if let Some(Err(e)) = sent {
-                c.ended_with = Some(format!("publishing {topic}: {e:?}"));
-                break;
-            }
-        }
-        c
-    })
-}
-
-/// What the terrain thread counted.
-#[derive(Debug, Default)]
-struct TerrainCounts {
-    answered: u64,
-    undecodable: u64,
-    late: u64,
-}
-
-fn terrain_thread(
-    prefix: String,
-    rx: mpsc::Receiver<zenoh::query::Query>,
-    ready: mpsc::SyncSender<Result<()>>,
-) -> std::thread::JoinHandle<TerrainCounts> {
-    std::thread::spawn(move || {
-        let mut c = TerrainCounts::default();
-        let ports = (|| -> Result<_> {
-            let node = SetNode::new(&prefix, "gateway-terrain")?;
-            let service =
-                node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
-            let client = service
-                .client_builder()
-                .create()
-                .map_err(|e| anyhow!("creating terrain client: {e:?}"))?;
-            Ok((
-                client,
-                node.notifier(topics::TERRAIN_REQUEST_EVENT)?,
-                node.listener(topics::TERRAIN_ANSWER_EVENT)?,
-                node,
-            ))
-        })();
-        let (client, ask, answered, _node) = match ports {
-            Ok(p) => {
-                let _ = ready.send(Ok(()));
-                p
-            }
-            Err(e) => {
-                let _ = ready.send(Err(e));
-                return c;
-            }
-        };
-        let mut seq = 0u64;
-        while let Ok(q) = rx.recv() {
-            let bytes = q
-                .payload()
-                .map(|p| p.to_bytes().into_owned())
-                .unwrap_or_default();
-            let Some(mut tq) = rollo_interfaces::schema::from_cdr::<TerrainQuery>(&bytes) else {
-                c.undecodable += 1;
-                let _ = q
-                    .reply_err(format!(
-                        "expected a CDR {} ({} bytes), got {} bytes",
-                        TerrainQuery::TYPE_NAME,
-                        4 + std::mem::size_of::<TerrainQuery>(),
-                        bytes.len()
-                    ))
-                    .wait();
-                continue;
-            };
-            seq += 1;
-            let now = now_ns();
-            tq.header = Header::new(seq, now, now);
-            let answer = (|| -> Option<TerrainAnswer> {
-                let pending = client.send_copy(tq).ok()?;
-                ask.notify().ok()?;
-                let deadline = now + TERRAIN_DEADLINE_NS;
-                loop {
-                    if let Ok(Some(r)) = pending.receive() {
-                        return Some(*r.payload());
-                    }
-                    if now_ns() >= deadline || terminating() {
-                        return None;
-                    }
-                    wait_event_until(&answered, deadline);
-                }
-            })();
-            match answer.and_then(|a| to_cdr(&a)) {
-                Some(b) => {
-                    c.answered += 1;
-                    let _ = q
-                        .reply(q.key_expr().clone(), b)
-                        .encoding(encoding(TerrainAnswer::TYPE_NAME))
-                        .wait();
-                }
-                None => {
-                    c.late += 1;
-                    let _ = q
-                        .reply_err(format!(
-                            "the terrain-map server did not answer within {} ms",
-                            TERRAIN_DEADLINE_NS / 1_000_000
-                        ))
-                        .wait();
-                }
-            }
-        }
-        c
-    })
-}
 
 /// Runs the gateway of `cfg`'s set until termination.
 pub fn run(cfg: &RunConfig) -> Result<()> {
@@ -623,68 +293,4 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         per_topic,
     });
     r.write(&cfg.out_dir, started)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn maps_are_checked_then_stored_whole_and_numbered() {
-        let dir = tempfile::tempdir().unwrap();
-        let maps = dir.path().join("maps");
-        assert_eq!(next_generation(&maps), 1);
-        let e = store_map(&maps, 1, b"not a map").unwrap_err();
-        assert!(format!("{e:#}").contains("map-1.rmap"), "{e:#}");
-        assert!(!maps.join("map-1.rmap").exists(), "nothing stored");
-        let pts: Vec<[f64; 3]> = (0..400)
-            .map(|i| {
-                let (x, y) = ((i % 20) as f64 * 0.1, (i / 20) as f64 * 0.1);
-                [x, y, 0.1 * x * y]
-            })
-            .collect();
-        let (map, _) = rollo_cloud::spline::fit(
-            &pts,
-            &rollo_cloud::spline::FitOptions {
-                knot_spacing: Some(0.5),
-                ..Default::default()
-            },
-        )
-        .unwrap();
-        let f = dir.path().join("m.rmap");
-        map.save(&f).unwrap();
-        let bytes = std::fs::read(&f).unwrap();
-        let u = store_map(&maps, 1, &bytes).unwrap();
-        assert_eq!(
-            (u.generation, u.size_bytes, u.checksum),
-            (1, bytes.len() as u64, fnv1a64(&bytes))
-        );
-        assert_eq!(std::fs::read(maps.join("map-1.rmap")).unwrap(), bytes);
-        assert_eq!(next_generation(&maps), 2);
-        assert!(!maps.join("map-1.rmap.part").exists());
-    }
-
-    #[test]
-    fn the_description_names_every_relayed_key_and_its_type() {
-        let g = GatewayConfig::default();
-        let k = KeySpace::new(&g.robot);
-        let d: serde_json::Value = serde_json::from_str(&description(
-            &g,
-            &k,
-            &[("state/estimate", StateEstimate::TYPE_NAME)],
-        ))
-        .unwrap();
-        assert_eq!(d["out"][0]["key"], "rollo/rollo/state/estimate");
-        assert_eq!(
-            d["out"][0]["schema_key"],
-            "rollo/rollo/@schema/rollo.StateEstimate.v2"
-        );
-        assert_eq!(d["in"][1]["key"], "rollo/rollo/in/control/path");
-        assert_eq!(d["terrain"]["key"], "rollo/rollo/terrain/jet");
-        assert!(
-            schemas()
-                .iter()
-                .any(|(t, idl)| *t == PathCommand::TYPE_NAME && idl.contains("start_time_s"))
-        );
-    }
 }
