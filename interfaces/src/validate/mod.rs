@@ -18,14 +18,17 @@
 //! assert_eq!(validate::imu(&imu, now), Err(Reject::NonFinite));
 //! ```
 
-use crate::{
-    Header, ImuSample, MapUpdate, PathCommand, PositionFix, RotorCommand, StateEstimate,
-    TerrainAnswer, TerrainQuery, WrenchRequest, coordinates, estimate_flags, path_kind,
-    rotor_flags, terrain_status, wrench_flags,
-};
+use crate::Header;
 
+mod fuzz;
 mod inbox;
+mod messages;
+#[doc(hidden)]
+pub use fuzz::exercise;
 pub use inbox::{Inbox, Rejections, Sequences};
+pub use messages::{
+    estimate, fix, imu, map_update, path_command, rotor, terrain_answer, terrain_query, wrench,
+};
 
 /// The physical ranges of the contract. A value outside is not a
 /// measurement or a command of a spherical robot of MODEL.md's class.
@@ -234,282 +237,13 @@ pub(crate) fn sample_time(t: f64) -> Result<(), Reject> {
     }
 }
 
-/// An IMU sample: finite, inside the gyro and accelerometer full scale.
-pub fn imu(m: &ImuSample, now: impl Into<Now>) -> Result<(), Reject> {
-    finite(&m.gyro)?;
-    finite(&m.accel)?;
-    sample_time(m.sample_time_s)?;
-    within(&m.gyro, limits::GYRO_RADPS)?;
-    within(&m.accel, limits::ACCEL_MPS2)?;
-    header(&m.header, now)
-}
-
-/// A pose fix: finite, inside [`limits::POSITION_M`], standard deviations
-/// non-negative, a unit quaternion when it carries an orientation.
-pub fn fix(m: &PositionFix, now: impl Into<Now>) -> Result<(), Reject> {
-    finite(&m.position)?;
-    non_negative(&[m.position_std_m, m.orientation_std_rad])?;
-    if m.has_orientation > 1 {
-        return Err(Reject::Malformed);
-    }
-    if m.has_orientation == 1 {
-        quaternion(&m.orientation)?;
-    }
-    sample_time(m.sample_time_s)?;
-    within(&m.position, limits::POSITION_M)?;
-    header(&m.header, now)
-}
-
-/// A state estimate: finite, inside the ranges, a unit quaternion, known flags.
-pub fn estimate(m: &StateEstimate, now: impl Into<Now>) -> Result<(), Reject> {
-    finite(&m.contact)?;
-    finite(&m.centre)?;
-    finite(&m.omega)?;
-    finite(&m.contact_velocity)?;
-    finite(&[m.psi])?;
-    quaternion(&m.orientation)?;
-    sample_time(m.sample_time_s)?;
-    if m.flags & !(estimate_flags::ALL_VALID | estimate_flags::REASONS) != 0 {
-        return Err(Reject::Malformed);
-    }
-    within(&m.contact, limits::POSITION_M)?;
-    within(&m.centre, limits::POSITION_M)?;
-    within(&m.omega, limits::OMEGA_RADPS)?;
-    within(&m.contact_velocity, limits::SPEED_MPS)?;
-    non_negative(&m.position_variance)?;
-    non_negative(&m.orientation_variance)?;
-    non_negative(&m.omega_variance)?;
-    header(&m.header, now)
-}
-
-/// A wrench request: known coordinates and flags; unless it is a hold, τ
-/// and Gᵀ finite and in range and the orientation a unit quaternion.
-pub fn wrench(m: &WrenchRequest, now: impl Into<Now>) -> Result<(), Reject> {
-    if m.coordinates != coordinates::ANGULAR_VELOCITY && m.coordinates != coordinates::CONTACT_POINT
-    {
-        return Err(Reject::Malformed);
-    }
-    if m.flags & !(wrench_flags::HOLD | wrench_flags::TERRAIN_FALLBACK) != 0 {
-        return Err(Reject::Malformed);
-    }
-    finite(&m.generalized_force)?;
-    if m.flags & wrench_flags::HOLD == 0 {
-        for row in &m.g_transpose {
-            finite(row)?;
-        }
-        quaternion(&m.orientation)?;
-        sample_time(m.sample_time_s)?;
-        for row in &m.g_transpose {
-            within(row, limits::G_ENTRY)?;
-        }
-    }
-    within(&m.generalized_force, limits::FORCE_N)?;
-    header(&m.header, now)
-}
-
-/// A rotor command: every thrust finite and inside `[lower, upper]` (N),
-/// known flags.
-pub fn rotor(m: &RotorCommand, lower: f64, upper: f64, now: impl Into<Now>) -> Result<(), Reject> {
-    finite(&m.thrust)?;
-    let known = rotor_flags::SAFE_OUTPUT
-        | rotor_flags::SATURATED
-        | rotor_flags::NORMAL_FORCE_LOW
-        | rotor_flags::SLIP_RISK
-        | rotor_flags::ITERATION_CAP;
-    if m.flags & !known != 0 {
-        return Err(Reject::Malformed);
-    }
-    if !m.thrust.iter().all(|f| (lower..=upper).contains(f)) {
-        return Err(Reject::OutOfRange);
-    }
-    header(&m.header, now)
-}
-
-/// A terrain query: a finite point inside [`limits::POSITION_M`] and a
-/// positive radius up to [`limits::RADIUS_M`]. No clock check: the server
-/// answers whatever a client asks, the answer carries its own stamps.
-pub fn terrain_query(m: &TerrainQuery) -> Result<(), Reject> {
-    finite(&[m.x, m.y, m.radius])?;
-    within(&[m.x, m.y], limits::POSITION_M)?;
-    if !(m.radius > 0.0 && m.radius <= limits::RADIUS_M) {
-        return Err(Reject::OutOfRange);
-    }
-    Ok(())
-}
-
-/// A terrain answer: a known status, and a finite jet with a non-negative
-/// σ_h when the status is OK.
-pub fn terrain_answer(m: &TerrainAnswer) -> Result<(), Reject> {
-    if m.status > terrain_status::NO_DATA {
-        return Err(Reject::Malformed);
-    }
-    finite(&m.frame_origin)?;
-    if m.status == terrain_status::OK {
-        finite(&m.jet)?;
-        finite(&[m.x, m.y])?;
-        non_negative(&[m.height_std_m])?;
-    }
-    Ok(())
-}
-
-/// A path command: a known kind with finite parameters inside the
-/// contract's ranges (a circle or a figure eight of positive size whose
-/// speed the contact point can have, an angular velocity the shell can
-/// have), unused parameters zero, a start time that is a sample time.
-pub fn path_command(m: &PathCommand, now: impl Into<Now>) -> Result<(), Reject> {
-    finite(&m.parameters)?;
-    sample_time(m.start_time_s)?;
-    let p = &m.parameters;
-    let used = match m.kind {
-        path_kind::CIRCLE | path_kind::FIGURE_EIGHT => {
-            within(&p[..2], limits::POSITION_M)?;
-            let (size, rate) = if m.kind == path_kind::CIRCLE {
-                within(&[p[4]], 2.0 * std::f64::consts::PI)?;
-                (p[2].max(0.0), p[3])
-            } else {
-                (p[2].max(p[3]), p[4])
-            };
-            // Parameters are finite here.
-            if p[2] <= 0.0 || (m.kind == path_kind::FIGURE_EIGHT && p[3] <= 0.0) {
-                return Err(Reject::OutOfRange);
-            }
-            within(&[size], limits::POSITION_M)?;
-            within(&[rate], limits::OMEGA_RADPS)?;
-            // The lemniscate's top speed is √(a² + b²) ν; the circle's r ν.
-            within(&[2.0 * size * rate], limits::SPEED_MPS)?;
-            5
-        }
-        path_kind::CONSTANT_ANGULAR_VELOCITY => {
-            within(&p[..3], limits::OMEGA_RADPS)?;
-            3
-        }
-        _ => return Err(Reject::Malformed),
-    };
-    if p[used..].iter().any(|x| *x != 0.0) {
-        return Err(Reject::Malformed);
-    }
-    header(&m.header, now)
-}
-
-/// A map update: a first generation or later, a size a map file can have.
-pub fn map_update(m: &MapUpdate, now: impl Into<Now>) -> Result<(), Reject> {
-    if m.generation == 0 || m.size_bytes == 0 || m.size_bytes > limits::MAP_BYTES {
-        return Err(Reject::OutOfRange);
-    }
-    header(&m.header, now)
-}
-
-/// Runs the checks on arbitrary bytes and panics where one admits what it
-/// must not: the body of the `messages` fuzz target (`fuzz/`) and of its
-/// regression test. Byte 0 picks the message type, bytes 1–8 the clock,
-/// the rest are the message's bytes (any bytes are a message: plain data);
-/// then the remaining bytes as (publisher, sequence) pairs for an [`Inbox`].
-#[doc(hidden)]
-pub fn exercise(data: &[u8]) {
-    fn load<T: crate::schema::Message>(b: &[u8]) -> Option<T> {
-        let n = std::mem::size_of::<T>();
-        let mut cdr = crate::schema::CDR_LE.to_vec();
-        cdr.extend_from_slice(b.get(..n)?);
-        crate::schema::from_cdr(&cdr)
-    }
-    let Some((&which, rest)) = data.split_first() else {
-        return;
-    };
-    let Some(now) = rest.get(..8) else {
-        return;
-    };
-    let now = u64::from_le_bytes(now.try_into().expect("8 bytes"));
-    let body = &rest[8..];
-    let fin = |v: &[f64]| v.iter().all(|x| x.is_finite());
-    match which % 9 {
-        0 => {
-            if let Some(m) = load::<ImuSample>(body)
-                && imu(&m, now).is_ok()
-            {
-                assert!(fin(&m.gyro) && fin(&m.accel));
-                assert!(m.gyro.iter().all(|g| g.abs() <= limits::GYRO_RADPS));
-            }
-        }
-        1 => {
-            if let Some(m) = load::<PositionFix>(body)
-                && fix(&m, now).is_ok()
-            {
-                assert!(fin(&m.position));
-            }
-        }
-        2 => {
-            if let Some(m) = load::<StateEstimate>(body)
-                && estimate(&m, now).is_ok()
-            {
-                assert!(fin(&m.contact) && fin(&m.omega) && fin(&m.orientation));
-                assert!(m.header.publish_ns <= now.saturating_add(limits::FUTURE_NS));
-            }
-        }
-        3 => {
-            if let Some(m) = load::<WrenchRequest>(body)
-                && wrench(&m, now).is_ok()
-            {
-                assert!(fin(&m.generalized_force));
-                if m.flags & wrench_flags::HOLD == 0 {
-                    assert!(m.g_transpose.iter().all(|r| fin(r)));
-                }
-            }
-        }
-        4 => {
-            if let Some(m) = load::<RotorCommand>(body)
-                && rotor(&m, 0.0, 6.0, now).is_ok()
-            {
-                assert!(m.thrust.iter().all(|f| (0.0..=6.0).contains(f)));
-            }
-        }
-        5 => {
-            if let Some(m) = load::<TerrainQuery>(body) {
-                let _ = terrain_query(&m);
-            }
-            if let Some(m) = load::<TerrainAnswer>(body)
-                && terrain_answer(&m).is_ok()
-                && m.status == terrain_status::OK
-            {
-                assert!(fin(&m.jet));
-            }
-        }
-        7 => {
-            if let Some(m) = load::<PathCommand>(body)
-                && path_command(&m, now).is_ok()
-            {
-                assert!(fin(&m.parameters) && m.start_time_s.is_finite());
-                assert!((1..=3).contains(&m.kind));
-            }
-        }
-        8 => {
-            if let Some(m) = load::<MapUpdate>(body)
-                && map_update(&m, now).is_ok()
-            {
-                assert!(m.size_bytes > 0 && m.size_bytes <= limits::MAP_BYTES);
-            }
-        }
-        _ => {
-            let mut inbox = Inbox::default();
-            let mut last: Vec<(u128, u64)> = Vec::new();
-            for pair in body.chunks_exact(3) {
-                let publisher = u128::from(pair[0] % 4);
-                let seq = u64::from(u16::from_le_bytes([pair[1], pair[2]]));
-                if inbox.admit(publisher, seq, Ok(())) {
-                    if let Some(l) = last.iter_mut().find(|l| l.0 == publisher) {
-                        assert!(seq > l.1, "{seq} admitted after {}", l.1);
-                        l.1 = seq;
-                    } else {
-                        last.push((publisher, seq));
-                    }
-                }
-            }
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::{
+        MapUpdate, PathCommand, RotorCommand, StateEstimate, WrenchRequest, estimate_flags,
+        path_kind, wrench_flags,
+    };
 
     const NOW: u64 = 50_000_000_000;
 
