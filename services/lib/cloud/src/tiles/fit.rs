@@ -220,48 +220,20 @@ fn bucket_margin(opts: &TiledFitOptions) -> usize {
 }
 
 /// The bucket pass, the probes and the tiles, on the plan of the first pass.
-fn fit_planned_tiles(
+/// The pass over the points: each point into the bucket of every tile of
+/// `bucketing` whose stretch holds it, and w̄, the mean over the
+/// coefficients of the squared basis weights' sum.
+fn bucket_pass(
     src: &mut dyn PointStream,
-    opts: &TiledFitOptions,
     plan0: &Plan,
-    out: &Path,
-) -> Result<(TiledHeader, TiledFitReport), FitError> {
+    bucketing: &Tiling,
+    scratch: &Path,
+) -> Result<(Buckets, f64), FitError> {
     let grid = plan0.grid;
-    let tiling_with = |margin: usize| Tiling {
-        grid,
-        tile: opts.tile,
-        margin,
-        tiles: [grid.nx.div_ceil(opts.tile), grid.ny.div_ceil(opts.tile)],
-    };
-    // Bucketed once with the widest margin; the probes fit with the given
-    // or default margin, the tiles with the one their λ needs.
-    let bucketing = tiling_with(bucket_margin(opts));
-    let probe_margin = opts.margin.unwrap_or(DEFAULT_MARGIN).min(opts.tile);
-    let cells = grid.nx * grid.ny;
-    if cells > 400_000_000 {
-        return Err(FitError::Setting(format!(
-            "{} × {} cells at {} m: more than 4·10⁸",
-            grid.nx, grid.ny, grid.h
-        )));
-    }
-    // Pass: the buckets, and Σ of the squared basis weights (w̄).
-    let scratch = match &opts.scratch {
-        Some(d) => d.clone(),
-        None => out
-            .parent()
-            .filter(|p| !p.as_os_str().is_empty())
-            .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
-    };
-    let mut clock = std::time::Instant::now();
-    let mut lap = || {
-        let s = clock.elapsed().as_secs_f64();
-        clock = std::time::Instant::now();
-        s
-    };
     let [ox, oy, _] = plan0.origin;
     let [x0, x1, y0, y1] = plan0.extent;
     let codec = Codec::new([x0, y0, plan0.z_range[0]], [x1, y1, plan0.z_range[1]]);
-    let mut buckets = Buckets::new(&scratch, bucketing.count(), codec)?;
+    let mut buckets = Buckets::new(scratch, bucketing.count(), codec)?;
     let mut diag = 0.0;
     let mut io_error = None;
     src.pass(&mut |batch| {
@@ -296,9 +268,36 @@ fn fit_planned_tiles(
         )));
     }
     let wbar = (diag / grid.coefficients() as f64).max(1e-12);
-    let h = grid.h;
-    // Tile t's plan with the margin of `tiling`.
-    let tile_plan = |tiling: &Tiling, t: usize, n: usize, smoothing: Option<f64>| {
+    Ok((buckets, wbar))
+}
+
+/// The probe tiles' fits, by tile.
+type ProbeFits = Vec<(usize, TileFit)>;
+
+/// The tiles of a map over its grid: each one's plan, points and fit.
+struct Tiles<'a> {
+    opts: &'a TiledFitOptions,
+    plan0: &'a Plan,
+    buckets: &'a Buckets,
+    scratch: &'a Path,
+    /// The probes' (each factorization on all the cores).
+    tuning: Tuning,
+    /// The other tiles' (side by side, one core each).
+    tile_tuning: Tuning,
+}
+
+impl Tiles<'_> {
+    /// Tile t's plan with the margin of `tiling`.
+    fn plan(
+        &self,
+        tiling: &Tiling,
+        t: usize,
+        n: usize,
+        smoothing: Option<f64>,
+    ) -> (FitOptions, Plan) {
+        let (grid, plan0) = (self.plan0.grid, self.plan0);
+        let [ox, oy, _] = plan0.origin;
+        let h = grid.h;
         let s = tiling.extended(t);
         let tile_grid = Grid {
             x0: grid.x0 + s.i0 as f64 * h,
@@ -316,7 +315,7 @@ fn fit_planned_tiles(
         let tile_opts = FitOptions {
             smoothing,
             extent: Some(extent),
-            ..opts.fit
+            ..self.opts.fit
         };
         let plan = Plan {
             crs: None,
@@ -329,7 +328,167 @@ fn fit_planned_tiles(
             grid: tile_grid,
         };
         (tile_opts, plan)
+    }
+
+    /// Tile t's points within its stretch with the margin of `tiling` (the
+    /// bucket holds those of the widest margin).
+    fn read(&self, tiling: &Tiling, t: usize) -> Result<Vec<[f64; 3]>, FitError> {
+        let [ox, oy, _] = self.plan0.origin;
+        let (_, plan) = self.plan(tiling, t, 0, None);
+        let [x0, x1, y0, y1] = plan.extent;
+        // In cell order: a fit's sums are then made a cell at a time, and
+        // its passes read the coefficients in order.
+        let g = plan.grid;
+        let cell = |p: &[f64; 3]| {
+            (p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1).then(|| {
+                let i = (((p[0] - ox - g.x0) / g.h).max(0.0) as usize).min(g.nx - 1);
+                let j = (((p[1] - oy - g.y0) / g.h).max(0.0) as usize).min(g.ny - 1);
+                j * g.nx + i
+            })
+        };
+        self.buckets
+            .read_by_cell(t, g.nx * g.ny, cell)
+            .map_err(|e| {
+                FitError::Setting(format!(
+                    "reading the point buckets in {}: {e}",
+                    self.scratch.display()
+                ))
+            })
+    }
+
+    /// Tile t fitted with `smoothing`; `None` with too few points or a
+    /// singular system.
+    fn fit(&self, tiling: &Tiling, t: usize, smoothing: f64) -> Result<Option<TileFit>, FitError> {
+        let points = self.read(tiling, t)?;
+        if points.len() < 16 {
+            return Ok(None);
+        }
+        let (tile_opts, plan) = self.plan(tiling, t, points.len(), Some(smoothing));
+        let mut stream = InMemory {
+            points: &points,
+            crs: None,
+            name: PathBuf::from("tile"),
+        };
+        match fit_planned(&mut stream, &tile_opts, &plan, &self.tile_tuning) {
+            Ok((map, report)) => Ok(Some(TileFit { map, report })),
+            Err(FitError::Singular) => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// λ and the noise by the discrepancy principle over the probe tiles
+    /// of `probing` at once, and the probes fitted with it.
+    fn probe_smoothing(
+        &self,
+        probing: &Tiling,
+        probes: &[usize],
+    ) -> Result<(f64, f64, ProbeFits), FitError> {
+        let points: Vec<Vec<[f64; 3]>> = probes
+            .iter()
+            .map(|&t| self.read(probing, t))
+            .collect::<Result<_, _>>()?;
+        let mut streams: Vec<InMemory> = points
+            .iter()
+            .map(|p| InMemory {
+                points: p,
+                crs: None,
+                name: PathBuf::from("tile"),
+            })
+            .collect();
+        let mut prepared = Vec::with_capacity(probes.len());
+        for ((&t, stream), p) in probes.iter().zip(streams.iter_mut()).zip(&points) {
+            let (tile_opts, plan) = self.plan(probing, t, p.len(), None);
+            prepared.push(Prepared::new(stream, &tile_opts, &plan, &self.tuning)?);
+        }
+        // Each probe counts the points of its own cells only: there its
+        // surface is the whole map's (at its margins' free edges it is
+        // not, and it would fit the noise there).
+        let own: Vec<[[usize; 4]; 2]> = probes.iter().map(|&t| probing.own(t)).collect();
+        let (mut c0, mut rss0, mut dof, mut used) = (Vec::new(), 0.0, 0usize, 0usize);
+        for (p, [cells, coefs]) in prepared.iter_mut().zip(&own) {
+            let (c, _) = p.solve(crate::spline::LAMBDA_MIN)?;
+            let (r, n, owned) = p.rss_in(&c, *cells, *coefs)?;
+            c0.push(c);
+            if n as f64 > 1.5 * owned as f64 {
+                rss0 += r;
+                dof += n - owned;
+            }
+            used += n;
+        }
+        let noise = if dof > 0 {
+            (rss0 / dof as f64).sqrt()
+        } else {
+            0.0
+        };
+        let (cs, lambda) = if noise < crate::spline::NOISELESS_STD {
+            (c0, crate::spline::LAMBDA_MIN)
+        } else {
+            let mut refs: Vec<&mut Prepared> = prepared.iter_mut().collect();
+            discrepancy(&mut refs, used as f64 * noise * noise, c0, Some(&own))?
+        };
+        let mut fits = Vec::with_capacity(probes.len());
+        for ((p, c), &t) in prepared.into_iter().zip(cs).zip(probes) {
+            let (map, report) = p.finish(c, lambda, noise)?;
+            fits.push((t, TileFit { map, report }));
+        }
+        Ok((lambda, noise, fits))
+    }
+}
+
+/// A cell whose surface depends on a coefficient of a tile that could not
+/// be fitted has no support.
+fn drop_unsupported(whole: &mut Whole, grid: Grid) {
+    let stride = grid.nx + 3;
+    for j in 0..grid.ny {
+        for i in 0..grid.nx {
+            let depends_on_bad =
+                (0..4).any(|b| (0..4).any(|a| whole.bad[(j + b) * stride + i + a]));
+            if depends_on_bad {
+                whole.support[j * grid.nx + i] = 0;
+                whole.ss[j * grid.nx + i] = 0.0;
+            }
+        }
+    }
+}
+
+fn fit_planned_tiles(
+    src: &mut dyn PointStream,
+    opts: &TiledFitOptions,
+    plan0: &Plan,
+    out: &Path,
+) -> Result<(TiledHeader, TiledFitReport), FitError> {
+    let grid = plan0.grid;
+    let tiling_with = |margin: usize| Tiling {
+        grid,
+        tile: opts.tile,
+        margin,
+        tiles: [grid.nx.div_ceil(opts.tile), grid.ny.div_ceil(opts.tile)],
     };
+    // Bucketed once with the widest margin; the probes fit with the given
+    // or default margin, the tiles with the one their λ needs.
+    let bucketing = tiling_with(bucket_margin(opts));
+    let probe_margin = opts.margin.unwrap_or(DEFAULT_MARGIN).min(opts.tile);
+    let cells = grid.nx * grid.ny;
+    if cells > 400_000_000 {
+        return Err(FitError::Setting(format!(
+            "{} × {} cells at {} m: more than 4·10⁸",
+            grid.nx, grid.ny, grid.h
+        )));
+    }
+    let scratch = match &opts.scratch {
+        Some(d) => d.clone(),
+        None => out
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
+    };
+    let mut clock = std::time::Instant::now();
+    let mut lap = || {
+        let s = clock.elapsed().as_secs_f64();
+        clock = std::time::Instant::now();
+        s
+    };
+    let (buckets, wbar) = bucket_pass(src, plan0, &bucketing, &scratch)?;
     let threads = opts
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -345,107 +504,25 @@ fn fit_planned_tiles(
         factor_threads: (threads > 1).then_some(1),
         ..tuning
     };
-    // Tile t's points within its stretch with the margin of `tiling` (the
-    // bucket holds those of the widest margin).
-    let read = |tiling: &Tiling, t: usize| {
-        let (_, plan) = tile_plan(tiling, t, 0, None);
-        let [x0, x1, y0, y1] = plan.extent;
-        // In cell order: a fit's sums are then made a cell at a time, and
-        // its passes read the coefficients in order.
-        let g = plan.grid;
-        let cell = |p: &[f64; 3]| {
-            (p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1).then(|| {
-                let i = (((p[0] - ox - g.x0) / g.h).max(0.0) as usize).min(g.nx - 1);
-                let j = (((p[1] - oy - g.y0) / g.h).max(0.0) as usize).min(g.ny - 1);
-                j * g.nx + i
-            })
-        };
-        buckets.read_by_cell(t, g.nx * g.ny, cell).map_err(|e| {
-            FitError::Setting(format!(
-                "reading the point buckets in {}: {e}",
-                scratch.display()
-            ))
-        })
+    let tiles = Tiles {
+        opts,
+        plan0,
+        buckets: &buckets,
+        scratch: &scratch,
+        tuning,
+        tile_tuning,
     };
-    let tile_fit =
-        |tiling: &Tiling, t: usize, smoothing: f64| -> Result<Option<TileFit>, FitError> {
-            let points = read(tiling, t)?;
-            if points.len() < 16 {
-                return Ok(None);
-            }
-            let (tile_opts, plan) = tile_plan(tiling, t, points.len(), Some(smoothing));
-            let mut stream = InMemory {
-                points: &points,
-                crs: None,
-                name: PathBuf::from("tile"),
-            };
-            match fit_planned(&mut stream, &tile_opts, &plan, &tile_tuning) {
-                Ok((map, report)) => Ok(Some(TileFit { map, report })),
-                Err(FitError::Singular) => Ok(None),
-                Err(e) => Err(e),
-            }
-        };
     // λ: given, or the discrepancy principle over probe tiles at once: the
     // fullest tile of each ninth of the map (up to 9).
     let bucket_s = lap();
     let probing = tiling_with(probe_margin);
-    let probes = probe_tiles(&probing, |t| buckets.len(t));
+    let probes = probe_tiles(&probing, |t| tiles.buckets.len(t));
     if probes.is_empty() {
         return Err(FitError::TooFewPoints(plan0.inside));
     }
     let (smoothing, noise_std, mut probe_fits) = match opts.fit.smoothing {
         Some(l) => (l, f64::NAN, Vec::new()),
-        None => {
-            let points: Vec<Vec<[f64; 3]>> = probes
-                .iter()
-                .map(|&t| read(&probing, t))
-                .collect::<Result<_, _>>()?;
-            let mut streams: Vec<InMemory> = points
-                .iter()
-                .map(|p| InMemory {
-                    points: p,
-                    crs: None,
-                    name: PathBuf::from("tile"),
-                })
-                .collect();
-            let mut prepared = Vec::with_capacity(probes.len());
-            for ((&t, stream), p) in probes.iter().zip(streams.iter_mut()).zip(&points) {
-                let (tile_opts, plan) = tile_plan(&probing, t, p.len(), None);
-                prepared.push(Prepared::new(stream, &tile_opts, &plan, &tuning)?);
-            }
-            // Each probe counts the points of its own cells only: there its
-            // surface is the whole map's (at its margins' free edges it is
-            // not, and it would fit the noise there).
-            let own: Vec<[[usize; 4]; 2]> = probes.iter().map(|&t| probing.own(t)).collect();
-            let (mut c0, mut rss0, mut dof, mut used) = (Vec::new(), 0.0, 0usize, 0usize);
-            for (p, [cells, coefs]) in prepared.iter_mut().zip(&own) {
-                let (c, _) = p.solve(crate::spline::LAMBDA_MIN)?;
-                let (r, n, owned) = p.rss_in(&c, *cells, *coefs)?;
-                c0.push(c);
-                if n as f64 > 1.5 * owned as f64 {
-                    rss0 += r;
-                    dof += n - owned;
-                }
-                used += n;
-            }
-            let noise = if dof > 0 {
-                (rss0 / dof as f64).sqrt()
-            } else {
-                0.0
-            };
-            let (cs, lambda) = if noise < crate::spline::NOISELESS_STD {
-                (c0, crate::spline::LAMBDA_MIN)
-            } else {
-                let mut refs: Vec<&mut Prepared> = prepared.iter_mut().collect();
-                discrepancy(&mut refs, used as f64 * noise * noise, c0, Some(&own))?
-            };
-            let mut fits = Vec::with_capacity(probes.len());
-            for ((p, c), &t) in prepared.into_iter().zip(cs).zip(&probes) {
-                let (map, report) = p.finish(c, lambda, noise)?;
-                fits.push((t, TileFit { map, report }));
-            }
-            (lambda, noise, fits)
-        }
+        None => tiles.probe_smoothing(&probing, &probes)?,
     };
     let probe_s = lap();
     // An automatic margin widens to what the chosen λ needs (the probes
@@ -516,7 +593,7 @@ fn fit_planned_tiles(
                     if probe_fits.iter().any(|(p, _)| *p == t) {
                         continue;
                     }
-                    match tile_fit(&tiling, t, smoothing) {
+                    match tiles.fit(&tiling, t, smoothing) {
                         Ok(f) => {
                             if let Some(f) = &f {
                                 factorizations
@@ -542,19 +619,8 @@ fn fit_planned_tiles(
     }
     let tiles_s = lap();
     let mut whole = whole.into_inner().expect("threads ended");
-    // A cell whose surface depends on a coefficient of a tile that could
-    // not be fitted has no support.
+    drop_unsupported(&mut whole, grid);
     let stride = grid.nx + 3;
-    for j in 0..grid.ny {
-        for i in 0..grid.nx {
-            let depends_on_bad =
-                (0..4).any(|b| (0..4).any(|a| whole.bad[(j + b) * stride + i + a]));
-            if depends_on_bad {
-                whole.support[j * grid.nx + i] = 0;
-                whole.ss[j * grid.nx + i] = 0.0;
-            }
-        }
-    }
     let header = TiledHeader {
         origin: plan0.origin,
         crs: plan0.crs.clone(),
@@ -602,162 +668,5 @@ fn fit_planned_tiles(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::tiles::TiledMap;
-    use rollo_model::terrain::{AnalyticTerrain, Terrain};
-
-    /// The paper's bowl sampled on 6 × 6 m (400 points a m²), noise 2 mm,
-    /// 1 % outliers of 0.3 m.
-    fn survey() -> Vec<[f64; 3]> {
-        survey_with(0.01)
-    }
-
-    fn survey_with(outlier_fraction: f64) -> Vec<[f64; 3]> {
-        let bowl = AnalyticTerrain::paper_bowl();
-        crate::sample(
-            &bowl,
-            &crate::SampleOptions {
-                spacing: 0.05,
-                extent: [0.0, 6.0, 0.0, 6.0],
-                noise_std: 0.002,
-                holes: vec![[4.5, 1.5, 0.6]],
-                outlier_fraction,
-                outlier_offset: 0.3,
-                duplicate_fraction: 0.0,
-                seed: 7,
-            },
-        )
-        .unwrap()
-    }
-
-    #[test]
-    fn the_tiled_fit_is_the_whole_fit_to_well_below_the_noise() {
-        // Without outliers: with them, a point near the 5 σ̂ limit may be
-        // kept by one tile's pilot and dropped by the whole fit's.
-        let pts = survey_with(0.0);
-        let fit_opts = FitOptions {
-            knot_spacing: Some(0.1),
-            smoothing: Some(1e-3),
-            ..FitOptions::default()
-        };
-        let (whole, wr) = crate::spline::fit(&pts, &fit_opts).unwrap();
-        assert_eq!((whole.nx, whole.ny), (60, 60));
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("bowl.rtiles");
-        let opts = TiledFitOptions {
-            fit: fit_opts,
-            tile: 16,
-            margin: Some(12),
-            ..TiledFitOptions::default()
-        };
-        let mut src = InMemory {
-            points: &pts,
-            crs: None,
-            name: "survey".into(),
-        };
-        let (header, r) = fit_tiled(&mut src, &opts, &out).unwrap();
-        assert_eq!(r.tiles, [4, 4]);
-        assert_eq!((header.nx, header.ny), (60, 60));
-        assert_eq!(r.empty_tiles, 0);
-        assert_eq!((r.outliers, wr.outliers), (0, 0));
-        let tiled = TiledMap::open(&out).unwrap();
-        let bowl = AnalyticTerrain::paper_bowl();
-        let (mut worst_h, mut worst_g, mut worst_truth) = (0f64, 0f64, 0f64);
-        let (mut worst_void, mut worst_void_g) = (0f64, 0f64);
-        let mut worst_whole_truth = 0f64;
-        for a in 0..=120 {
-            for b in 0..=120 {
-                let (x, y) = (f64::from(a) * 0.05, f64::from(b) * 0.05);
-                match (whole.jet(x, y), tiled.jet(x, y)) {
-                    (Ok(w), Ok(t)) => {
-                        let g = (w.hx - t.hx).abs().max((w.hy - t.hy).abs());
-                        if (x - 4.5).hypot(y - 1.5) > 0.9 {
-                            worst_h = worst_h.max((w.h - t.h).abs());
-                            worst_g = worst_g.max(g);
-                        }
-                        worst_void = worst_void.max((w.h - t.h).abs());
-                        worst_void_g = worst_void_g.max(g);
-                        let b = bowl.jet(x, y).unwrap().h;
-                        worst_truth = worst_truth.max((t.h - b).abs());
-                        worst_whole_truth = worst_whole_truth.max((w.h - b).abs());
-                    }
-                    (Err(_), Err(_)) => {}
-                    (w, t) => panic!("at ({x}, {y}): {w:?} against {t:?}"),
-                }
-            }
-        }
-        // Noise 2 mm: the tiled surface is the whole one to 10 µm where
-        // there are points; at the rim of the hole, where the surface is
-        // the penalty's extrapolation (whose reach is longer), to 0.1 mm.
-        assert!(worst_h < 1e-5, "height differs by {worst_h} m");
-        assert!(
-            worst_void < 1e-4,
-            "height differs by {worst_void} m by the hole"
-        );
-        assert!(worst_g < 1e-4, "slope differs by {worst_g}");
-        assert!(
-            worst_void_g < 1e-3,
-            "slope differs by {worst_void_g} by the hole"
-        );
-        // And as far from the bowl as the whole fit is.
-        assert!(
-            worst_truth <= worst_whole_truth + 1e-5,
-            "{worst_truth} m from the bowl, the whole fit {worst_whole_truth} m"
-        );
-    }
-
-    #[test]
-    fn an_automatic_tiled_fit_chooses_the_whole_fits_smoothing_on_its_probe_tiles() {
-        let pts = survey();
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("bowl.rtiles");
-        let opts = TiledFitOptions {
-            fit: FitOptions {
-                knot_spacing: Some(0.1),
-                ..FitOptions::default()
-            },
-            tile: 20,
-            threads: Some(2),
-            ..TiledFitOptions::default()
-        };
-        let mut src = InMemory {
-            points: &pts,
-            crs: None,
-            name: "survey".into(),
-        };
-        let (header, r) = fit_tiled(&mut src, &opts, &out).unwrap();
-        assert!(r.smoothing > crate::spline::LAMBDA_MIN, "{r:?}");
-        // The probes' own cells choose the whole fit's λ (to the
-        // bisection's step).
-        let (_, wr) = crate::spline::fit(&pts, &opts.fit).unwrap();
-        assert!(
-            (r.smoothing / wr.smoothing).ln().abs() < 0.4,
-            "λ {} tiled against {} whole",
-            r.smoothing,
-            wr.smoothing
-        );
-        assert!((r.noise_std - 0.002).abs() < 5e-4, "{r:?}");
-        assert_eq!(header.smoothing, r.smoothing);
-        let tiled = TiledMap::open(&out).unwrap();
-        // The hole answers no data; elsewhere the bowl to a few mm.
-        assert!(tiled.jet(4.5, 1.5).is_err());
-        let bowl = AnalyticTerrain::paper_bowl();
-        for (x, y) in [(1.0, 1.0), (3.0, 3.0), (2.0, 4.0), (5.5, 5.5), (3.99, 2.0)] {
-            let (t, b) = (tiled.jet(x, y).unwrap(), bowl.jet(x, y).unwrap());
-            assert!((t.h - b.h).abs() < 3e-3, "({x}, {y}): {t:?} {b:?}");
-        }
-        // A tile size out of range is refused by name.
-        let bad = TiledFitOptions {
-            tile: 2,
-            ..opts.clone()
-        };
-        let mut src = InMemory {
-            points: &pts,
-            crs: None,
-            name: "survey".into(),
-        };
-        let e = fit_tiled(&mut src, &bad, &out).unwrap_err().to_string();
-        assert!(e.contains("tiles of 2 cells"), "{e}");
-    }
-}
+#[path = "fit_tests.rs"]
+mod tests;
