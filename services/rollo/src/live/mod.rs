@@ -367,9 +367,10 @@ mod tests {
     /// view advertises, and its plots name fields those channels have.
     #[test]
     fn the_layout_names_only_channels_and_fields_the_live_view_sends() {
-        let layout: serde_json::Value =
-            serde_json::from_str(include_str!("../../../../deploy/foxglove/rollo-layout.json"))
-                .expect("the layout is JSON");
+        let layout: serde_json::Value = serde_json::from_str(include_str!(
+            "../../../../deploy/foxglove/rollo-layout.json"
+        ))
+        .expect("the layout is JSON");
         let panels = layout["configById"].as_object().unwrap();
         let known = channels();
         let mut checked = 0;
