@@ -22,15 +22,14 @@ use rollo_model::allocation::RotorGeometry;
 use rollo_model::allocation::bounded::{Allocator, ContactModel};
 use rollo_model::simulation::Actuation;
 use rollo_runtime::clock::now_ns;
-use rollo_runtime::config::RunConfig;
 use rollo_runtime::counts::AllocatorCounts;
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
-use rollo_runtime::ipc::{SetNode, wait_chain_until};
-use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::ipc::wait_chain_until;
+use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
-use rollo_runtime::results::ServiceResult;
+use rollo_runtime::service::{ProcessContext, Service};
 
 /// This process of the set.
 pub const PROCESS: Process = Process::Allocator;
@@ -127,16 +126,26 @@ fn ideal(
     }
 }
 
+/// The rotor allocator as a process of the set.
+pub struct AllocatorService;
+
+impl Service for AllocatorService {
+    const PROCESS: Process = PROCESS;
+
+    fn run(ctx: ProcessContext) -> Result<()> {
+        run(&ctx)
+    }
+}
+
 /// Runs the allocator until termination.
-pub fn run(cfg: &RunConfig) -> Result<()> {
-    let started = now_ns();
+pub fn run(ctx: &ProcessContext) -> Result<()> {
+    let cfg = &ctx.cfg;
+    let node = &ctx.node;
     let scenario = cfg.scenario()?;
     let rotors = scenario.rotors;
     rotors
         .check()
         .map_err(|e| anyhow!("rotor geometry refused: {e}"))?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
-    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let wrench_sub = node.subscriber::<WrenchRequest>(topics::WRENCH)?;
     let wrench_listener = node.chain_listener(topics::WRENCH, cfg.deployment.events)?;
     let rotor_pub = node.publisher::<RotorCommand>(topics::ROTORS)?;
@@ -150,7 +159,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     };
     let mut iterations = Latency::new();
     let mut saturated = 0u64;
-    let epoch = ready_and_wait_for_start(PROCESS.name())?;
+    let epoch = ctx.wait_for_start()?;
     let mut inject = Injector::new(&cfg.deployment.faults, topics::ROTORS, epoch);
     let mut seq = 0u64;
     let mut inbox = Inbox::default();
@@ -271,7 +280,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         })
         .context("publishing the final safe output")?;
     rotor_notify.notify().context("notifying rotor command")?;
-    let mut r = ServiceResult::new(PROCESS.name(), realtime);
+    let mut r = ctx.result();
     r.mark("final_safe_output", now);
     r.set_counts(&AllocatorCounts {
         commands,
@@ -287,7 +296,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     r.histogram("wrench_hop", &hop);
     r.histogram("stage", &stage);
     r.histogram("allocation_iterations", &iterations);
-    r.write(&cfg.out_dir, started)
+    ctx.write(r)
 }
 
 #[cfg(test)]

@@ -1,5 +1,5 @@
 //! `rollo-allocator --run RUN.toml`: the allocator process (also `rollo service allocator`).
 
 fn main() -> std::process::ExitCode {
-    rollo_runtime::lifecycle::service_main(rollo_allocator::PROCESS.name(), rollo_allocator::run)
+    rollo_runtime::service::service_main::<rollo_allocator::AllocatorService>()
 }

@@ -50,10 +50,10 @@ use rollo_runtime::counts::{ControllerCounts, InputRefusals};
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
-use rollo_runtime::ipc::{ChainNotify, Pub, SetNode, wait_chain_until};
-use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::ipc::{ChainNotify, Pub, wait_chain_until};
+use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
-use rollo_runtime::results::ServiceResult;
+use rollo_runtime::service::{ProcessContext, Service};
 use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
 
 /// This process of the set.
@@ -504,12 +504,22 @@ fn gate(cfg: &RunConfig, epoch_ns: u64) -> EstimateGate {
     )
 }
 
+/// The controller as a process of the set.
+pub struct ControllerService;
+
+impl Service for ControllerService {
+    const PROCESS: Process = PROCESS;
+
+    fn run(ctx: ProcessContext) -> Result<()> {
+        run(&ctx)
+    }
+}
+
 /// Runs the controller until termination.
-pub fn run(cfg: &RunConfig) -> Result<()> {
-    let started = now_ns();
+pub fn run(ctx: &ProcessContext) -> Result<()> {
+    let cfg = &ctx.cfg;
+    let node = &ctx.node;
     let scenario = cfg.scenario()?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
-    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let est_sub = node.subscriber::<StateEstimate>(topics::ESTIMATE)?;
     let est_listener = node.chain_listener(topics::ESTIMATE, cfg.deployment.events)?;
     let ports = Ports {
@@ -523,7 +533,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     };
     let cc = &cfg.deployment.controller;
     let terrain = TerrainClient::open(
-        &node,
+        node,
         TerrainClientConfig {
             radius: scenario.body.radius,
             // Exact mode asks for every point; predicted mode expands the
@@ -568,7 +578,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         inject: Injector::default(),
         rows: Vec::with_capacity(cfg.steps() as usize / 10 + 2),
     };
-    let epoch = ready_and_wait_for_start(PROCESS.name())?;
+    let epoch = ctx.wait_for_start()?;
     // The governor's speed envelope, from the terrain-map server's jets
     // along the path (every set member is up now), before the first cycle.
     if let Some(g) = ctl.governor.as_mut() {
@@ -662,7 +672,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         }
     }
     let progress = ctl.governor.as_ref().and_then(Governor::progress);
-    let mut r = ServiceResult::new(PROCESS.name(), realtime);
+    let mut r = ctx.result();
     r.set_counts(&ControllerCounts {
         cycles: c.cycles,
         deadline_misses: c.deadline_misses,
@@ -706,5 +716,5 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         r.histogram("governor", &ctl.governor_time);
     }
     rollo_runtime::record::write_csv(&cfg.out_dir.join("control.csv"), &ctl.rows)?;
-    r.write(&cfg.out_dir, started)
+    ctx.write(r)
 }

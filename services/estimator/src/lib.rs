@@ -22,11 +22,11 @@ use rollo_runtime::counts::EstimatorCounts;
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
-use rollo_runtime::ipc::{SetNode, wait_chain_until};
-use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::ipc::wait_chain_until;
+use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
 use rollo_runtime::record::PoseRow;
-use rollo_runtime::results::ServiceResult;
+use rollo_runtime::service::{ProcessContext, Service};
 use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
 
 /// This process of the set.
@@ -182,12 +182,22 @@ pub fn eskf_params(cfg: &RunConfig, body: &rollo_model::dynamics::Body, margin: 
     }
 }
 
+/// The state estimator as a process of the set.
+pub struct EstimatorService;
+
+impl Service for EstimatorService {
+    const PROCESS: Process = PROCESS;
+
+    fn run(ctx: ProcessContext) -> Result<()> {
+        run(&ctx)
+    }
+}
+
 /// Runs the estimator process until termination.
-pub fn run(cfg: &RunConfig) -> Result<()> {
-    let started = now_ns();
+pub fn run(ctx: &ProcessContext) -> Result<()> {
+    let cfg = &ctx.cfg;
+    let node = &ctx.node;
     let scenario = cfg.scenario()?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
-    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let imu_sub = node.subscriber::<ImuSample>(topics::IMU)?;
     let fix_sub = node.subscriber::<PositionFix>(topics::POSITION)?;
     let imu_listener = node.chain_listener(topics::IMU, cfg.deployment.events)?;
@@ -198,7 +208,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let jets = match ec.terrain {
         EstimatorTerrain::Local => Jets::Local(scenario.terrain.clone()),
         EstimatorTerrain::Server => Jets::Served(Box::new(TerrainClient::open(
-            &node,
+            node,
             TerrainClientConfig {
                 radius: scenario.body.radius,
                 reuse_distance: ec.max_taylor_distance_m,
@@ -222,7 +232,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     };
     let id = ec.estimator_id;
     let period = cfg.period_s();
-    let epoch = ready_and_wait_for_start(PROCESS.name())?;
+    let epoch = ctx.wait_for_start()?;
     let mut inject = Injector::new(&cfg.deployment.faults, topics::ESTIMATE, epoch);
     let mut seq = 0u64;
     let mut imu_inbox = Inbox::default();
@@ -379,7 +389,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             }
         }
     }
-    let mut r = ServiceResult::new(PROCESS.name(), realtime);
+    let mut r = ctx.result();
     let fc = fixes.counts();
     let mut counts = EstimatorCounts {
         estimates: seq,
@@ -431,6 +441,6 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         r.notes.push(format!("last update failure: {f}"));
     }
     rollo_runtime::record::write_poses(&cfg.out_dir.join("estimates.csv"), &rows)?;
-    r.write(&cfg.out_dir, started)?;
+    ctx.write(r)?;
     Ok(())
 }

@@ -34,11 +34,11 @@ use rollo_runtime::counts::PlantCounts;
 use rollo_runtime::faults::Injector;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::origin;
-use rollo_runtime::ipc::{ChainNotify, Pub, SetNode, wait_event_until};
-use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::ipc::{ChainNotify, Pub, wait_event_until};
+use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
 use rollo_runtime::record::PoseRow;
-use rollo_runtime::results::ServiceResult;
+use rollo_runtime::service::{ProcessContext, Service};
 
 /// This process of the set.
 pub const PROCESS: Process = Process::Plant;
@@ -255,12 +255,22 @@ impl PlantProcess<'_> {
     }
 }
 
+/// The simulated robot as a process of the set.
+pub struct PlantService;
+
+impl Service for PlantService {
+    const PROCESS: Process = PROCESS;
+
+    fn run(ctx: ProcessContext) -> Result<()> {
+        run(&ctx)
+    }
+}
+
 /// Runs the plant process until the run ends or termination.
-pub fn run(cfg: &RunConfig) -> Result<()> {
-    let started = now_ns();
+pub fn run(ctx: &ProcessContext) -> Result<()> {
+    let cfg = &ctx.cfg;
+    let node = &ctx.node;
     let scenario = cfg.scenario()?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
-    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let imu_pub = node.publisher::<ImuSample>(topics::IMU)?;
     let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
     let truth_pub = node.publisher::<TrueState>(topics::TRUTH)?;
@@ -348,7 +358,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     } else {
         None
     };
-    let epoch = ready_and_wait_for_start(PROCESS.name())?;
+    let epoch = ctx.wait_for_start()?;
     p.imu_inject = Injector::new(&cfg.deployment.faults, topics::IMU, epoch);
     p.fix_inject = Injector::new(&cfg.deployment.faults, topics::POSITION, epoch);
     let steps = cfg.steps();
@@ -482,7 +492,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         })
         .collect();
     rollo_runtime::record::write_poses(&out.join("truth.csv"), &truth)?;
-    let mut r = ServiceResult::new(PROCESS.name(), realtime);
+    let mut r = ctx.result();
     let c = p.robot.contact;
     r.set_counts(&PlantCounts {
         steps: p.robot.step,
@@ -507,7 +517,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     if let Some(f) = &failure {
         r.notes.push(f.clone());
     }
-    r.write(out, started)?;
+    ctx.write(r)?;
     if let Some(f) = failure {
         bail!(f);
     }

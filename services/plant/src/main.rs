@@ -1,5 +1,5 @@
 //! `rollo-plant --run RUN.toml`: the plant process (also `rollo service plant`).
 
 fn main() -> std::process::ExitCode {
-    rollo_runtime::lifecycle::service_main(rollo_plant::PROCESS.name(), rollo_plant::run)
+    rollo_runtime::service::service_main::<rollo_plant::PlantService>()
 }

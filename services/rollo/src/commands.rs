@@ -146,18 +146,19 @@ pub fn interrupted_exit(report: &launcher::Report) -> Result<()> {
 
 /// `rollo service NAME --run RUN.toml`: one process of the set.
 pub fn service(a: &ServiceArgs) -> Result<()> {
-    let run: fn(&RunConfig) -> Result<()> = match a.name {
-        Process::Plant => rollo_plant::run,
-        Process::Estimator => rollo_estimator::run,
-        Process::TerrainMap => rollo_terrain_map::run,
-        Process::Controller => rollo_controller::run,
-        Process::Allocator => rollo_allocator::run,
+    use rollo_runtime::service::run_service;
+    let code = match a.name {
+        Process::Plant => run_service::<rollo_plant::PlantService>(&a.run),
+        Process::Estimator => run_service::<rollo_estimator::EstimatorService>(&a.run),
+        Process::TerrainMap => run_service::<rollo_terrain_map::TerrainMapService>(&a.run),
+        Process::Controller => run_service::<rollo_controller::ControllerService>(&a.run),
+        Process::Allocator => run_service::<rollo_allocator::AllocatorService>(&a.run),
         other => bail!(
             "service `{other}`: not a process of the chain (known: {}; the others have programs of their own)",
             Process::names(&Process::CHAIN)
         ),
     };
-    if rollo_runtime::lifecycle::run_service(a.name.name(), &a.run, run) == ExitCode::SUCCESS {
+    if code == ExitCode::SUCCESS {
         Ok(())
     } else {
         // run_service printed the error with the process's name.

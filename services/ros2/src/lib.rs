@@ -40,11 +40,11 @@ use rollo_ros2_msgs::time::RosClock;
 use rollo_runtime::clock::now_ns;
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::counts::Ros2Counts;
-use rollo_runtime::ipc::{SetNode, wait_fds_until};
-use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::ipc::wait_fds_until;
+use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::observe::{Rate, Tap};
 use rollo_runtime::process::Process;
-use rollo_runtime::results::ServiceResult;
+use rollo_runtime::service::{ProcessContext, Service};
 use std::collections::BTreeMap;
 
 /// This process of the set.
@@ -198,11 +198,22 @@ fn reference_points(
         .collect()
 }
 
+/// The ROS 2 bridge as a process of the set.
+pub struct Ros2Service;
+
+impl Service for Ros2Service {
+    const PROCESS: Process = PROCESS;
+
+    fn run(ctx: ProcessContext) -> Result<()> {
+        run(&ctx)
+    }
+}
+
 /// Runs the bridge of `cfg`'s set until termination.
-pub fn run(cfg: &RunConfig) -> Result<()> {
-    let started = now_ns();
+pub fn run(ctx: &ProcessContext) -> Result<()> {
+    let cfg = &ctx.cfg;
+    let node = &ctx.node;
     let c = cfg.deployment.ros2.clone();
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
     // Below everything else on its core, as the recorder.
     let _ = rustix::process::setpriority_process(None, 10);
     let frames = c.frames();
@@ -232,18 +243,17 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         None
     };
 
-    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let mut tap = Tap::new();
-    tap.subscribe(&node, topics::ESTIMATE, Rate::AtMost(c.odom_rate_hz))?;
-    tap.subscribe(&node, topics::IMU, Rate::AtMost(c.imu_rate_hz))?;
-    tap.subscribe(&node, topics::ROTORS, Rate::AtMost(c.rotors_rate_hz))?;
-    tap.subscribe(&node, topics::DIAGNOSTICS, Rate::Every)?;
+    tap.subscribe(node, topics::ESTIMATE, Rate::AtMost(c.odom_rate_hz))?;
+    tap.subscribe(node, topics::IMU, Rate::AtMost(c.imu_rate_hz))?;
+    tap.subscribe(node, topics::ROTORS, Rate::AtMost(c.rotors_rate_hz))?;
+    tap.subscribe(node, topics::DIAGNOSTICS, Rate::Every)?;
     // The raw services after the four above: as rollo_msgs types, their
     // bytes the set's own CDR (the .msg layout is the struct's).
     const RAW_FROM: usize = 4;
     let mut raw = Vec::new();
     for topic in &c.raw {
-        tap.subscribe(&node, topic, Rate::AtMost(c.raw_rate_hz))?;
+        tap.subscribe(node, topic, Rate::AtMost(c.raw_rate_hz))?;
         let name = rollo_interfaces::topic_types::struct_name(topic).expect("checked by [ros2]");
         let ty = format!(
             "{}::msg::dds_::{name}_",
@@ -277,7 +287,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         }
     );
 
-    let epoch = ready_and_wait_for_start(PROCESS.name())?;
+    let epoch = ctx.wait_for_start()?;
     let (before, real, after) = (
         now_ns(),
         std::time::SystemTime::now()
@@ -466,11 +476,11 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     if let Some(rd) = paths_in.as_mut() {
         per_topic.insert("in.path.matched".into(), rd.matched() as u64);
     }
-    let mut r = ServiceResult::new(PROCESS.name(), realtime);
+    let mut r = ctx.result();
     r.set_counts(&Ros2Counts {
         looks,
         ros_time_offset_ns,
         per_topic,
     });
-    r.write(&cfg.out_dir, started)
+    ctx.write(r)
 }

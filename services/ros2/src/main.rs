@@ -2,5 +2,5 @@
 //! starts).
 
 fn main() -> std::process::ExitCode {
-    rollo_runtime::lifecycle::service_main(rollo_ros2::PROCESS.name(), rollo_ros2::run)
+    rollo_runtime::service::service_main::<rollo_ros2::Ros2Service>()
 }

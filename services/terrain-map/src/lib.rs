@@ -31,9 +31,10 @@ use rollo_runtime::config::TerrainMapSource;
 use rollo_runtime::counts::TerrainMapCounts;
 use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::{SetNode, wait_event};
-use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
-use rollo_runtime::results::ServiceResult;
+use rollo_runtime::rt::LockMode;
+use rollo_runtime::service::{ProcessContext, Service};
 
 /// This process of the set.
 pub const PROCESS: Process = Process::TerrainMap;
@@ -374,25 +375,44 @@ impl Prefetch {
     }
 }
 
-/// Runs the server until termination.
-pub fn run(cfg: &RunConfig) -> Result<()> {
-    let started = now_ns();
-    let scenario = cfg.scenario()?;
-    let plan = cfg.deployment.plan(PROCESS);
+/// Whether the run's map is a tiled one.
+fn tiled(cfg: &RunConfig) -> bool {
     let tm = &cfg.deployment.terrain_map;
-    let tiled = match (tm.source, &tm.map_file) {
+    match (tm.source, &tm.map_file) {
         (TerrainMapSource::Map, Some(p)) => rollo_cloud::map::is_tiled(p).unwrap_or(false),
         _ => false,
-    };
-    // A tiled map is mapped, not read: with memory locked it is locked a
-    // page at a time as its tiles are brought in, never whole.
-    let (mut terrain, realtime) = if tiled {
-        let rt = rollo_runtime::rt::apply_with(&plan, rollo_runtime::rt::LockMode::OnFault);
-        (served(cfg, &scenario.terrain)?, rt)
-    } else {
-        let t = served(cfg, &scenario.terrain)?;
-        (t, rollo_runtime::rt::apply(&plan))
-    };
+    }
+}
+
+/// The terrain-map server as a process of the set.
+pub struct TerrainMapService;
+
+impl Service for TerrainMapService {
+    const PROCESS: Process = PROCESS;
+
+    /// A tiled map is mapped, not read: with memory locked it is locked a
+    /// page at a time as its tiles are brought in, never whole.
+    fn lock_mode(cfg: &RunConfig) -> LockMode {
+        if tiled(cfg) {
+            LockMode::OnFault
+        } else {
+            LockMode::Now
+        }
+    }
+
+    fn run(ctx: ProcessContext) -> Result<()> {
+        run(&ctx)
+    }
+}
+
+/// Runs the server until termination.
+pub fn run(ctx: &ProcessContext) -> Result<()> {
+    let cfg = &ctx.cfg;
+    let node = &ctx.node;
+    let scenario = cfg.scenario()?;
+    let tm = &cfg.deployment.terrain_map;
+    let tiled = tiled(cfg);
+    let mut terrain = served(cfg, &scenario.terrain)?;
     eprintln!("terrain-map: serving {}", terrain.frame());
     let mut tile_counts = TileCounts::default();
     let mut prefetch = Prefetch::start(&terrain, tm.tile_radius);
@@ -400,7 +420,6 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         let c = scenario.initial_contact;
         p.near(c.x, c.y);
     }
-    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
     let service = node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
     let server = service
         .server_builder()
@@ -421,7 +440,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         .recv()
         .context("the map loader thread ended before it was ready")??;
     let (mut generation, mut maps_loaded, mut maps_refused) = (0u64, 0u64, 0u64);
-    let _epoch = ready_and_wait_for_start(PROCESS.name())?;
+    let _epoch = ctx.wait_for_start()?;
     let mut seq = 0u64;
     let mut invalid = 0u64;
     let mut refused = rollo_interfaces::validate::Rejections::default();
@@ -479,7 +498,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     if let Some(p) = prefetch.take() {
         p.stop().record(&mut tile_counts);
     }
-    let mut r = ServiceResult::new(PROCESS.name(), realtime);
+    let mut r = ctx.result();
     r.notes.push(format!("serving {}", terrain.frame()));
     let tiles = |n: u64| tiled.then_some(n);
     r.set_counts(&TerrainMapCounts {
@@ -500,7 +519,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             .collect(),
     });
     r.histogram("answer_compute", &compute);
-    r.write(&cfg.out_dir, started)
+    ctx.write(r)
 }
 
 #[cfg(test)]

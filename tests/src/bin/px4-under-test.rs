@@ -2,5 +2,5 @@
 //! when `ROLLO_PX4` names it).
 
 fn main() -> std::process::ExitCode {
-    rollo_runtime::lifecycle::service_main("px4", rollo_px4_driver::run)
+    rollo_runtime::service::service_main::<rollo_px4_driver::Px4Service>()
 }

@@ -2,5 +2,5 @@
 //! when `ROLLO_ROS2` names it).
 
 fn main() -> std::process::ExitCode {
-    rollo_runtime::lifecycle::service_main("ros2", rollo_ros2::run)
+    rollo_runtime::service::service_main::<rollo_ros2::Ros2Service>()
 }

@@ -16,12 +16,11 @@ use rollo_px4::outbound::{
 };
 use rollo_px4::release::{self, Topic};
 use rollo_runtime::clock::now_ns;
-use rollo_runtime::config::RunConfig;
 use rollo_runtime::counts::Px4Counts;
-use rollo_runtime::ipc::{SetNode, listener_fd, take_pending, wait_fds_until};
-use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::ipc::{listener_fd, take_pending, wait_fds_until};
+use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
-use rollo_runtime::results::ServiceResult;
+use rollo_runtime::service::{ProcessContext, Service};
 
 /// This process of the set.
 pub const PROCESS: Process = Process::Px4;
@@ -121,21 +120,31 @@ fn le_body(b: &Body) -> Result<&[u8], Refusal> {
 /// How many times the disarmed output is sent at the stop, a period apart.
 const STOP_REPEATS: u64 = 5;
 
+/// The PX4 driver as a process of the set.
+pub struct Px4Service;
+
+impl Service for Px4Service {
+    const PROCESS: Process = PROCESS;
+
+    fn run(ctx: ProcessContext) -> Result<()> {
+        run(&ctx)
+    }
+}
+
 /// Runs the driver until SIGTERM, then disarms the motors and stops the heartbeat.
-pub fn run(cfg: &RunConfig) -> Result<()> {
-    let started = now_ns();
+pub fn run(ctx: &ProcessContext) -> Result<()> {
+    let cfg = &ctx.cfg;
+    let node = &ctx.node;
     let Some(px4) = cfg.deployment.px4.clone() else {
         bail!("the deployment has no [px4] section");
     };
     let scenario = cfg.scenario()?;
     let bounds = (scenario.rotors.thrust_min, scenario.rotors.thrust_max);
     px4.check_thrust_range(bounds.1)?;
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
     let period_ns = cfg.period_ns();
 
     // One driver of the hardware per set: a second would feed the chain a
     // second IMU stream and command the same motors.
-    let node = SetNode::sole(&cfg.prefix, PROCESS.name())?;
     let imu_pub = node.publisher::<ImuSample>(topics::IMU)?;
     let imu_event = node.chain_notifier(topics::IMU, cfg.deployment.events)?;
     let fix_pub = node.publisher::<PositionFix>(topics::POSITION)?;
@@ -151,7 +160,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     let mut inbound = Inbound::new(&px4, period_ns, u64::MAX);
     dds.discover(px4.discover_within_s, &px4, &mut inbound)?;
 
-    let epoch = ready_and_wait_for_start(PROCESS.name())?;
+    let epoch = ctx.wait_for_start()?;
     inbound.start(epoch);
     let mut gate = OutputGate::new(
         GateTiming::of(&px4, period_ns),
@@ -329,7 +338,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
     status.disarmed_reason = m.code();
     publish_status(&mut status, now_ns())?;
 
-    let mut result = ServiceResult::new(PROCESS.name(), realtime);
+    let mut result = ctx.result();
     result.set_counts(&Px4Counts {
         imu_samples: imu_n,
         fixes: fix_n,
@@ -358,5 +367,5 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             status.imu_rate_hz, expected_hz
         ));
     }
-    result.write(&cfg.out_dir, started)
+    ctx.write(result)
 }

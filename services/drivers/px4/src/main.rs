@@ -2,5 +2,5 @@
 //! plant's place when the deployment has `[px4]`).
 
 fn main() -> std::process::ExitCode {
-    rollo_runtime::lifecycle::service_main(rollo_px4_driver::PROCESS.name(), rollo_px4_driver::run)
+    rollo_runtime::service::service_main::<rollo_px4_driver::Px4Service>()
 }

@@ -20,4 +20,5 @@ pub mod record;
 pub mod results;
 pub mod rt;
 pub mod scenario;
+pub mod service;
 pub mod terrain;

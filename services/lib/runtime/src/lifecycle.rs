@@ -163,24 +163,6 @@ pub fn ready_and_wait_for_start(name: &str) -> Result<u64> {
     }
 }
 
-/// The `main` of a service binary: `--run RUN.toml`, signal handlers, then
-/// `run`; errors are printed with the process name and exit 1.
-pub fn service_main(
-    name: &str,
-    run: fn(&crate::config::RunConfig) -> Result<()>,
-) -> std::process::ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let Some(path) = args
-        .iter()
-        .position(|a| a == "--run")
-        .and_then(|i| args.get(i + 1))
-    else {
-        eprintln!("rollo-{name}: usage: rollo-{name} --run RUN.toml");
-        return std::process::ExitCode::from(2);
-    };
-    run_service(name, std::path::Path::new(path), run)
-}
-
 /// The environment variable through which the launcher gives the
 /// processes it starts its PID.
 pub const LAUNCHER_PID_ENV: &str = "ROLLO_LAUNCHER_PID";
@@ -238,31 +220,6 @@ pub fn clean_up_after_launcher(prefix: &str) {
     if crate::ipc::alive_nodes(prefix).is_ok_and(|n| n == 0) {
         for f in crate::ipc::leftover_files(prefix) {
             let _ = std::fs::remove_file(f);
-        }
-    }
-}
-
-/// Loads the run file and runs the service (used by the service binaries
-/// and by `rollo service NAME`).
-pub fn run_service(
-    name: &str,
-    path: &std::path::Path,
-    run: fn(&crate::config::RunConfig) -> Result<()>,
-) -> std::process::ExitCode {
-    install_signal_handlers();
-    follow_launcher();
-    let result = crate::config::RunConfig::load(path).and_then(|cfg| {
-        let r = run(&cfg);
-        if launcher_gone() {
-            clean_up_after_launcher(&cfg.prefix);
-        }
-        r
-    });
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("rollo-{name}: error: {e:#}");
-            std::process::ExitCode::FAILURE
         }
     }
 }
