@@ -13,7 +13,7 @@
 //! count = 5
 //! ```
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use iceoryx2::prelude::ZeroCopySend;
 use rollo_interfaces::{
     Header, ImuSample, PositionFix, RotorCommand, StateEstimate, WrenchRequest, topics,
@@ -22,6 +22,7 @@ use rollo_interfaces::{
 use serde::{Deserialize, Serialize};
 
 use crate::clock::now_ns;
+use crate::config::{Invalid, invalid};
 use crate::ipc::Pub;
 
 /// What a fault does to a message.
@@ -85,29 +86,35 @@ pub const TOPICS: [&str; 5] = [
 
 impl FaultSpec {
     /// Checks the entry; `i` is its index in `faults`.
-    pub fn validate(&self, i: usize) -> Result<()> {
+    pub fn validate(&self, i: usize) -> Result<(), Invalid> {
         if !TOPICS.contains(&self.topic.as_str()) {
-            bail!(
-                "key `faults[{i}].topic`: `{}` has no fault injection (one of {})",
-                self.topic,
-                TOPICS.join(", ")
-            );
+            return Err(invalid(
+                format!("faults[{i}].topic"),
+                format!(
+                    "`{}` has no fault injection (one of {})",
+                    self.topic,
+                    TOPICS.join(", ")
+                ),
+            ));
         }
         let has_orientation = [topics::POSITION, topics::ESTIMATE, topics::WRENCH];
         if self.kind == FaultKind::Quaternion && !has_orientation.contains(&self.topic.as_str()) {
-            bail!(
-                "key `faults[{i}].kind`: `quaternion` needs a message with an orientation ({})",
-                has_orientation.join(", ")
-            );
+            return Err(invalid(
+                format!("faults[{i}].kind"),
+                format!(
+                    "`quaternion` needs a message with an orientation ({})",
+                    has_orientation.join(", ")
+                ),
+            ));
         }
         if !(self.at_s.is_finite() && self.at_s >= 0.0) {
-            bail!(
-                "key `faults[{i}].at_s`: must be finite and non-negative, got {}",
-                self.at_s
-            );
+            return Err(invalid(
+                format!("faults[{i}].at_s"),
+                format!("must be finite and non-negative, got {}", self.at_s),
+            ));
         }
         if self.count == 0 {
-            bail!("key `faults[{i}].count`: must be at least 1");
+            return Err(invalid(format!("faults[{i}].count"), "must be at least 1"));
         }
         Ok(())
     }

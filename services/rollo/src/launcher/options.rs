@@ -166,14 +166,14 @@ pub fn load_deployment(config: Option<&Path>) -> Result<Deployment> {
         Some(p) => {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("reading deployment file {}", p.display()))?;
-            Deployment::parse_over(
+            Ok(Deployment::parse_over(
                 DEFAULT_DEPLOYMENT,
                 DEFAULT_ORIGIN,
                 &text,
                 &p.display().to_string(),
-            )
+            )?)
         }
-        None => Deployment::parse(DEFAULT_DEPLOYMENT, DEFAULT_ORIGIN),
+        None => Ok(Deployment::parse(DEFAULT_DEPLOYMENT, DEFAULT_ORIGIN)?),
     }
 }
 

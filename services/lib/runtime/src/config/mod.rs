@@ -16,14 +16,16 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, anyhow, bail};
+use anyhow::{Context, Result, anyhow};
 use serde::{Deserialize, Serialize};
 
 use crate::process::Process;
 use crate::rt::RealtimePlan;
 use crate::scenario::ScenarioConfig;
 
+mod error;
 mod sections;
+pub use error::{ConfigError, Invalid, invalid};
 pub use sections::*;
 
 /// The deployment: everything about the set except the scenario.
@@ -121,9 +123,12 @@ impl Default for Deployment {
 
 impl Deployment {
     /// Parses a deployment TOML; errors name `origin`, the line and the key.
-    pub fn parse(text: &str, origin: &str) -> Result<Self> {
-        let d: Self = toml::from_str(text).map_err(|e| anyhow!("{origin}: {e}"))?;
-        d.validate().map_err(|e| anyhow!("{origin}: {e}"))?;
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let d: Self = toml::from_str(text).map_err(|e| ConfigError::syntax(origin, text, &e))?;
+        d.validate().map_err(|invalid| ConfigError::Value {
+            file: origin.to_string(),
+            invalid,
+        })?;
         Ok(d)
     }
 
@@ -134,25 +139,44 @@ impl Deployment {
     /// and `[processes.plant] core = 0` changes the plant's core alone.
     /// Arrays (`[[faults]]`, `gateway.out`) are replaced whole. A wrong key
     /// or type is named with the file's line, as [`Self::parse`] does.
-    pub fn parse_over(base: &str, base_origin: &str, text: &str, origin: &str) -> Result<Self> {
+    pub fn parse_over(
+        base: &str,
+        base_origin: &str,
+        text: &str,
+        origin: &str,
+    ) -> Result<Self, ConfigError> {
         // The file alone first: its errors keep their lines.
-        toml::from_str::<Self>(text).map_err(|e| anyhow!("{origin}: {e}"))?;
-        let mut merged: toml::Table = base.parse().map_err(|e| anyhow!("{base_origin}: {e}"))?;
-        let over: toml::Table = text.parse().map_err(|e| anyhow!("{origin}: {e}"))?;
+        toml::from_str::<Self>(text).map_err(|e| ConfigError::syntax(origin, text, &e))?;
+        let mut merged: toml::Table = base
+            .parse()
+            .map_err(|e| ConfigError::syntax(base_origin, base, &e))?;
+        let over: toml::Table = text
+            .parse()
+            .map_err(|e| ConfigError::syntax(origin, text, &e))?;
         merge_tables(&mut merged, over);
+        let both = format!("{origin} over {base_origin}");
         let d: Self = toml::Value::Table(merged)
             .try_into()
-            .map_err(|e| anyhow!("{origin} over {base_origin}: {e}"))?;
-        d.validate()
-            .map_err(|e| anyhow!("{origin} (over {base_origin}): {e}"))?;
+            .map_err(|e: toml::de::Error| ConfigError::Syntax {
+                file: both,
+                line: None,
+                message: e.to_string(),
+            })?;
+        d.validate().map_err(|invalid| ConfigError::Value {
+            file: format!("{origin} (over {base_origin})"),
+            invalid,
+        })?;
         Ok(d)
     }
 
     /// Loads a deployment file.
-    pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading deployment file {}", path.display()))?;
-        Self::parse(&text, &path.display().to_string())
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: file.clone(),
+            source,
+        })?;
+        Self::parse(&text, &file)
     }
 
     /// The deployment a lockstep set runs: unless `lockstep_realtime`,
@@ -169,44 +193,56 @@ impl Deployment {
     }
 
     /// Checks ranges; each error names the key.
-    pub fn validate(&self) -> Result<()> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         use rollo_model::simulation::Scenario;
         if let Some(s) = &self.scenario
             && !Scenario::NAMES.contains(&s.as_str())
         {
-            bail!(
-                "key `scenario`: `{s}` is not known; choose one of {}",
-                Scenario::NAMES.join(", ")
-            );
+            return Err(invalid(
+                "scenario",
+                format!(
+                    "`{s}` is not known; choose one of {}",
+                    Scenario::NAMES.join(", ")
+                ),
+            ));
         }
         if !(10..=1_000_000).contains(&self.period_us) {
-            bail!(
-                "key `period_us`: {} µs is outside 10 µs – 1 s",
-                self.period_us
-            );
+            return Err(invalid(
+                "period_us",
+                format!("{} µs is outside 10 µs – 1 s", self.period_us),
+            ));
         }
         let g = &self.gateway;
         for t in &g.out {
             if !GATEWAY_OUT.contains(&t.as_str()) {
-                bail!(
-                    "key `gateway.out`: `{t}` may not be relayed out (allowed: {})",
-                    GATEWAY_OUT.join(", ")
-                );
+                return Err(invalid(
+                    "gateway.out",
+                    format!(
+                        "`{t}` may not be relayed out (allowed: {})",
+                        GATEWAY_OUT.join(", ")
+                    ),
+                ));
             }
         }
         for t in &g.inbound {
             if !GATEWAY_IN.contains(&t.as_str()) {
-                bail!(
-                    "key `gateway.inbound`: `{t}` may not be relayed in (allowed: {}; never wrench requests, rotor commands or IMU samples)",
-                    GATEWAY_IN.join(", ")
-                );
+                return Err(invalid(
+                    "gateway.inbound",
+                    format!(
+                        "`{t}` may not be relayed in (allowed: {}; never wrench requests, rotor commands or IMU samples)",
+                        GATEWAY_IN.join(", ")
+                    ),
+                ));
             }
         }
         if !(g.out_rate_hz.is_finite() && g.out_rate_hz > 0.0 && g.out_rate_hz <= 100.0) {
-            bail!(
-                "key `gateway.out_rate_hz`: {} must be in (0, 100] (the gateway looks every 10 ms and sends the newest sample)",
-                g.out_rate_hz
-            );
+            return Err(invalid(
+                "gateway.out_rate_hz",
+                format!(
+                    "{} must be in (0, 100] (the gateway looks every 10 ms and sends the newest sample)",
+                    g.out_rate_hz
+                ),
+            ));
         }
         if g.robot.is_empty()
             || !g
@@ -214,33 +250,42 @@ impl Deployment {
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
         {
-            bail!(
-                "key `gateway.robot`: `{}` must be letters, digits, - or _ (it is a key-expression chunk)",
-                g.robot
-            );
+            return Err(invalid(
+                "gateway.robot",
+                format!(
+                    "`{}` must be letters, digits, - or _ (it is a key-expression chunk)",
+                    g.robot
+                ),
+            ));
         }
         if g.user.is_some() != g.password.is_some() {
-            bail!("keys `gateway.user` and `gateway.password`: give both or neither");
+            return Err(invalid(
+                "gateway.password",
+                "needs `gateway.user` too, and the other way round: give both or neither",
+            ));
         }
         for (name, p) in &self.processes {
             if !(0..=99).contains(&p.priority) {
-                bail!(
-                    "key `processes.{name}.priority`: {} is outside 0–99",
-                    p.priority
-                );
+                return Err(invalid(
+                    format!("processes.{name}.priority"),
+                    format!("{} is outside 0–99", p.priority),
+                ));
             }
         }
         if self.plant.substeps == 0 {
-            bail!("key `plant.substeps`: must be at least 1");
+            return Err(invalid("plant.substeps", "must be at least 1"));
         }
         let rate = 1e6 / self.period_us as f64;
         let ratio = rate / self.plant.fix_rate_hz;
         let positive = self.plant.fix_rate_hz.is_finite() && self.plant.fix_rate_hz > 0.0;
         if !positive || (ratio - ratio.round()).abs() > 1e-9 || ratio < 1.0 {
-            bail!(
-                "key `plant.fix_rate_hz`: {} Hz must be positive and divide the control rate {rate} Hz",
-                self.plant.fix_rate_hz
-            );
+            return Err(invalid(
+                "plant.fix_rate_hz",
+                format!(
+                    "{} Hz must be positive and divide the control rate {rate} Hz",
+                    self.plant.fix_rate_hz
+                ),
+            ));
         }
         for (key, v) in [
             ("plant.gyro_noise_std", self.plant.gyro_noise_std),
@@ -281,7 +326,10 @@ impl Deployment {
             ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                bail!("key `{key}`: must be finite and non-negative, got {v}");
+                return Err(invalid(
+                    key,
+                    format!("must be finite and non-negative, got {v}"),
+                ));
             }
         }
         for (key, v) in [
@@ -299,45 +347,62 @@ impl Deployment {
             ),
         ] {
             if v == 0 {
-                bail!("key `{key}`: must be at least 1");
+                return Err(invalid(key, "must be at least 1"));
             }
         }
         for (i, f) in self.faults.iter().enumerate() {
             f.validate(i)?;
         }
         if let Some(r) = &self.rotors {
-            r.geometry()?;
+            r.geometry()
+                .map_err(|e| invalid("rotors.*", e.to_string()))?;
         }
         if let Some(o) = self.terrain_map.inertial_origin
             && !o.iter().all(|v| v.is_finite())
         {
-            bail!("key `terrain_map.inertial_origin`: {o:?} is not a finite point (m)");
+            return Err(invalid(
+                "terrain_map.inertial_origin",
+                format!("{o:?} is not a finite point (m)"),
+            ));
         }
         if self.terrain_map.inertial_origin.is_some()
             && self.terrain_map.source != TerrainMapSource::Map
         {
-            bail!("key `terrain_map.inertial_origin`: only for `terrain_map.source = \"map\"`");
+            return Err(invalid(
+                "terrain_map.inertial_origin",
+                "only for `terrain_map.source = \"map\"`",
+            ));
         }
         if self.terrain_map.source == TerrainMapSource::Map && self.terrain_map.map_file.is_none() {
-            bail!("key `terrain_map.map_file`: needed when `terrain_map.source = \"map\"`");
+            return Err(invalid(
+                "terrain_map.map_file",
+                "needed when `terrain_map.source = \"map\"`",
+            ));
         }
         if let Some(p) = &self.px4 {
-            p.validate()?;
+            p.validate()
+                .map_err(|e| invalid(format!("px4.{}", e.key), e.message))?;
         }
-        self.ros2.validate()?;
+        self.ros2
+            .validate()
+            .map_err(|e| invalid(format!("ros2.{}", e.key), e.message))?;
         if self.plant.command_wait_us >= self.period_us {
-            bail!(
-                "key `plant.command_wait_us`: {} µs must be below the period {} µs (the next tick)",
-                self.plant.command_wait_us,
-                self.period_us
-            );
+            return Err(invalid(
+                "plant.command_wait_us",
+                format!(
+                    "{} µs must be below the period {} µs (the next tick)",
+                    self.plant.command_wait_us, self.period_us
+                ),
+            ));
         }
         if self.controller.phase_us >= self.period_us {
-            bail!(
-                "key `controller.phase_us`: {} µs must be below the period {} µs",
-                self.controller.phase_us,
-                self.period_us
-            );
+            return Err(invalid(
+                "controller.phase_us",
+                format!(
+                    "{} µs must be below the period {} µs",
+                    self.controller.phase_us, self.period_us
+                ),
+            ));
         }
         Ok(())
     }
@@ -433,5 +498,69 @@ impl RunConfig {
     /// Number of plant steps in the run.
     pub fn steps(&self) -> u64 {
         (self.duration_s / self.period_s()).round() as u64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_refused_deployment_names_its_file_line_and_key_as_values() {
+        match Deployment::parse("period_us = 1000\n[controller]\nphase = 1\n", "x.toml") {
+            Err(ConfigError::Syntax {
+                file,
+                line,
+                message,
+            }) => {
+                assert_eq!((file.as_str(), line), ("x.toml", Some(3)));
+                assert!(message.contains("phase"), "{message}");
+            }
+            other => panic!("{other:?}"),
+        }
+        match Deployment::parse("period_us = 5\n", "x.toml") {
+            Err(ConfigError::Value { file, invalid }) => {
+                assert_eq!(file, "x.toml");
+                assert_eq!(invalid.key, "period_us");
+                assert!(invalid.message.contains("outside"), "{}", invalid.message);
+            }
+            other => panic!("{other:?}"),
+        }
+        // The sections' own checks carry their keys from the file's top.
+        let key = |text: &str| {
+            Deployment::parse(text, "k.toml")
+                .unwrap_err()
+                .key()
+                .map(str::to_string)
+        };
+        assert_eq!(
+            key("[[faults]]\ntopic = \"diagnostics\"\nkind = \"nan\"\nat_s = 1.0\ncount = 2\n"),
+            Some("faults[0].topic".into())
+        );
+        assert_eq!(
+            key("[ros2]\nimu_rate_hz = 1000\n"),
+            Some("ros2.imu_rate_hz".into())
+        );
+        assert_eq!(
+            key("[processes.plant]\npriority = 120\n"),
+            Some("processes.plant.priority".into())
+        );
+        // Over another deployment: the key, and both files named.
+        let e = Deployment::parse_over(
+            "period_us = 1000\n",
+            "base.toml",
+            "[controller]\nphase_us = 2000\n",
+            "over.toml",
+        )
+        .unwrap_err();
+        assert_eq!(e.key(), Some("controller.phase_us"));
+        assert!(
+            e.to_string()
+                .starts_with("over.toml (over base.toml): key `controller.phase_us`")
+        );
+        assert!(matches!(
+            Deployment::load(Path::new("/nonexistent/deploy.toml")),
+            Err(ConfigError::Read { .. })
+        ));
     }
 }
