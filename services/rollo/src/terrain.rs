@@ -181,9 +181,9 @@ fn scenario(src: &TerrainSource) -> Result<Scenario> {
             Scenario::NAMES.join(", ")
         );
     };
-    ScenarioConfig::from_scenario(&preset)
+    Ok(ScenarioConfig::from_scenario(&preset)
         .with_overrides(None, &src.params)?
-        .build(&src.scenario)
+        .build(&src.scenario)?)
 }
 
 /// The scenario's contact path (a 1 kHz single-process run), 1 m around,

@@ -14,6 +14,8 @@ use rollo_model::simulation::{Actuation, ContactLossPolicy, InitialMotion, Scena
 use rollo_model::terrain::AnalyticTerrain;
 use serde::{Deserialize, Serialize};
 
+use crate::config::{Invalid, invalid};
+
 /// The longest run a scenario may ask (s): one day. The plant keeps the
 /// run's record in memory (a row every 10 ms, about 2 GB a day).
 pub const MAX_DURATION_S: f64 = 86_400.0;
@@ -249,10 +251,13 @@ impl ScenarioConfig {
 
     /// The model scenario these parameters describe, checked: every error
     /// names the key at fault.
-    pub fn build(&self, name: &str) -> Result<Scenario> {
-        let positive = |key: &str, v: f64| -> Result<()> {
+    pub fn build(&self, name: &str) -> Result<Scenario, Invalid> {
+        let positive = |key: &str, v: f64| -> Result<(), Invalid> {
             if !(v.is_finite() && v > 0.0) {
-                bail!("key `{key}`: must be a positive finite number, got {v}");
+                return Err(invalid(
+                    key,
+                    format!("must be a positive finite number, got {v}"),
+                ));
             }
             Ok(())
         };
@@ -261,31 +266,37 @@ impl ScenarioConfig {
         positive("gravity", self.gravity)?;
         positive("duration", self.duration)?;
         if self.duration > MAX_DURATION_S {
-            bail!(
-                "key `duration`: at most {MAX_DURATION_S} s (a day: the run's record is kept in memory), got {}",
-                self.duration
-            );
+            return Err(invalid(
+                "duration",
+                format!(
+                    "at most {MAX_DURATION_S} s (a day: the run's record is kept in memory), got {}",
+                    self.duration
+                ),
+            ));
         }
         positive("step", self.step)?;
         positive("air_density", self.air_density)?;
         positive("drag_coefficient", self.drag_coefficient)?;
         if !(0.0..1.0).contains(&self.concavity_margin) {
-            bail!(
-                "key `concavity_margin`: must lie in [0, 1), got {}",
-                self.concavity_margin
-            );
+            return Err(invalid(
+                "concavity_margin",
+                format!("must lie in [0, 1), got {}", self.concavity_margin),
+            ));
         }
         if !(self.settle_fraction > 0.0 && self.settle_fraction < 1.0) {
-            bail!(
-                "key `settle_fraction`: must lie in (0, 1), got {}",
-                self.settle_fraction
-            );
+            return Err(invalid(
+                "settle_fraction",
+                format!("must lie in (0, 1), got {}", self.settle_fraction),
+            ));
         }
         let inertia_body = match self.inertia {
             Some(rows) => {
                 let m = Matrix3::from_fn(|i, j| rows[i][j]);
                 if (m - m.transpose()).norm() > 1e-12 * m.norm() || m.cholesky().is_none() {
-                    bail!("key `inertia`: must be symmetric positive definite, got {rows:?}");
+                    return Err(invalid(
+                        "inertia",
+                        format!("must be symmetric positive definite, got {rows:?}"),
+                    ));
                 }
                 m
             }
@@ -315,7 +326,10 @@ impl ScenarioConfig {
             },
             (None, None) => InitialMotion::AngularVelocity(Vector3::zeros()),
             (Some(_), Some(_)) => {
-                bail!("keys `omega0` and `contact_velocity0`: give one initial motion, not both")
+                return Err(invalid(
+                    "omega0",
+                    "and `contact_velocity0`: give one initial motion, not both",
+                ));
             }
         };
         let law = match self.law.as_str() {
@@ -332,12 +346,18 @@ impl ScenarioConfig {
                 reference: self.reference_as("trajectory", "angular-velocity")?,
             },
             other => {
-                bail!("key `law`: `{other}` is not a law; use `angular-velocity` or `trajectory`")
+                return Err(invalid(
+                    "law",
+                    format!("`{other}` is not a law; use `angular-velocity` or `trajectory`"),
+                ));
             }
         };
         for (key, g) in [("kp", self.kp), ("kv", self.kv), ("ki", self.ki)] {
             if g.iter().any(|v| !v.is_finite() || *v < 0.0) {
-                bail!("key `{key}`: gains must be finite and non-negative, got {g:?}");
+                return Err(invalid(
+                    key,
+                    format!("gains must be finite and non-negative, got {g:?}"),
+                ));
             }
         }
         let rotors = rollo_model::allocation::RotorGeometry::tilted_hexacopter(
@@ -348,26 +368,32 @@ impl ScenarioConfig {
             self.thrust_max,
         );
         rotors.check().map_err(|e| {
-            anyhow!("keys `rotor_arm`, `rotor_tilt_deg`, `rotor_torque_coefficient`, `thrust_min`, `thrust_max`: {e}")
+            invalid(
+                "rotor_arm",
+                format!("with `rotor_tilt_deg`, `rotor_torque_coefficient`, `thrust_min`, `thrust_max`: {e}"),
+            )
         })?;
         if !(self.friction.is_finite() && self.friction > 0.0) {
-            bail!("key `friction`: must be positive, got {}", self.friction);
+            return Err(invalid(
+                "friction",
+                format!("must be positive, got {}", self.friction),
+            ));
         }
         if !(self.normal_force_margin.is_finite() && self.normal_force_margin >= 0.0) {
-            bail!(
-                "key `normal_force_margin`: must be non-negative, got {}",
-                self.normal_force_margin
-            );
+            return Err(invalid(
+                "normal_force_margin",
+                format!("must be non-negative, got {}", self.normal_force_margin),
+            ));
         }
         if self
             .allocation_weights
             .iter()
             .any(|w| !(w.is_finite() && *w > 0.0))
         {
-            bail!(
-                "key `allocation_weights`: must be positive, got {:?}",
-                self.allocation_weights
-            );
+            return Err(invalid(
+                "allocation_weights",
+                format!("must be positive, got {:?}", self.allocation_weights),
+            ));
         }
         let actuation = match self.actuators.as_str() {
             "ideal" => Actuation::Ideal,
@@ -379,10 +405,18 @@ impl ScenarioConfig {
                 contact_first: self.contact_first,
                 ..AllocatorSettings::default()
             }),
-            other => bail!("key `actuators`: `{other}` is not known; use `ideal` or `bounded`"),
+            other => {
+                return Err(invalid(
+                    "actuators",
+                    format!("`{other}` is not known; use `ideal` or `bounded`"),
+                ));
+            }
         };
         if let Err(key) = self.governor.check() {
-            bail!("key `governor.{key}`: must be a positive finite number");
+            return Err(invalid(
+                format!("governor.{key}"),
+                "must be a positive finite number",
+            ));
         }
         let plant_body = self.plant_body(&body)?;
         let [r, p, y] = self.orientation0;
@@ -405,9 +439,12 @@ impl ScenarioConfig {
             actuation,
         };
         scenario.check_rollable().map_err(|e| {
-            anyhow::anyhow!(
-                "keys `terrain`, `radius`, `x0`, `y0`, `reference`: the sphere (radius {} m) cannot roll there: {e}",
-                self.radius
+            invalid(
+                "terrain",
+                format!(
+                    "with `radius`, `x0`, `y0`, `reference`: the sphere (radius {} m) cannot roll there: {e}",
+                    self.radius
+                ),
             )
         })?;
         Ok(scenario)
@@ -418,7 +455,7 @@ impl ScenarioConfig {
     fn plant_body(
         &self,
         model: &rollo_model::dynamics::Body,
-    ) -> Result<Option<rollo_model::dynamics::Body>> {
+    ) -> Result<Option<rollo_model::dynamics::Body>, Invalid> {
         let p = self.plant;
         let mut body = *model;
         for (key, v) in [
@@ -429,7 +466,10 @@ impl ScenarioConfig {
             if let Some(v) = v
                 && !(v.is_finite() && v > 0.0)
             {
-                bail!("key `{key}`: must be a positive finite number, got {v}");
+                return Err(invalid(
+                    key,
+                    format!("must be a positive finite number, got {v}"),
+                ));
             }
         }
         if let Some(m) = p.mass {
@@ -450,26 +490,35 @@ impl ScenarioConfig {
         &self,
         law: &str,
         other_law: &str,
-    ) -> Result<R> {
-        self.reference.clone().try_into().map_err(|e: toml::de::Error| {
-            let kind = self.reference.get("kind").and_then(|k| k.as_str());
-            let other = match other_law {
-                "trajectory" => toml::Value::try_into::<TrajectoryReference>(self.reference.clone()).is_ok(),
-                _ => toml::Value::try_into::<AngularVelocityReference>(self.reference.clone()).is_ok(),
-            };
-            match kind {
-                Some(k) if other => anyhow!(
-                    "key `reference`: kind `{k}` is a{} {other_law} reference; law `{law}` takes {}",
-                    if other_law.starts_with('a') { "n" } else { "" },
-                    if law == "trajectory" {
-                        "`circle`, `figure-eight` or `waypoints`"
-                    } else {
-                        "`paper-angular-velocity` or `constant-angular-velocity`"
+    ) -> Result<R, Invalid> {
+        self.reference
+            .clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                let kind = self.reference.get("kind").and_then(|k| k.as_str());
+                let other = match other_law {
+                    "trajectory" => {
+                        toml::Value::try_into::<TrajectoryReference>(self.reference.clone()).is_ok()
                     }
-                ),
-                _ => anyhow!("key `reference`: {}", e.message()),
-            }
-        })
+                    _ => toml::Value::try_into::<AngularVelocityReference>(self.reference.clone())
+                        .is_ok(),
+                };
+                match kind {
+                    Some(k) if other => invalid(
+                        "reference",
+                        format!(
+                            "kind `{k}` is a{} {other_law} reference; law `{law}` takes {}",
+                            if other_law.starts_with('a') { "n" } else { "" },
+                            if law == "trajectory" {
+                                "`circle`, `figure-eight` or `waypoints`"
+                            } else {
+                                "`paper-angular-velocity` or `constant-angular-velocity`"
+                            }
+                        ),
+                    ),
+                    _ => invalid("reference", e.message()),
+                }
+            })
     }
 
     /// The parameters as TOML (what `--print-params` prints), with each key
@@ -579,25 +628,28 @@ fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<
 }
 
 /// The terrain's parameters checked (errors name the key).
-pub fn check_terrain(t: &AnalyticTerrain) -> Result<AnalyticTerrain> {
+pub fn check_terrain(t: &AnalyticTerrain) -> Result<AnalyticTerrain, Invalid> {
     match t {
         AnalyticTerrain::SinusoidalHills {
             wavelength_x,
             wavelength_y,
             ..
         } if !(*wavelength_x > 0.0 && *wavelength_y > 0.0) => {
-            bail!("key `terrain.wavelength_x/_y`: wavelengths must be positive")
+            return Err(invalid(
+                "terrain.wavelength_x/_y",
+                "wavelengths must be positive",
+            ));
         }
         AnalyticTerrain::GaussianBumps { bumps } => {
             if bumps.is_empty() {
-                bail!("key `terrain.bumps`: at least one bump");
+                return Err(invalid("terrain.bumps", "at least one bump"));
             }
             for (i, b) in bumps.iter().enumerate() {
                 if !(b.width.is_finite() && b.width > 0.0) {
-                    bail!(
-                        "key `terrain.bumps[{i}].width`: must be positive, got {}",
-                        b.width
-                    );
+                    return Err(invalid(
+                        format!("terrain.bumps[{i}].width"),
+                        format!("must be positive, got {}", b.width),
+                    ));
                 }
             }
         }
@@ -639,6 +691,30 @@ fn line_of_key(text: &str, key: &str) -> Option<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The key a refused override names, as a value.
+    fn refused_key(pairs: &[&str]) -> String {
+        let paper = Scenario::paper_trajectory();
+        let pairs: Vec<String> = pairs.iter().map(|p| p.to_string()).collect();
+        ScenarioConfig::from_scenario(&paper)
+            .with_overrides(None, &pairs)
+            .unwrap()
+            .build("x")
+            .unwrap_err()
+            .key
+    }
+
+    #[test]
+    fn a_refused_scenario_names_its_key_as_a_value() {
+        assert_eq!(refused_key(&["mass=-1.0"]), "mass");
+        assert_eq!(refused_key(&["concavity_margin=1.5"]), "concavity_margin");
+        assert_eq!(refused_key(&["kp=[1.0, -2.0, 0.0]"]), "kp");
+        assert_eq!(
+            refused_key(&["reference.kind=\"constant-angular-velocity\""]),
+            "reference"
+        );
+        assert_eq!(refused_key(&["plant.mass=0.0"]), "plant.mass");
+    }
 
     #[test]
     fn presets_round_trip_through_the_config() {
