@@ -79,7 +79,8 @@ fn the_blocks_are_found_and_shortened() {
     );
     let up = shortened(&blocks[0][0], 3);
     assert!(up.contains("--duration 1 --prefix docs"), "{up}");
-    assert!(!up.contains("60"), "{up}");
+    // (The prefix holds the test's PID, which may hold "60" too.)
+    assert!(!up.contains("--duration 60"), "{up}");
     assert_eq!(
         shortened(&blocks[0][1], 3),
         format!("{} terrain fit a.ply --out a.rmap", common::ROLLO)
