@@ -29,7 +29,7 @@ use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::wait_chain_until;
 use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
-use rollo_runtime::service::{ProcessContext, Service};
+use rollo_runtime::service::ProcessContext;
 
 /// This process of the set.
 pub const PROCESS: Process = Process::Allocator;
@@ -126,16 +126,12 @@ fn ideal(
     }
 }
 
-/// The rotor allocator as a process of the set.
-pub struct AllocatorService;
-
-impl Service for AllocatorService {
-    const PROCESS: Process = PROCESS;
-
-    fn run(ctx: ProcessContext) -> Result<()> {
-        run(&ctx)
-    }
-}
+rollo_runtime::service!(
+    /// The rotor allocator as a process of the set.
+    AllocatorService,
+    PROCESS,
+    run
+);
 
 /// Runs the allocator until termination.
 pub fn run(ctx: &ProcessContext) -> Result<()> {

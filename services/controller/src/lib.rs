@@ -53,7 +53,7 @@ use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{ChainNotify, Pub, wait_chain_until};
 use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
-use rollo_runtime::service::{ProcessContext, Service};
+use rollo_runtime::service::ProcessContext;
 use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
 
 /// This process of the set.
@@ -504,16 +504,12 @@ fn gate(cfg: &RunConfig, epoch_ns: u64) -> EstimateGate {
     )
 }
 
-/// The controller as a process of the set.
-pub struct ControllerService;
-
-impl Service for ControllerService {
-    const PROCESS: Process = PROCESS;
-
-    fn run(ctx: ProcessContext) -> Result<()> {
-        run(&ctx)
-    }
-}
+rollo_runtime::service!(
+    /// The controller as a process of the set.
+    ControllerService,
+    PROCESS,
+    run
+);
 
 /// Runs the controller until termination.
 pub fn run(ctx: &ProcessContext) -> Result<()> {

@@ -26,7 +26,7 @@ use rollo_runtime::ipc::wait_chain_until;
 use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
 use rollo_runtime::record::PoseRow;
-use rollo_runtime::service::{ProcessContext, Service};
+use rollo_runtime::service::ProcessContext;
 use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
 
 /// This process of the set.
@@ -182,16 +182,12 @@ pub fn eskf_params(cfg: &RunConfig, body: &rollo_model::dynamics::Body, margin: 
     }
 }
 
-/// The state estimator as a process of the set.
-pub struct EstimatorService;
-
-impl Service for EstimatorService {
-    const PROCESS: Process = PROCESS;
-
-    fn run(ctx: ProcessContext) -> Result<()> {
-        run(&ctx)
-    }
-}
+rollo_runtime::service!(
+    /// The state estimator as a process of the set.
+    EstimatorService,
+    PROCESS,
+    run
+);
 
 /// Runs the estimator process until termination.
 pub fn run(ctx: &ProcessContext) -> Result<()> {

@@ -38,7 +38,7 @@ use rollo_runtime::ipc::{ChainNotify, Pub, wait_event_until};
 use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
 use rollo_runtime::record::PoseRow;
-use rollo_runtime::service::{ProcessContext, Service};
+use rollo_runtime::service::ProcessContext;
 
 /// This process of the set.
 pub const PROCESS: Process = Process::Plant;
@@ -255,16 +255,12 @@ impl PlantProcess<'_> {
     }
 }
 
-/// The simulated robot as a process of the set.
-pub struct PlantService;
-
-impl Service for PlantService {
-    const PROCESS: Process = PROCESS;
-
-    fn run(ctx: ProcessContext) -> Result<()> {
-        run(&ctx)
-    }
-}
+rollo_runtime::service!(
+    /// The simulated robot as a process of the set.
+    PlantService,
+    PROCESS,
+    run
+);
 
 /// Runs the plant process until the run ends or termination.
 pub fn run(ctx: &ProcessContext) -> Result<()> {

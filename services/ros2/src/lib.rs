@@ -44,7 +44,7 @@ use rollo_runtime::ipc::wait_fds_until;
 use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::observe::{Rate, Tap};
 use rollo_runtime::process::Process;
-use rollo_runtime::service::{ProcessContext, Service};
+use rollo_runtime::service::ProcessContext;
 use std::collections::BTreeMap;
 
 /// This process of the set.
@@ -198,16 +198,12 @@ fn reference_points(
         .collect()
 }
 
-/// The ROS 2 bridge as a process of the set.
-pub struct Ros2Service;
-
-impl Service for Ros2Service {
-    const PROCESS: Process = PROCESS;
-
-    fn run(ctx: ProcessContext) -> Result<()> {
-        run(&ctx)
-    }
-}
+rollo_runtime::service!(
+    /// The ROS 2 bridge as a process of the set.
+    Ros2Service,
+    PROCESS,
+    run
+);
 
 /// Runs the bridge of `cfg`'s set until termination.
 pub fn run(ctx: &ProcessContext) -> Result<()> {

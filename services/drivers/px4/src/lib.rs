@@ -20,7 +20,7 @@ use rollo_runtime::counts::Px4Counts;
 use rollo_runtime::ipc::{listener_fd, take_pending, wait_fds_until};
 use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
-use rollo_runtime::service::{ProcessContext, Service};
+use rollo_runtime::service::ProcessContext;
 
 /// This process of the set.
 pub const PROCESS: Process = Process::Px4;
@@ -120,16 +120,12 @@ fn le_body(b: &Body) -> Result<&[u8], Refusal> {
 /// How many times the disarmed output is sent at the stop, a period apart.
 const STOP_REPEATS: u64 = 5;
 
-/// The PX4 driver as a process of the set.
-pub struct Px4Service;
-
-impl Service for Px4Service {
-    const PROCESS: Process = PROCESS;
-
-    fn run(ctx: ProcessContext) -> Result<()> {
-        run(&ctx)
-    }
-}
+rollo_runtime::service!(
+    /// The PX4 driver as a process of the set.
+    Px4Service,
+    PROCESS,
+    run
+);
 
 /// Runs the driver until SIGTERM, then disarms the motors and stops the heartbeat.
 pub fn run(ctx: &ProcessContext) -> Result<()> {

@@ -36,6 +36,26 @@ pub trait Service {
     fn run(ctx: ProcessContext) -> Result<()>;
 }
 
+/// Declares the unit struct `$name`, the [`Service`] of process `$process`
+/// whose `run` is the function `$run(&ProcessContext) -> anyhow::Result<()>`
+/// (a process with its own [`Service::lock_mode`] implements the trait
+/// itself).
+#[macro_export]
+macro_rules! service {
+    ($(#[$doc:meta])* $name:ident, $process:expr, $run:path) => {
+        $(#[$doc])*
+        pub struct $name;
+
+        impl $crate::service::Service for $name {
+            const PROCESS: $crate::process::Process = $process;
+
+            fn run(ctx: $crate::service::ProcessContext) -> ::anyhow::Result<()> {
+                $run(&ctx)
+            }
+        }
+    };
+}
+
 /// What a process starts from.
 pub struct ProcessContext {
     /// Which process this is.
