@@ -3,7 +3,7 @@
 //! IMU sample and notifies its event as fast as it can; a listener thread
 //! on core 1 waits with a wait helper and a 20 ms deadline, drains the
 //! subscriber, and counts the waits that ran to their deadline although a
-//! `notify()` returned while they waited: a lost wake-up each. (A wait that
+//! `notify()` began and returned while they waited: a lost wake-up each. (A wait that
 //! ends at its deadline with a sample pending is not proof: the notifier
 //! may have been descheduled between publishing and notifying, as this
 //! VM's stalls do for tens of ms.)
@@ -62,12 +62,15 @@ const DEADLINE_NS: u64 = 20_000_000;
 pub fn run(prefix: &str, helper: Helper, notifications: u64) -> Result<StressResult> {
     let started = now_ns();
     let notifier_done = Arc::new(AtomicBool::new(false));
-    // Notifications whose notify() has returned.
+    // Notifications whose notify() has begun, and those whose notify() has
+    // returned.
+    let begun = Arc::new(AtomicU64::new(0));
     let notified = Arc::new(AtomicU64::new(0));
     let (ready_tx, ready_rx) = mpsc::channel::<()>();
     let listener = {
         let prefix = prefix.to_string();
         let done = notifier_done.clone();
+        let begun = begun.clone();
         let notified = notified.clone();
         std::thread::spawn(move || -> Result<StressResult> {
             rollo_runtime::rt::apply(&RealtimePlan {
@@ -81,7 +84,9 @@ pub fn run(prefix: &str, helper: Helper, notifications: u64) -> Result<StressRes
             let mut r = StressResult::default();
             let mut last_rx = now_ns();
             loop {
-                let before = notified.load(Ordering::Acquire);
+                // Notifications begun before the wait: the last of them may
+                // have woken the previous wait and been taken by it.
+                let before = begun.load(Ordering::Acquire);
                 let until = now_ns() + DEADLINE_NS;
                 // Whether the poll itself ran to its deadline (a stall of
                 // this thread past the deadline after a wake-up is not one).
@@ -114,8 +119,12 @@ pub fn run(prefix: &str, helper: Helper, notifications: u64) -> Result<StressRes
                 }
                 if timed_out {
                     r.timeouts += 1;
-                    // Read after the wait ended: a notify() that returned
-                    // before then must have woken it.
+                    // A notify() that began after the wait started and
+                    // returned before it ended must have woken it. (Counting
+                    // from the notifications returned before the wait, as
+                    // this did, took the last notification, which woke the
+                    // previous wait before its notify() had returned, for a
+                    // lost one: CI, 1 in 10⁶, with no sample pending.)
                     if notified_at_end > before {
                         r.lost_wakeups += 1;
                         r.lost_with_sample += u64::from(n > 0);
@@ -133,6 +142,7 @@ pub fn run(prefix: &str, helper: Helper, notifications: u64) -> Result<StressRes
     let notifier = {
         let prefix = prefix.to_string();
         let done = notifier_done.clone();
+        let begun = begun.clone();
         let notified = notified.clone();
         std::thread::spawn(move || -> Result<()> {
             rollo_runtime::rt::apply(&RealtimePlan {
@@ -143,6 +153,7 @@ pub fn run(prefix: &str, helper: Helper, notifications: u64) -> Result<StressRes
             let publisher = node.publisher::<ImuSample>(topics::IMU)?;
             let notifier = node.notifier(topics::IMU)?;
             for k in 1..=notifications {
+                begun.store(k, Ordering::Release);
                 let now = now_ns();
                 publisher
                     .send_copy(ImuSample {
@@ -180,7 +191,7 @@ pub fn run(prefix: &str, helper: Helper, notifications: u64) -> Result<StressRes
 /// Prints one result as a line.
 pub fn print(helper: Helper, r: &StressResult) {
     println!(
-        "{helper:?}: {} notifications in {:.1} s, {} received, {} waits to the deadline, {} of them lost wake-ups (a notify returned meanwhile; {} with a sample pending), longest gap {:.2} ms",
+        "{helper:?}: {} notifications in {:.1} s, {} received, {} waits to the deadline, {} of them lost wake-ups (a notify began and returned meanwhile; {} with a sample pending), longest gap {:.2} ms",
         r.notifications,
         r.elapsed_s,
         r.received,

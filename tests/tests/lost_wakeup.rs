@@ -1,7 +1,7 @@
 //! No wake-up is lost by the set's wait helper (issue 29): a notifier as
 //! fast as it can on core 0, a listener on core 1 waiting with
 //! `ipc::wait_listener_until` and a 20 ms deadline (`rollo_bench::wake_stress`).
-//! A poll that runs to its deadline although a `notify()` returned while it
+//! A poll that runs to its deadline although a `notify()` began and returned while it
 //! waited is a lost wake-up; there must be none. `ROLLO_WAKE_STRESS_N`
 //! notifications (default 10⁶; `rollo-bench wake-stress` runs 10⁷ with both
 //! helpers, the old one too, for the note).
