@@ -291,7 +291,7 @@ fn wake_chain_row(
     let res: Vec<ServiceResult> = crate::wake_chain::STAGES
         .iter()
         .map(|s| ServiceResult::read(out, &format!("wake-{flavour}-{s}")))
-        .collect::<Result<_>>()?;
+        .collect::<Result<_, _>>()?;
     let e2e = res[3].latency("end_to_end");
     e2e.write_hgrm(&out.join("end_to_end.hgrm"))?;
     let hops: Vec<(String, Percentiles)> = ["imu", "estimate", "wrench"]
@@ -351,7 +351,7 @@ fn socket_row(
     let res: Vec<ServiceResult> = SOCKET_STAGES
         .iter()
         .map(|s| ServiceResult::read(out, &format!("uds-{s}")))
-        .collect::<Result<_>>()?;
+        .collect::<Result<_, _>>()?;
     let ctl = &res[2];
     let ctl_counts: StageCounts = ctl.counts();
     let alloc = &res[3];

@@ -297,7 +297,7 @@ pub fn run_stage(name: &str, cfg: &RunConfig, dir: &Path) -> Result<()> {
         }
         other => bail!("no socket stage `{other}`"),
     }
-    r.write(&cfg.out_dir, started)
+    Ok(r.write(&cfg.out_dir, started)?)
 }
 
 /// Runs the bare timer probe (`rollo reference-probe`): an empty loop at
@@ -328,7 +328,7 @@ pub fn run_probe(cfg: &RunConfig) -> Result<()> {
         ..StageCounts::default()
     });
     r.histogram("wake", &wake);
-    r.write(&cfg.out_dir, started)
+    Ok(r.write(&cfg.out_dir, started)?)
 }
 
 /// Spins on one core until terminated (`rollo hog --core C`): the load of

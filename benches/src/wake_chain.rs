@@ -146,5 +146,5 @@ fn run<S: Service>(stage: &str, flavour: &str, cfg: &RunConfig) -> Result<()> {
     r.histogram("wake", &wake);
     r.histogram("notify", &notify);
     r.histogram("end_to_end", &end_to_end);
-    r.write(&cfg.out_dir, started)
+    Ok(r.write(&cfg.out_dir, started)?)
 }

@@ -292,7 +292,7 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
     r.histogram("wrench_hop", &hop);
     r.histogram("stage", &stage);
     r.histogram("allocation_iterations", &iterations);
-    ctx.write(r)
+    Ok(ctx.write(r)?)
 }
 
 #[cfg(test)]

@@ -712,5 +712,5 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         r.histogram("governor", &ctl.governor_time);
     }
     rollo_runtime::record::write_csv(&cfg.out_dir.join("control.csv"), &ctl.rows)?;
-    ctx.write(r)
+    Ok(ctx.write(r)?)
 }

@@ -75,11 +75,13 @@ pub struct Cli {
 pub fn main_entry() -> std::process::ExitCode {
     use clap::Parser;
     let cli = Cli::parse();
-    let result = RunConfig::load(&cli.run).and_then(|run| {
-        rollo_runtime::lifecycle::install_signal_handlers();
-        rollo_runtime::lifecycle::follow_launcher();
-        self::run(&run)
-    });
+    let result = RunConfig::load(&cli.run)
+        .map_err(anyhow::Error::from)
+        .and_then(|run| {
+            rollo_runtime::lifecycle::install_signal_handlers();
+            rollo_runtime::lifecycle::follow_launcher();
+            self::run(&run)
+        });
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -292,5 +294,5 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         terrain_late: tc.late,
         per_topic,
     });
-    r.write(&cfg.out_dir, started)
+    Ok(r.write(&cfg.out_dir, started)?)
 }

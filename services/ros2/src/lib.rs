@@ -478,5 +478,5 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         ros_time_offset_ns,
         per_topic,
     });
-    ctx.write(r)
+    Ok(ctx.write(r)?)
 }

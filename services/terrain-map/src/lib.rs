@@ -400,8 +400,8 @@ impl Service for TerrainMapService {
         }
     }
 
-    fn run(ctx: ProcessContext) -> Result<()> {
-        run(&ctx)
+    fn run(ctx: ProcessContext) -> Result<(), rollo_runtime::service::RunError> {
+        Ok(run(&ctx)?)
     }
 }
 
@@ -519,7 +519,7 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
             .collect(),
     });
     r.histogram("answer_compute", &compute);
-    ctx.write(r)
+    Ok(ctx.write(r)?)
 }
 
 #[cfg(test)]

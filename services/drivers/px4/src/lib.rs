@@ -363,5 +363,5 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
             status.imu_rate_hz, expected_hz
         ));
     }
-    ctx.write(result)
+    Ok(ctx.write(result)?)
 }

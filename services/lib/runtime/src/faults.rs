@@ -13,7 +13,7 @@
 //! count = 5
 //! ```
 
-use anyhow::{Context, Result};
+use crate::ipc::IpcError;
 use iceoryx2::prelude::ZeroCopySend;
 use rollo_interfaces::{
     Header, ImuSample, PositionFix, RotorCommand, StateEstimate, WrenchRequest, topics,
@@ -271,9 +271,9 @@ impl Injector {
 
     /// Publishes `msg` on `p`, corrupted if a fault is due. The publisher's
     /// sequence numbers shift by the gaps injected so far.
-    pub fn send<T: Corrupt>(&mut self, p: &Pub<T>, mut msg: T) -> Result<()> {
+    pub fn send<T: Corrupt>(&mut self, p: &Pub<T>, mut msg: T) -> Result<(), IpcError> {
         if self.active.is_empty() {
-            p.send_copy(msg).context("publishing")?;
+            p.send_copy(msg).map_err(IpcError::send("publishing"))?;
             return Ok(());
         }
         msg.header_mut().seq += self.seq_offset;
@@ -281,7 +281,7 @@ impl Injector {
         match self.take(now) {
             None => {}
             Some(FaultKind::Repeat) => {
-                p.send_copy(msg).context("publishing")?;
+                p.send_copy(msg).map_err(IpcError::send("publishing"))?;
             }
             Some(FaultKind::Gap) => {
                 self.seq_offset += 1;
@@ -299,7 +299,7 @@ impl Injector {
             }
             Some(kind) => msg.corrupt(kind),
         }
-        p.send_copy(msg).context("publishing")?;
+        p.send_copy(msg).map_err(IpcError::send("publishing"))?;
         Ok(())
     }
 }

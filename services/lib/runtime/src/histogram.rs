@@ -13,7 +13,6 @@
 use std::io::Write;
 use std::path::Path;
 
-use anyhow::{Context, Result};
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
 
@@ -143,10 +142,14 @@ impl Latency {
 
     /// Writes the HdrHistogram percentile distribution (`.hgrm`), values in
     /// µs, in the format of HdrHistogram's `outputPercentileDistribution`.
-    pub fn write_hgrm(&self, path: &Path) -> Result<()> {
-        let f =
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        let mut w = std::io::BufWriter::new(f);
+    pub fn write_hgrm(&self, path: &Path) -> Result<(), crate::error::FileError> {
+        use crate::error::FileError;
+        let f = std::fs::File::create(path).map_err(FileError::io("creating", path))?;
+        self.write_hgrm_to(std::io::BufWriter::new(f))
+            .map_err(FileError::io("writing", path))
+    }
+
+    fn write_hgrm_to(&self, mut w: impl Write) -> std::io::Result<()> {
         writeln!(
             w,
             "{:>12} {:>14} {:>10} {:>14}\n",

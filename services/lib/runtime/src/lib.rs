@@ -9,6 +9,7 @@
 pub mod clock;
 pub mod config;
 pub mod counts;
+pub mod error;
 pub mod faults;
 pub mod histogram;
 pub mod ipc;

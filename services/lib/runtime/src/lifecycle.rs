@@ -13,8 +13,6 @@ use std::io::{BufRead, Write};
 use std::os::fd::BorrowedFd;
 use std::sync::atomic::{AtomicBool, AtomicI32, AtomicU64, Ordering};
 
-use anyhow::{Context, Result, bail};
-
 /// Set by SIGTERM/SIGINT.
 pub static TERMINATE: AtomicBool = AtomicBool::new(false);
 
@@ -139,16 +137,17 @@ pub fn terminating() -> bool {
 /// Announces readiness and blocks until the launcher's `START <epoch_ns>`.
 /// Returns the epoch (ns, CLOCK_MONOTONIC). A process started by hand (stdin
 /// a terminal or closed) starts at once with epoch = now + 10 ms.
-pub fn ready_and_wait_for_start(name: &str) -> Result<u64> {
+pub fn ready_and_wait_for_start(name: &str) -> Result<u64, StartError> {
     let mut out = std::io::stdout().lock();
-    writeln!(out, "READY {name} {}", std::process::id())?;
-    out.flush()?;
+    writeln!(out, "READY {name} {}", std::process::id())
+        .and_then(|()| out.flush())
+        .map_err(StartError::Ready)?;
     drop(out);
     let mut line = String::new();
     let n = std::io::stdin()
         .lock()
         .read_line(&mut line)
-        .context("reading START from stdin")?;
+        .map_err(StartError::Read)?;
     if n == 0 {
         return Ok(crate::clock::now_ns() + 10_000_000);
     }
@@ -157,10 +156,24 @@ pub fn ready_and_wait_for_start(name: &str) -> Result<u64> {
         Some(("START", epoch)) => epoch
             .trim()
             .parse()
-            .with_context(|| format!("bad START line `{line}`")),
+            .map_err(|_| StartError::BadLine(line.to_string())),
         _ if line == "START" => Ok(crate::clock::now_ns() + 10_000_000),
-        _ => bail!("expected `START <epoch_ns>` on stdin, got `{line}`"),
+        _ => Err(StartError::BadLine(line.to_string())),
     }
+}
+
+/// Why a process could not take part in the launcher's start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    /// `READY` could not be written to stdout.
+    #[error("announcing READY on stdout: {0}")]
+    Ready(#[source] std::io::Error),
+    /// stdin could not be read.
+    #[error("reading START from stdin: {0}")]
+    Read(#[source] std::io::Error),
+    /// The line read was not `START <epoch_ns>`.
+    #[error("expected `START <epoch_ns>` on stdin, got `{0}`")]
+    BadLine(String),
 }
 
 /// The environment variable through which the launcher gives the

@@ -3,7 +3,7 @@
 use std::io::Write;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use crate::error::FileError;
 use rollo_model::simulation::Sample;
 
 /// The columns of `trajectory.csv`, in order (SI units).
@@ -58,9 +58,12 @@ pub fn is_record_time(t: f64, period: f64) -> bool {
 }
 
 /// Writes samples as `trajectory.csv` rows.
-pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
-    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut w = std::io::BufWriter::new(f);
+pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<(), FileError> {
+    let f = std::fs::File::create(path).map_err(FileError::io("creating", path))?;
+    write_csv_to(std::io::BufWriter::new(f), samples).map_err(FileError::io("writing", path))
+}
+
+fn write_csv_to(mut w: impl Write, samples: &[Sample]) -> std::io::Result<()> {
     writeln!(w, "{}", CSV_COLUMNS.join(","))?;
     for s in samples {
         let mut row = vec![
@@ -102,22 +105,25 @@ pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<()> {
 
 /// Reads a `trajectory.csv` back into samples (bit-exact: the writer prints
 /// round-trip representations). Errors name the file and line.
-pub fn read_csv(path: &Path) -> Result<Vec<Sample>> {
+pub fn read_csv(path: &Path) -> Result<Vec<Sample>, FileError> {
     use nalgebra::{Vector3, Vector6};
     use rollo_model::dynamics::ContactForce;
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = std::fs::read_to_string(path).map_err(FileError::io("reading", path))?;
     let mut lines = text.lines().enumerate();
     let header = lines
         .next()
         .map(|(_, l)| l)
-        .ok_or_else(|| anyhow::anyhow!("{}: empty file", path.display()))?;
+        .ok_or_else(|| FileError::format(path, None, "empty file"))?;
     let columns = if header == CSV_COLUMNS.join(",") {
         CSV_COLUMNS.len()
     } else if header == CSV_COLUMNS[..OLD_COLUMNS].join(",") {
         OLD_COLUMNS
     } else {
-        anyhow::bail!("{}: line 1: unexpected header `{header}`", path.display());
+        return Err(FileError::format(
+            path,
+            Some(1),
+            format!("unexpected header `{header}`"),
+        ));
     };
     let mut out = Vec::new();
     for (i, line) in lines {
@@ -125,14 +131,13 @@ pub fn read_csv(path: &Path) -> Result<Vec<Sample>> {
             .split(',')
             .map(|x| x.parse::<f64>())
             .collect::<Result<_, _>>()
-            .map_err(|e| anyhow::anyhow!("{}: line {}: {e}", path.display(), i + 1))?;
+            .map_err(|e| FileError::format(path, Some(i + 1), e))?;
         if v.len() != columns {
-            anyhow::bail!(
-                "{}: line {}: {} values, expected {columns}",
-                path.display(),
-                i + 1,
-                v.len(),
-            );
+            return Err(FileError::format(
+                path,
+                Some(i + 1),
+                format!("{} values, expected {columns}", v.len()),
+            ));
         }
         let extra = |k: usize, default: f64| v.get(OLD_COLUMNS + k).copied().unwrap_or(default);
         use rollo_model::simulation::contact_events as ev;
@@ -189,9 +194,12 @@ pub const POSE_COLUMNS: [&str; 13] = [
 ];
 
 /// Writes pose rows as CSV.
-pub fn write_poses(path: &Path, rows: &[PoseRow]) -> Result<()> {
-    let f = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut w = std::io::BufWriter::new(f);
+pub fn write_poses(path: &Path, rows: &[PoseRow]) -> Result<(), FileError> {
+    let f = std::fs::File::create(path).map_err(FileError::io("creating", path))?;
+    write_poses_to(std::io::BufWriter::new(f), rows).map_err(FileError::io("writing", path))
+}
+
+fn write_poses_to(mut w: impl Write, rows: &[PoseRow]) -> std::io::Result<()> {
     writeln!(w, "{}", POSE_COLUMNS.join(","))?;
     for r in rows {
         let v: Vec<String> = std::iter::once(r.t)
@@ -208,13 +216,14 @@ pub fn write_poses(path: &Path, rows: &[PoseRow]) -> Result<()> {
 }
 
 /// Reads a file written by [`write_poses`]; errors name the file and line.
-pub fn read_poses(path: &Path) -> Result<Vec<PoseRow>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+pub fn read_poses(path: &Path) -> Result<Vec<PoseRow>, FileError> {
+    let text = std::fs::read_to_string(path).map_err(FileError::io("reading", path))?;
     let mut lines = text.lines().enumerate();
     match lines.next() {
         Some((_, h)) if h == POSE_COLUMNS.join(",") => {}
-        _ => anyhow::bail!("{}: line 1: not a pose file header", path.display()),
+        _ => {
+            return Err(FileError::format(path, Some(1), "not a pose file header"));
+        }
     }
     lines
         .map(|(i, line)| {
@@ -222,15 +231,13 @@ pub fn read_poses(path: &Path) -> Result<Vec<PoseRow>> {
                 .split(',')
                 .map(str::parse)
                 .collect::<Result<_, _>>()
-                .map_err(|e| anyhow::anyhow!("{}: line {}: {e}", path.display(), i + 1))?;
+                .map_err(|e| FileError::format(path, Some(i + 1), e))?;
             if v.len() != POSE_COLUMNS.len() {
-                anyhow::bail!(
-                    "{}: line {}: {} values, expected {}",
-                    path.display(),
-                    i + 1,
-                    v.len(),
-                    POSE_COLUMNS.len()
-                );
+                return Err(FileError::format(
+                    path,
+                    Some(i + 1),
+                    format!("{} values, expected {}", v.len(), POSE_COLUMNS.len()),
+                ));
             }
             Ok(PoseRow {
                 t: v[0],

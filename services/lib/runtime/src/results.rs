@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use crate::error::FileError;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
@@ -70,7 +70,7 @@ impl ServiceResult {
     }
 
     /// Reads `<dir>/<process>.json`'s typed counters.
-    pub fn read_counts<C: Counts>(dir: &Path) -> Result<C> {
+    pub fn read_counts<C: Counts>(dir: &Path) -> Result<C, FileError> {
         Ok(Self::read(dir, C::PROCESS.name())?.counts())
     }
 
@@ -81,7 +81,7 @@ impl ServiceResult {
 
     /// Writes `<dir>/<name>.json`, stamping CPU time, when the stop was
     /// requested and when the results were written.
-    pub fn write(mut self, dir: &Path, started_ns: u64) -> Result<()> {
+    pub fn write(mut self, dir: &Path, started_ns: u64) -> Result<(), FileError> {
         self.cpu_time_us = crate::rt::process_cpu_time_us();
         let now = crate::clock::now_ns();
         self.wall_time_us = (now.saturating_sub(started_ns)) / 1000;
@@ -90,16 +90,16 @@ impl ServiceResult {
         }
         self.mark("results_written", now);
         let path = dir.join(format!("{}.json", self.name));
-        std::fs::write(&path, serde_json::to_string_pretty(&self)?)
-            .with_context(|| format!("writing {}", path.display()))
+        let text = serde_json::to_string_pretty(&self)
+            .map_err(|e| FileError::format(&path, None, format!("encoding: {e}")))?;
+        std::fs::write(&path, text).map_err(FileError::io("writing", &path))
     }
 
     /// Reads `<dir>/<name>.json`.
-    pub fn read(dir: &Path, name: &str) -> Result<Self> {
+    pub fn read(dir: &Path, name: &str) -> Result<Self, FileError> {
         let path = dir.join(format!("{name}.json"));
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("reading {}", path.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+        let text = std::fs::read_to_string(&path).map_err(FileError::io("reading", &path))?;
+        serde_json::from_str(&text).map_err(|e| FileError::format(&path, Some(e.line()), e))
     }
 
     /// CPU time over wall time (% of one core).

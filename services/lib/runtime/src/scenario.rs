@@ -4,7 +4,6 @@
 //! errors that name the key. The defaults come from the model's presets, so
 //! there is one source for the paper's numbers.
 
-use anyhow::{Context, Result, anyhow, bail};
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
 use rollo_model::allocation::bounded::AllocatorSettings;
 use rollo_model::control::{AngularVelocityReference, Gains, Law, TrajectoryReference};
@@ -524,8 +523,8 @@ impl ScenarioConfig {
     /// The parameters as TOML (what `--print-params` prints), with each key
     /// left to its derived default (`inertia`, `drag_area`) as a comment
     /// giving that default's value and rule, so that every key is listed.
-    pub fn to_toml(&self) -> Result<String> {
-        let mut text = toml::to_string(self).context("serialising the scenario")?;
+    pub fn to_toml(&self) -> Result<String, ParamError> {
+        let mut text = toml::to_string(self).map_err(ParamError::Encode)?;
         let mut unset = Vec::new();
         if self.inertia.is_none() {
             let j = 2.0 / 3.0 * self.mass * self.radius.powi(2);
@@ -550,40 +549,56 @@ impl ScenarioConfig {
     /// Applies overrides: first the TOML file `file` (if any), then each
     /// `key=value` (value in TOML syntax; a bare word is a string). Unknown
     /// keys fail with their name.
-    pub fn with_overrides(&self, file: Option<&std::path::Path>, pairs: &[String]) -> Result<Self> {
-        let mut table = toml::Table::try_from(self).context("serialising scenario defaults")?;
+    pub fn with_overrides(
+        &self,
+        file: Option<&std::path::Path>,
+        pairs: &[String],
+    ) -> Result<Self, ParamError> {
+        let mut table = toml::Table::try_from(self).map_err(ParamError::Encode)?;
         if let Some(path) = file {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading parameter file {}", path.display()))?;
-            let over: toml::Table = text
-                .parse()
-                .map_err(|e| anyhow!("parameter file {}: {e}", path.display()))?;
+            let text = std::fs::read_to_string(path).map_err(|source| ParamError::Read {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            let over: toml::Table = text.parse().map_err(|e: toml::de::Error| {
+                let line = e
+                    .span()
+                    .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+                ParamError::File {
+                    path: path.to_path_buf(),
+                    line,
+                    message: e.to_string(),
+                }
+            })?;
             for (k, v) in over {
                 table.insert(k, v);
             }
             let cfg: Self = toml::Value::Table(table.clone()).try_into().map_err(|e| {
                 // The merged table has no positions: find the line of the
                 // key the error names in the file itself.
-                let msg = e.to_string();
-                let line = msg
+                let message = e.to_string();
+                let line = message
                     .split('`')
                     .nth(1)
-                    .and_then(|key| line_of_key(&text, key))
-                    .map_or(String::new(), |l| format!(", line {l}"));
-                anyhow!("parameter file {}{line}: {e}", path.display())
+                    .and_then(|key| line_of_key(&text, key));
+                ParamError::File {
+                    path: path.to_path_buf(),
+                    line,
+                    message,
+                }
             })?;
-            table = toml::Table::try_from(&cfg)?;
+            table = toml::Table::try_from(&cfg).map_err(ParamError::Encode)?;
         }
         for pair in pairs {
             let (key, value) = pair
                 .split_once('=')
-                .ok_or_else(|| anyhow!("--param `{pair}`: expected key=value"))?;
+                .ok_or_else(|| ParamError::pair(pair, "expected key=value"))?;
             let key = key.trim();
             let value: toml::Value = match format!("v = {value}").parse::<toml::Table>() {
                 Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(value.into())),
                 Err(_) => toml::Value::String(value.trim().into()),
             };
-            set_dotted(&mut table, key, value).map_err(|e| anyhow!("--param `{pair}`: {e}"))?;
+            set_dotted(&mut table, key, value).map_err(|e| ParamError::pair(pair, e))?;
             let check: Result<Self, _> = toml::Value::Table(table.clone()).try_into();
             if let Err(e) = check {
                 let hint = if key.ends_with(".kind") {
@@ -592,21 +607,70 @@ impl ScenarioConfig {
                 } else {
                     ""
                 };
-                bail!("--param `{pair}`: {e}{hint}");
+                return Err(ParamError::pair(pair, format!("{e}{hint}")));
             }
         }
         toml::Value::Table(table)
             .try_into()
-            .map_err(|e| anyhow!("parameters: {e}"))
+            .map_err(|e: toml::de::Error| ParamError::Merged(e.to_string()))
     }
 }
 
-fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<()> {
+/// Why a scenario's parameter overrides (`--params FILE`, `--param
+/// key=value`) were refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ParamError {
+    /// The parameter file could not be read.
+    #[error("reading parameter file {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The parameter file is not TOML, or names a key or value the
+    /// scenario does not have.
+    #[error("parameter file {}{}: {message}", path.display(), line.map_or(String::new(), |l| format!(", line {l}")))]
+    File {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The line (1-based) of the key at fault, when it can be found.
+        line: Option<usize>,
+        /// The TOML reader's message.
+        message: String,
+    },
+    /// A `--param` refused.
+    #[error("--param `{pair}`: {message}")]
+    Pair {
+        /// The `key=value` given.
+        pair: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The parameters together do not make a scenario.
+    #[error("parameters: {0}")]
+    Merged(String),
+    /// The scenario could not be written as TOML.
+    #[error("serialising the scenario: {0}")]
+    Encode(#[from] toml::ser::Error),
+}
+
+impl ParamError {
+    fn pair(pair: &str, message: impl std::fmt::Display) -> Self {
+        Self::Pair {
+            pair: pair.to_string(),
+            message: message.to_string(),
+        }
+    }
+}
+
+fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
     let mut parts = key.split('.').peekable();
     let mut t = table;
     while let Some(part) = parts.next() {
         if part.is_empty() {
-            bail!("empty key segment in `{key}`");
+            return Err(format!("empty key segment in `{key}`"));
         }
         if parts.peek().is_none() {
             // Another `kind` is another variant: none of the old one's
@@ -622,7 +686,7 @@ fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         t = entry
             .as_table_mut()
-            .ok_or_else(|| anyhow!("key `{part}` in `{key}` is not a table"))?;
+            .ok_or_else(|| format!("key `{part}` in `{key}` is not a table"))?;
     }
     Ok(())
 }

@@ -8,7 +8,10 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use anyhow::Result;
+use crate::config::ConfigError;
+use crate::error::FileError;
+use crate::ipc::IpcError;
+use crate::lifecycle::StartError;
 
 use crate::clock::now_ns;
 use crate::config::RunConfig;
@@ -32,12 +35,15 @@ pub trait Service {
         LockMode::Now
     }
 
-    /// Runs until termination.
-    fn run(ctx: ProcessContext) -> Result<()>;
+    /// Runs until termination. Its error is the process crate's own (an
+    /// `anyhow::Error` there, converted by [`service!`](crate::service!)).
+    fn run(ctx: ProcessContext) -> Result<(), RunError>;
 }
 
 /// Declares the unit struct `$name`, the [`Service`] of process `$process`
-/// whose `run` is the function `$run(&ProcessContext) -> anyhow::Result<()>`
+/// whose `run` is the function `$run(&ProcessContext) -> Result<(), E>`
+/// for any error `E` that converts into a [`RunError`] (`anyhow::Error`
+/// does)
 /// (a process with its own [`Service::lock_mode`] implements the trait
 /// itself).
 #[macro_export]
@@ -49,8 +55,10 @@ macro_rules! service {
         impl $crate::service::Service for $name {
             const PROCESS: $crate::process::Process = $process;
 
-            fn run(ctx: $crate::service::ProcessContext) -> ::anyhow::Result<()> {
-                $run(&ctx)
+            fn run(
+                ctx: $crate::service::ProcessContext,
+            ) -> ::std::result::Result<(), $crate::service::RunError> {
+                $run(&ctx).map_err(::std::convert::Into::into)
             }
         }
     };
@@ -73,7 +81,7 @@ pub struct ProcessContext {
 impl ProcessContext {
     /// `S`'s start: its plan applied, its node opened (a driver's refused
     /// while another of its name runs on the prefix).
-    pub fn open<S: Service>(cfg: RunConfig) -> Result<Self> {
+    pub fn open<S: Service>(cfg: RunConfig) -> Result<Self, IpcError> {
         let started_ns = now_ns();
         let process = S::PROCESS;
         let realtime = crate::rt::apply_with(&cfg.deployment.plan(process), S::lock_mode(&cfg));
@@ -91,7 +99,7 @@ impl ProcessContext {
     }
 
     /// Says READY and waits for the launcher's START: the run's epoch (ns).
-    pub fn wait_for_start(&self) -> Result<u64> {
+    pub fn wait_for_start(&self) -> Result<u64, StartError> {
         ready_and_wait_for_start(self.process.name())
     }
 
@@ -101,7 +109,7 @@ impl ProcessContext {
     }
 
     /// Writes `r` into the run folder.
-    pub fn write(&self, r: ServiceResult) -> Result<()> {
+    pub fn write(&self, r: ServiceResult) -> Result<(), FileError> {
         r.write(&self.cfg.out_dir, self.started_ns)
     }
 }
@@ -129,19 +137,56 @@ pub fn run_service<S: Service>(path: &Path) -> ExitCode {
     install_signal_handlers();
     follow_launcher();
     let name = S::PROCESS.name();
-    let result = RunConfig::load(path).and_then(|cfg| {
-        let prefix = cfg.prefix.clone();
-        let r = ProcessContext::open::<S>(cfg).and_then(S::run);
-        if launcher_gone() {
-            clean_up_after_launcher(&prefix);
-        }
-        r
-    });
+    let result = RunConfig::load(path)
+        .map_err(ServiceError::Config)
+        .and_then(|cfg| {
+            let prefix = cfg.prefix.clone();
+            let r = ProcessContext::open::<S>(cfg)
+                .map_err(ServiceError::Open)
+                .and_then(|ctx| S::run(ctx).map_err(ServiceError::Run));
+            if launcher_gone() {
+                clean_up_after_launcher(&prefix);
+            }
+            r
+        });
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("rollo-{name}: error: {e:#}");
+            eprintln!("rollo-{name}: error: {}", chain(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// A process's own error, whatever its crate uses.
+pub type RunError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Why a service stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    /// Its run file was refused.
+    #[error(transparent)]
+    Config(ConfigError),
+    /// Its node could not be opened (or another driver runs).
+    #[error(transparent)]
+    Open(IpcError),
+    /// Its run failed.
+    #[error(transparent)]
+    Run(RunError),
+}
+
+/// `e` and its causes, `: `-separated (as anyhow's `{:#}` prints them),
+/// each once: a message that already ends with its cause's is not
+/// repeated.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let m = c.to_string();
+        if !out.ends_with(&m) {
+            out = format!("{out}: {m}");
+        }
+        cause = c.source();
+    }
+    out
 }

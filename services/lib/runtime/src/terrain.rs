@@ -85,12 +85,15 @@ fn transport(what: &str, e: impl std::fmt::Debug) -> JetUnavailable {
 
 impl TerrainClient {
     /// A client of the terrain-map server of `node`'s set.
-    pub fn open(node: &SetNode, cfg: TerrainClientConfig) -> anyhow::Result<Self> {
+    pub fn open(node: &SetNode, cfg: TerrainClientConfig) -> Result<Self, crate::ipc::IpcError> {
         let service = node.request_response::<TerrainQuery, TerrainAnswer>(topics::TERRAIN_JET)?;
         let client = service
             .client_builder()
             .create()
-            .map_err(|e| anyhow::anyhow!("creating terrain client: {e:?}"))?;
+            .map_err(crate::ipc::IpcError::refused(
+                "creating the terrain client on",
+                topics::TERRAIN_JET,
+            ))?;
         let mut cfg = cfg;
         if cfg.lockstep {
             cfg.reuse_distance = 0.0;

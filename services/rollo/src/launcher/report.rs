@@ -293,7 +293,7 @@ pub(crate) fn make_report(
     let results: Vec<ServiceResult> = names
         .iter()
         .map(|n| ServiceResult::read(out, n.name()))
-        .collect::<Result<_>>()?;
+        .collect::<Result<_, _>>()?;
     let get = |p: Process| results.iter().find(|r| r.name == p.name());
     let empty = ServiceResult::default();
     let ctl = get(Process::Controller).unwrap_or(&empty);
@@ -342,7 +342,7 @@ pub(crate) fn make_report(
     let samples = match rollo_runtime::record::read_csv(&out.join(file)) {
         Ok(s) => s,
         Err(_) if !out.join(file).exists() => vec![],
-        Err(e) => return Err(e),
+        Err(e) => return Err(e.into()),
     };
     // A governed run's law tracks the governor's target, which the plant
     // does not know: its tracking figures are the controller's errors.

@@ -339,7 +339,7 @@ pub fn serve(run: &RunConfig, o: &LiveOptions) -> Result<()> {
         per_topic,
     });
     r.notes.push(format!("ws://{addr}"));
-    r.write(&run.out_dir, started)
+    Ok(r.write(&run.out_dir, started)?)
 }
 
 /// The run folder's `foxglove.addr`, once the live view wrote it.

@@ -24,9 +24,9 @@ pub fn invalid(key: impl Into<String>, message: impl Into<String>) -> Invalid {
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("reading deployment file {file}: {source}")]
+    #[error("reading {file}: {source}")]
     Read {
-        /// The file.
+        /// The file, with what it is (`deployment file deploy/sim.toml`).
         file: String,
         /// Why.
         #[source]

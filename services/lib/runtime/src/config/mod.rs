@@ -16,7 +16,6 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, anyhow};
 use serde::{Deserialize, Serialize};
 
 use crate::process::Process;
@@ -173,7 +172,7 @@ impl Deployment {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            file: file.clone(),
+            file: format!("deployment file {file}"),
             source,
         })?;
         Self::parse(&text, &file)
@@ -453,20 +452,25 @@ pub struct RunConfig {
 
 impl RunConfig {
     /// Loads a run file.
-    pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("reading run file {}", path.display()))?;
-        let c: Self = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: format!("run file {file}"),
+            source,
+        })?;
+        let c: Self = toml::from_str(&text).map_err(|e| ConfigError::syntax(&file, &text, &e))?;
         c.deployment
             .validate()
-            .map_err(|e| anyhow!("{}: {e}", path.display()))?;
+            .map_err(|invalid| ConfigError::Value { file, invalid })?;
         Ok(c)
     }
 
     /// Writes it.
-    pub fn save(&self, path: &Path) -> Result<()> {
-        std::fs::write(path, toml::to_string(self)?)
-            .with_context(|| format!("writing {}", path.display()))
+    pub fn save(&self, path: &Path) -> Result<(), crate::error::FileError> {
+        use crate::error::FileError;
+        let text = toml::to_string(self)
+            .map_err(|e| FileError::format(path, None, format!("encoding: {e}")))?;
+        std::fs::write(path, text).map_err(FileError::io("writing", path))
     }
 
     /// The period (ns).
@@ -480,7 +484,7 @@ impl RunConfig {
     }
 
     /// The scenario with the deployment's rotor geometry, if it gives one.
-    pub fn scenario(&self) -> Result<rollo_model::simulation::Scenario> {
+    pub fn scenario(&self) -> Result<rollo_model::simulation::Scenario, Invalid> {
         let mut s = self.scenario.build(&self.scenario_name)?;
         if let Some(r) = &self.deployment.rotors {
             s.rotors = r.geometry()?;

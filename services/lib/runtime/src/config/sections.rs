@@ -4,7 +4,6 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Result, anyhow};
 use serde::{Deserialize, Serialize};
 
 /// Plant settings.
@@ -279,7 +278,7 @@ pub struct RotorConfig {
 
 impl RotorConfig {
     /// The geometry, checked (rank 6, ordered bounds); errors name the keys.
-    pub fn geometry(&self) -> Result<rollo_model::allocation::RotorGeometry> {
+    pub fn geometry(&self) -> Result<rollo_model::allocation::RotorGeometry, super::Invalid> {
         let g = rollo_model::allocation::RotorGeometry::tilted_hexacopter(
             self.arm,
             self.tilt_deg.to_radians(),
@@ -288,7 +287,7 @@ impl RotorConfig {
             self.thrust_max,
         );
         g.check()
-            .map_err(|e| anyhow!("keys `rotors.*`: rotor geometry refused: {e}"))?;
+            .map_err(|e| super::invalid("rotors.*", format!("rotor geometry refused: {e}")))?;
         Ok(g)
     }
 }

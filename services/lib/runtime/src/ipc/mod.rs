@@ -6,7 +6,6 @@
 //! iceoryx2's own signal handling is disabled: [`crate::lifecycle`] owns
 //! SIGTERM/SIGINT.
 
-use anyhow::{Context, Result, anyhow, bail};
 use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -46,14 +45,14 @@ pub const CREATION_TIMEOUT: std::time::Duration = std::time::Duration::from_secs
 
 /// The iceoryx2 configuration of the set under `prefix`: its own file-name
 /// prefix (so sets never meet) and [`CREATION_TIMEOUT`].
-pub fn config_for(prefix: &str) -> Result<Config> {
+pub fn config_for(prefix: &str) -> Result<Config, IpcError> {
     // The built-in defaults, not `Config::global_config()`: that looks for a
     // config file and warns on every start when there is none; the set's
     // settings are its prefix and the port limits below.
     let mut config = Config::default();
     let domain = format!("{}_", sanitize(prefix));
     config.global.prefix = FileName::new(domain.as_bytes())
-        .map_err(|e| anyhow!("prefix `{prefix}` is not usable as a file name: {e:?}"))?;
+        .map_err(IpcError::name("prefix (as a file name)", prefix))?;
     // The set's processes start together and open or create the same
     // services; iceoryx2 gives up on one another process is still creating
     // after `creation_timeout` (default 1 s), counted from before its first
@@ -66,6 +65,8 @@ pub fn config_for(prefix: &str) -> Result<Config> {
 
 mod set_lock;
 pub use set_lock::{SetLock, SetLockError};
+mod error;
+pub use error::IpcError;
 
 /// The directory of the prefixes' lock files ([`SetLock`]): iceoryx2's
 /// root (`/tmp/iceoryx2`).
@@ -123,14 +124,17 @@ pub const RECORDER_BUFFER: usize = SUBSCRIBER_BUFFER;
 impl SetNode {
     /// A node named `name` under `prefix`; the resources of dead nodes of
     /// the prefix are removed first.
-    pub fn new(prefix: &str, name: &str) -> Result<Self> {
+    pub fn new(prefix: &str, name: &str) -> Result<Self, IpcError> {
         let config = config_for(prefix)?;
         let node = NodeBuilder::new()
-            .name(&NodeName::new(name).map_err(|e| anyhow!("node name `{name}`: {e:?}"))?)
+            .name(&NodeName::new(name).map_err(IpcError::name("node name", name))?)
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
-            .map_err(|e| anyhow!("creating iceoryx2 node `{name}` under `{prefix}`: {e:?}"))?;
+            .map_err(IpcError::refused(
+                "creating the iceoryx2 node",
+                &format!("{prefix}/{name}"),
+            ))?;
         restrict_global_counter(prefix);
         // A process restarted by systemd (no launcher to do it) finds its
         // dead predecessor's resources: remove them before opening ports.
@@ -146,7 +150,7 @@ impl SetNode {
     /// hardware): refused, naming its PID, while another process of that
     /// name is alive on `prefix`. The check follows this node's creation,
     /// so of two started at once neither drives.
-    pub fn sole(prefix: &str, name: &str) -> Result<Self> {
+    pub fn sole(prefix: &str, name: &str) -> Result<Self, IpcError> {
         let node = Self::new(prefix, name)?;
         let me = std::process::id();
         let others: Vec<u32> = alive_nodes_named(prefix, name)?
@@ -154,23 +158,26 @@ impl SetNode {
             .filter(|&pid| pid != me)
             .collect();
         if let Some(pid) = others.first() {
-            bail!(
-                "another `{name}` (PID {pid}) runs on prefix `{prefix}`: a set has one; stop it first, or start this one on another prefix"
-            );
+            return Err(IpcError::NotSole {
+                name: name.to_string(),
+                pid: *pid,
+                prefix: prefix.to_string(),
+            });
         }
         Ok(node)
     }
 
-    fn name(&self, topic: &str) -> Result<ServiceName> {
+    fn name(&self, topic: &str) -> Result<ServiceName, IpcError> {
         let full = service_name(&self.prefix, topic);
-        ServiceName::new(&full).map_err(|e| anyhow!("service name `{full}`: {e:?}"))
+        ServiceName::new(&full).map_err(IpcError::name("service name", &full))
     }
 
     /// The pub-sub service of `T` on `topic`, opened with the set's limits.
     fn pubsub<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: &str,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>> {
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Svc, T, ()>, IpcError>
+    {
         self.node
             .service_builder(&self.name(topic)?)
             .publish_subscribe::<T>()
@@ -181,25 +188,25 @@ impl SetNode {
             .max_nodes(MAX_NODES)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(|e| anyhow!("opening service `{topic}`: {e:?}"))
+            .map_err(IpcError::refused("opening service", topic))
     }
 
     /// A publisher of `T` on `topic` (history 1: a late subscriber gets the last sample).
     pub fn publisher<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: &str,
-    ) -> Result<Publisher<Svc, T, ()>> {
+    ) -> Result<Publisher<Svc, T, ()>, IpcError> {
         self.pubsub::<T>(topic)?
             .publisher_builder()
             .create()
-            .map_err(|e| anyhow!("creating publisher on `{topic}`: {e:?}"))
+            .map_err(IpcError::refused("creating publisher on", topic))
     }
 
     /// Publishers and subscribers connected to the service of `topic` now.
     pub fn port_counts<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: &str,
-    ) -> Result<(usize, usize)> {
+    ) -> Result<(usize, usize), IpcError> {
         let s = self.pubsub::<T>(topic)?;
         let d = s.dynamic_config();
         Ok((d.number_of_publishers(), d.number_of_subscribers()))
@@ -209,30 +216,30 @@ impl SetNode {
     pub fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: &str,
-    ) -> Result<Subscriber<Svc, T, ()>> {
+    ) -> Result<Subscriber<Svc, T, ()>, IpcError> {
         self.pubsub::<T>(topic)?
             .subscriber_builder()
             .buffer_size(SUBSCRIBER_BUFFER)
             .create()
-            .map_err(|e| anyhow!("creating subscriber on `{topic}`: {e:?}"))
+            .map_err(IpcError::refused("creating subscriber on", topic))
     }
 
     /// A subscriber of `T` on `topic` keeping [`RECORDER_BUFFER`] samples.
     pub fn recording_subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: &str,
-    ) -> Result<Subscriber<Svc, T, ()>> {
+    ) -> Result<Subscriber<Svc, T, ()>, IpcError> {
         self.pubsub::<T>(topic)?
             .subscriber_builder()
             .buffer_size(RECORDER_BUFFER)
             .create()
-            .map_err(|e| anyhow!("creating subscriber on `{topic}`: {e:?}"))
+            .map_err(IpcError::refused("creating subscriber on", topic))
     }
 
     fn event(
         &self,
         topic: &str,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>> {
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Svc>, IpcError> {
         self.node
             .service_builder(&self.name(topic)?)
             .event()
@@ -240,30 +247,32 @@ impl SetNode {
             .max_listeners(MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
             .open_or_create()
-            .map_err(|e| anyhow!("opening event service `{topic}`: {e:?}"))
+            .map_err(IpcError::refused("opening event service", topic))
     }
 
     /// A notifier on the event service of `topic`.
-    pub fn notifier(&self, topic: &str) -> Result<Notifier<Svc>> {
+    pub fn notifier(&self, topic: &str) -> Result<Notifier<Svc>, IpcError> {
         self.event(topic)?
             .notifier_builder()
             .create()
-            .map_err(|e| anyhow!("creating notifier on `{topic}`: {e:?}"))
+            .map_err(IpcError::refused("creating notifier on", topic))
     }
 
     /// A listener on the event service of `topic`.
-    pub fn listener(&self, topic: &str) -> Result<Listener<Svc>> {
+    pub fn listener(&self, topic: &str) -> Result<Listener<Svc>, IpcError> {
         self.event(topic)?
             .listener_builder()
             .create()
-            .map_err(|e| anyhow!("creating listener on `{topic}`: {e:?}"))
+            .map_err(IpcError::refused("creating listener on", topic))
     }
 
     fn semaphore_event(
         &self,
         topic: &str,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<semaphore::SemaphoreService>>
-    {
+    ) -> Result<
+        iceoryx2::service::port_factory::event::PortFactory<semaphore::SemaphoreService>,
+        IpcError,
+    > {
         let node = match self.semaphore_node.get() {
             Some(n) => n,
             None => {
@@ -271,7 +280,10 @@ impl SetNode {
                     .config(&config_for(&self.prefix)?)
                     .signal_handling_mode(SignalHandlingMode::Disabled)
                     .create::<semaphore::SemaphoreService>()
-                    .map_err(|e| anyhow!("creating the semaphore-event node: {e:?}"))?;
+                    .map_err(IpcError::refused(
+                        "creating the semaphore-event node",
+                        &self.prefix,
+                    ))?;
                 self.semaphore_node.get_or_init(|| n)
             }
         };
@@ -284,19 +296,19 @@ impl SetNode {
             .max_listeners(MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
             .open_or_create()
-            .map_err(|e| anyhow!("opening semaphore event service `{topic}`: {e:?}"))
+            .map_err(IpcError::refused("opening semaphore event service", topic))
     }
 
     /// A notifier of one of the chain's events (IMU sample, estimate,
     /// wrench request) in the deployment's flavour.
-    pub fn chain_notifier(&self, topic: &str, kind: EventKind) -> Result<ChainNotify> {
+    pub fn chain_notifier(&self, topic: &str, kind: EventKind) -> Result<ChainNotify, IpcError> {
         Ok(match kind {
             EventKind::Socket => ChainNotify::Socket(self.notifier(topic)?),
             EventKind::Semaphore => ChainNotify::Semaphore(
                 self.semaphore_event(topic)?
                     .notifier_builder()
                     .create()
-                    .map_err(|e| anyhow!("creating notifier on `{topic}`: {e:?}"))?,
+                    .map_err(IpcError::refused("creating notifier on", topic))?,
             ),
         })
     }
@@ -304,7 +316,7 @@ impl SetNode {
     /// A listener of one of the chain's events in the deployment's flavour,
     /// for the calling thread (a semaphore listener's deadline timer
     /// signals this thread).
-    pub fn chain_listener(&self, topic: &str, kind: EventKind) -> Result<ChainListen> {
+    pub fn chain_listener(&self, topic: &str, kind: EventKind) -> Result<ChainListen, IpcError> {
         Ok(match kind {
             EventKind::Socket => ChainListen::Socket(self.listener(topic)?),
             EventKind::Semaphore => ChainListen::Semaphore {
@@ -312,7 +324,7 @@ impl SetNode {
                     .semaphore_event(topic)?
                     .listener_builder()
                     .create()
-                    .map_err(|e| anyhow!("creating listener on `{topic}`: {e:?}"))?,
+                    .map_err(IpcError::refused("creating listener on", topic))?,
                 timer: semaphore::WatchdogTimer::for_this_thread()?,
             },
         })
@@ -322,7 +334,10 @@ impl SetNode {
     pub fn request_response<Q, A>(
         &self,
         topic: &str,
-    ) -> Result<iceoryx2::service::port_factory::request_response::PortFactory<Svc, Q, (), A, ()>>
+    ) -> Result<
+        iceoryx2::service::port_factory::request_response::PortFactory<Svc, Q, (), A, ()>,
+        IpcError,
+    >
     where
         Q: std::fmt::Debug + ZeroCopySend + Copy + 'static,
         A: std::fmt::Debug + ZeroCopySend + Copy + 'static,
@@ -338,7 +353,7 @@ impl SetNode {
             .enable_safe_overflow_for_requests(true)
             .enable_safe_overflow_for_responses(true)
             .open_or_create()
-            .map_err(|e| anyhow!("opening request-response service `{topic}`: {e:?}"))
+            .map_err(IpcError::refused("opening request-response service", topic))
     }
 }
 
@@ -495,10 +510,10 @@ pub enum ChainNotify {
 
 impl ChainNotify {
     /// Wakes the event's listeners.
-    pub fn notify(&self) -> Result<()> {
+    pub fn notify(&self) -> Result<(), IpcError> {
         match self {
-            Self::Socket(n) => n.notify().map(|_| ()).map_err(|e| anyhow!("{e:?}")),
-            Self::Semaphore(n) => n.notify().map(|_| ()).map_err(|e| anyhow!("{e:?}")),
+            Self::Socket(n) => n.notify().map(|_| ()).map_err(IpcError::send("notifying")),
+            Self::Semaphore(n) => n.notify().map(|_| ()).map_err(IpcError::send("notifying")),
         }
     }
 }
@@ -543,7 +558,7 @@ pub fn wait_chain_until(listener: &ChainListen, until_ns: u64) -> bool {
 
 /// Removes the resources of dead nodes under `prefix` (iceoryx2's dead-node
 /// cleanup). Returns how many dead nodes were cleaned.
-pub fn cleanup_dead_nodes(prefix: &str) -> Result<usize> {
+pub fn cleanup_dead_nodes(prefix: &str) -> Result<usize, IpcError> {
     let config = config_for(prefix)?;
     let mut cleaned = 0;
     Node::<Svc>::list(&config, |state| {
@@ -554,12 +569,12 @@ pub fn cleanup_dead_nodes(prefix: &str) -> Result<usize> {
         }
         CallbackProgression::Continue
     })
-    .context("listing iceoryx2 nodes")?;
+    .map_err(IpcError::refused("listing the nodes of", prefix))?;
     Ok(cleaned)
 }
 
 /// Number of nodes of the set that are alive under `prefix`.
-pub fn alive_nodes(prefix: &str) -> Result<usize> {
+pub fn alive_nodes(prefix: &str) -> Result<usize, IpcError> {
     let config = config_for(prefix)?;
     let mut n = 0;
     Node::<Svc>::list(&config, |state| {
@@ -568,12 +583,12 @@ pub fn alive_nodes(prefix: &str) -> Result<usize> {
         }
         CallbackProgression::Continue
     })
-    .context("listing iceoryx2 nodes")?;
+    .map_err(IpcError::refused("listing the nodes of", prefix))?;
     Ok(n)
 }
 
 /// The PIDs of the alive nodes of `prefix` named `name`.
-pub fn alive_nodes_named(prefix: &str, name: &str) -> Result<Vec<u32>> {
+pub fn alive_nodes_named(prefix: &str, name: &str) -> Result<Vec<u32>, IpcError> {
     let config = config_for(prefix)?;
     let mut pids = Vec::new();
     Node::<Svc>::list(&config, |state| {
@@ -585,7 +600,7 @@ pub fn alive_nodes_named(prefix: &str, name: &str) -> Result<Vec<u32>> {
         }
         CallbackProgression::Continue
     })
-    .context("listing iceoryx2 nodes")?;
+    .map_err(IpcError::refused("listing the nodes of", prefix))?;
     Ok(pids)
 }
 
@@ -614,31 +629,33 @@ impl LiveSet {
     }
 
     /// For a read-only tool: an error saying the prefix has no live set.
-    pub fn require(prefix: &str) -> Result<Self> {
+    pub fn require(prefix: &str) -> Result<Self, IpcError> {
         let s = Self::of(prefix);
         if !s.is_live() {
-            anyhow::bail!(
-                "no live set on prefix `{prefix}`: no launcher holds it and no process of it runs (start one with `rollo up --prefix {prefix}`, or check the prefix: `rollo up` prints it)"
-            );
+            return Err(IpcError::NoSet {
+                prefix: prefix.to_string(),
+            });
         }
         Ok(s)
     }
 
     /// For a publishing tool: an error naming what runs on the prefix, so
     /// that it never joins a live set and feeds its processes.
-    pub fn refuse(prefix: &str, what: &str) -> Result<()> {
+    pub fn refuse(prefix: &str, what: &str) -> Result<(), IpcError> {
         let s = Self::of(prefix);
         match (s.launcher, s.nodes) {
-            (Some(pid), _) => anyhow::bail!(
-                "{what}: {}",
-                SetLockError::Held {
+            (Some(pid), _) => Err(IpcError::Held {
+                what: what.to_string(),
+                held: SetLockError::Held {
                     prefix: prefix.to_string(),
                     pid,
-                }
-            ),
-            (None, n) if n > 0 => anyhow::bail!(
-                "{what}: prefix `{prefix}` has a live set ({n} processes, no launcher: systemd?): choose another --prefix, or stop that set first"
-            ),
+                },
+            }),
+            (None, nodes) if nodes > 0 => Err(IpcError::Unheld {
+                what: what.to_string(),
+                prefix: prefix.to_string(),
+                nodes,
+            }),
             _ => Ok(()),
         }
     }

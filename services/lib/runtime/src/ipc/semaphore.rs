@@ -86,7 +86,7 @@ impl WatchdogTimer {
     /// A timer signalling the calling thread. The first one of a process
     /// installs the signal's handler and is the one the termination handler
     /// re-arms.
-    pub fn for_this_thread() -> anyhow::Result<Self> {
+    pub fn for_this_thread() -> Result<Self, super::IpcError> {
         // SAFETY: sigaction with a handler that does nothing (async-signal-safe),
         // without SA_RESTART so a semaphore wait returns EINTR; timer_create with
         // a fully initialised sigevent naming this thread.
@@ -97,10 +97,10 @@ impl WatchdogTimer {
             libc::sigemptyset(&mut sa.sa_mask);
             sa.sa_flags = 0;
             if libc::sigaction(watchdog_signal(), &sa, std::ptr::null_mut()) != 0 {
-                anyhow::bail!(
-                    "installing the watchdog signal's handler: {}",
-                    std::io::Error::last_os_error()
-                );
+                return Err(super::IpcError::Os {
+                    action: "installing the watchdog signal's handler",
+                    source: std::io::Error::last_os_error(),
+                });
             }
             let mut ev: libc::sigevent = std::mem::zeroed();
             ev.sigev_notify = libc::SIGEV_THREAD_ID;
@@ -108,10 +108,10 @@ impl WatchdogTimer {
             ev.sigev_notify_thread_id = libc::gettid();
             let mut id: libc::timer_t = std::ptr::null_mut();
             if libc::timer_create(libc::CLOCK_MONOTONIC, &mut ev, &mut id) != 0 {
-                anyhow::bail!(
-                    "creating the watchdog timer: {}",
-                    std::io::Error::last_os_error()
-                );
+                return Err(super::IpcError::Os {
+                    action: "creating the watchdog timer",
+                    source: std::io::Error::last_os_error(),
+                });
             }
             let _ = WAITER_TIMER.compare_exchange(
                 0,
