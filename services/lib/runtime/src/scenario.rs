@@ -819,6 +819,43 @@ mod tests {
     }
 
     #[test]
+    fn a_refused_override_carries_its_file_line_and_pair_as_fields() {
+        let base = ScenarioConfig::from_scenario(&Scenario::paper_trajectory());
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("params.toml");
+        std::fs::write(&file, "mass = 2.0\n\nradiuss = 0.3\n").unwrap();
+        match base.with_overrides(Some(&file), &[]).unwrap_err() {
+            ParamError::File {
+                path,
+                line,
+                message,
+            } => {
+                assert_eq!(path, file);
+                assert_eq!(line, Some(3), "{message}");
+                assert!(message.contains("radiuss"), "{message}");
+            }
+            e => panic!("not a file error: {e}"),
+        }
+        std::fs::write(&file, "mass = = 2\n").unwrap();
+        assert!(matches!(
+            base.with_overrides(Some(&file), &[]).unwrap_err(),
+            ParamError::File { line: Some(1), .. }
+        ));
+        match base.with_overrides(None, &["mass".into()]).unwrap_err() {
+            ParamError::Pair { pair, message } => {
+                assert_eq!(pair, "mass");
+                assert_eq!(message, "expected key=value");
+            }
+            e => panic!("not a pair error: {e}"),
+        }
+        let missing = dir.path().join("none.toml");
+        assert!(matches!(
+            base.with_overrides(Some(&missing), &[]).unwrap_err(),
+            ParamError::Read { path, .. } if path == missing
+        ));
+    }
+
+    #[test]
     fn overrides_apply_and_unknown_keys_are_named() {
         let base = ScenarioConfig::from_scenario(&Scenario::paper_trajectory());
         let c = base

@@ -510,6 +510,26 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_refused_run_file_names_itself_and_its_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.toml");
+        std::fs::write(&path, "prefix = \"p\"\nlockstep = maybe\n").unwrap();
+        match RunConfig::load(&path) {
+            Err(ConfigError::Syntax { file, line, .. }) => {
+                assert_eq!(file, path.display().to_string());
+                assert_eq!(line, Some(2));
+            }
+            other => panic!("{:?}", other.map(|_| ())),
+        }
+        match RunConfig::load(&dir.path().join("none.toml")) {
+            Err(e @ ConfigError::Read { .. }) => {
+                assert!(e.to_string().starts_with("reading run file "), "{e}");
+            }
+            other => panic!("{:?}", other.map(|_| ())),
+        }
+    }
+
+    #[test]
     fn a_refused_deployment_names_its_file_line_and_key_as_values() {
         match Deployment::parse("period_us = 1000\n[controller]\nphase = 1\n", "x.toml") {
             Err(ConfigError::Syntax {
