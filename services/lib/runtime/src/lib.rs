@@ -3,8 +3,9 @@
 //! pinning, SCHED_FIFO and mlockall ([`rt`]), latency histograms
 //! ([`histogram`]), configuration with unknown keys rejected ([`config`],
 //! [`scenario`]), start and stop ([`lifecycle`]), run records ([`record`]), each process's
-//! results and typed counters ([`results`], [`counts`]), the one observer tap ([`observe`]) and the one
-//! client of the terrain-map server ([`terrain`]).
+//! results and typed counters ([`results`], [`counts`]), the one observer tap ([`observe`]), the one
+//! client of the terrain-map server ([`terrain`]), each process's start-up
+//! ([`service`]) and the errors of run files ([`error`]).
 
 pub mod clock;
 pub mod config;
