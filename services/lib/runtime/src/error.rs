@@ -1,5 +1,6 @@
 //! Why a file of a run could not be read or written, as values a caller
-//! can match: the file, the action, the line of a bad row.
+//! can match: the file, the action, the line of a bad row; and a value of
+//! a deployment or a scenario refused, by its key.
 
 use std::path::{Path, PathBuf};
 
@@ -48,6 +49,25 @@ impl FileError {
             line,
             message: message.to_string(),
         }
+    }
+}
+
+/// A deployment value refused: its key and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("key `{key}`: {message}")]
+pub struct Invalid {
+    /// The key, dotted from the file's top (`controller.phase_us`,
+    /// `faults[0].topic`, `rotors.*` for the table as a whole).
+    pub key: String,
+    /// What is wrong with its value.
+    pub message: String,
+}
+
+/// An [`Invalid`] for `key`.
+pub fn invalid(key: impl Into<String>, message: impl Into<String>) -> Invalid {
+    Invalid {
+        key: key.into(),
+        message: message.into(),
     }
 }
 

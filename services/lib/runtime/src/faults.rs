@@ -22,7 +22,7 @@ use rollo_interfaces::{
 use serde::{Deserialize, Serialize};
 
 use crate::clock::now_ns;
-use crate::config::{Invalid, invalid};
+use crate::error::{Invalid, invalid};
 use crate::ipc::Pub;
 
 /// What a fault does to a message.

@@ -1,24 +1,7 @@
 //! Why a deployment was refused, as values a caller can match: the file,
 //! the line of a syntax error, the key of a bad value.
 
-/// A deployment value refused: its key and what is wrong with it.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("key `{key}`: {message}")]
-pub struct Invalid {
-    /// The key, dotted from the file's top (`controller.phase_us`,
-    /// `faults[0].topic`, `rotors.*` for the table as a whole).
-    pub key: String,
-    /// What is wrong with its value.
-    pub message: String,
-}
-
-/// An [`Invalid`] for `key`.
-pub fn invalid(key: impl Into<String>, message: impl Into<String>) -> Invalid {
-    Invalid {
-        key: key.into(),
-        message: message.into(),
-    }
-}
+pub use crate::error::{Invalid, invalid};
 
 /// Why a deployment file was refused.
 #[derive(Debug, thiserror::Error)]

@@ -13,7 +13,7 @@ use rollo_model::simulation::{Actuation, ContactLossPolicy, InitialMotion, Scena
 use rollo_model::terrain::AnalyticTerrain;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Invalid, invalid};
+use crate::error::{Invalid, invalid};
 
 mod overrides;
 pub use overrides::ParamError;
