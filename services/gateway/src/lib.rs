@@ -35,13 +35,11 @@ use anyhow::{Context, Result, anyhow};
 use rollo_interfaces::topics;
 use rollo_relay::{KeySpace, SendQueue, encoding};
 use rollo_runtime::clock::{FixedRate, now_ns};
-use rollo_runtime::config::RunConfig;
 use rollo_runtime::counts::GatewayCounts;
-use rollo_runtime::ipc::SetNode;
-use rollo_runtime::lifecycle::{ready_and_wait_for_start, terminating};
+use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::observe::{Rate, Tap};
 use rollo_runtime::process::Process;
-use rollo_runtime::results::ServiceResult;
+use rollo_runtime::service::ProcessContext;
 use zenoh::Wait;
 
 mod inbound;
@@ -75,21 +73,15 @@ pub struct Cli {
 pub fn main_entry() -> std::process::ExitCode {
     use clap::Parser;
     let cli = Cli::parse();
-    let result = RunConfig::load(&cli.run)
-        .map_err(anyhow::Error::from)
-        .and_then(|run| {
-            rollo_runtime::lifecycle::install_signal_handlers();
-            rollo_runtime::lifecycle::follow_launcher();
-            self::run(&run)
-        });
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("rollo-gateway: error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
-    }
+    rollo_runtime::service::run_service::<GatewayService>(&cli.run)
 }
+
+rollo_runtime::service!(
+    /// The gateway as a process of the set.
+    GatewayService,
+    PROCESS,
+    run
+);
 
 /// How often the sampler looks at the allowed services (ns).
 const LOOK_EVERY_NS: u64 = 10_000_000;
@@ -99,21 +91,20 @@ const QUEUE: usize = 512;
 /// How long a remote terrain query waits for the terrain-map server (ns).
 const TERRAIN_DEADLINE_NS: u64 = 100_000_000;
 
-/// Runs the gateway of `cfg`'s set until termination.
-pub fn run(cfg: &RunConfig) -> Result<()> {
-    let started = now_ns();
+/// Runs the gateway of `ctx`'s set until termination.
+pub fn run(ctx: &ProcessContext) -> Result<()> {
+    let cfg = &ctx.cfg;
     let g = cfg.deployment.gateway.clone();
-    let realtime = rollo_runtime::rt::apply(&cfg.deployment.plan(PROCESS));
     // Below everything else on its core, as the recorder.
     let _ = rustix::process::setpriority_process(None, 10);
     let keys = KeySpace::new(&g.robot);
     // Zenoh first: bad credentials or endpoints end the gateway before it
-    // opens anything of the set.
+    // subscribes to anything of the set.
     let session = open_session(&g, &cfg.out_dir)?;
-    let node = SetNode::new(&cfg.prefix, PROCESS.name())?;
+    let node = &ctx.node;
     let mut tap = Tap::new();
     for t in &g.out {
-        tap.subscribe(&node, t, Rate::AtMost(g.out_rate_hz))
+        tap.subscribe(node, t, Rate::AtMost(g.out_rate_hz))
             .with_context(|| format!("key `gateway.out`: `{t}`"))?;
     }
     eprintln!(
@@ -232,7 +223,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             .recv()
             .context("a gateway thread ended before it was ready")??;
     }
-    let epoch = ready_and_wait_for_start(PROCESS.name())?;
+    let epoch = ctx.wait_for_start()?;
     let mut clock = FixedRate::new(epoch.max(now_ns()), LOOK_EVERY_NS, 0, 0);
     let mut looks = 0u64;
     while !terminating() {
@@ -282,7 +273,7 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
             }
         }
     }
-    let mut r = ServiceResult::new(PROCESS.name(), realtime);
+    let mut r = ctx.result();
     r.set_counts(&GatewayCounts {
         looks,
         queue_dropped: queue.dropped(),
@@ -294,5 +285,5 @@ pub fn run(cfg: &RunConfig) -> Result<()> {
         terrain_late: tc.late,
         per_topic,
     });
-    Ok(r.write(&cfg.out_dir, started)?)
+    Ok(ctx.write(r)?)
 }
