@@ -529,4 +529,8 @@ fn bad_gateway_settings_name_the_key_or_the_line() {
         err.contains(&format!("{}:2", creds.display())) && err.contains("user:password"),
         "{err}"
     );
+    // A gateway refused on its own leaves nothing of its prefix behind.
+    let prefix = format!("rollo-gwbad-{}", std::process::id());
+    let left = rollo_runtime::ipc::leftover_files(&prefix);
+    assert!(left.is_empty(), "left behind: {left:?}");
 }

@@ -17,7 +17,7 @@ use crate::clock::now_ns;
 use crate::config::RunConfig;
 use crate::ipc::SetNode;
 use crate::lifecycle::{
-    clean_up_after_launcher, follow_launcher, install_signal_handlers, launcher_gone,
+    clean_up_after_launcher, follow_launcher, install_signal_handlers, launched, launcher_gone,
     ready_and_wait_for_start,
 };
 use crate::process::{Process, Role};
@@ -144,7 +144,11 @@ pub fn run_service<S: Service>(path: &Path) -> ExitCode {
             let r = ProcessContext::open::<S>(cfg)
                 .map_err(ServiceError::Open)
                 .and_then(|ctx| S::run(ctx).map_err(ServiceError::Run));
-            if launcher_gone() {
+            // A launcher cleans its prefix up after its set; a process
+            // without one (its launcher gone, or started by hand or by
+            // systemd) that was the last of its prefix leaves nothing
+            // behind (iceoryx2 keeps its node counter after the last node).
+            if launcher_gone() || !launched() {
                 clean_up_after_launcher(&prefix);
             }
             r
