@@ -59,13 +59,13 @@ pub struct GatewayRow {
 type Seen = (Latency, u64);
 
 /// The far client: a Zenoh client session on `endpoint` subscribed to the
-/// robot's estimates; with `stall`, its callback stops after the first
-/// sample until the run ends (the receiver no longer reads the link).
-fn far_client(
+/// robot's estimates, calling `on_estimate` with each one's latency
+/// (published in the set → received, ns, both on this machine's
+/// CLOCK_MONOTONIC) from Zenoh's callback thread.
+pub(crate) fn far_client(
     endpoint: &str,
-    stall: bool,
-    done: Arc<AtomicBool>,
-) -> Result<(zenoh::Session, Arc<Mutex<Seen>>)> {
+    on_estimate: impl Fn(u64) + Send + Sync + 'static,
+) -> Result<zenoh::Session> {
     let json = rollo_relay::zenoh_config(&rollo_relay::SessionSettings {
         mode: "client".into(),
         connect: vec![endpoint.to_string()],
@@ -82,28 +82,44 @@ fn far_client(
             Err(e) => anyhow::bail!("the far client could not connect to {endpoint}: {e}"),
         }
     };
-    let seen = Arc::new(Mutex::new((Latency::new(), 0u64)));
-    let s2 = seen.clone();
     session
         .declare_subscriber("rollo/rollo/state/estimate")
         .callback(move |sample| {
             let now = now_ns();
             let b = sample.payload().to_bytes();
             if let Some(h) = rollo_interfaces::schema::header_of(&b) {
-                let mut g = s2.lock().unwrap_or_else(|e| e.into_inner());
-                g.0.record_ns(now.saturating_sub(h.publish_ns));
-                g.1 += 1;
-            }
-            if stall {
-                // The bench's stand-in for a dead link: this receiver stops.
-                while !done.load(Ordering::Relaxed) {
-                    std::thread::sleep(std::time::Duration::from_millis(50));
-                }
+                on_estimate(now.saturating_sub(h.publish_ns));
             }
         })
         .background()
         .wait()
         .map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(session)
+}
+
+/// The bench's far client: it counts what it receives; with `stall`, its
+/// callback stops after the first sample until the run ends (the receiver
+/// no longer reads the link).
+fn bench_client(
+    endpoint: &str,
+    stall: bool,
+    done: Arc<AtomicBool>,
+) -> Result<(zenoh::Session, Arc<Mutex<Seen>>)> {
+    let seen = Arc::new(Mutex::new((Latency::new(), 0u64)));
+    let s2 = seen.clone();
+    let session = far_client(endpoint, move |latency_ns| {
+        {
+            let mut g = s2.lock().unwrap_or_else(|e| e.into_inner());
+            g.0.record_ns(latency_ns);
+            g.1 += 1;
+        }
+        if stall {
+            // The bench's stand-in for a dead link: this receiver stops.
+            while !done.load(Ordering::Relaxed) {
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+        }
+    })?;
     Ok((session, seen))
 }
 
@@ -128,7 +144,7 @@ fn run_one(o: &GatewayBenchOptions, what: &str, round: u32, out: &Path) -> Resul
     let up = std::thread::spawn(move || rollo::launcher::up(&opts));
     let done = Arc::new(AtomicBool::new(false));
     let client = if with_gateway {
-        Some(far_client(&endpoint, what == "link cut", done.clone())?)
+        Some(bench_client(&endpoint, what == "link cut", done.clone())?)
     } else {
         None
     };

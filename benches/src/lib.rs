@@ -164,6 +164,12 @@ pub struct SoakArgs {
     /// Output folder; default a fresh one under ./runs.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Without the CPU hogs.
+    #[arg(long)]
+    pub idle: bool,
+    /// The set alone: no recorder, live view or gateway, and no far clients.
+    #[arg(long)]
+    pub alone: bool,
 }
 
 /// Arguments of `rollo-bench crash-soak`.
@@ -229,6 +235,8 @@ pub fn run(command: Command) -> Result<()> {
                 warmup_s: a.warmup,
                 scenario: a.scenario,
                 out: a.out.unwrap_or_else(|| rollo::sim::fresh_out_dir("soak")),
+                loaded: !a.idle,
+                attached: !a.alone,
             })?;
             soak::print(&r);
             Ok(())

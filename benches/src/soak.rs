@@ -8,12 +8,24 @@
 //! The figures that matter: resident memory and descriptors at the end
 //! against those after the warm-up (a leak grows them), and `/dev/shm`
 //! entries before the run against after it (a set must leave none).
+//!
+//! By default everyone is attached, as on a robot with its ground station:
+//! the recorder, the live view with a Foxglove client subscribed to every
+//! channel, and the gateway with a far Zenoh client subscribed to the
+//! estimates ([`clients`]), under the bench's CPU load (a hog per core).
+//! Each far client's message ages are taken per sampling window: a backlog
+//! anywhere between the set and a client grows them from window to window.
+
+mod clients;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
+use rollo_runtime::counts::{FoxgloveCounts, GatewayCounts, RecorderCounts};
+use rollo_runtime::histogram::Percentiles as Summary;
+use rollo_runtime::results::ServiceResult;
 use serde::Serialize;
 
 /// What `rollo-bench soak` is asked to do.
@@ -29,6 +41,25 @@ pub struct SoakOptions {
     pub scenario: String,
     /// Output folder.
     pub out: PathBuf,
+    /// Under the bench's CPU load (a hog per core).
+    pub loaded: bool,
+    /// With the recorder, the live view and the gateway, each with its far side.
+    pub attached: bool,
+}
+
+/// A far client over the soak: its message ages per window (µs).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SoakClient {
+    /// `foxglove` (WebSocket, every channel) or `zenoh` (the gateway's estimates).
+    pub name: String,
+    /// Messages received over the run (count).
+    pub received: u64,
+    /// Ages in the first window after the warm-up (µs).
+    pub first_window: Summary,
+    /// Ages in the last window with messages (µs).
+    pub last_window: Summary,
+    /// Largest median age of any window after the warm-up (µs).
+    pub max_window_p50_us: f64,
 }
 
 /// One process over the soak.
@@ -81,6 +112,16 @@ pub struct SoakReport {
     pub cycles: u64,
     /// Deadline misses (from the run's report).
     pub deadline_misses: u64,
+    /// Under the bench's CPU load.
+    pub loaded: bool,
+    /// The far clients (none when not attached).
+    pub clients: Vec<SoakClient>,
+    /// Samples the recorder missed (sequence gaps, count), when attached.
+    pub recorder_missed: Option<u64>,
+    /// Samples the live view missed (count), when attached.
+    pub live_view_missed: Option<u64>,
+    /// Messages the gateway dropped from its queue to the far side (count), when attached.
+    pub gateway_queue_dropped: Option<u64>,
     /// The run's report.json.
     pub report: PathBuf,
 }
@@ -130,7 +171,14 @@ fn set_processes(run_toml: &Path) -> Vec<(String, u32)> {
         let name = match args.iter().position(|a| a == "service") {
             Some(i) => args.get(i + 1).cloned().unwrap_or_default(),
             None if args.iter().any(|a| a == "record") => "recorder".into(),
-            None => continue,
+            None if args.iter().any(|a| a == "foxglove") => "foxglove".into(),
+            // A sibling executable (`rollo-gateway --run …`): its own name.
+            None => match Path::new(&args[0]).file_name() {
+                Some(n) if n.to_string_lossy().starts_with("rollo-") => {
+                    n.to_string_lossy().trim_start_matches("rollo-").to_string()
+                }
+                _ => continue,
+            },
         };
         out.push((name, pid));
     }
@@ -147,19 +195,60 @@ pub fn soak(opts: &SoakOptions) -> Result<SoakReport> {
     let prefix = rollo::launcher::unique_prefix();
     let before = dev_shm_entries();
     let exe = std::env::current_exe()?;
+    let _hogs = if opts.loaded {
+        Some(crate::bench::Hogs::start()?)
+    } else {
+        None
+    };
+    let mut args: Vec<String> = vec!["up".into(), "--scenario".into(), opts.scenario.clone()];
+    args.extend(["--duration".into(), format!("{}", opts.duration_s)]);
+    args.extend(["--prefix".into(), prefix.clone()]);
+    args.extend(["--out".into(), run_dir.display().to_string()]);
+    let endpoint = if opts.attached {
+        rollo::launcher::gateway_executable()?;
+        let port = std::net::TcpListener::bind("127.0.0.1:0")?
+            .local_addr()?
+            .port();
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        args.extend(["--gateway".into(), "--set".into()]);
+        args.push(format!("gateway.listen=[\"{endpoint}\"]"));
+        args.extend(["--foxglove".into(), "127.0.0.1:0".into()]);
+        args.extend([
+            "--record".into(),
+            run_dir.join("soak.mcap").display().to_string(),
+        ]);
+        Some(endpoint)
+    } else {
+        None
+    };
     let log = std::fs::File::create(out.join("up.log"))?;
     let started = Instant::now();
     let mut child = Command::new(exe)
-        .args(["up", "--scenario", &opts.scenario, "--duration"])
-        .arg(format!("{}", opts.duration_s))
-        .arg("--prefix")
-        .arg(&prefix)
-        .arg("--out")
-        .arg(&run_dir)
+        .args(&args)
         .stdout(Stdio::from(log.try_clone()?))
         .stderr(Stdio::from(log))
         .spawn()
         .context("starting rollo up")?;
+    // The far sides, attached once the set listens.
+    let mut far: Vec<(&str, clients::SharedAges)> = Vec::new();
+    let mut _zenoh = None;
+    let mut _ws = None;
+    if let Some(endpoint) = &endpoint {
+        let (h, ages) = clients::foxglove(&run_dir.join("foxglove.addr"), Duration::from_secs(30))?;
+        _ws = Some(h);
+        far.push(("foxglove", ages));
+        let (session, ages) = clients::zenoh(endpoint)?;
+        _zenoh = Some(session);
+        far.push(("zenoh", ages));
+    }
+    let mut seen: Vec<SoakClient> = far
+        .iter()
+        .map(|(n, _)| SoakClient {
+            name: n.to_string(),
+            ..SoakClient::default()
+        })
+        .collect();
+    let mut clients_csv = String::from("t_s,client,received,age_p50_us,age_p99_us,age_max_us\n");
     let run_toml = run_dir.join("run.toml");
     let mut csv =
         String::from("t_s,process,pid,rss_kib,rss_peak_kib,fds,dev_shm_entries,prefix_files\n");
@@ -178,6 +267,24 @@ pub fn soak(opts: &SoakOptions) -> Result<SoakReport> {
         let shm = dev_shm_entries();
         shm_max = shm_max.max(shm);
         let own = rollo_runtime::ipc::leftover_files(&prefix).len();
+        for ((name, ages), c) in far.iter().zip(seen.iter_mut()) {
+            let (w, total) = {
+                let mut a = clients::lock(ages);
+                (a.take_window(), a.total())
+            };
+            clients_csv.push_str(&format!(
+                "{t:.1},{name},{total},{:.1},{:.1},{:.1}\n",
+                w.p50_us, w.p99_us, w.max_us
+            ));
+            c.received = total;
+            if t >= opts.warmup_s && w.count > 0 {
+                if c.first_window.count == 0 {
+                    c.first_window = w;
+                }
+                c.max_window_p50_us = c.max_window_p50_us.max(w.p50_us);
+                c.last_window = w;
+            }
+        }
         prefix_min = prefix_min.min(own);
         prefix_max = prefix_max.max(own);
         for (name, pid) in set_processes(&run_toml) {
@@ -210,6 +317,9 @@ pub fn soak(opts: &SoakOptions) -> Result<SoakReport> {
             p.fds_max = p.fds_max.max(fds);
         }
         std::fs::write(out.join("soak.csv"), &csv)?;
+        if !far.is_empty() {
+            std::fs::write(out.join("soak_clients.csv"), &clients_csv)?;
+        }
     };
     if !status.success() {
         bail!(
@@ -233,6 +343,23 @@ pub fn soak(opts: &SoakOptions) -> Result<SoakReport> {
         processes: procs,
         cycles: report["cycles"].as_u64().unwrap_or(0),
         deadline_misses: report["deadline_misses"].as_u64().unwrap_or(0),
+        loaded: opts.loaded,
+        clients: seen,
+        recorder_missed: opts
+            .attached
+            .then(|| ServiceResult::read_counts::<RecorderCounts>(&run_dir))
+            .transpose()?
+            .map(|c| c.missed),
+        live_view_missed: opts
+            .attached
+            .then(|| ServiceResult::read_counts::<FoxgloveCounts>(&run_dir))
+            .transpose()?
+            .map(|c| c.missed),
+        gateway_queue_dropped: opts
+            .attached
+            .then(|| ServiceResult::read_counts::<GatewayCounts>(&run_dir))
+            .transpose()?
+            .map(|c| c.queue_dropped),
         report: report_path,
     };
     std::fs::write(
@@ -245,8 +372,12 @@ pub fn soak(opts: &SoakOptions) -> Result<SoakReport> {
 /// Prints the soak's figures.
 pub fn print(r: &SoakReport) {
     println!(
-        "rollo soak: {} s ({:.0} s wall), {} cycles, {} deadline misses",
-        r.duration_s, r.wall_s, r.cycles, r.deadline_misses
+        "rollo soak: {} s ({:.0} s wall{}), {} cycles, {} deadline misses",
+        r.duration_s,
+        r.wall_s,
+        if r.loaded { ", loaded" } else { "" },
+        r.cycles,
+        r.deadline_misses
     );
     println!(
         "  /dev/shm entries: before {}, max during {}, after {}; the set's own files during {}–{}, left {}",
@@ -269,6 +400,25 @@ pub fn print(r: &SoakReport) {
         "end",
         "max"
     );
+    for c in &r.clients {
+        println!(
+            "  far client {:<8} {} received; age p50/p99 µs: first window {:.0}/{:.0}, last {:.0}/{:.0}, largest window median {:.0}",
+            c.name,
+            c.received,
+            c.first_window.p50_us,
+            c.first_window.p99_us,
+            c.last_window.p50_us,
+            c.last_window.p99_us,
+            c.max_window_p50_us
+        );
+    }
+    if let (Some(rec), Some(live), Some(gw)) = (
+        r.recorder_missed,
+        r.live_view_missed,
+        r.gateway_queue_dropped,
+    ) {
+        println!("  missed: recorder {rec}, live view {live}; gateway queue dropped {gw}");
+    }
     for p in &r.processes {
         println!(
             "  {:<12} {:>8} {:>14} {:>10} {:>10} {:>10} {:>9} {:>7} {:>7}",
