@@ -21,6 +21,7 @@
 //! ```
 
 pub mod bounded;
+pub mod response;
 
 use nalgebra::{Matrix3, Matrix3x6, Matrix6, Matrix6x3, UnitQuaternion, Vector3, Vector6};
 
