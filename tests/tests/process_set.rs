@@ -196,6 +196,57 @@ fn lockstep_with_bounded_rotors_reproduces_the_simulation() {
     );
 }
 
+/// Rotors that are not their commands — a 30 ms lag, a 20 N/s rate limit
+/// and one rotor 10 % strong — are the same plant in the set's and in the
+/// simulation's loop: the thrusts follow their response inside each step
+/// in both, and the trajectories still agree to 1e-9 m.
+#[test]
+fn lockstep_with_lagging_rotors_reproduces_the_simulation() {
+    let _cores = shared();
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("set"), dir.path().join("sim"));
+    let p = prefix("lagging");
+    let params = [
+        "--param",
+        "actuators=\"bounded\"",
+        "--param",
+        "rotor_time_constant_s=0.03",
+        "--param",
+        "plant.rotor_rate_limit_n_per_s=20",
+        "--param",
+        "plant.rotor_gains=[1.1, 1, 1, 1, 1, 1]",
+        "--duration",
+        "2",
+    ];
+    let mut up = vec![
+        "up",
+        "--lockstep",
+        COMPARABLE[0],
+        COMPARABLE[1],
+        COMPARABLE[2],
+    ];
+    up.extend(params);
+    up.extend(["--prefix", &p, "--set", "plant.fix_rate_hz=1000", "--out"]);
+    up.push(a.to_str().unwrap());
+    ok(&rollo(&up));
+    let mut sim = vec!["sim", "--control-rate", "1000"];
+    sim.extend(params);
+    sim.extend(["--out", b.to_str().unwrap()]);
+    ok(&rollo(&sim));
+    let d = max_position_difference(&a.join("trajectory.csv"), &b.join("trajectory.csv"));
+    assert!(d < 1e-9, "differ by {d:e} m");
+    // The recorded thrusts are the produced ones: the first command's,
+    // 10 ms after it, rate-limited from rest (at most 20 N/s · 10 ms, and
+    // 10 % more on rotor 0).
+    let rows_a = rows(&a.join("trajectory.csv"));
+    let at_10ms = &rows_a[1];
+    assert!((at_10ms[0] - 0.01).abs() < 1e-12, "{}", at_10ms[0]);
+    for (i, f) in at_10ms[19..25].iter().enumerate() {
+        let most = 0.2 * if i == 0 { 1.1 } else { 1.0 };
+        assert!(*f <= most + 1e-12, "rotor {i}: {f} N after 10 ms");
+    }
+}
+
 /// With the default 50 Hz pose fixes the estimator dead-reckons between
 /// fixes; the closed loop then stays within 1e-5 m of the simulation.
 #[test]

@@ -307,7 +307,11 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
             cfg.period_s(),
             cfg.steps(),
         )
-        .with_friction(scenario.friction),
+        .with_friction(scenario.friction)
+        .with_rotors(
+            scenario.true_rotors().response,
+            scenario.true_rotors().gains,
+        ),
         seq: 0,
         fix_seq: 0,
         last_origin_ns: 0,

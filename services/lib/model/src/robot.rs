@@ -8,6 +8,7 @@
 use nalgebra::{UnitQuaternion, Vector2, Vector3, Vector6};
 
 use crate::allocation::RotorGeometry;
+use crate::allocation::response::{RotorResponse, RotorThrusts};
 use crate::control::Law;
 use crate::noise::Gaussian;
 use crate::plant::{ImuReading, Plant, PlantError};
@@ -98,7 +99,12 @@ pub struct SimulatedRobot {
     record_every: u64,
     /// The current step (count).
     pub step: u64,
+    /// The command (N).
     thrusts: Vector6<f64>,
+    /// What the rotors produce of it: their response, per unit gain.
+    produced: RotorThrusts,
+    /// Each rotor's true thrust per unit of its command (dimensionless).
+    gains: Vector6<f64>,
     unallocated: Vector3<f64>,
     tau_omega: Vector3<f64>,
     /// The record, every `record_every` steps (10 ms at 1 kHz).
@@ -144,6 +150,8 @@ impl SimulatedRobot {
             record_every,
             step: 0,
             thrusts: Vector6::zeros(),
+            produced: RotorThrusts::new(RotorResponse::IDEAL),
+            gains: Vector6::repeat(1.0),
             unallocated: Vector3::zeros(),
             tau_omega: Vector3::zeros(),
             // Room for the first minutes; a long run's record grows.
@@ -159,6 +167,26 @@ impl SimulatedRobot {
     pub fn with_friction(mut self, mu: f64) -> Self {
         self.friction = mu;
         self
+    }
+
+    /// The same robot whose rotors answer their commands through
+    /// `response`, each producing `gains[i]` times its command (the truth;
+    /// the controller's model may differ).
+    pub fn with_rotors(mut self, response: RotorResponse, gains: [f64; 6]) -> Self {
+        self.produced = RotorThrusts::new(response);
+        self.gains = Vector6::from(gains);
+        self
+    }
+
+    /// The thrusts the rotors produce now (N).
+    pub fn produced_thrusts(&self) -> Vector6<f64> {
+        self.gains.component_mul(&self.produced.at(self.plant.t))
+    }
+
+    /// Whether the rotors are their commands (no lag, unit gains): the
+    /// generalized force is then held over a step to the bit.
+    fn ideal_rotors(&self) -> bool {
+        self.produced.response.is_ideal() && self.gains == Vector6::repeat(1.0)
     }
 
     /// True once every step of the run was taken.
@@ -181,18 +209,26 @@ impl SimulatedRobot {
             self.rejected += 1;
             self.thrusts = Vector6::zeros();
         }
+        self.produced.set(self.plant.t, self.thrusts);
     }
 
     /// The ESCs' failsafe: every rotor at its lower bound.
     pub fn failsafe(&mut self) {
         self.thrusts = Vector6::repeat(self.rotors.thrust_min);
         self.unallocated = Vector3::zeros();
+        self.produced.set(self.plant.t, self.thrusts);
     }
 
     /// The sensors and the truth at the current sample, under the
     /// generalized force in force now.
     pub fn sense(&mut self) -> Result<Readings, PlantError> {
         let s = self.plant.state;
+        let produced = self.produced_thrusts();
+        if !self.ideal_rotors() {
+            // The force in force now: the rotors' thrust changes within a step.
+            let (geom, _) = self.plant.evaluate(&s)?;
+            self.tau_omega = geom.b().transpose() * self.rotors.wrench(&s.q, &produced);
+        }
         let ImuReading {
             gyro,
             specific_force,
@@ -219,7 +255,7 @@ impl SimulatedRobot {
             &accel,
             &self
                 .rotors
-                .wrench(&s.q, &self.thrusts)
+                .wrench(&s.q, &produced)
                 .fixed_rows::<3>(0)
                 .into(),
         );
@@ -256,14 +292,15 @@ impl SimulatedRobot {
         let plant_err = |source| SimulationError::Plant { t, source };
         let s = self.plant.state;
         let (geom, _) = self.plant.evaluate(&s).map_err(plant_err)?;
-        let g = self.rotors.wrench(&s.q, &self.thrusts);
+        let produced = self.produced_thrusts();
+        let g = self.rotors.wrench(&s.q, &produced);
         self.tau_omega = geom.b().transpose() * g;
         if self.records_now() {
             let mut sample = sample_of(
                 &self.plant,
                 &self.law,
                 &self.rotors,
-                &self.thrusts,
+                &produced,
                 &self.tau_omega,
                 &self.unallocated,
             )?;
@@ -287,9 +324,25 @@ impl SimulatedRobot {
         }
         if self.step < self.steps {
             let t_next = (self.step + 1) as f64 * self.period;
-            self.plant
-                .advance_held_to(t_next, &self.tau_omega)
-                .map_err(plant_err)?;
+            if self.ideal_rotors() {
+                self.plant
+                    .advance_held_to(t_next, &self.tau_omega)
+                    .map_err(plant_err)?;
+            } else {
+                // The thrusts follow their response within the step; the
+                // directions are held like the ideal rotors' force.
+                let (b_t, q) = (geom.b().transpose(), s.q);
+                let (rotors, produced, gains) = (self.rotors, self.produced, self.gains);
+                self.plant
+                    .advance_to(t_next, |stage| {
+                        let f = gains.component_mul(&produced.at(stage.t));
+                        Ok(crate::plant::StageInput {
+                            generalized_force: b_t * rotors.wrench(&q, &f),
+                            aux_rate: Vector3::zeros(),
+                        })
+                    })
+                    .map_err(plant_err)?;
+            }
             self.step += 1;
         }
         Ok(())
@@ -452,6 +505,74 @@ mod tests {
         );
         r.failsafe();
         assert_eq!(r.thrusts, Vector6::repeat(r.rotors.thrust_min));
+    }
+
+    /// A 30 ms lag: the thrust recorded after a step of the command is
+    /// 1 − e^{−t/T} of it; a rotor with gain 1.1 gives 10 % more; the
+    /// ideal rotors with unit gains are the command itself.
+    #[test]
+    fn lagging_rotors_answer_a_step_as_their_response_says() {
+        let lag = RotorResponse {
+            time_constant_s: 0.03,
+            rate_limit_n_per_s: f64::INFINITY,
+        };
+        let gains = [1.1, 1.0, 1.0, 1.0, 1.0, 1.0];
+        let mut r = robot(IDEAL).with_rotors(lag, gains);
+        let u = [2.0; 6];
+        for _ in 0..21 {
+            r.command(&u, &[0.0; 3]);
+            r.step().unwrap();
+        }
+        // Recorded at 0, 10 and 20 ms.
+        for (k, s) in r.samples.iter().enumerate() {
+            let want = 2.0 * (1.0 - (-s.t / 0.03).exp());
+            assert!((s.t - k as f64 * 0.01).abs() < 1e-12);
+            assert!(
+                (s.thrusts[1] - want).abs() < 1e-12,
+                "{} at {}",
+                s.thrusts[1],
+                s.t
+            );
+            assert!((s.thrusts[0] - 1.1 * want).abs() < 1e-12);
+        }
+        assert!((r.produced_thrusts()[1] - 2.0 * (1.0 - (-0.021f64 / 0.03).exp())).abs() < 1e-12);
+        let mut ideal = robot(IDEAL).with_rotors(RotorResponse::IDEAL, [1.0; 6]);
+        ideal.command(&u, &[0.0; 3]);
+        assert_eq!(ideal.produced_thrusts(), Vector6::from(u));
+    }
+
+    /// The plant under lagging rotors moves less in the first steps than
+    /// under the ideal ones (the thrust is not there yet), and the same as
+    /// ideal rotors commanded what the lagging ones produce on average.
+    #[test]
+    fn a_lagging_rotor_s_force_is_its_mean_thrust_over_the_step() {
+        let lag = RotorResponse {
+            time_constant_s: 0.03,
+            rate_limit_n_per_s: f64::INFINITY,
+        };
+        let u = [3.0, 0.5, 3.0, 0.5, 3.0, 0.5];
+        let mut lagging = robot(IDEAL).with_rotors(lag, [1.0; 6]);
+        let mut averaged = robot(IDEAL);
+        lagging.command(&u, &[0.0; 3]);
+        let mean = lagging.produced.mean_over(0.0, 1e-3);
+        averaged.command(&mean.into(), &[0.0; 3]);
+        lagging.step().unwrap();
+        averaged.step().unwrap();
+        let mut ideal = robot(IDEAL);
+        ideal.command(&u, &[0.0; 3]);
+        ideal.step().unwrap();
+        let mut free = robot(IDEAL);
+        free.step().unwrap();
+        // What the thrusts did: ~1/60 of the ideal rotors' in the first ms.
+        let moved = |r: &SimulatedRobot| (r.plant.state.omega - free.plant.state.omega).norm();
+        let ratio = moved(&lagging) / moved(&ideal);
+        assert!((0.01..0.025).contains(&ratio), "{ratio}");
+        // The force is linear in the thrusts over a step whose directions
+        // are held: to first order the mean thrust moves the plant alike
+        // (what differs is the state's own change under a force that
+        // grows within the step, second order in the step).
+        let d = (lagging.plant.state.omega - averaged.plant.state.omega).norm();
+        assert!(d < 1e-4 * moved(&lagging), "{d:e} of {:e}", moved(&lagging));
     }
 
     #[test]

@@ -24,10 +24,11 @@
 //! assert!((e - e0 * (-10.0f64 * 0.5).exp()).abs() < 1e-6 * e0);
 //! ```
 
-use nalgebra::{UnitQuaternion, Vector2, Vector3, Vector6};
+use nalgebra::{Matrix3x6, UnitQuaternion, Vector2, Vector3, Vector6};
 
 use crate::allocation::RotorGeometry;
 use crate::allocation::bounded::{Allocator, AllocatorSettings, ContactModel};
+use crate::allocation::response::{RotorResponse, RotorThrusts};
 use crate::control::{
     AngularVelocityReference, ControlOutput, Gains, Law, LawInput, TrajectoryReference,
 };
@@ -45,7 +46,7 @@ mod summary;
 pub use contact::{ContactLog, contact_events};
 pub use sample::{Sample, sample_of};
 pub use scenario::{
-    Actuation, ContactLossPolicy, InitialMotion, ROBOT_NORMAL_FORCE_MARGIN, Scenario,
+    Actuation, ContactLossPolicy, InitialMotion, PlantRotors, ROBOT_NORMAL_FORCE_MARGIN, Scenario,
 };
 pub use summary::{Summary, saturated_time, tracked_norm};
 
@@ -104,6 +105,10 @@ struct Held {
     thrusts: Vector6<f64>,
     unallocated: Vector3<f64>,
     saturated: bool,
+    /// Bᵀ and q at the command instant: the thrusts' directions held over
+    /// the hold, as the ideal rotors' generalized force is.
+    b_t: Matrix3x6<f64>,
+    q: UnitQuaternion<f64>,
 }
 
 /// (thrusts, τ in ω coordinates, unallocated τ, saturated).
@@ -170,6 +175,10 @@ pub struct ClosedLoop {
     pub contact: ContactLog,
     /// The governor's cost per control cycle (ns), for benchmarks.
     pub governor_ns: Vec<u32>,
+    /// What the plant's rotors produce of the commands (their true response).
+    produced: RotorThrusts,
+    /// Each rotor's true thrust per unit of its command (dimensionless).
+    gains: Vector6<f64>,
 }
 
 /// One allocation problem: G, orientation, τ and the contact model.
@@ -215,6 +224,17 @@ impl ClosedLoop {
         let state = scenario
             .initial_state()
             .map_err(|source| SimulationError::Plant { t: 0.0, source })?;
+        let true_rotors = scenario.true_rotors();
+        true_rotors
+            .response
+            .check()
+            .map_err(SimulationError::Parameter)?;
+        let ideal_rotors = true_rotors.response.is_ideal() && true_rotors.gains == [1.0; 6];
+        if mode == ControlMode::Continuous && !ideal_rotors {
+            return Err(SimulationError::Parameter(
+                "rotors with a response or gains of their own follow held commands: give a control rate",
+            ));
+        }
         let mut plant = Plant::new(
             scenario.true_body(),
             scenario.terrain.clone(),
@@ -257,6 +277,8 @@ impl ClosedLoop {
             held: None,
             allocator: None,
             last_problem: None,
+            produced: RotorThrusts::new(true_rotors.response),
+            gains: Vector6::from(true_rotors.gains),
         }
         .with_actuation(scenario.actuation))
     }
@@ -336,13 +358,37 @@ impl ClosedLoop {
         let (thrusts, tau_omega, unallocated, saturated) =
             realise(&self.rotors, self.allocator.as_mut(), geom, &q, &out)
                 .ok_or(SimulationError::Allocation { t })?;
+        self.produced.set(t, thrusts);
         Ok(Held {
             output: out,
             tau_omega,
             thrusts,
             unallocated,
             saturated,
+            b_t: geom.b().transpose(),
+            q,
         })
+    }
+
+    /// Whether the rotors are their commands (no lag, unit gains).
+    fn ideal_rotors(&self) -> bool {
+        self.produced.response.is_ideal() && self.gains == Vector6::repeat(1.0)
+    }
+
+    /// The held command as the rotors produce it now: (thrusts (N), τ in ω
+    /// coordinates).
+    fn in_force(&self, h: &Held) -> Result<(Vector6<f64>, Vector3<f64>), SimulationError> {
+        if self.ideal_rotors() {
+            return Ok((h.thrusts, h.tau_omega));
+        }
+        let t = self.plant.t;
+        let s = self.plant.state;
+        let f = self.gains.component_mul(&self.produced.at(t));
+        let (geom, _) = self
+            .plant
+            .evaluate(&s)
+            .map_err(|source| SimulationError::Plant { t, source })?;
+        Ok((f, geom.b().transpose() * self.rotors.wrench(&s.q, &f)))
     }
 
     fn sample(&mut self) -> Result<Sample, SimulationError> {
@@ -355,12 +401,13 @@ impl ClosedLoop {
             (ControlMode::ZeroOrderHold { .. }, Some(h)) => h,
             _ => self.command(&geom, &terms)?,
         };
+        let (thrusts, tau_omega) = self.in_force(&applied)?;
         let mut sample = sample_of(
             &self.plant,
             &self.law,
             &self.rotors,
-            &applied.thrusts,
-            &applied.tau_omega,
+            &thrusts,
+            &tau_omega,
             &applied.unallocated,
         )?;
         sample.events = contact_events::of(&sample.contact_force, self.friction);
@@ -381,12 +428,13 @@ impl ClosedLoop {
         let Some(h) = self.held else {
             return Ok(());
         };
+        let (thrusts, tau_omega) = self.in_force(&h)?;
         let s = sample_of(
             &self.plant,
             &self.law,
             &self.rotors,
-            &h.thrusts,
-            &h.tau_omega,
+            &thrusts,
+            &tau_omega,
             &h.unallocated,
         )?;
         let bits = self.contact.record(s.t, &s.contact_force, self.friction);
@@ -480,13 +528,25 @@ impl ClosedLoop {
 
     fn step_to(&mut self, t_next: f64) -> Result<(), SimulationError> {
         let t0 = self.plant.t;
+        let ideal_rotors = self.ideal_rotors();
         let result = match (self.mode, self.held) {
-            (ControlMode::ZeroOrderHold { .. }, Some(h)) => {
+            (ControlMode::ZeroOrderHold { .. }, Some(h)) if ideal_rotors => {
                 let held = StageInput {
                     generalized_force: h.tau_omega,
                     aux_rate: Vector3::zeros(),
                 };
                 self.plant.advance_to(t_next, |_| Ok(held))
+            }
+            (ControlMode::ZeroOrderHold { .. }, Some(h)) => {
+                // The thrusts follow their response within the hold.
+                let (rotors, produced, gains) = (self.rotors, self.produced, self.gains);
+                self.plant.advance_to(t_next, |stage| {
+                    let f = gains.component_mul(&produced.at(stage.t));
+                    Ok(StageInput {
+                        generalized_force: h.b_t * rotors.wrench(&h.q, &f),
+                        aux_rate: Vector3::zeros(),
+                    })
+                })
             }
             _ => {
                 let law = &self.law;

@@ -46,12 +46,28 @@ pub struct Scenario {
     /// The plant's true body where it differs from the controller's model
     /// `body` (model error); `None`: the model is exact.
     pub plant_body: Option<Body>,
+    /// How the rotors answer their commands as the controller knows it
+    /// (the deployment's nominal response: the allocator's and the
+    /// governor's).
+    pub rotor_response: RotorResponse,
+    /// The plant's true rotors where they differ from the model's; `None`:
+    /// `rotor_response` and unit gains.
+    pub plant_rotors: Option<PlantRotors>,
     /// The reference governor, or `None` for the reference as it is (the paper's).
     pub governor: Option<GovernorSettings>,
     /// Friction coefficient μ of the contact: above it the sphere slips.
     pub friction: f64,
     /// What a lift-off (λ·n < 0) does to the run.
     pub on_contact_loss: ContactLossPolicy,
+}
+
+/// The plant's true rotors (model error in the actuators).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlantRotors {
+    /// How each rotor's thrust follows its command.
+    pub response: RotorResponse,
+    /// Each rotor's thrust per unit of its command (dimensionless; 1: the model's).
+    pub gains: [f64; 6],
 }
 
 /// The robot presets' normal-force margin (N): a 20 % weight error of the
@@ -93,6 +109,8 @@ impl Scenario {
             rotors: RotorGeometry::hexacopter_default(),
             actuation: Actuation::Ideal,
             plant_body: None,
+            rotor_response: RotorResponse::IDEAL,
+            plant_rotors: None,
             governor: None,
             friction: AllocatorSettings::default().friction,
             on_contact_loss: ContactLossPolicy::Flag,
@@ -125,6 +143,8 @@ impl Scenario {
             rotors: RotorGeometry::hexacopter_default(),
             actuation: Actuation::Ideal,
             plant_body: None,
+            rotor_response: RotorResponse::IDEAL,
+            plant_rotors: None,
             governor: None,
             friction: AllocatorSettings::default().friction,
             on_contact_loss: ContactLossPolicy::Flag,
@@ -204,6 +224,15 @@ impl Scenario {
     /// The plant's true body: `plant_body`, else the model's.
     pub fn true_body(&self) -> Body {
         self.plant_body.unwrap_or(self.body)
+    }
+
+    /// The plant's true rotors: `plant_rotors`, else the nominal response
+    /// with unit gains.
+    pub fn true_rotors(&self) -> PlantRotors {
+        self.plant_rotors.unwrap_or(PlantRotors {
+            response: self.rotor_response,
+            gains: [1.0; 6],
+        })
     }
 
     /// The axes of τ the allocator serves first: x and y of a governed path

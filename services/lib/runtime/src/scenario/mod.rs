@@ -6,16 +6,18 @@
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
 use rollo_model::allocation::bounded::AllocatorSettings;
+use rollo_model::allocation::response::RotorResponse;
 use rollo_model::control::{AngularVelocityReference, Gains, Law, TrajectoryReference};
 use rollo_model::dynamics::Drag;
 use rollo_model::governor::GovernorSettings;
-use rollo_model::simulation::{Actuation, ContactLossPolicy, InitialMotion, Scenario};
+use rollo_model::simulation::{Actuation, ContactLossPolicy, InitialMotion, PlantRotors, Scenario};
 use rollo_model::terrain::AnalyticTerrain;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Invalid, invalid};
 
 mod overrides;
+mod rotors;
 pub use overrides::ParamError;
 
 /// The longest run a scenario may ask (s): one day. The plant keeps the
@@ -103,6 +105,14 @@ pub struct ScenarioConfig {
     /// Friction coefficient μ of the contact: the allocator's cone, the
     /// governor's, and the plant's slip check.
     pub friction: f64,
+    /// The rotors' nominal time constant T (s): each thrust follows its
+    /// command as ḟ = (u − f)/T (0: at once, the paper's rotors). The
+    /// allocator and the governor know it; the plant's rotors have it
+    /// unless `[plant]` says otherwise.
+    pub rotor_time_constant_s: f64,
+    /// The rotors' nominal largest rate of change of thrust (N/s); absent: none.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotor_rate_limit_n_per_s: Option<f64>,
     /// What a lift-off (λ·n < 0) does: `flag` (an event, the run goes on) or
     /// `stop` (the run ends there, as at a concavity).
     pub on_contact_loss: ContactLossPolicy,
@@ -129,6 +139,15 @@ pub struct PlantTruth {
     /// True C_d.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub drag_coefficient: Option<f64>,
+    /// The rotors' true time constant (s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotor_time_constant_s: Option<f64>,
+    /// The rotors' true largest rate of change of thrust (N/s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotor_rate_limit_n_per_s: Option<f64>,
+    /// Each rotor's true thrust per unit of its command (dimensionless).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotor_gains: Option<[f64; 6]>,
 }
 
 impl ScenarioConfig {
@@ -233,6 +252,12 @@ impl ScenarioConfig {
             normal_force_margin: alloc.normal_force_margin,
             contact_first: alloc.contact_first,
             friction: s.friction,
+            rotor_time_constant_s: s.rotor_response.time_constant_s,
+            rotor_rate_limit_n_per_s: s
+                .rotor_response
+                .rate_limit_n_per_s
+                .is_finite()
+                .then_some(s.rotor_response.rate_limit_n_per_s),
             on_contact_loss: s.on_contact_loss,
             governed: s.governor.is_some(),
             governor: s.governor.unwrap_or_default(),
@@ -246,8 +271,10 @@ impl ScenarioConfig {
                         (Some(a), Some(b)) if a.coefficient != b.coefficient => Some(a.coefficient),
                         _ => None,
                     },
+                    ..PlantTruth::default()
                 },
-            },
+            }
+            .with_rotors(s),
         }
     }
 
@@ -421,9 +448,13 @@ impl ScenarioConfig {
             ));
         }
         let plant_body = self.plant_body(&body)?;
+        let rotor_response = self.rotor_response()?;
+        let plant_rotors = self.plant_rotors(&rotor_response)?;
         let [r, p, y] = self.orientation0;
         let scenario = Scenario {
             plant_body,
+            rotor_response,
+            plant_rotors,
             governor: self.governed.then_some(self.governor),
             friction: self.friction,
             on_contact_loss: self.on_contact_loss,

@@ -24,6 +24,61 @@ fn a_refused_scenario_names_its_key_as_a_value() {
         "reference"
     );
     assert_eq!(refused_key(&["plant.mass=0.0"]), "plant.mass");
+    assert_eq!(
+        refused_key(&["rotor_time_constant_s=-0.01"]),
+        "rotor_time_constant_s"
+    );
+    assert_eq!(
+        refused_key(&["rotor_rate_limit_n_per_s=0"]),
+        "rotor_rate_limit_n_per_s"
+    );
+    assert_eq!(
+        refused_key(&["plant.rotor_time_constant_s=nan"]),
+        "plant.rotor_time_constant_s"
+    );
+    assert_eq!(
+        refused_key(&["plant.rotor_gains=[1, 1, 1, 0, 1, 1]"]),
+        "plant.rotor_gains"
+    );
+}
+
+#[test]
+fn rotor_responses_round_trip_and_the_plant_s_default_to_the_nominal() {
+    let pairs = |p: &[&str]| -> Vec<String> { p.iter().map(|s| s.to_string()).collect() };
+    let base = ScenarioConfig::from_scenario(&Scenario::robot_trajectory());
+    let nominal = base
+        .with_overrides(None, &pairs(&["rotor_time_constant_s=0.03"]))
+        .unwrap()
+        .build("x")
+        .unwrap();
+    assert_eq!(nominal.rotor_response.time_constant_s, 0.03);
+    assert_eq!(
+        nominal.plant_rotors, None,
+        "the plant's are the nominal ones"
+    );
+    assert_eq!(nominal.true_rotors().response, nominal.rotor_response);
+    let own = base
+        .with_overrides(
+            None,
+            &pairs(&[
+                "rotor_time_constant_s=0.03",
+                "plant.rotor_time_constant_s=0.05",
+                "plant.rotor_rate_limit_n_per_s=40",
+                "plant.rotor_gains=[0.9, 1, 1, 1, 1, 1.1]",
+            ]),
+        )
+        .unwrap()
+        .build("x")
+        .unwrap();
+    let truth = own.true_rotors();
+    assert_eq!(truth.response.time_constant_s, 0.05);
+    assert_eq!(truth.response.rate_limit_n_per_s, 40.0);
+    assert_eq!(truth.gains, [0.9, 1.0, 1.0, 1.0, 1.0, 1.1]);
+    assert_eq!(own.rotor_response.rate_limit_n_per_s, f64::INFINITY);
+    for s in [nominal, own] {
+        let back = ScenarioConfig::from_scenario(&s).build("x").unwrap();
+        assert_eq!(back, s);
+    }
 }
 
 #[test]
