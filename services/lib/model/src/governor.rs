@@ -107,6 +107,9 @@ pub struct GovernorSettings {
     pub normal_force_margin: f64,
     /// Friction coefficient μ the path's motion must stay within.
     pub friction: f64,
+    /// The path's motion stays within μ − this (dimensionless), as the
+    /// allocator's `friction_margin`.
+    pub friction_margin: f64,
 }
 
 impl Default for GovernorSettings {
@@ -122,6 +125,7 @@ impl Default for GovernorSettings {
             profile_step: 0.02,
             normal_force_margin: 0.5,
             friction: 0.8,
+            friction_margin: 0.0,
         }
     }
 }
@@ -148,6 +152,7 @@ impl GovernorSettings {
             (self.min_transition, "min_transition"),
             (self.normal_force_margin, "normal_force_margin"),
             (self.friction, "friction"),
+            (self.friction_margin, "friction_margin"),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(name);

@@ -166,18 +166,21 @@ proptest! {
 
     /// With contact conditions: wherever the reference QP finds thrusts that
     /// produce τ exactly and keep the normal-force margin and the friction
-    /// pyramid, ours do too, with the same thrust cost.
+    /// pyramid (of μ, or of μ − `friction_margin`), ours do too, with the
+    /// same thrust cost.
     #[test]
     fn keeps_the_contact_where_the_reference_can(terrain in 0usize..3, x in -2.0..2.0f64, y in -2.0..2.0f64,
                                                   rot in prop::array::uniform3(-3.0..3.0f64),
                                                   tau in prop::array::uniform3(-0.5..0.5f64),
-                                                  l0 in prop::array::uniform3(-3.0..3.0f64), ln in 3.0..15.0f64) {
+                                                  l0 in prop::array::uniform3(-3.0..3.0f64), ln in 3.0..15.0f64,
+                                                  margin in prop::sample::select(vec![0.0, 0.3])) {
         let Some(c) = case(terrain, x, y, rot, false) else { return Ok(()) };
         let rotors = RotorGeometry::hexacopter_default();
         let tau = Vector3::from(tau);
         let lambda0 = c.n * ln + Vector3::from(l0);
         let cm = ContactModel { force_without_rotors: lambda0, normal: c.n, force_per_generalized_force: nalgebra::Matrix3::zeros() };
-        let s = settings(true);
+        // With a margin on μ the pyramid is the cone of μ − margin's.
+        let s = AllocatorSettings { friction_margin: margin, ..settings(true) };
         let mut alloc = Allocator::new(rotors, s);
         let out = alloc.solve(&c.g, &c.q, &tau, Some(&cm));
         let a = rotors.inertial_unit_wrenches(&c.q);
@@ -187,7 +190,7 @@ proptest! {
         let n = c.n;
         let t1 = n.cross(&Vector3::x()).try_normalize(1e-6).unwrap_or_else(|| n.cross(&Vector3::y()).normalize());
         let t2 = n.cross(&t1);
-        let mu = s.friction * (std::f64::consts::PI / 8.0).cos();
+        let mu = (s.friction - s.friction_margin) * (std::f64::consts::PI / 8.0).cos();
         let mut ineq = vec![((pf.transpose() * n).iter().copied().collect::<Vec<_>>(), n.dot(&lambda0) - s.normal_force_margin)];
         for j in 0..8 {
             let ang = std::f64::consts::TAU * j as f64 / 8.0;

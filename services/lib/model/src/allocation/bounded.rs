@@ -58,6 +58,11 @@ pub struct AllocatorSettings {
     pub normal_force_margin: f64,
     /// Friction coefficient μ of the contact.
     pub friction: f64,
+    /// The pyramid is inscribed in the cone of μ − this (dimensionless):
+    /// a margin on μ as `normal_force_margin` is on λ·n, so that an error
+    /// in the model's mass or in μ itself does not become slip. The slip
+    /// flag is still against μ.
+    pub friction_margin: f64,
     /// Enforce the contact conditions (when a contact model is given).
     pub contact_constraints: bool,
     /// Keep the contact before the motion: stage 1 minimises the motion's
@@ -77,6 +82,7 @@ impl Default for AllocatorSettings {
             max_iterations: 30,
             normal_force_margin: 0.5,
             friction: 0.8,
+            friction_margin: 0.0,
             contact_constraints: true,
             contact_first: true,
         }
@@ -434,7 +440,8 @@ impl Allocator {
                 .try_normalize(1e-6)
                 .unwrap_or_else(|| n.cross(&Vector3::y()).normalize());
             let t2 = n.cross(&t1);
-            let mu = s.friction * (std::f64::consts::PI / FRICTION_FACES as f64).cos();
+            let mu = (s.friction - s.friction_margin).max(0.0)
+                * (std::f64::consts::PI / FRICTION_FACES as f64).cos();
             for j in 0..FRICTION_FACES {
                 let ang = std::f64::consts::TAU * j as f64 / FRICTION_FACES as f64;
                 let d = t1 * ang.cos() + t2 * ang.sin() - mu * n;

@@ -87,7 +87,7 @@ impl Governor {
             let demand = Vector2::new(tau.x, tau.y).norm();
             (
                 normal >= set.normal_force_margin
-                    && tangential <= set.friction * normal
+                    && tangential <= (set.friction - set.friction_margin).max(0.0) * normal
                     && demand <= set.force_budget,
                 demand,
             )

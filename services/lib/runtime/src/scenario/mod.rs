@@ -99,6 +99,9 @@ pub struct ScenarioConfig {
     pub preferred_thrust: [f64; 6],
     /// Normal-force margin the allocator keeps where it can (N).
     pub normal_force_margin: f64,
+    /// Margin on μ the allocator keeps where it can: its friction pyramid
+    /// is inscribed in the cone of `friction` − this (dimensionless).
+    pub friction_margin: f64,
     /// The bounded allocator keeps the contact before the motion (true on the
     /// robot presets; false, the paper's priority, on the paper's).
     pub contact_first: bool,
@@ -250,6 +253,7 @@ impl ScenarioConfig {
             allocation_weights: alloc.weights.into(),
             preferred_thrust: alloc.preferred.into(),
             normal_force_margin: alloc.normal_force_margin,
+            friction_margin: alloc.friction_margin,
             contact_first: alloc.contact_first,
             friction: s.friction,
             rotor_time_constant_s: s.rotor_response.time_constant_s,
@@ -431,6 +435,7 @@ impl ScenarioConfig {
                 preferred: self.preferred_thrust.into(),
                 normal_force_margin: self.normal_force_margin,
                 friction: self.friction,
+                friction_margin: self.friction_margin,
                 contact_first: self.contact_first,
                 ..AllocatorSettings::default()
             }),
@@ -441,6 +446,17 @@ impl ScenarioConfig {
                 ));
             }
         };
+        if !(self.friction_margin.is_finite()
+            && (0.0..self.friction).contains(&self.friction_margin))
+        {
+            return Err(invalid(
+                "friction_margin",
+                format!(
+                    "must lie in [0, friction = {}), got {}",
+                    self.friction, self.friction_margin
+                ),
+            ));
+        }
         if let Err(key) = self.governor.check() {
             return Err(invalid(
                 format!("governor.{key}"),
