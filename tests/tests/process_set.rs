@@ -199,7 +199,9 @@ fn lockstep_with_bounded_rotors_reproduces_the_simulation() {
 /// Rotors that are not their commands — a 30 ms lag, a 20 N/s rate limit
 /// and one rotor 10 % strong — are the same plant in the set's and in the
 /// simulation's loop: the thrusts follow their response inside each step
-/// in both, and the trajectories still agree to 1e-9 m.
+/// in both, the allocators lead the lag alike (each from its own model of
+/// the rotors, at the sample's time), and the trajectories still agree to
+/// 1e-9 m.
 #[test]
 fn lockstep_with_lagging_rotors_reproduces_the_simulation() {
     let _cores = shared();
@@ -211,6 +213,8 @@ fn lockstep_with_lagging_rotors_reproduces_the_simulation() {
         "actuators=\"bounded\"",
         "--param",
         "rotor_time_constant_s=0.03",
+        "--param",
+        "rotor_lead_s=0.005",
         "--param",
         "plant.rotor_rate_limit_n_per_s=20",
         "--param",

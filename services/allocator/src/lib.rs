@@ -79,7 +79,7 @@ pub fn allocate(
             normal: Vector3::from(w.contact_normal),
             force_per_generalized_force: nalgebra::Matrix3::from_fn(|i, j| per_tau[i][j]),
         });
-        let r = a.solve(&g, &q, &tau, contact.as_ref());
+        let r = a.solve_at(w.sample_time_s, &g, &q, &tau, contact.as_ref());
         cmd.thrust = r.thrusts.into();
         cmd.unallocated = r.residual.into();
         cmd.at_lower = r.at_lower;
@@ -151,7 +151,9 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         Duration::from_nanos(cfg.deployment.allocator.stale_wrench_cycles * cfg.period_ns());
     let mut bounded = match scenario.actuation {
         Actuation::Ideal => None,
-        Actuation::Bounded(settings) => Some(Allocator::new(rotors, settings)),
+        Actuation::Bounded(settings) => {
+            Some(Allocator::new(rotors, settings).with_response(scenario.rotor_response))
+        }
     };
     let mut iterations = Latency::new();
     let mut saturated = 0u64;

@@ -243,3 +243,53 @@ fn warm_start_and_iteration_cap() {
     );
     assert!(out.iterations <= 2);
 }
+
+/// With rotors that lag (T = 30 ms) and a 5 ms lead, the allocator asks of
+/// the command what the rotors produce 5 ms after it: from rest, f(Δ) =
+/// (1 − e^{−Δ/T}) u produces τ exactly; the contact force it predicts is
+/// that of f(Δ); and its model of the rotors follows its own commands.
+#[test]
+fn a_lead_asks_of_the_command_what_the_rotors_will_produce() {
+    use rollo_model::allocation::response::RotorResponse;
+    let c = case(2, 0.3, -0.4, [0.2, -0.1, 0.4], false).unwrap();
+    let rotors = RotorGeometry::hexacopter_default();
+    let lag = RotorResponse {
+        time_constant_s: 0.03,
+        rate_limit_n_per_s: f64::INFINITY,
+    };
+    let s = AllocatorSettings {
+        rotor_lead_s: 0.005,
+        ..settings(true)
+    };
+    let mut alloc = Allocator::new(rotors, s).with_response(lag);
+    let tau = Vector3::new(0.02, -0.01, 0.005);
+    let cm = ContactModel {
+        force_without_rotors: c.n * 10.0,
+        normal: c.n,
+        force_per_generalized_force: nalgebra::Matrix3::zeros(),
+    };
+    let out = alloc.solve_at(0.0, &c.g, &c.q, &tau, Some(&cm));
+    let a = 1.0 - (-0.005f64 / 0.03).exp();
+    let b: Matrix3x6<f64> = c.g.transpose() * rotors.inertial_unit_wrenches(&c.q);
+    let f_lead = out.thrusts * a;
+    assert!(!out.saturated(&tau), "{out:?}");
+    assert!(
+        (b * f_lead - tau).norm() < 1e-9,
+        "{}",
+        (b * f_lead - tau).norm()
+    );
+    let pf = rotors
+        .inertial_unit_wrenches(&c.q)
+        .fixed_view::<3, 6>(0, 0)
+        .into_owned();
+    let lambda = cm.force_without_rotors - pf * f_lead;
+    assert!((out.normal_force - lambda.dot(&c.n)).abs() < 1e-9);
+    assert!((alloc.produced_at(0.005) - f_lead).norm() < 1e-12);
+    // Without a lead, the same as today's allocator, to the bit.
+    let mut plain = Allocator::new(rotors, settings(true)).with_response(lag);
+    let mut today = Allocator::new(rotors, settings(true));
+    assert_eq!(
+        plain.solve_at(0.0, &c.g, &c.q, &tau, Some(&cm)),
+        today.solve(&c.g, &c.q, &tau, Some(&cm))
+    );
+}

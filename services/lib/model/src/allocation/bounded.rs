@@ -63,6 +63,10 @@ pub struct AllocatorSettings {
     /// in the model's mass or in μ itself does not become slip. The slip
     /// flag is still against μ.
     pub friction_margin: f64,
+    /// With rotors that lag their commands (a nominal response given): ask
+    /// of the command what the rotors will produce this long after it (s);
+    /// 0: ask it of the command itself ([`Allocator::solve_at`]).
+    pub rotor_lead_s: f64,
     /// Enforce the contact conditions (when a contact model is given).
     pub contact_constraints: bool,
     /// Keep the contact before the motion: stage 1 minimises the motion's
@@ -83,6 +87,7 @@ impl Default for AllocatorSettings {
             normal_force_margin: 0.5,
             friction: 0.8,
             friction_margin: 0.0,
+            rotor_lead_s: 0.0,
             contact_constraints: true,
             contact_first: true,
         }
@@ -376,7 +381,11 @@ pub struct Allocator {
     rotors: RotorGeometry,
     settings: AllocatorSettings,
     last: Option<Vector6<f64>>,
+    /// The allocator's model of what the rotors produce ([`lead`]).
+    produced: crate::allocation::response::RotorThrusts,
 }
+
+mod lead;
 
 impl Allocator {
     /// An allocator for `rotors` with `settings`.
@@ -385,6 +394,9 @@ impl Allocator {
             rotors,
             settings,
             last: None,
+            produced: crate::allocation::response::RotorThrusts::new(
+                crate::allocation::response::RotorResponse::IDEAL,
+            ),
         }
     }
 

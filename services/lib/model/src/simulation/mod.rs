@@ -46,7 +46,8 @@ mod summary;
 pub use contact::{ContactLog, contact_events};
 pub use sample::{Sample, sample_of};
 pub use scenario::{
-    Actuation, ContactLossPolicy, InitialMotion, PlantRotors, ROBOT_NORMAL_FORCE_MARGIN, Scenario,
+    Actuation, ContactLossPolicy, InitialMotion, PlantRotors, ROBOT_NORMAL_FORCE_MARGIN,
+    ROBOT_ROTOR_LEAD_S, Scenario,
 };
 pub use summary::{Summary, saturated_time, tracked_norm};
 
@@ -117,6 +118,7 @@ type Realised = (Vector6<f64>, Vector3<f64>, Vector3<f64>, bool);
 /// Thrusts for a law's output: (thrusts, τ in ω coordinates actually
 /// produced, unallocated τ in the law's coordinates, saturated).
 fn realise(
+    t: f64,
     rotors: &RotorGeometry,
     allocator: Option<&mut Allocator>,
     geom: &ContactGeometry,
@@ -135,7 +137,7 @@ fn realise(
                 normal: out.normal,
                 force_per_generalized_force: out.contact_force_per_generalized_force,
             };
-            let r = a.solve(&out.g, q, &out.generalized_force, Some(&cm));
+            let r = a.solve_at(t, &out.g, q, &out.generalized_force, Some(&cm));
             let tau_omega = geom.b().transpose() * rotors.wrench(q, &r.thrusts);
             Some((
                 r.thrusts,
@@ -179,6 +181,8 @@ pub struct ClosedLoop {
     produced: RotorThrusts,
     /// Each rotor's true thrust per unit of its command (dimensionless).
     gains: Vector6<f64>,
+    /// The rotors' nominal response, the allocator's.
+    rotor_response: RotorResponse,
 }
 
 /// One allocation problem: G, orientation, τ and the contact model.
@@ -279,6 +283,7 @@ impl ClosedLoop {
             last_problem: None,
             produced: RotorThrusts::new(true_rotors.response),
             gains: Vector6::from(true_rotors.gains),
+            rotor_response: scenario.rotor_response,
         }
         .with_actuation(scenario.actuation))
     }
@@ -287,7 +292,9 @@ impl ClosedLoop {
     pub fn with_actuation(mut self, actuation: Actuation) -> Self {
         self.allocator = match actuation {
             Actuation::Ideal => None,
-            Actuation::Bounded(settings) => Some(Allocator::new(self.rotors, settings)),
+            Actuation::Bounded(settings) => {
+                Some(Allocator::new(self.rotors, settings).with_response(self.rotor_response))
+            }
         };
         self
     }
@@ -356,7 +363,7 @@ impl ClosedLoop {
             },
         });
         let (thrusts, tau_omega, unallocated, saturated) =
-            realise(&self.rotors, self.allocator.as_mut(), geom, &q, &out)
+            realise(t, &self.rotors, self.allocator.as_mut(), geom, &q, &out)
                 .ok_or(SimulationError::Allocation { t })?;
         self.produced.set(t, thrusts);
         Ok(Held {
@@ -575,6 +582,7 @@ impl ClosedLoop {
                         terms,
                     );
                     let (_, tau, _, saturated) = realise(
+                        stage.t,
                         &rotors,
                         allocator.as_deref_mut(),
                         stage.geom,

@@ -70,6 +70,13 @@ pub struct PlantRotors {
     pub gains: [f64; 6],
 }
 
+/// The robot presets' rotor lead (s): with a rotor time constant
+/// (`rotor_time_constant_s`), the allocator asks of each command what the
+/// rotors produce 5 ms after it. Inert with the presets' ideal rotors.
+/// Measured on `robot-trajectory` with T = 30 ms: path rms 11.1 cm without
+/// a lead, 3.6 cm with 2–5 ms, 3.7 cm with 7 ms; slips at 2–3 ms, none at 5.
+pub const ROBOT_ROTOR_LEAD_S: f64 = 0.005;
+
 /// The robot presets' normal-force margin (N): a 20 % weight error of the
 /// paper's 1 kg robot, and half a newton more.
 pub const ROBOT_NORMAL_FORCE_MARGIN: f64 = 2.5;
@@ -171,6 +178,7 @@ impl Scenario {
         s.actuation = Actuation::Bounded(AllocatorSettings {
             weights: Vector3::new(1.0, 1.0, 0.05),
             normal_force_margin: ROBOT_NORMAL_FORCE_MARGIN,
+            rotor_lead_s: ROBOT_ROTOR_LEAD_S,
             ..AllocatorSettings::default()
         });
         s.governor = Some(GovernorSettings {
@@ -190,6 +198,7 @@ impl Scenario {
         s.initial_contact = Vector2::new(-1.5, -1.5);
         s.actuation = Actuation::Bounded(AllocatorSettings {
             normal_force_margin: ROBOT_NORMAL_FORCE_MARGIN,
+            rotor_lead_s: ROBOT_ROTOR_LEAD_S,
             ..AllocatorSettings::default()
         });
         s.governor = Some(GovernorSettings {

@@ -113,6 +113,11 @@ pub struct ScenarioConfig {
     /// allocator and the governor know it; the plant's rotors have it
     /// unless `[plant]` says otherwise.
     pub rotor_time_constant_s: f64,
+    /// With a nominal time constant: the bounded allocator asks of each
+    /// command what the rotors will produce this long after it (s), so that
+    /// they answer faster than their lag and the contact holds for what they
+    /// produce; 0: it asks it of the command.
+    pub rotor_lead_s: f64,
     /// The rotors' nominal largest rate of change of thrust (N/s); absent: none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rotor_rate_limit_n_per_s: Option<f64>,
@@ -254,6 +259,7 @@ impl ScenarioConfig {
             preferred_thrust: alloc.preferred.into(),
             normal_force_margin: alloc.normal_force_margin,
             friction_margin: alloc.friction_margin,
+            rotor_lead_s: alloc.rotor_lead_s,
             contact_first: alloc.contact_first,
             friction: s.friction,
             rotor_time_constant_s: s.rotor_response.time_constant_s,
@@ -436,6 +442,7 @@ impl ScenarioConfig {
                 normal_force_margin: self.normal_force_margin,
                 friction: self.friction,
                 friction_margin: self.friction_margin,
+                rotor_lead_s: self.rotor_lead_s,
                 contact_first: self.contact_first,
                 ..AllocatorSettings::default()
             }),
@@ -455,6 +462,12 @@ impl ScenarioConfig {
                     "must lie in [0, friction = {}), got {}",
                     self.friction, self.friction_margin
                 ),
+            ));
+        }
+        if !(self.rotor_lead_s.is_finite() && self.rotor_lead_s >= 0.0) {
+            return Err(invalid(
+                "rotor_lead_s",
+                format!("must be a finite number ≥ 0 s, got {}", self.rotor_lead_s),
             ));
         }
         if let Err(key) = self.governor.check() {
