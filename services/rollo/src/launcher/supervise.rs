@@ -26,9 +26,6 @@ use rustix::process::Signal;
 use super::child::{READY_WITHIN_NS, Running, wait};
 use super::deaths::{FaultRecord, attribute};
 
-/// How long a process may take to stop after SIGTERM before SIGKILL.
-const STOP_WITHIN_NS: u64 = 5_000_000_000;
-
 /// What the launcher does while the set runs (real time): restart dead
 /// processes by the deployment's policy, inject `kill -9`s, watch the rotor
 /// commands to time the safe output and the resumption of control.
@@ -97,6 +94,8 @@ struct Set<'a> {
     children: &'a [(String, Vec<String>)],
     running: Vec<Running>,
     faults: Vec<FaultRecord>,
+    /// How long a process may take to stop after SIGTERM before SIGKILL (ns).
+    stop_within_ns: u64,
 }
 
 impl Set<'_> {
@@ -178,7 +177,8 @@ impl Set<'_> {
     }
 
     /// Sends SIGTERM to the children `which` picks and waits for them on
-    /// their pidfds (and their output); those not ended within 5 s are killed.
+    /// their pidfds (and their output); those not ended within the stop
+    /// timeout are killed.
     fn stop(&mut self, which: impl Fn(&str) -> bool) -> Result<()> {
         self.signal_stop(&which);
         self.await_stop(which)
@@ -195,9 +195,10 @@ impl Set<'_> {
     }
 
     /// Waits for the children `which` picks, signalled by
-    /// [`Self::signal_stop`], to end; those not ended within 5 s are killed.
+    /// [`Self::signal_stop`], to end; those not ended within the stop
+    /// timeout are killed.
     fn await_stop(&mut self, which: impl Fn(&str) -> bool) -> Result<()> {
-        let deadline = now_ns() + STOP_WITHIN_NS;
+        let deadline = now_ns() + self.stop_within_ns;
         let mut failures = Vec::new();
         let stopping = |r: &Running| r.pidfd.is_some() && which(&r.name);
         while self.running.iter().any(stopping) {
@@ -217,7 +218,11 @@ impl Set<'_> {
                     r.signal(Signal::KILL);
                     let _ = r.child.wait();
                     r.pidfd = None;
-                    failures.push(format!("{} did not stop within 5 s and was killed", r.name));
+                    failures.push(format!(
+                        "{} did not stop within {} ms and was killed (supervisor.stop_timeout_ms)",
+                        r.name,
+                        self.stop_within_ns / 1_000_000
+                    ));
                 }
             }
         }
@@ -259,6 +264,11 @@ pub fn launch(
         children,
         running: Vec::new(),
         faults: Vec::new(),
+        stop_within_ns: supervise
+            .map_or(SupervisorConfig::default().stop_timeout_ms, |s| {
+                s.policy.stop_timeout_ms
+            })
+            .saturating_mul(1_000_000),
     };
     let result = run(&mut set, duration_s, done_when, supervise);
     let stopped = set.stop_all();

@@ -248,6 +248,11 @@ pub struct SupervisorConfig {
     pub restart_delay_ms: u64,
     /// Restarts allowed per process and run; one more death stops the set.
     pub max_restarts: u32,
+    /// At the set's stop, how long a process may take after SIGTERM before
+    /// SIGKILL (ms). The rotors have their safe output before this begins;
+    /// what a process does in it is writing its results, which for a long
+    /// run (an hour's per-cycle CSVs) takes longer than for a short one.
+    pub stop_timeout_ms: u64,
 }
 
 impl Default for SupervisorConfig {
@@ -256,6 +261,7 @@ impl Default for SupervisorConfig {
             restart: RestartPolicy::OnFailure,
             restart_delay_ms: 20,
             max_restarts: 5,
+            stop_timeout_ms: 5_000,
         }
     }
 }
