@@ -178,3 +178,37 @@ impl Governor {
         }
     }
 }
+
+/// A margin on μ narrows the envelope: every band of rates that is one
+/// with the margin lies inside the band without it, and some are narrower
+/// where the path's motion needs the friction. On the paper's bowl it needs
+/// little: a margin of 0.5 (μ 0.3 left) changes no band, 0.75 (μ 0.05) does.
+#[test]
+fn a_friction_margin_narrows_the_envelope() {
+    let scn = Scenario::robot_trajectory();
+    let band = |margin: f64| {
+        let set = GovernorSettings {
+            friction_margin: margin,
+            ..scn.governor.unwrap()
+        };
+        let mut g = Governor::new(&scn.law, scn.body, set);
+        let n = g.prepare(&mut scn.terrain.clone(), scn.concavity_margin, scn.duration);
+        (0..n)
+            .map(|k| g.envelope_band(k as f64 * set.profile_step))
+            .collect::<Vec<_>>()
+    };
+    let (wide, narrow) = (band(0.0), band(0.75));
+    let mut narrower = 0;
+    for (k, (w, m)) in wide.iter().zip(&narrow).enumerate() {
+        if m.0 < m.1 && w.0 < w.1 {
+            assert!(
+                m.0 >= w.0 - 1e-12 && m.1 <= w.1 + 1e-12,
+                "sample {k}: {m:?} outside {w:?}"
+            );
+        }
+        if m != w {
+            narrower += 1;
+        }
+    }
+    assert!(narrower > 0, "μ − 0.75 changed no band");
+}
