@@ -235,10 +235,15 @@ fn python_estimator_run(python: &common::python::Python, tag: &str) {
 
 /// Stopping the running estimator and starting another while the set runs:
 /// the controller holds through the gap, reports it in cycles, and resumes on
-/// the new one's 20th estimate (the staleness bound): 19 sample periods after
-/// its first, as it answers every sample. In cycles that is as long as the
-/// new process takes to deliver them (printed, not asserted: a process that
-/// starts on a loaded machine falls behind for a few periods).
+/// the new one's 20th estimate in a row (the staleness bound): never sooner
+/// than 19 sample periods after its first. Exactly 19 when the new process
+/// answers every sample; one that starts on a loaded machine and does not
+/// answer some of its first samples separately has its 20th estimate in a
+/// row a few periods later (CI, twice: 22, and 26 of a bound of 21 before
+/// it was counted in samples). The exact rule, in estimates and in
+/// sample time, is `rollo-control`'s `EstimatorLock` unit tests', which
+/// feed it consecutive and late estimates deterministically; here both
+/// figures are printed.
 #[test]
 fn hot_swap_of_the_estimator_while_the_set_runs() {
     let _cores = CORES.write().unwrap_or_else(|e| e.into_inner());
@@ -268,9 +273,9 @@ fn hot_swap_of_the_estimator_while_the_set_runs() {
     let recovery = c.max_recovery_cycles;
     let samples = c.max_recovery_samples;
     eprintln!("hot swap: gap {gap} cycles, recovery {recovery} cycles, {samples} sample periods");
-    assert_eq!(
-        samples, 19,
-        "resumed {samples} sample periods after the new estimator's first estimate"
+    assert!(
+        samples >= 19,
+        "resumed {samples} sample periods after the new estimator's first estimate: before its 20th"
     );
 }
 
