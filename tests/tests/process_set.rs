@@ -145,50 +145,42 @@ fn lockstep_reproduces_the_single_process_simulation_angular_velocity() {
     lockstep_matches_sim("paper-angular-velocity", "socket");
 }
 
+/// A lockstep set and `rollo sim --control-rate 1000` on the paper's
+/// trajectory with the scenario parameters `params` (`--param` pairs) for
+/// 2 s: asserts their trajectories agree to 1e-9 m and returns the set's
+/// `trajectory.csv` rows.
+fn lockstep_equals_sim_with(name: &str, params: &[&str]) -> Vec<Vec<f64>> {
+    let _cores = shared();
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("set"), dir.path().join("sim"));
+    let p = prefix(name);
+    let mut with = vec!["--duration", "2"];
+    for kv in params {
+        with.extend(["--param", kv]);
+    }
+    let mut up = vec!["up", "--lockstep"];
+    up.extend(COMPARABLE);
+    up.extend(&with);
+    up.extend(["--prefix", &p, "--set", "plant.fix_rate_hz=1000", "--out"]);
+    up.push(a.to_str().unwrap());
+    ok(&rollo(&up));
+    let mut sim = vec!["sim", "--control-rate", "1000"];
+    sim.extend(&with);
+    sim.extend(["--out", b.to_str().unwrap()]);
+    ok(&rollo(&sim));
+    let d = max_position_difference(&a.join("trajectory.csv"), &b.join("trajectory.csv"));
+    assert!(d < 1e-9, "{name}: differ by {d:e} m");
+    rows(&a.join("trajectory.csv"))
+}
+
 /// With MODEL.md's thrust limits the process set's allocator and the
 /// simulation's solve the same problems in the same order from the same warm
 /// start: the trajectories agree to 1e-9 m as well.
 #[test]
 fn lockstep_with_bounded_rotors_reproduces_the_simulation() {
-    let _cores = shared();
-    let dir = tempfile::tempdir().unwrap();
-    let (a, b) = (dir.path().join("set"), dir.path().join("sim"));
-    let p = prefix("bounded");
-    ok(&rollo(&[
-        "up",
-        "--lockstep",
-        COMPARABLE[0],
-        COMPARABLE[1],
-        COMPARABLE[2],
-        "--duration",
-        "2",
-        "--prefix",
-        &p,
-        "--param",
-        "actuators=\"bounded\"",
-        "--set",
-        "plant.fix_rate_hz=1000",
-        "--out",
-        a.to_str().unwrap(),
-    ]));
-    ok(&rollo(&[
-        "sim",
-        "--control-rate",
-        "1000",
-        "--duration",
-        "2",
-        "--actuators",
-        "bounded",
-        "--out",
-        b.to_str().unwrap(),
-    ]));
-    let d = max_position_difference(&a.join("trajectory.csv"), &b.join("trajectory.csv"));
-    assert!(d < 1e-9, "differ by {d:e} m");
+    let rows = lockstep_equals_sim_with("bounded", &["actuators=\"bounded\""]);
     // and the rotors really were bounded
-    let thrusts: Vec<f64> = rows(&a.join("trajectory.csv"))
-        .iter()
-        .flat_map(|r| r[19..25].to_vec())
-        .collect();
+    let thrusts: Vec<f64> = rows.iter().flat_map(|r| r[19..25].to_vec()).collect();
     assert!(thrusts.iter().all(|f| (0.0..=6.0).contains(f)));
     assert!(
         thrusts.contains(&6.0),
@@ -204,46 +196,20 @@ fn lockstep_with_bounded_rotors_reproduces_the_simulation() {
 /// 1e-9 m.
 #[test]
 fn lockstep_with_lagging_rotors_reproduces_the_simulation() {
-    let _cores = shared();
-    let dir = tempfile::tempdir().unwrap();
-    let (a, b) = (dir.path().join("set"), dir.path().join("sim"));
-    let p = prefix("lagging");
-    let params = [
-        "--param",
-        "actuators=\"bounded\"",
-        "--param",
-        "rotor_time_constant_s=0.03",
-        "--param",
-        "rotor_lead_s=0.005",
-        "--param",
-        "plant.rotor_rate_limit_n_per_s=20",
-        "--param",
-        "plant.rotor_gains=[1.1, 1, 1, 1, 1, 1]",
-        "--duration",
-        "2",
-    ];
-    let mut up = vec![
-        "up",
-        "--lockstep",
-        COMPARABLE[0],
-        COMPARABLE[1],
-        COMPARABLE[2],
-    ];
-    up.extend(params);
-    up.extend(["--prefix", &p, "--set", "plant.fix_rate_hz=1000", "--out"]);
-    up.push(a.to_str().unwrap());
-    ok(&rollo(&up));
-    let mut sim = vec!["sim", "--control-rate", "1000"];
-    sim.extend(params);
-    sim.extend(["--out", b.to_str().unwrap()]);
-    ok(&rollo(&sim));
-    let d = max_position_difference(&a.join("trajectory.csv"), &b.join("trajectory.csv"));
-    assert!(d < 1e-9, "differ by {d:e} m");
+    let rows = lockstep_equals_sim_with(
+        "lagging",
+        &[
+            "actuators=\"bounded\"",
+            "rotor_time_constant_s=0.03",
+            "rotor_lead_s=0.005",
+            "plant.rotor_rate_limit_n_per_s=20",
+            "plant.rotor_gains=[1.1, 1, 1, 1, 1, 1]",
+        ],
+    );
     // The recorded thrusts are the produced ones: the first command's,
     // 10 ms after it, rate-limited from rest (at most 20 N/s · 10 ms, and
     // 10 % more on rotor 0).
-    let rows_a = rows(&a.join("trajectory.csv"));
-    let at_10ms = &rows_a[1];
+    let at_10ms = &rows[1];
     assert!((at_10ms[0] - 0.01).abs() < 1e-12, "{}", at_10ms[0]);
     for (i, f) in at_10ms[19..25].iter().enumerate() {
         let most = 0.2 * if i == 0 { 1.1 } else { 1.0 };
