@@ -507,17 +507,19 @@ mod tests {
         assert_eq!(r.thrusts, Vector6::repeat(r.rotors.thrust_min));
     }
 
+    /// An ESC and motor's 30 ms lag, without a rate limit.
+    const LAG_30_MS: RotorResponse = RotorResponse {
+        time_constant_s: 0.03,
+        rate_limit_n_per_s: f64::INFINITY,
+    };
+
     /// A 30 ms lag: the thrust recorded after a step of the command is
     /// 1 − e^{−t/T} of it; a rotor with gain 1.1 gives 10 % more; the
     /// ideal rotors with unit gains are the command itself.
     #[test]
     fn lagging_rotors_answer_a_step_as_their_response_says() {
-        let lag = RotorResponse {
-            time_constant_s: 0.03,
-            rate_limit_n_per_s: f64::INFINITY,
-        };
         let gains = [1.1, 1.0, 1.0, 1.0, 1.0, 1.0];
-        let mut r = robot(IDEAL).with_rotors(lag, gains);
+        let mut r = robot(IDEAL).with_rotors(LAG_30_MS, gains);
         let u = [2.0; 6];
         for _ in 0..21 {
             r.command(&u, &[0.0; 3]);
@@ -546,12 +548,8 @@ mod tests {
     /// ideal rotors commanded what the lagging ones produce on average.
     #[test]
     fn a_lagging_rotor_s_force_is_its_mean_thrust_over_the_step() {
-        let lag = RotorResponse {
-            time_constant_s: 0.03,
-            rate_limit_n_per_s: f64::INFINITY,
-        };
         let u = [3.0, 0.5, 3.0, 0.5, 3.0, 0.5];
-        let mut lagging = robot(IDEAL).with_rotors(lag, [1.0; 6]);
+        let mut lagging = robot(IDEAL).with_rotors(LAG_30_MS, [1.0; 6]);
         let mut averaged = robot(IDEAL);
         lagging.command(&u, &[0.0; 3]);
         let mean = lagging.produced.mean_over(0.0, 1e-3);
