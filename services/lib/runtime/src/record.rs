@@ -1,4 +1,10 @@
-//! Run records: `trajectory.csv` in the columns of `rollo sim`.
+//! Run records: `trajectory.csv` in the columns of `rollo sim`, and the
+//! pose files (`truth.csv`, `estimates.csv`); [`RecordStream`] writes them
+//! while the run goes.
+
+mod stream;
+
+pub use stream::{BATCH_ROWS, BATCHES, Overflow, RecordStream, StreamCounts};
 
 use std::io::Write;
 use std::path::Path;
@@ -57,15 +63,54 @@ pub fn is_record_time(t: f64, period: f64) -> bool {
     (t / period).round() % every == 0.0
 }
 
-/// Writes samples as `trajectory.csv` rows.
-pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<(), FileError> {
-    let f = std::fs::File::create(path).map_err(FileError::io("creating", path))?;
-    write_csv_to(std::io::BufWriter::new(f), samples).map_err(FileError::io("writing", path))
+/// A row of a CSV record: the file's columns and how one row prints.
+/// [`write_rows`] writes a whole file of them, [`RecordStream`] one row at
+/// a time while the run goes.
+pub trait CsvRow: Send + 'static {
+    /// The header line's columns, in order.
+    const COLUMNS: &'static [&'static str];
+    /// Prints the row as one line (with its newline).
+    ///
+    /// # Errors
+    /// What the writer returns.
+    fn write_row(&self, w: &mut dyn Write) -> std::io::Result<()>;
 }
 
-fn write_csv_to(mut w: impl Write, samples: &[Sample]) -> std::io::Result<()> {
-    writeln!(w, "{}", CSV_COLUMNS.join(","))?;
-    for s in samples {
+/// Writes `rows` as a whole file at `path`, header first.
+///
+/// # Errors
+/// A [`FileError`] naming `path`.
+pub fn write_rows<R: CsvRow>(path: &Path, rows: &[R]) -> Result<(), FileError> {
+    let f = std::fs::File::create(path).map_err(FileError::io("creating", path))?;
+    let mut w = std::io::BufWriter::new(f);
+    let write = |w: &mut std::io::BufWriter<std::fs::File>| -> std::io::Result<()> {
+        write_header::<R>(w)?;
+        for r in rows {
+            r.write_row(w)?;
+        }
+        w.flush()
+    };
+    write(&mut w).map_err(FileError::io("writing", path))
+}
+
+/// The header line of a file of `R` rows.
+fn write_header<R: CsvRow>(w: &mut dyn Write) -> std::io::Result<()> {
+    writeln!(w, "{}", R::COLUMNS.join(","))
+}
+
+/// Writes samples as `trajectory.csv` rows.
+///
+/// # Errors
+/// A [`FileError`] naming `path`.
+pub fn write_csv(path: &Path, samples: &[Sample]) -> Result<(), FileError> {
+    write_rows(path, samples)
+}
+
+impl CsvRow for Sample {
+    const COLUMNS: &'static [&'static str] = &CSV_COLUMNS;
+
+    fn write_row(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        let s = self;
         let mut row = vec![
             s.t,
             s.contact.x,
@@ -97,10 +142,8 @@ fn write_csv_to(mut w: impl Write, samples: &[Sample]) -> std::io::Result<()> {
         row.push(f64::from(u8::from(s.events & ev::SLIP != 0)));
         // `{:?}` prints the shortest representation that round-trips exactly.
         let line: Vec<String> = row.iter().map(|v| format!("{v:?}")).collect();
-        writeln!(w, "{}", line.join(","))?;
+        writeln!(w, "{}", line.join(","))
     }
-    w.flush()?;
-    Ok(())
 }
 
 /// Reads a `trajectory.csv` back into samples (bit-exact: the writer prints
@@ -194,14 +237,18 @@ pub const POSE_COLUMNS: [&str; 13] = [
 ];
 
 /// Writes pose rows as CSV.
+///
+/// # Errors
+/// A [`FileError`] naming `path`.
 pub fn write_poses(path: &Path, rows: &[PoseRow]) -> Result<(), FileError> {
-    let f = std::fs::File::create(path).map_err(FileError::io("creating", path))?;
-    write_poses_to(std::io::BufWriter::new(f), rows).map_err(FileError::io("writing", path))
+    write_rows(path, rows)
 }
 
-fn write_poses_to(mut w: impl Write, rows: &[PoseRow]) -> std::io::Result<()> {
-    writeln!(w, "{}", POSE_COLUMNS.join(","))?;
-    for r in rows {
+impl CsvRow for PoseRow {
+    const COLUMNS: &'static [&'static str] = &POSE_COLUMNS;
+
+    fn write_row(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        let r = self;
         let v: Vec<String> = std::iter::once(r.t)
             .chain(r.centre)
             .chain(r.q)
@@ -209,10 +256,8 @@ fn write_poses_to(mut w: impl Write, rows: &[PoseRow]) -> std::io::Result<()> {
             .chain(r.contact_velocity)
             .map(|x| format!("{x:e}"))
             .collect();
-        writeln!(w, "{}", v.join(","))?;
+        writeln!(w, "{}", v.join(","))
     }
-    w.flush()?;
-    Ok(())
 }
 
 /// Reads a file written by [`write_poses`]; errors name the file and line.
