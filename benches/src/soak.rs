@@ -204,9 +204,6 @@ pub fn soak(opts: &SoakOptions) -> Result<SoakReport> {
     args.extend(["--duration".into(), format!("{}", opts.duration_s)]);
     args.extend(["--prefix".into(), prefix.clone()]);
     args.extend(["--out".into(), run_dir.display().to_string()]);
-    // An hour's per-cycle CSVs take longer to write than the default 5 s
-    // allows under the load (the first hour-long soak was killed there).
-    args.extend(["--set".into(), "supervisor.stop_timeout_ms=120000".into()]);
     let endpoint = if opts.attached {
         rollo::launcher::gateway_executable()?;
         let port = std::net::TcpListener::bind("127.0.0.1:0")?

@@ -309,3 +309,62 @@ fn top_and_echo_look_inside_a_running_set() {
         "{echo}"
     );
 }
+
+/// The per-10-ms records are written while a real-time set runs: before
+/// the stop each file holds whole batches of whole rows, and after it every
+/// row of the run, none dropped.
+#[test]
+fn the_run_records_are_written_while_the_set_runs() {
+    use rollo_runtime::record::{BATCH_ROWS, read_csv, read_poses};
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("up");
+    let mut set = Command::new(ROLLO)
+        .args(["up", "--duration", "8", "--prefix", &prefix("stream")])
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let (trajectory, control) = (out.join("trajectory.csv"), out.join("control.csv"));
+    let (truth, estimates) = (out.join("truth.csv"), out.join("estimates.csv"));
+    // The first batch is 2.56 s of sample time: wait for it in every file.
+    let t0 = std::time::Instant::now();
+    let rows_now = || {
+        [
+            read_csv(&trajectory).map_or(0, |r| r.len()),
+            read_csv(&control).map_or(0, |r| r.len()),
+            read_poses(&truth).map_or(0, |r| r.len()),
+            read_poses(&estimates).map_or(0, |r| r.len()),
+        ]
+    };
+    let mut rows = rows_now();
+    while rows.contains(&0) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "no batch in {rows:?}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+        rows = rows_now();
+    }
+    assert!(
+        set.try_wait().unwrap().is_none(),
+        "the set had stopped: the records came at the stop"
+    );
+    for n in rows {
+        assert_eq!(n % BATCH_ROWS, 0, "whole batches: {rows:?}");
+    }
+    let o = set.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // 8 s: the rows at 0, 10 ms, …, 8 s, in the plant's records.
+    assert_eq!(read_csv(&trajectory).unwrap().len(), 801);
+    assert_eq!(read_poses(&truth).unwrap().len(), 801);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        report["record_rows_dropped"],
+        serde_json::json!({}),
+        "{report}"
+    );
+}

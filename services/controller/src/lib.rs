@@ -53,6 +53,7 @@ use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{ChainNotify, Pub, wait_chain_until};
 use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
+use rollo_runtime::record::{Overflow, RecordStream};
 use rollo_runtime::service::ProcessContext;
 use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
 
@@ -116,7 +117,7 @@ struct Controller<'a> {
     inject: Injector,
     /// What the law saw and did every 10 ms of sample time (`control.csv`):
     /// the tracking record of a set without a plant.
-    rows: Vec<Sample>,
+    rows: RecordStream<Sample>,
 }
 
 impl Controller<'_> {
@@ -310,9 +311,7 @@ impl Controller<'_> {
     /// estimated state with the law's force and error (no contact force or
     /// thrusts: the controller does not know them).
     fn record(&mut self, e: &StateEstimate, out: &ControlOutput, geom: &ContactGeometry) {
-        if !rollo_runtime::record::is_record_time(e.sample_time_s, self.cfg.period_s())
-            || self.rows.len() == self.rows.capacity()
-        {
+        if !rollo_runtime::record::is_record_time(e.sample_time_s, self.cfg.period_s()) {
             return;
         }
         let progress = self.governor.as_ref().and_then(Governor::progress);

@@ -90,7 +90,10 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         paths: PathSwitch::default(),
         paths_governed: 0,
         inject: Injector::default(),
-        rows: Vec::with_capacity(cfg.steps() as usize / 10 + 2),
+        rows: RecordStream::create(
+            &cfg.out_dir.join("control.csv"),
+            Overflow::for_run(cfg.lockstep),
+        )?,
     };
     let epoch = ctx.wait_for_start()?;
     // The governor's speed envelope, from the terrain-map server's jets
@@ -186,6 +189,7 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         }
     }
     let progress = ctl.governor.as_ref().and_then(Governor::progress);
+    let record = ctl.rows.finish()?;
     let mut r = ctx.result();
     r.set_counts(&ControllerCounts {
         cycles: c.cycles,
@@ -220,6 +224,7 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         // path error counts from there).
         governor_transition_end_us: progress
             .map(|p| (p.transition_end * 1e6).round().max(0.0) as u64),
+        record_rows_dropped: record.dropped,
         inputs,
     });
     r.histogram("wake", &ctl.wake);
@@ -229,6 +234,5 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
     if progress.is_some() {
         r.histogram("governor", &ctl.governor_time);
     }
-    rollo_runtime::record::write_csv(&cfg.out_dir.join("control.csv"), &ctl.rows)?;
     Ok(ctx.write(r)?)
 }

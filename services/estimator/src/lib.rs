@@ -25,7 +25,7 @@ use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::wait_chain_until;
 use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
-use rollo_runtime::record::PoseRow;
+use rollo_runtime::record::{Overflow, PoseRow, RecordStream};
 use rollo_runtime::service::ProcessContext;
 use rollo_runtime::terrain::{TerrainClient, TerrainClientConfig};
 
@@ -250,7 +250,10 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
     let mut compute = Latency::new();
     let (mut hop, mut stage) = (Latency::new(), Latency::new());
     // The estimates at the plant's record times (every 10 ms), for the report.
-    let mut rows: Vec<PoseRow> = Vec::with_capacity(cfg.steps() as usize / 10 + 2);
+    let mut rows = RecordStream::<PoseRow>::create(
+        &cfg.out_dir.join("estimates.csv"),
+        Overflow::for_run(cfg.lockstep),
+    )?;
     // The second line of defence against a lost wake-up: in real time, a
     // one-shot watchdog three periods after the last sample; when it fires
     // the subscriber is drained as after an event, and a sample found then
@@ -368,9 +371,7 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
                     })
                     .context("publishing diagnostics")?;
             }
-            if rollo_runtime::record::is_record_time(imu.sample_time_s, period)
-                && rows.len() < rows.capacity()
-            {
+            if rollo_runtime::record::is_record_time(imu.sample_time_s, period) {
                 rows.push(PoseRow {
                     t: imu.sample_time_s,
                     centre: out.centre.into(),
@@ -385,6 +386,7 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
             }
         }
     }
+    let record = rows.finish()?;
     let mut r = ctx.result();
     let fc = fixes.counts();
     let mut counts = EstimatorCounts {
@@ -403,6 +405,7 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         fixes_too_old: fc.too_old,
         update_failures: failures,
         invalid_estimates_published: invalid_published,
+        record_rows_dropped: record.dropped,
         inputs: imu_inbox
             .counters("imu")
             .chain(fix_inbox.counters("position"))
@@ -436,7 +439,6 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
     if let Some(f) = &last_failure {
         r.notes.push(format!("last update failure: {f}"));
     }
-    rollo_runtime::record::write_poses(&cfg.out_dir.join("estimates.csv"), &rows)?;
     ctx.write(r)?;
     Ok(())
 }

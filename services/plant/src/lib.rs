@@ -18,7 +18,8 @@
 //!   current sample arrives: deterministic, and as fast as the chain.
 //!
 //! It writes `trajectory.csv` (the columns of `rollo sim`, from the true
-//! state) and `plant.json` into the run folder.
+//! state) and `truth.csv` while it runs, and `plant.json` at the stop,
+//! into the run folder.
 
 use std::time::Duration;
 
@@ -28,6 +29,7 @@ use rollo_interfaces::validate::{self as contract, Inbox, limits};
 use rollo_interfaces::{Header, ImuSample, PositionFix, RotorCommand, TrueState, topics};
 use rollo_model::plant::Plant;
 use rollo_model::robot::{CommandWatchdog, SensorModel, SimulatedRobot};
+use rollo_model::simulation::Sample;
 use rollo_runtime::clock::{FixedRate, now_ns};
 use rollo_runtime::config::RunConfig;
 use rollo_runtime::counts::PlantCounts;
@@ -37,7 +39,7 @@ use rollo_runtime::ipc::origin;
 use rollo_runtime::ipc::{ChainNotify, Pub, wait_event_until};
 use rollo_runtime::lifecycle::terminating;
 use rollo_runtime::process::Process;
-use rollo_runtime::record::PoseRow;
+use rollo_runtime::record::{Overflow, PoseRow, RecordStream};
 use rollo_runtime::service::ProcessContext;
 
 /// This process of the set.
@@ -73,6 +75,10 @@ struct PlantProcess<'a> {
     resumed_ticks: u64,
     imu_inject: Injector,
     fix_inject: Injector,
+    /// `trajectory.csv`, written while the run goes.
+    trajectory: RecordStream<Sample>,
+    /// `truth.csv`, likewise.
+    truth: RecordStream<PoseRow>,
 }
 
 /// The state a restarted plant continues from: the launcher writes it as
@@ -150,13 +156,7 @@ impl PlantProcess<'_> {
     /// The run is over but its last row (the command answering the last
     /// sample) is not recorded yet.
     fn last_row_pending(&self) -> bool {
-        self.robot.done()
-            && self.robot.records_now()
-            && self
-                .robot
-                .samples
-                .last()
-                .is_none_or(|s| s.t < self.robot.plant.t - 1e-9)
+        self.robot.done() && self.robot.record_pending()
     }
 
     /// Without a fresh command for `stale_command_cycles`, the rotors fall
@@ -247,9 +247,20 @@ impl PlantProcess<'_> {
         }
         let t0 = now_ns();
         let stepping = !self.robot.done();
-        self.robot.step()?;
+        let record = self.robot.step()?;
         if stepping {
             self.step_time.record_ns(now_ns() - t0);
+        }
+        if let Some(r) = record {
+            let (t, x) = (r.sample.t, r.truth);
+            self.trajectory.push(r.sample);
+            self.truth.push(PoseRow {
+                t,
+                centre: x.centre.into(),
+                q: [x.q.w, x.q.i, x.q.j, x.q.k],
+                omega: x.omega.into(),
+                contact_velocity: x.contact_velocity.into(),
+            });
         }
         Ok(())
     }
@@ -297,6 +308,9 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         fix_every: (rate / pc.fix_rate_hz).round().max(1.0) as u64,
         seed: pc.seed,
     };
+    // Real time drops record rows rather than wait for a disk; lockstep
+    // keeps every row.
+    let overflow = Overflow::for_run(cfg.lockstep);
     let mut p = PlantProcess {
         cfg,
         robot: SimulatedRobot::new(
@@ -332,6 +346,8 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         resumed_ticks: 0,
         imu_inject: Injector::default(),
         fix_inject: Injector::default(),
+        trajectory: RecordStream::create(&cfg.out_dir.join("trajectory.csv"), overflow)?,
+        truth: RecordStream::create(&cfg.out_dir.join("truth.csv"), overflow)?,
     };
     let resume_file = Resume::path(&cfg.out_dir);
     let resume = if !cfg.lockstep && resume_file.exists() {
@@ -477,21 +493,8 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
             }
         }
     }
-    let out = &cfg.out_dir;
-    rollo_runtime::record::write_csv(&out.join("trajectory.csv"), &p.robot.samples)?;
-    let truth: Vec<PoseRow> = p
-        .robot
-        .truth
-        .iter()
-        .map(|(t, x)| PoseRow {
-            t: *t,
-            centre: x.centre.into(),
-            q: [x.q.w, x.q.i, x.q.j, x.q.k],
-            omega: x.omega.into(),
-            contact_velocity: x.contact_velocity.into(),
-        })
-        .collect();
-    rollo_runtime::record::write_poses(&out.join("truth.csv"), &truth)?;
+    let trajectory = p.trajectory.finish()?;
+    let truth = p.truth.finish()?;
     let mut r = ctx.result();
     let c = p.robot.contact;
     r.set_counts(&PlantCounts {
@@ -510,6 +513,7 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         resumed_ticks: p.resumed_ticks,
         resumed_at_step: resume.map_or(0, |r| r.step),
         faults_injected: p.imu_inject.injected + p.fix_inject.injected,
+        record_rows_dropped: trajectory.dropped + truth.dropped,
         inputs: p.rotor_inbox.counters("rotors").collect(),
     });
     r.histogram("step_compute", &p.step_time);

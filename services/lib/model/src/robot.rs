@@ -83,6 +83,16 @@ pub struct Readings {
     pub truth: Truth,
 }
 
+/// One row of the robot's record (every 10 ms): what `rollo sim` records
+/// at the sample, and the true pose there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Record {
+    /// The sample, in `rollo sim`'s columns (its `t` is the sample time, s).
+    pub sample: Sample,
+    /// The true pose at it (no contact force: NaN).
+    pub truth: Truth,
+}
+
 /// The simulated robot: sphere, rotors, sensors, record.
 #[derive(Debug, Clone)]
 pub struct SimulatedRobot {
@@ -107,10 +117,8 @@ pub struct SimulatedRobot {
     gains: Vector6<f64>,
     unallocated: Vector3<f64>,
     tau_omega: Vector3<f64>,
-    /// The record, every `record_every` steps (10 ms at 1 kHz).
-    pub samples: Vec<Sample>,
-    /// The true pose at the recorded samples.
-    pub truth: Vec<(f64, Truth)>,
+    /// The step whose sample was recorded last.
+    recorded_step: Option<u64>,
     /// Commands whose thrusts were not finite (count): taken as zero thrust.
     pub rejected: u64,
     /// μ of the contact, for the slip check.
@@ -154,9 +162,7 @@ impl SimulatedRobot {
             gains: Vector6::repeat(1.0),
             unallocated: Vector3::zeros(),
             tau_omega: Vector3::zeros(),
-            // Room for the first minutes; a long run's record grows.
-            samples: Vec::with_capacity(((steps / record_every) as usize + 2).min(1 << 16)),
-            truth: Vec::with_capacity(((steps / record_every) as usize + 2).min(1 << 16)),
+            recorded_step: None,
             rejected: 0,
             friction: crate::allocation::bounded::AllocatorSettings::default().friction,
             contact: crate::simulation::ContactLog::default(),
@@ -283,11 +289,18 @@ impl SimulatedRobot {
         self.step.is_multiple_of(self.record_every)
     }
 
+    /// Whether the current sample is one the record keeps and has not been
+    /// taken yet (the last sample of a run, until its step is called).
+    pub fn record_pending(&self) -> bool {
+        self.records_now() && self.recorded_step != Some(self.step)
+    }
+
     /// The step from the current sample under the thrusts in force: their
     /// generalized force is held over the step; the sample is recorded
-    /// first when it is one the record keeps. After the last step only the
-    /// record is taken.
-    pub fn step(&mut self) -> Result<(), SimulationError> {
+    /// first when it is one the record keeps, and returned: the caller
+    /// keeps the record (the robot's memory does not grow with the run).
+    /// After the last step only the record is taken.
+    pub fn step(&mut self) -> Result<Option<Record>, SimulationError> {
         let t = self.plant.t;
         let plant_err = |source| SimulationError::Plant { t, source };
         let s = self.plant.state;
@@ -295,6 +308,7 @@ impl SimulatedRobot {
         let produced = self.produced_thrusts();
         let g = self.rotors.wrench(&s.q, &produced);
         self.tau_omega = geom.b().transpose() * g;
+        let mut record = None;
         if self.records_now() {
             let mut sample = sample_of(
                 &self.plant,
@@ -307,10 +321,10 @@ impl SimulatedRobot {
             sample.events = self
                 .contact
                 .record(sample.t, &sample.contact_force, self.friction);
-            self.samples.push(sample);
-            self.truth.push((
-                self.plant.t,
-                Truth {
+            self.recorded_step = Some(self.step);
+            record = Some(Record {
+                sample,
+                truth: Truth {
                     contact: geom.contact,
                     centre: geom.centre(),
                     q: s.q,
@@ -320,7 +334,7 @@ impl SimulatedRobot {
                     normal_force: f64::NAN,
                     tangential_force: f64::NAN,
                 },
-            ));
+            });
         }
         if self.step < self.steps {
             let t_next = (self.step + 1) as f64 * self.period;
@@ -345,7 +359,7 @@ impl SimulatedRobot {
             }
             self.step += 1;
         }
-        Ok(())
+        Ok(record)
     }
 }
 
@@ -416,18 +430,23 @@ mod tests {
         let mut twin = r.plant.clone();
         let thrust = [1.0, 2.0, 0.5, 1.5, 3.0, 0.2];
         r.command(&thrust, &[0.0; 3]);
+        let mut records = Vec::new();
         for k in 0..10u64 {
             let s = twin.state;
             let (geom, _) = twin.evaluate(&s).unwrap();
             let tau = geom.b().transpose() * r.rotors.wrench(&s.q, &Vector6::from(thrust));
             let t_next = (k + 1) as f64 * 1e-3;
             twin.advance_held_to(t_next, &tau).unwrap();
-            r.step().unwrap();
+            records.extend(r.step().unwrap());
         }
         assert_eq!(r.plant.state, twin.state);
         assert_eq!(r.step, 10);
-        // 10 ms: the record holds the samples at 0 and 10 ms.
-        assert_eq!(r.samples.len(), 1);
+        // 10 steps: the record holds the sample at 0; the one at 10 ms is
+        // taken by the next step.
+        assert_eq!(records.len(), 1);
+        assert!(r.record_pending());
+        assert!(r.step().unwrap().is_some());
+        assert!(!r.record_pending());
     }
 
     /// At 250 Hz (4 ms, which does not divide 10 ms) the record, and the
@@ -437,10 +456,10 @@ mod tests {
     fn a_period_that_does_not_divide_10_ms_is_still_recorded() {
         let mut r = robot_at(IDEAL, 4e-3);
         r.command(&[1.0; 6], &[0.0; 3]);
+        let mut t = Vec::new();
         for _ in 0..10 {
-            r.step().unwrap();
+            t.extend(r.step().unwrap().map(|x| x.sample.t));
         }
-        let t: Vec<f64> = r.samples.iter().map(|s| s.t).collect();
         assert_eq!(t.len(), 5, "{t:?}");
         for (k, t) in t.iter().enumerate() {
             assert!((t - k as f64 * 8e-3).abs() < 1e-12, "{t}");
@@ -521,12 +540,14 @@ mod tests {
         let gains = [1.1, 1.0, 1.0, 1.0, 1.0, 1.0];
         let mut r = robot(IDEAL).with_rotors(LAG_30_MS, gains);
         let u = [2.0; 6];
+        let mut samples = Vec::new();
         for _ in 0..21 {
             r.command(&u, &[0.0; 3]);
-            r.step().unwrap();
+            samples.extend(r.step().unwrap().map(|x| x.sample));
         }
         // Recorded at 0, 10 and 20 ms.
-        for (k, s) in r.samples.iter().enumerate() {
+        assert_eq!(samples.len(), 3);
+        for (k, s) in samples.iter().enumerate() {
             let want = 2.0 * (1.0 - (-s.t / 0.03).exp());
             assert!((s.t - k as f64 * 0.01).abs() < 1e-12);
             assert!(

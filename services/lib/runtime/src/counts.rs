@@ -104,6 +104,9 @@ pub struct PlantCounts {
     pub resumed_at_step: u64,
     /// Faults injected into its IMU samples and fixes.
     pub faults_injected: u64,
+    /// Rows of its run record (`trajectory.csv`, `truth.csv`) dropped because the writer
+    /// fell behind the real-time cycle (a lockstep run waits instead).
+    pub record_rows_dropped: u64,
     /// Refusals of its inputs (`input.rotors.<reason>`).
     #[serde(flatten)]
     pub inputs: InputRefusals,
@@ -173,6 +176,9 @@ pub struct EstimatorCounts {
     /// Terrain jets asked of the terrain-map server.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub terrain_exact_queries: Option<u64>,
+    /// Rows of its run record (`estimates.csv`) dropped because the writer
+    /// fell behind the real-time cycle (a lockstep run waits instead).
+    pub record_rows_dropped: u64,
     /// Refusals of its inputs (`input.imu.*`, `input.position.*`,
     /// `input.terrain_answer.*`).
     #[serde(flatten)]
@@ -251,6 +257,9 @@ pub struct ControllerCounts {
     /// without a governor or before it ends).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub governor_transition_end_us: Option<u64>,
+    /// Rows of its run record (`control.csv`) dropped because the writer
+    /// fell behind the real-time cycle (a lockstep run waits instead).
+    pub record_rows_dropped: u64,
     /// Refusals of its inputs (`input.estimate.*`, `input.rotors.*`,
     /// `input.path_command.*`, `input.waypoint_command.*`,
     /// `input.terrain_answer.*`).

@@ -175,6 +175,17 @@ pub fn print_report(r: &Report) {
             list.join(", ")
         );
     }
+    if !r.record_rows_dropped.is_empty() {
+        let list: Vec<String> = r
+            .record_rows_dropped
+            .iter()
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        println!(
+            "  RECORD ROWS DROPPED (the disk fell behind the cycle): {}",
+            list.join(", ")
+        );
+    }
     for f in &r.faults {
         let us = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.0} µs", v));
         println!(

@@ -277,6 +277,9 @@ pub struct Report {
     pub sequence_gaps: std::collections::BTreeMap<String, u64>,
     /// Messages corrupted by `[[faults]]` injection, per process (count).
     pub faults_injected: std::collections::BTreeMap<String, u64>,
+    /// Rows of the per-10-ms records dropped because a process's writer
+    /// fell behind, per process (count; non-zero only).
+    pub record_rows_dropped: std::collections::BTreeMap<String, u64>,
     /// The output folder.
     pub out_dir: PathBuf,
 }
@@ -406,14 +409,12 @@ pub(crate) fn make_report(
             counters: r.counters.clone(),
         })
         .collect();
-    let (mut inputs_rejected, mut sequence_gaps, mut faults_injected) =
-        (Default::default(), Default::default(), Default::default());
-    input_counts(
-        &results,
-        &mut inputs_rejected,
-        &mut sequence_gaps,
-        &mut faults_injected,
-    );
+    let CounterTotals {
+        inputs_rejected,
+        sequence_gaps,
+        faults_injected,
+        record_rows_dropped,
+    } = counter_totals(&results);
     Ok(Report {
         scenario: run.scenario_name.clone(),
         lockstep: run.lockstep,
@@ -470,6 +471,7 @@ pub(crate) fn make_report(
         inputs_rejected,
         sequence_gaps,
         faults_injected,
+        record_rows_dropped,
         out_dir: out.clone(),
     })
 }
@@ -496,18 +498,33 @@ fn contact_figures(
     }
 }
 
-/// The refusals, gaps and injections in the processes' counters
-/// (`input.{input}.{reason}`, `faults_injected`).
-fn input_counts(
-    results: &[ServiceResult],
-    rejected: &mut std::collections::BTreeMap<String, u64>,
-    gaps: &mut std::collections::BTreeMap<String, u64>,
-    injected: &mut std::collections::BTreeMap<String, u64>,
-) {
+/// The report's sums of the processes' counters, non-zero only.
+#[derive(Default)]
+struct CounterTotals {
+    /// `process/input/reason` → count.
+    inputs_rejected: std::collections::BTreeMap<String, u64>,
+    /// `process/input` → count.
+    sequence_gaps: std::collections::BTreeMap<String, u64>,
+    /// process → count.
+    faults_injected: std::collections::BTreeMap<String, u64>,
+    /// process → count.
+    record_rows_dropped: std::collections::BTreeMap<String, u64>,
+}
+
+/// The refusals, gaps, injections and dropped record rows in the
+/// processes' counters (`input.{input}.{reason}`, `faults_injected`,
+/// `record_rows_dropped`).
+fn counter_totals(results: &[ServiceResult]) -> CounterTotals {
+    let mut t = CounterTotals::default();
+    let (rejected, gaps) = (&mut t.inputs_rejected, &mut t.sequence_gaps);
     for r in results {
         for (k, &v) in &r.counters {
-            if k == "faults_injected" && v > 0 {
-                injected.insert(r.name.clone(), v);
+            if v > 0 {
+                match k.as_str() {
+                    "faults_injected" => t.faults_injected.insert(r.name.clone(), v),
+                    "record_rows_dropped" => t.record_rows_dropped.insert(r.name.clone(), v),
+                    _ => None,
+                };
             }
             let Some(rest) = k.strip_prefix("input.") else {
                 continue;
@@ -525,6 +542,7 @@ fn input_counts(
             }
         }
     }
+    t
 }
 
 /// The tracking figures of `samples` (from `source`), over the law's axes

@@ -250,8 +250,9 @@ pub struct SupervisorConfig {
     pub max_restarts: u32,
     /// At the set's stop, how long a process may take after SIGTERM before
     /// SIGKILL (ms). The rotors have their safe output before this begins;
-    /// what a process does in it is writing its results, which for a long
-    /// run (an hour's per-cycle CSVs) takes longer than for a short one.
+    /// what a process does in it is writing its results (the per-10-ms
+    /// records are written while the run goes, so this does not grow with
+    /// the run's length).
     pub stop_timeout_ms: u64,
 }
 
