@@ -18,6 +18,7 @@ pub mod control;
 pub mod dynamics;
 pub mod geometry;
 pub mod governor;
+pub mod identification;
 pub mod noise;
 pub mod plant;
 pub mod robot;
