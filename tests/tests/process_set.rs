@@ -648,6 +648,16 @@ fn paced_real_time_runs_step_the_same_commands() {
             // tick, and the loop would lock one command behind.
             "--set",
             "plant.command_wait_us=2500",
+            // Terrain jets that do not depend on when an answer arrives: a
+            // prefetched answer that came in time is expanded, one that
+            // did not is asked again exactly, and the two differ by about
+            // 1e-5 m: the likely cause of runs 1.9e-5 m apart, seen once
+            // with every command paced. The controller asks inside its
+            // cycle; the estimator evaluates the analytic terrain itself.
+            "--set",
+            "controller.terrain_query=\"exact\"",
+            "--set",
+            "estimator.terrain=\"local\"",
         ]));
         let c: PlantCounts = ServiceResult::read_counts(&out).unwrap();
         let unpaced = c.late_rotor_commands + c.stalled_ticks_caught_up;
