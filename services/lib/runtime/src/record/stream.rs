@@ -183,11 +183,13 @@ impl<R: CsvRow> RecordStream<R> {
 
     fn close(&mut self) -> Result<u64, FileError> {
         let rest = std::mem::take(&mut self.batch);
+        let rows = rest.len() as u64;
+        // The sender goes with this statement, so the writer ends.
         if let Some(tx) = self.full.take()
-            && !rest.is_empty()
+            && rows > 0
             && tx.send(rest).is_err()
         {
-            self.dropped += 1;
+            self.dropped += rows;
         }
         let Some(writer) = self.writer.take() else {
             return Ok(0);
