@@ -419,7 +419,18 @@ impl Allocator {
         tau: &Vector3<f64>,
         contact: Option<&ContactModel>,
     ) -> Allocation {
-        let s = self.settings;
+        self.solve_with(self.settings, g, q, tau, contact)
+    }
+
+    /// [`Allocator::solve`] under settings `s` for this solve alone.
+    fn solve_with(
+        &mut self,
+        s: AllocatorSettings,
+        g: &Matrix6x3<f64>,
+        q: &UnitQuaternion<f64>,
+        tau: &Vector3<f64>,
+        contact: Option<&ContactModel>,
+    ) -> Allocation {
         let (lo, hi) = (self.rotors.thrust_min, self.rotors.thrust_max);
         let a_full = self.rotors.inertial_unit_wrenches(q);
         let b: Matrix3x6<f64> = g.transpose() * a_full;

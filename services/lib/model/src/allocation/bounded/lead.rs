@@ -60,10 +60,11 @@ impl Allocator {
             force_without_rotors: (cm.force_without_rotors - p_force * rest) / a,
             ..*cm
         });
-        let margin = self.settings.normal_force_margin;
-        self.settings.normal_force_margin = margin / a;
-        let mut out = self.solve(g, q, &tau_u, contact_u.as_ref());
-        self.settings.normal_force_margin = margin;
+        let settings_u = AllocatorSettings {
+            normal_force_margin: self.settings.normal_force_margin / a,
+            ..self.settings
+        };
+        let mut out = self.solve_with(settings_u, g, q, &tau_u, contact_u.as_ref());
         out.residual *= a;
         out.normal_force *= a;
         out.tangential_force *= a;
