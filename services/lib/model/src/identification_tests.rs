@@ -68,6 +68,20 @@ impl World {
         reduced.acceleration(&tau).unwrap()
     }
 
+    /// `n` exact observations of the robot into `id`.
+    fn teach(&mut self, id: &mut Identifier, n: usize) {
+        for _ in 0..n {
+            let (geom, q, omega, thrusts, omega_dot) = self.sample();
+            id.update(&Observation {
+                geometry: &geom,
+                q,
+                omega,
+                omega_dot,
+                thrusts,
+            });
+        }
+    }
+
     fn identifier(&self, settings: IdentificationSettings) -> Identifier {
         Identifier::new(self.scn.body, self.scn.rotors, settings)
     }
@@ -112,16 +126,7 @@ fn it_finds_a_robot_that_differs_from_the_model() {
         forgetting: 1.0,
         ..IdentificationSettings::default()
     });
-    for _ in 0..4000 {
-        let (geom, q, omega, thrusts, omega_dot) = w.sample();
-        id.update(&Observation {
-            geometry: &geom,
-            q,
-            omega,
-            omega_dot,
-            thrusts,
-        });
-    }
+    w.teach(&mut id, 4000);
     let p = id.parameters();
     // The drag is the least excited (its force is a few % of the rotors'):
     // the prior's pull on it fades as 1/n.
@@ -252,16 +257,7 @@ fn estimates_stay_in_their_bands_and_bad_values_are_refused() {
     };
     let mut w = World::new(truth, 13);
     let mut id = w.identifier(IdentificationSettings::default());
-    for _ in 0..500 {
-        let (geom, q, omega, thrusts, omega_dot) = w.sample();
-        id.update(&Observation {
-            geometry: &geom,
-            q,
-            omega,
-            omega_dot,
-            thrusts,
-        });
-    }
+    w.teach(&mut id, 500);
     let p = id.parameters();
     assert_eq!(p.mass_scale, 1.3);
     assert!(id.counts().clamped > 0);
@@ -293,22 +289,10 @@ fn forgetting_follows_a_change_of_mass() {
         17,
     );
     let mut id = w.identifier(IdentificationSettings::default());
-    let run = |w: &mut World, id: &mut Identifier, n: usize| {
-        for _ in 0..n {
-            let (geom, q, omega, thrusts, omega_dot) = w.sample();
-            id.update(&Observation {
-                geometry: &geom,
-                q,
-                omega,
-                omega_dot,
-                thrusts,
-            });
-        }
-    };
-    run(&mut w, &mut id, 1000);
+    w.teach(&mut id, 1000);
     assert!((id.parameters().mass_scale - 1.2).abs() < 0.01);
     w.truth.mass_scale = 0.9;
-    run(&mut w, &mut id, 2000);
+    w.teach(&mut id, 2000);
     let m = id.parameters().mass_scale;
     assert!((m - 0.9).abs() < 0.02, "{m}");
 }

@@ -21,6 +21,18 @@ struct Gated {
     out: Vec<u8>,
 }
 
+impl Gated {
+    /// The writer, and the sender that opens its gate.
+    fn new() -> (std::sync::mpsc::Sender<()>, Self) {
+        let (open, gate) = channel();
+        let out = Self {
+            gate: Some(gate),
+            out: Vec::new(),
+        };
+        (open, out)
+    }
+}
+
 impl Write for Gated {
     fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
         if let Some(g) = self.gate.take() {
@@ -86,11 +98,7 @@ fn an_empty_stream_is_a_header() {
 
 #[test]
 fn a_real_time_stream_drops_and_counts_what_a_stuck_writer_cannot_take() {
-    let (open, gate) = channel();
-    let out = Gated {
-        gate: Some(gate),
-        out: Vec::new(),
-    };
+    let (open, out) = Gated::new();
     let path = Path::new("stuck.csv");
     let mut s = RecordStream::with_writer(path, Overflow::Drop, out).unwrap();
     // The writer is stuck on its header: every batch fills, then rows drop.
@@ -108,11 +116,7 @@ fn a_real_time_stream_drops_and_counts_what_a_stuck_writer_cannot_take() {
 
 #[test]
 fn a_lockstep_stream_waits_for_a_stuck_writer_and_keeps_every_row() {
-    let (open, gate) = channel();
-    let out = Gated {
-        gate: Some(gate),
-        out: Vec::new(),
-    };
+    let (open, out) = Gated::new();
     let opened = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let flag = opened.clone();
     let n = BATCHES * BATCH_ROWS + 100;
