@@ -60,16 +60,8 @@ pub fn print_report(r: &Report) {
         ];
         let total: u64 = why.iter().map(|w| w.1).sum();
         if total > 0 {
-            let parts: Vec<String> = why
-                .iter()
-                .filter(|w| w.1 > 0)
-                .map(|(label, n)| format!("{label} {n}"))
-                .collect();
-            println!(
-                "  holds: {total} of {} cycles ({})",
-                r.cycles,
-                parts.join(", ")
-            );
+            let parts = listed(why.iter().filter(|w| w.1 > 0).map(|&(k, n)| (k, n)));
+            println!("  holds: {total} of {} cycles ({parts})", r.cycles);
         }
     }
     if r.without.contains(&Process::Estimator)
@@ -164,26 +156,16 @@ pub fn print_report(r: &Report) {
         println!("  left out: {}", Process::names(&r.without));
     }
     if r.inputs_rejected_total > 0 {
-        let list: Vec<String> = r
-            .inputs_rejected
-            .iter()
-            .map(|(k, v)| format!("{k} {v}"))
-            .collect();
         println!(
             "  inputs refused: {} ({})",
             r.inputs_rejected_total,
-            list.join(", ")
+            listed(r.inputs_rejected.iter().map(|(k, &v)| (k, v)))
         );
     }
     if !r.record_rows_dropped.is_empty() {
-        let list: Vec<String> = r
-            .record_rows_dropped
-            .iter()
-            .map(|(k, v)| format!("{k} {v}"))
-            .collect();
         println!(
             "  RECORD ROWS DROPPED (the disk fell behind the cycle): {}",
-            list.join(", ")
+            listed(r.record_rows_dropped.iter().map(|(k, &v)| (k, v)))
         );
     }
     for f in &r.faults {
@@ -204,4 +186,10 @@ pub fn print_report(r: &Report) {
         "  wrote {}/{{report.json, *.hgrm, latency.svg, trajectory.csv, truth.csv, estimates.csv, terrain.svg, errors.svg}}",
         r.out_dir.display()
     );
+}
+
+/// Counts as `name n, name n, …`.
+fn listed<K: std::fmt::Display>(counts: impl Iterator<Item = (K, u64)>) -> String {
+    let parts: Vec<String> = counts.map(|(k, n)| format!("{k} {n}")).collect();
+    parts.join(", ")
 }
