@@ -61,7 +61,8 @@ pub struct GateCounts {
     /// Holds because no estimate came by the watchdog deadline.
     pub estimate_deadline_holds: u64,
     /// Cycles published after the plant's tick that follows the one they
-    /// answer (and ticks the clock skipped): the plant stepped without them.
+    /// answer, and cycles that never ran (estimates skipped for a newer
+    /// one, ticks the clock skipped): the plant stepped without them.
     pub deadline_misses: u64,
 }
 
@@ -146,7 +147,10 @@ impl EstimateGate {
             return false;
         }
         if self.fresh.replace(*e).is_some() && matches!(self.trigger, Trigger::Estimate { .. }) {
+            // The older sample's answer was due at the plant's next tick,
+            // which stepped without it: a cycle that did not run, a miss.
             self.counts.skipped_cycles += 1;
+            self.counts.deadline_misses += 1;
         }
         true
     }

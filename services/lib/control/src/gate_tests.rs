@@ -69,7 +69,7 @@ fn lockstep_decides_every_estimate_at_once_and_never_by_the_wall_clock() {
 }
 
 #[test]
-fn sensor_synchronous_runs_the_newest_of_a_wake_up_and_counts_the_other_skipped() {
+fn sensor_synchronous_runs_the_newest_of_a_wake_up_and_counts_the_other_skipped_and_missed() {
     let mut g = gate(SYNC);
     assert!(!g.per_estimate());
     // Deadline: the first sample's tick + the allowance.
@@ -78,9 +78,11 @@ fn sensor_synchronous_runs_the_newest_of_a_wake_up_and_counts_the_other_skipped(
     assert!(g.offer(1, &estimate(1, 1, PERIOD), woke));
     assert!(g.offer(1, &estimate(1, 2, 2 * PERIOD), woke));
     assert_eq!(controlled_on(g.decide(woke, None)), 2);
-    // Due at the plant's next tick after the sample: 3 ms.
+    // The first sample's answer was due at 2 ms and never came: a miss.
+    assert_eq!(g.counts().deadline_misses, 1);
+    // The second's is due at the plant's next tick after it: 3 ms.
     g.published(3 * PERIOD - 1);
-    assert_eq!(g.counts().deadline_misses, 0);
+    assert_eq!(g.counts().deadline_misses, 1);
     // The next deadline: that sample's next tick + the allowance.
     assert_eq!(g.wake_by_ns(), 3 * PERIOD + 500_000);
     // An event without a taken estimate before the deadline: no cycle.

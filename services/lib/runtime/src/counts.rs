@@ -196,7 +196,8 @@ pub struct ControllerCounts {
     /// Control cycles run.
     pub cycles: u64,
     /// Cycles published after the plant's tick that follows the one they
-    /// answer, and ticks the timer skipped (`rollo_control::GateCounts`).
+    /// answer, and cycles that never ran: estimates skipped for a newer
+    /// one, ticks the timer skipped (`rollo_control::GateCounts`).
     pub deadline_misses: u64,
     /// Estimates skipped (two for one wake-up: the older), and periods the
     /// fixed-rate clock skipped.
