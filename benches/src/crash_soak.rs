@@ -183,36 +183,26 @@ fn figures(faults: &[serde_json::Value], control: bool) -> DeathFigures {
     f
 }
 
-/// Every recording of the run (`soak.mcap`, `soak.N.mcap`): (files, rotor
-/// commands, bad ones, cut short).
-fn check_recordings(dir: &Path, min: f64, max: f64) -> Result<(usize, usize, usize, usize)> {
-    let (mut files, mut n, mut bad, mut cut) = (0, 0, 0, 0);
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)?
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| {
-            p.file_name()
-                .is_some_and(|f| f.to_string_lossy().starts_with("soak"))
-                && p.extension().is_some_and(|e| e == "mcap")
-        })
-        .collect();
-    paths.sort();
-    for p in paths {
-        let rec = rollo::recording::Recording::read(&p)?;
-        files += 1;
-        cut += usize::from(rec.cut_short.is_some());
-        for c in rec.decoded::<rollo_interfaces::RotorCommand>(rollo_interfaces::topics::ROTORS) {
-            n += 1;
-            if !c
-                .thrust
+/// The run's recording (`soak.mcap` and the parts its restarted
+/// recorders went on in, `soak.N.mcap`): (files, rotor commands, bad ones,
+/// files cut short).
+fn check_recording(file: &Path, min: f64, max: f64) -> Result<(usize, usize, usize, usize)> {
+    let rec = rollo::recording::Recording::read(file)?;
+    let commands = rec.decoded::<rollo_interfaces::RotorCommand>(rollo_interfaces::topics::ROTORS);
+    let bad = commands
+        .iter()
+        .filter(|c| {
+            !c.thrust
                 .iter()
                 .all(|f| f.is_finite() && *f >= min && *f <= max)
-            {
-                bad += 1;
-            }
-        }
-    }
-    Ok((files, n, bad, cut))
+        })
+        .count();
+    Ok((
+        rec.parts.len(),
+        commands.len(),
+        bad,
+        rec.cut_short().count(),
+    ))
 }
 
 /// Runs the crash soak and writes `crash-soak.json` into `o.out`.
@@ -303,8 +293,11 @@ pub fn crash_soak(o: &CrashSoakOptions) -> Result<CrashSoakReport> {
     let observers = group(&observer);
     let run = rollo_runtime::config::RunConfig::load(&run_dir.join("run.toml"))?;
     let rotors = run.scenario()?.rotors;
-    let (recordings, rotor_commands, bad, cut) =
-        check_recordings(&run_dir, rotors.thrust_min, rotors.thrust_max)?;
+    let (recordings, rotor_commands, bad, cut) = check_recording(
+        &run_dir.join("soak.mcap"),
+        rotors.thrust_min,
+        rotors.thrust_max,
+    )?;
     let plant_failsafe_ticks =
         ServiceResult::read_counts::<PlantCounts>(&run_dir).map_or(0, |c| c.failsafe_ticks);
     let mut by_victim = std::collections::BTreeMap::new();

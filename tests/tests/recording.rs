@@ -368,3 +368,101 @@ fn the_run_records_are_written_while_the_set_runs() {
         "{report}"
     );
 }
+
+/// A real-time recording split every second: the parts are the report's
+/// files, named `run.mcap`, `run.1.mcap`, …; each opens on its own, in
+/// Foxglove's readers too, with every channel and one second of messages
+/// at most; across the parts each channel's message numbers run 1, 2, … n
+/// without a gap or a repeat (nothing lost or written twice at a split);
+/// and read from `run.mcap` the parts are the one recording of all the
+/// messages the recorder received.
+#[test]
+fn a_recording_split_every_second_loses_nothing_at_a_split() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let (file, out) = (dir.path().join("run.mcap"), dir.path().join("up"));
+    ok(&rollo(&[
+        "up",
+        "--duration",
+        "3.5",
+        "--prefix",
+        &prefix("split"),
+        "--set",
+        "recorder.split_s=1",
+        "--record",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let parts: Vec<std::path::PathBuf> = report["recording"]["parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_str().unwrap().into())
+        .collect();
+    assert!(parts.len() >= 3, "3.5 s in parts of 1 s: {parts:?}");
+    for (n, p) in parts.iter().enumerate() {
+        let name = match n {
+            0 => "run.mcap".to_string(),
+            n => format!("run.{n}.mcap"),
+        };
+        assert_eq!(p, &dir.path().join(name));
+    }
+    let mut next: BTreeMap<String, u32> = BTreeMap::new();
+    let mut total = 0u64;
+    for p in &parts {
+        let buf = std::fs::read(p).unwrap();
+        let summary = mcap::Summary::read(&buf).unwrap().expect("a whole file");
+        assert_eq!(summary.channels.len(), 9, "{}: every channel", p.display());
+        let (mut first, mut last) = (u64::MAX, 0);
+        for m in mcap::MessageStream::new(&buf).unwrap() {
+            let m = m.unwrap();
+            let n = next.entry(m.channel.topic.clone()).or_insert(1);
+            assert_eq!(m.sequence, *n, "{} in {}", m.channel.topic, p.display());
+            *n += 1;
+            first = first.min(m.log_time);
+            last = last.max(m.log_time);
+            total += 1;
+        }
+        let span_s = (last - first) as f64 / 1e9;
+        // A part ends at the first look (5 ms) after its second; what that
+        // look takes may have been published up to a buffer's time earlier.
+        assert!(span_s < 1.3, "{}: {span_s} s of messages", p.display());
+    }
+    assert_eq!(report["recording"]["messages"], total);
+    let whole = rollo::recording::Recording::read(&file).unwrap();
+    assert_eq!(whole.parts.len(), parts.len());
+    assert_eq!(whole.messages.len() as u64, total);
+    assert!(
+        whole
+            .messages
+            .windows(2)
+            .all(|w| w[0].log_time <= w[1].log_time)
+    );
+    let counts = &whole.metadata["rollo.recorder"];
+    assert_eq!(
+        counts["messages"],
+        total.to_string(),
+        "the parts' counts, summed"
+    );
+    assert_eq!(report["recording"]["missed"].to_string(), counts["missed"]);
+    if let Some(npm) = common::node::foxglove_packages() {
+        for p in &parts {
+            let o = Command::new("node")
+                .arg(npm.join("read_mcap.mjs"))
+                .arg(p)
+                .output()
+                .expect("running node");
+            assert!(
+                o.status.success(),
+                "Foxglove's readers refused {}:\n{}",
+                p.display(),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            let read: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+            assert_eq!(read["stream_reader_done"], true, "{}", p.display());
+        }
+    }
+}

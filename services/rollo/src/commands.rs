@@ -203,6 +203,15 @@ pub fn record(a: &RecordArgs) -> Result<()> {
     {
         bail!("--duration {d}: must be a positive finite number of seconds");
     }
+    let split_s = a.split_s.unwrap_or_else(|| {
+        run_cfg
+            .as_ref()
+            .map_or_else(Default::default, |r| r.deployment.recorder)
+            .split_s
+    });
+    if !(split_s.is_finite() && split_s >= 0.0) {
+        bail!("--split-s {split_s}: must be a finite number of seconds, 0 or more");
+    }
     install_signal_handlers();
     rollo_runtime::lifecycle::follow_launcher();
     // On its own (not the launcher's, which starts it before the set):
@@ -221,6 +230,7 @@ pub fn record(a: &RecordArgs) -> Result<()> {
             5
         },
         file: a.out.clone(),
+        split_s,
         duration_s: a.duration,
         run_toml: a.run.as_deref().map(std::fs::read_to_string).transpose()?,
         results_dir: run_cfg.as_ref().map(|r| r.out_dir.clone()),

@@ -2,6 +2,7 @@
 //! `rollo echo` (one service's samples as they come) and `rollo plot` (the
 //! pictures of `rollo up` from a recording).
 
+use std::io::Write;
 use std::path::Path;
 use std::time::Duration;
 
@@ -19,7 +20,7 @@ use rollo_runtime::histogram::Latency;
 use rollo_runtime::ipc::{SetNode, Sub};
 use rollo_runtime::lifecycle::terminating;
 
-use crate::recording::{Recording, print_flush};
+use crate::recording::Recording;
 use rollo_interfaces::topic_types::OBSERVED;
 use rollo_interfaces::with_topic_type;
 
@@ -312,4 +313,11 @@ pub fn plot(file: &Path, out: &Path) -> Result<()> {
         out.display()
     );
     Ok(())
+}
+
+/// Writes `s` to stdout and flushes (for `rollo top`'s frames).
+pub fn print_flush(s: &str) {
+    let mut out = std::io::stdout().lock();
+    let _ = out.write_all(s.as_bytes());
+    let _ = out.flush();
 }

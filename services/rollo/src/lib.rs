@@ -208,6 +208,10 @@ pub struct RecordArgs {
     /// Stop after this many seconds.
     #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
+    /// Go on in the next part (`STEM.N.mcap`) after this many seconds; 0:
+    /// one file. Default: the run file's `recorder.split_s`, else 600.
+    #[arg(long, allow_negative_numbers = true)]
+    pub split_s: Option<f64>,
 }
 
 /// Arguments of `rollo foxglove`.

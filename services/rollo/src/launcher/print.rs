@@ -70,8 +70,12 @@ pub fn print_report(r: &Report) {
         println!("  no estimator took the estimator's place: the controller held every cycle");
     }
     if let Some(rec) = &r.recording {
+        let more = match rec.parts.len() {
+            0 | 1 => String::new(),
+            n => format!(" and {} parts beside it", n - 1),
+        };
         println!(
-            "  recording: {} messages, {} missed → {}",
+            "  recording: {} messages, {} missed → {}{more}",
             rec.messages, rec.missed, rec.file
         );
     }

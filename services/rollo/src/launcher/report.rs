@@ -78,8 +78,10 @@ pub struct Tracking {
 /// What the recorder wrote.
 #[derive(Debug, Clone, Serialize)]
 pub struct RecordingReport {
-    /// The MCAP file.
+    /// The MCAP file (the first part).
     pub file: String,
+    /// The files written: `file`, then the parts beside it (`STEM.N.mcap`).
+    pub parts: Vec<String>,
     /// Messages written.
     pub messages: u64,
     /// Messages missed (gaps in a publisher's sequence numbers).
@@ -450,6 +452,7 @@ pub(crate) fn make_report(
             let c: RecorderCounts = r.counts();
             RecordingReport {
                 file: r.notes.first().cloned().unwrap_or_default(),
+                parts: r.notes.clone(),
                 messages: c.messages,
                 missed: c.missed,
             }

@@ -78,6 +78,8 @@ pub struct Deployment {
     pub faults: Vec<crate::faults::FaultSpec>,
     /// The Zenoh gateway (`rollo up --gateway`).
     pub gateway: GatewayConfig,
+    /// The recorder (`rollo up --record`).
+    pub recorder: RecorderConfig,
     /// The PX4 flight controller (the `rollo-px4` driver); absent: none.
     pub px4: Option<rollo_px4::Px4Config>,
     /// The ROS 2 bridge (`rollo up --ros2`).
@@ -114,6 +116,7 @@ impl Default for Deployment {
             supervisor: SupervisorConfig::default(),
             faults: Vec::new(),
             gateway: GatewayConfig::default(),
+            recorder: RecorderConfig::default(),
             px4: None,
             ros2: rollo_ros2_msgs::Ros2Config::default(),
         }
@@ -323,6 +326,7 @@ impl Deployment {
                 "controller.max_taylor_distance_m",
                 self.controller.max_taylor_distance_m,
             ),
+            ("recorder.split_s", self.recorder.split_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(invalid(

@@ -267,6 +267,23 @@ impl Default for SupervisorConfig {
     }
 }
 
+/// The recorder (`rollo up --record`, `rollo record`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecorderConfig {
+    /// Wall time after which the recording goes on in its next part, a
+    /// whole MCAP file `STEM.N.mcap` beside the first (s): the recorder
+    /// holds one part's index, however long the run. 0: one file.
+    pub split_s: f64,
+}
+
+impl Default for RecorderConfig {
+    fn default() -> Self {
+        // 10 min: about 1.3 GB of a real-time set's traffic.
+        Self { split_s: 600.0 }
+    }
+}
+
 /// The robot's rotor geometry (MODEL.md's hexacopter family).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
