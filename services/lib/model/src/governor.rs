@@ -273,6 +273,18 @@ impl Governor {
         &self.settings
     }
 
+    /// The controller's model of the body (the envelope's).
+    pub fn body(&self) -> &Body {
+        &self.body
+    }
+
+    /// Takes `body` as the controller's model from now on (an
+    /// identification's estimate). The envelope is the old body's until
+    /// [`Governor::prepare`] samples it again; the path's progress is kept.
+    pub fn set_body(&mut self, body: Body) {
+        self.body = body;
+    }
+
     /// True for a path (trajectory law), false for an angular-velocity profile.
     pub fn follows_path(&self) -> bool {
         matches!(self.law, Law::Trajectory { .. })

@@ -383,6 +383,9 @@ pub struct Allocator {
     last: Option<Vector6<f64>>,
     /// The allocator's model of what the rotors produce ([`lead`]).
     produced: crate::allocation::response::RotorThrusts,
+    /// Each rotor's thrust per unit of its command, as the allocator
+    /// believes (dimensionless; 1 unless identified).
+    gains: Vector6<f64>,
 }
 
 mod lead;
@@ -397,7 +400,21 @@ impl Allocator {
             produced: crate::allocation::response::RotorThrusts::new(
                 crate::allocation::response::RotorResponse::IDEAL,
             ),
+            gains: Vector6::repeat(1.0),
         }
+    }
+
+    /// Allocates from now on for rotors whose thrust is `gains` times
+    /// their command (dimensionless; an identification's estimate). The
+    /// bounds stay on the commands.
+    pub fn set_gains(&mut self, gains: &[f64; 6]) {
+        self.gains = Vector6::from(*gains);
+    }
+
+    /// The rotors' inertial wrenches per unit command at `q`: the unit
+    /// wrenches times the gains.
+    fn wrenches(&self, q: &UnitQuaternion<f64>) -> Matrix6<f64> {
+        self.rotors.inertial_unit_wrenches(q) * Matrix6::from_diagonal(&self.gains)
     }
 
     /// The settings.
@@ -432,7 +449,7 @@ impl Allocator {
         contact: Option<&ContactModel>,
     ) -> Allocation {
         let (lo, hi) = (self.rotors.thrust_min, self.rotors.thrust_max);
-        let a_full = self.rotors.inertial_unit_wrenches(q);
+        let a_full = self.wrenches(q);
         let b: Matrix3x6<f64> = g.transpose() * a_full;
         let pref = s.preferred.map(|f| f.clamp(lo, hi));
         let mut bound_rows = Rows::new();

@@ -32,6 +32,12 @@ impl Allocator {
         self.produced.at(t)
     }
 
+    /// The mean of what the allocator's model of the rotors produces over
+    /// [`t`, `t + dt`] (s) under its last command (N).
+    pub fn produced_mean_over(&self, t: f64, dt: f64) -> Vector6<f64> {
+        self.produced.mean_over(t, dt)
+    }
+
     /// [`Allocator::solve`] at time `t` (s): with a lagging response and a
     /// lead, for what the rotors will produce `rotor_lead_s` after `t`; the
     /// result's residual and contact force are those of f(Δ).
@@ -52,7 +58,7 @@ impl Allocator {
         }
         let a = 1.0 - (-lead / lag).exp();
         let rest = self.produced.at(t) * (1.0 - a);
-        let a_full = self.rotors.inertial_unit_wrenches(q);
+        let a_full = self.wrenches(q);
         let b: Matrix3x6<f64> = g.transpose() * a_full;
         let p_force = a_full.fixed_view::<3, 6>(0, 0).into_owned();
         let tau_u = (tau - b * rest) / a;

@@ -1,4 +1,4 @@
-use nalgebra::{UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Matrix3x6, UnitQuaternion, Vector3, Vector6};
 
 use super::*;
 use crate::geometry::ContactGeometry;
@@ -77,7 +77,7 @@ impl World {
                 q,
                 omega,
                 omega_dot,
-                thrusts,
+                rotor_forces: id.rotor_forces(&geom, &q, &thrusts),
             });
         }
     }
@@ -92,27 +92,34 @@ fn told(truth: &Parameters) -> Parameters {
     let mean = truth.rotor_gains.iter().sum::<f64>() / 6.0;
     Parameters {
         mass_scale: truth.mass_scale / mean,
+        inertia_scale: truth.inertia_scale / mean,
         drag_scale: truth.drag_scale / mean,
         rotor_gains: truth.rotor_gains.map(|k| k / mean),
     }
 }
 
-fn assert_near(got: &Parameters, want: &Parameters, tol: [f64; 3]) {
+/// Within [mass, inertia, drag, gains] of each other.
+fn assert_near(got: &Parameters, want: &Parameters, tol: [f64; 4]) {
     assert!(
         (got.mass_scale - want.mass_scale).abs() < tol[0],
         "mass {got:?} vs {want:?}"
     );
     assert!(
-        (got.drag_scale - want.drag_scale).abs() < tol[1],
+        (got.inertia_scale - want.inertia_scale).abs() < tol[1],
+        "inertia {got:?} vs {want:?}"
+    );
+    assert!(
+        (got.drag_scale - want.drag_scale).abs() < tol[2],
         "drag {got:?} vs {want:?}"
     );
     for (g, w) in got.rotor_gains.iter().zip(want.rotor_gains) {
-        assert!((g - w).abs() < tol[2], "gains {got:?} vs {want:?}");
+        assert!((g - w).abs() < tol[3], "gains {got:?} vs {want:?}");
     }
 }
 
 const HEAVY: Parameters = Parameters {
     mass_scale: 1.18,
+    inertia_scale: 0.85,
     drag_scale: 1.5,
     rotor_gains: [1.08, 1.0, 0.93, 1.0, 1.0, 1.02],
 };
@@ -130,7 +137,7 @@ fn it_finds_a_robot_that_differs_from_the_model() {
     let p = id.parameters();
     // The drag is the least excited (its force is a few % of the rotors'):
     // the prior's pull on it fades as 1/n.
-    assert_near(&p, &told(&HEAVY), [1e-5, 1e-3, 1e-5]);
+    assert_near(&p, &told(&HEAVY), [1e-5, 1e-4, 1e-3, 1e-5]);
     assert!((p.rotor_gains.iter().sum::<f64>() - 6.0).abs() < 1e-12);
     // The scaled model moves as the robot does.
     let (geom, q, omega, thrusts, omega_dot) = w.sample();
@@ -157,10 +164,10 @@ fn it_finds_it_through_an_estimator_s_noise() {
             q,
             omega,
             omega_dot: omega_dot + n,
-            thrusts,
+            rotor_forces: id.rotor_forces(&geom, &q, &thrusts),
         });
     }
-    assert_near(&id.parameters(), &told(&HEAVY), [0.02, 0.6, 0.02]);
+    assert_near(&id.parameters(), &told(&HEAVY), [0.02, 0.05, 0.6, 0.02]);
 }
 
 /// A robot at rest on flat ground, rotors off, its estimate's ω̇ only noise
@@ -183,7 +190,7 @@ fn a_robot_at_rest_teaches_nothing_and_nothing_drifts() {
             q: UnitQuaternion::identity(),
             omega: Vector3::zeros(),
             omega_dot: n,
-            thrusts: Vector6::zeros(),
+            rotor_forces: Matrix3x6::zeros(),
         };
         assert_eq!(id.update(&o), Outcome::NotExcited);
     }
@@ -214,11 +221,15 @@ fn a_robot_at_rest_teaches_nothing_and_nothing_drifts() {
             q,
             omega: Vector3::zeros(),
             omega_dot: Vector3::zeros(),
-            thrusts: hold,
+            rotor_forces: id.rotor_forces(&slope, &q, &hold),
         };
         assert_eq!(id.update(&o), Outcome::Updated);
     }
-    assert_near(&id.parameters(), &Parameters::NOMINAL, [1e-9, 1e-9, 1e-9]);
+    assert_near(
+        &id.parameters(),
+        &Parameters::NOMINAL,
+        [1e-9, 1e-9, 1e-9, 1e-9],
+    );
 }
 
 /// Rolling steadily on flat ground at constant thrusts excites the gains
@@ -239,11 +250,12 @@ fn a_parameter_that_is_not_excited_is_held() {
             q: UnitQuaternion::identity(),
             omega: Vector3::zeros(),
             omega_dot: Vector3::zeros(),
-            thrusts,
+            rotor_forces: id.rotor_forces(&geom, &UnitQuaternion::identity(), &thrusts),
         };
         assert_eq!(id.update(&o), Outcome::Updated);
     }
     assert_eq!(id.parameters().mass_scale, 1.0);
+    assert_eq!(id.parameters().inertia_scale, 1.0, "no ω̇, no ω: no inertia");
     assert_eq!(id.std()[0], mass_std);
 }
 
@@ -270,7 +282,7 @@ fn estimates_stay_in_their_bands_and_bad_values_are_refused() {
         q,
         omega,
         omega_dot: Vector3::new(f64::NAN, 0.0, 0.0),
-        thrusts,
+        rotor_forces: id.rotor_forces(&geom, &q, &thrusts),
     };
     assert_eq!(id.update(&o), Outcome::Refused);
     assert_eq!(id.parameters(), p);

@@ -3,17 +3,20 @@
 //! squares with directional forgetting follows them while the robot runs.
 //!
 //! In angular-velocity coordinates, with M, g_n and the drag of the model
-//! scaled by the parameters (mass scale s: m = s m₀ and J = s J₀; drag
-//! scale d: f_d = d f_d₀; each rotor's thrust k_i times its thrust f_i):
+//! scaled by the parameters (mass scale s: m = s m₀; inertia scale j:
+//! J = j J₀; drag scale d: f_d = d f_d₀; each rotor's thrust k_i times its
+//! thrust f_i), and M, g_n split into their mass and inertia parts:
 //!
-//! s Bᵀ(M₀ v̇ + g_n₀) = d Bᵀ g_d₀ + Σ k_i f_i Bᵀ a_i,  v̇ = B ω̇ + Ḃ ω.
+//! s Bᵀ(M_m v̇ + g_m) + j Bᵀ(M_J v̇ + g_J) = d Bᵀ g_d₀ + Σ k_i f_i Bᵀ a_i,
+//! v̇ = B ω̇ + Ḃ ω.
 //!
 //! Every term is known from the estimate (ω, ω̇, the contact's jet) and the
 //! thrusts the rotors produce. The equation is homogeneous: a robot twice
-//! as heavy with twice the drag and rotors twice as strong moves the same,
-//! so only ratios can be told from motion. The rotors' mean gain is
-//! therefore held at the calibration's, Σ k_i = 6, and the identification
-//! finds each rotor's share of it and the mass and drag relative to it.
+//! as heavy, with twice the inertia and the drag and rotors twice as
+//! strong moves the same, so only ratios can be told from motion. The
+//! rotors' mean gain is therefore held at the calibration's, Σ k_i = 6, and
+//! the identification finds each rotor's share of it and the mass, inertia
+//! and drag relative to it.
 //! The control law, the governor and the allocator scale alike, so the
 //! convention changes nothing they do.
 //!
@@ -24,21 +27,31 @@
 //! directions a sample informs, so the covariance does not grow without
 //! bound while nothing is excited. Estimates are clamped to their bands.
 
-use nalgebra::{SMatrix, SVector, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Matrix3x6, Matrix6, SMatrix, SVector, UnitQuaternion, Vector3, Vector6};
 
 use crate::allocation::RotorGeometry;
 use crate::dynamics::{Body, Coordinates};
 use crate::geometry::ContactGeometry;
 
-/// Parameters identified: mass scale, drag scale, five rotor gains (the
-/// sixth is 6 minus their sum).
-const N: usize = 7;
+/// Parameters identified: mass scale, inertia scale, drag scale, five
+/// rotor gains (the sixth is 6 minus their sum).
+const N: usize = 8;
+
+/// The first rotor gain's index in the parameter vector.
+const GAINS: usize = 3;
+
+/// The kind of parameter `j` of the vector: mass, inertia, drag, gain.
+fn kind(j: usize) -> usize {
+    j.min(GAINS)
+}
 
 /// The identified parameters, relative to the model's.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Parameters {
-    /// m / m₀, and J / J₀ alike (dimensionless).
+    /// m / m₀ (dimensionless).
     pub mass_scale: f64,
+    /// J / J₀ (dimensionless).
+    pub inertia_scale: f64,
     /// The drag force over the model's (dimensionless).
     pub drag_scale: f64,
     /// Each rotor's thrust per unit of its thrust command (dimensionless);
@@ -50,16 +63,16 @@ impl Parameters {
     /// The model's own: every scale and gain 1.
     pub const NOMINAL: Self = Self {
         mass_scale: 1.0,
+        inertia_scale: 1.0,
         drag_scale: 1.0,
         rotor_gains: [1.0; 6],
     };
 
-    /// `body` with these scales: mass and inertia times the mass scale,
-    /// drag coefficient times the drag scale.
+    /// `body` with these scales: mass, inertia and drag coefficient.
     pub fn scale(&self, body: &Body) -> Body {
         let mut b = *body;
         b.mass *= self.mass_scale;
-        b.inertia_body *= self.mass_scale;
+        b.inertia_body *= self.inertia_scale;
         if let Some(d) = b.drag.as_mut() {
             d.coefficient *= self.drag_scale;
         }
@@ -72,7 +85,7 @@ impl Parameters {
 pub struct IdentificationSettings {
     /// Forgetting factor per scalar equation, along the informed
     /// directions (dimensionless, (0, 1]; 1 forgets nothing). Each scalar
-    /// equation forgets along its own direction, which the seven
+    /// equation forgets along its own direction, which the eight
     /// parameters share: at 0.995, three equations per sample, a mass
     /// change is followed with a time constant of about 500 samples
     /// (0.5 s at 1 kHz; the unit tests measure it).
@@ -80,14 +93,16 @@ pub struct IdentificationSettings {
     /// Standard deviation of the equation's residual (N·m): what the
     /// estimator's noise on ω̇ and the thrusts' uncertainty leave.
     pub residual_std: f64,
-    /// Prior standard deviation of [mass scale, drag scale, gains].
-    pub prior_std: [f64; 3],
+    /// Prior standard deviation of [mass scale, inertia scale, drag scale,
+    /// gains].
+    pub prior_std: [f64; 4],
     /// Smallest column of the regression (N·m per unit parameter) that
-    /// counts as exciting [mass scale, drag scale, gains]; set it above
-    /// what the estimator's noise alone produces.
-    pub excitation: [f64; 3],
-    /// Bands of [mass scale, drag scale, gains] (dimensionless).
-    pub bands: [(f64, f64); 3],
+    /// counts as exciting [mass scale, inertia scale, drag scale, gains];
+    /// set it above what the estimator's noise alone produces.
+    pub excitation: [f64; 4],
+    /// Bands of [mass scale, inertia scale, drag scale, gains]
+    /// (dimensionless).
+    pub bands: [(f64, f64); 4],
 }
 
 impl Default for IdentificationSettings {
@@ -95,9 +110,9 @@ impl Default for IdentificationSettings {
         Self {
             forgetting: 0.995,
             residual_std: 0.02,
-            prior_std: [0.2, 0.5, 0.1],
-            excitation: [0.05, 0.005, 0.05],
-            bands: [(0.7, 1.3), (0.0, 3.0), (0.8, 1.2)],
+            prior_std: [0.2, 0.2, 0.5, 0.1],
+            excitation: [0.05, 0.01, 0.005, 0.05],
+            bands: [(0.7, 1.3), (0.7, 1.3), (0.0, 3.0), (0.8, 1.2)],
         }
     }
 }
@@ -113,8 +128,11 @@ pub struct Observation<'a> {
     pub omega: Vector3<f64>,
     /// ω̇ (rad/s², inertial), from the estimator.
     pub omega_dot: Vector3<f64>,
-    /// The thrusts the rotors produce (N), before their gains.
-    pub thrusts: Vector6<f64>,
+    /// Each rotor's generalized force Bᵀ a_i f_i at the thrust f_i it
+    /// produces, before its gain (N·m, one column a rotor;
+    /// [`Identifier::rotor_forces`]). A window's observation holds their
+    /// mean over the window: the rotors turn with the body within it.
+    pub rotor_forces: Matrix3x6<f64>,
 }
 
 /// What became of an observation.
@@ -147,7 +165,7 @@ pub struct Identifier {
     body: Body,
     rotors: RotorGeometry,
     settings: IdentificationSettings,
-    /// [s, d, k₁ … k₅].
+    /// [s, j, d, k₁ … k₅].
     x: SVector<f64, N>,
     p: SMatrix<f64, N, N>,
     counts: IdentificationCounts,
@@ -158,13 +176,9 @@ impl Identifier {
     /// settings' prior.
     pub fn new(body: Body, rotors: RotorGeometry, settings: IdentificationSettings) -> Self {
         let x = SVector::<f64, N>::repeat(1.0);
-        let mut p = SMatrix::<f64, N, N>::zeros();
-        let [sm, sd, sk] = settings.prior_std;
-        p[(0, 0)] = sm * sm;
-        p[(1, 1)] = sd * sd;
-        for j in 2..N {
-            p[(j, j)] = sk * sk;
-        }
+        let p = SMatrix::<f64, N, N>::from_diagonal(&SVector::from_fn(|j, _| {
+            settings.prior_std[kind(j)].powi(2)
+        }));
         Self {
             body,
             rotors,
@@ -178,18 +192,33 @@ impl Identifier {
     /// The current estimates.
     pub fn parameters(&self) -> Parameters {
         let mut gains = [0.0; 6];
-        gains[..5].copy_from_slice(&self.x.as_slice()[2..]);
+        gains[..5].copy_from_slice(&self.x.as_slice()[GAINS..]);
         gains[5] = 6.0 - gains[..5].iter().sum::<f64>();
         Parameters {
             mass_scale: self.x[0],
-            drag_scale: self.x[1],
+            inertia_scale: self.x[1],
+            drag_scale: self.x[2],
             rotor_gains: gains,
         }
     }
 
-    /// The standard deviations of [mass scale, drag scale, k₁ … k₅].
+    /// The standard deviations of [mass scale, inertia scale, drag scale,
+    /// k₁ … k₅].
     pub fn std(&self) -> [f64; N] {
         std::array::from_fn(|j| self.p[(j, j)].max(0.0).sqrt())
+    }
+
+    /// Each rotor's generalized force Bᵀ a_i f_i at `thrusts` (N, before
+    /// the gains), at the contact `geometry` and orientation `q` (N·m).
+    pub fn rotor_forces(
+        &self,
+        geometry: &ContactGeometry,
+        q: &UnitQuaternion<f64>,
+        thrusts: &Vector6<f64>,
+    ) -> Matrix3x6<f64> {
+        geometry.b().transpose()
+            * self.rotors.inertial_unit_wrenches(q)
+            * Matrix6::from_diagonal(thrusts)
     }
 
     /// What the observations did so far.
@@ -199,27 +228,36 @@ impl Identifier {
 
     /// The regression at an observation: y = H x, three equations.
     fn regression(&self, o: &Observation) -> (Vector3<f64>, SMatrix<f64, 3, N>) {
-        let nominal = Body {
-            drag: None,
-            ..self.body
+        // Each part of M v̇ + g_n alone: M and g_n are linear in m and J.
+        let part = |body: Body| {
+            let terms = body.terms(o.geometry, &o.q, &o.omega);
+            body.reduced(o.geometry, &terms, Coordinates::AngularVelocity, &o.omega)
+                .generalized_force(&o.omega_dot)
         };
-        let terms = nominal.terms(o.geometry, &o.q, &o.omega);
-        let reduced = nominal.reduced(o.geometry, &terms, Coordinates::AngularVelocity, &o.omega);
-        let phi_m = reduced.generalized_force(&o.omega_dot);
+        let phi_m = part(Body {
+            drag: None,
+            inertia_body: nalgebra::Matrix3::zeros(),
+            ..self.body
+        });
+        let phi_j = part(Body {
+            drag: None,
+            mass: 0.0,
+            ..self.body
+        });
         let b_t = o.geometry.b().transpose();
-        let v = terms.centre_velocity;
+        let v = self.body.radius * o.omega.cross(&o.geometry.n);
         let drag = self.body.drag.map_or_else(Vector3::zeros, |d| d.force(&v));
         let mut g_d = Vector6::zeros();
         g_d.fixed_rows_mut::<3>(0).copy_from(&drag);
         let phi_d = b_t * g_d;
-        let a = b_t * self.rotors.inertial_unit_wrenches(&o.q);
-        let phi = |i: usize| a.column(i) * o.thrusts[i];
+        let phi = |i: usize| o.rotor_forces.column(i).into_owned();
         let phi_6 = phi(5);
         let mut h = SMatrix::<f64, 3, N>::zeros();
         h.set_column(0, &phi_m);
-        h.set_column(1, &(-phi_d));
+        h.set_column(1, &phi_j);
+        h.set_column(2, &(-phi_d));
         for i in 0..5 {
-            h.set_column(2 + i, &(phi_6 - phi(i)));
+            h.set_column(GAINS + i, &(phi_6 - phi(i)));
         }
         (6.0 * phi_6, h)
     }
@@ -230,7 +268,7 @@ impl Identifier {
         let finite = o.q.coords.iter().all(|v| v.is_finite())
             && o.omega.iter().all(|v| v.is_finite())
             && o.omega_dot.iter().all(|v| v.is_finite())
-            && o.thrusts.iter().all(|v| v.is_finite());
+            && o.rotor_forces.iter().all(|v| v.is_finite());
         if !finite {
             self.counts.refused += 1;
             return Outcome::Refused;
@@ -240,7 +278,6 @@ impl Identifier {
             self.counts.refused += 1;
             return Outcome::Refused;
         }
-        let kind = |j: usize| j.min(2);
         let excited: [bool; N] =
             std::array::from_fn(|j| h.column(j).norm() >= self.settings.excitation[kind(j)]);
         if !excited.iter().any(|&e| e) {
@@ -291,17 +328,17 @@ impl Identifier {
     /// Each estimate into its band; the sixth gain too, by moving the
     /// other five alike.
     fn clamp(&mut self) {
-        let [mb, db, kb] = self.settings.bands;
+        let bands = self.settings.bands;
         let before = self.x;
-        self.x[0] = self.x[0].clamp(mb.0, mb.1);
-        self.x[1] = self.x[1].clamp(db.0, db.1);
-        for j in 2..N {
-            self.x[j] = self.x[j].clamp(kb.0, kb.1);
+        for j in 0..N {
+            let (lo, hi) = bands[kind(j)];
+            self.x[j] = self.x[j].clamp(lo, hi);
         }
-        let k6 = 6.0 - self.x.rows(2, 5).sum();
+        let kb = bands[GAINS];
+        let k6 = 6.0 - self.x.rows(GAINS, 5).sum();
         let shift = (k6 - k6.clamp(kb.0, kb.1)) / 5.0;
         if shift != 0.0 {
-            for j in 2..N {
+            for j in GAINS..N {
                 self.x[j] = (self.x[j] + shift).clamp(kb.0, kb.1);
             }
         }
@@ -311,6 +348,8 @@ impl Identifier {
     }
 }
 
+mod follow;
+pub use follow::{FOLLOW_WINDOW, Follower};
+
 #[cfg(test)]
-#[path = "identification_tests.rs"]
 mod tests;
