@@ -73,6 +73,87 @@ pub struct SimReport {
     pub psi_max_abs_rad: f64,
     /// The governed reference's figures, if the scenario has a governor.
     pub governor: Option<GovernorReport>,
+    /// What the online identification found, if the scenario identifies.
+    pub identification: Option<IdentificationReport>,
+}
+
+/// The online identification's estimates against the plant's truth, both
+/// relative to the model, the truth as motion can tell it (the rotors'
+/// mean gain 1: mass and drag over it).
+#[derive(Debug, Clone, Serialize)]
+pub struct IdentificationReport {
+    /// The estimates at the end: mass, inertia and drag scale
+    /// (dimensionless).
+    pub final_scales: [f64; 3],
+    /// The rotors' gains at the end (dimensionless; mean 1).
+    pub final_rotor_gains: [f64; 6],
+    /// The truth: mass, inertia and drag scale.
+    pub true_scales: [f64; 3],
+    /// The truth: the rotors' gains.
+    pub true_rotor_gains: [f64; 6],
+    /// From when on the mass scale stays within 3 % of the truth (s);
+    /// `None`: it does not by the end.
+    pub mass_within_3_percent_from_s: Option<f64>,
+    /// Updates made, and observations that excited nothing (counts).
+    pub updates: u64,
+    /// Observations that excited no parameter (count).
+    pub not_excited: u64,
+}
+
+/// The identification's report, and its estimates over time into
+/// `identified.csv` (t, mass and drag scale, six gains).
+fn identification_report(
+    scenario: &Scenario,
+    sim: &ClosedLoop,
+    out: &Path,
+) -> Result<Option<IdentificationReport>> {
+    let Some(last) = sim.parameters() else {
+        return Ok(None);
+    };
+    let model = &scenario.body;
+    let truth = scenario.plant_body.unwrap_or(*model);
+    let gains = scenario.plant_rotors.map_or([1.0; 6], |r| r.gains);
+    let mean = gains.iter().sum::<f64>() / 6.0;
+    let coefficient = |b: &rollo_model::dynamics::Body| b.drag.map_or(0.0, |d| d.coefficient);
+    let true_mass = truth.mass / model.mass / mean;
+    let true_inertia = truth.inertia_body[(0, 0)] / model.inertia_body[(0, 0)] / mean;
+    let true_drag = match coefficient(model) {
+        0.0 => 1.0,
+        c => coefficient(&truth) / c / mean,
+    };
+    let mut csv = String::from(
+        "t,mass_scale,inertia_scale,drag_scale,gain_1,gain_2,gain_3,gain_4,gain_5,gain_6\n",
+    );
+    let mut from = None;
+    for i in &sim.identified {
+        let p = i.parameters;
+        csv.push_str(&format!(
+            "{},{},{},{}",
+            i.t, p.mass_scale, p.inertia_scale, p.drag_scale
+        ));
+        for k in p.rotor_gains {
+            csv.push_str(&format!(",{k}"));
+        }
+        csv.push('\n');
+        let within = (p.mass_scale / true_mass - 1.0).abs() <= 0.03;
+        from = match (within, from) {
+            (true, None) => Some(i.t),
+            (true, f) => f,
+            (false, _) => None,
+        };
+    }
+    let path = out.join("identified.csv");
+    std::fs::write(&path, csv).with_context(|| format!("writing {}", path.display()))?;
+    let counts = sim.identification_counts().unwrap_or_default();
+    Ok(Some(IdentificationReport {
+        final_scales: [last.mass_scale, last.inertia_scale, last.drag_scale],
+        final_rotor_gains: last.rotor_gains,
+        true_scales: [true_mass, true_inertia, true_drag],
+        true_rotor_gains: gains.map(|k| k / mean),
+        mass_within_3_percent_from_s: from,
+        updates: counts.updated,
+        not_excited: counts.not_excited,
+    }))
 }
 
 /// Lift-off and slip as the plant saw them.
@@ -226,6 +307,7 @@ pub fn run(
         psi_final_rad: samples.last().map_or(0.0, |s| s.psi),
         psi_max_abs_rad: samples.iter().map(|s| s.psi.abs()).fold(0.0, f64::max),
         governor,
+        identification: identification_report(scenario, &sim, out)?,
     };
     rollo_runtime::record::write_csv(&out.join("trajectory.csv"), &samples)?;
     let json = serde_json::to_string_pretty(&report)?;
@@ -379,6 +461,19 @@ pub fn print_summary(r: &SimReport, out: &Path) {
         );
         let [p50, p99, max] = g.cost_ns_p50_p99_max;
         println!("                  cost per cycle p50 {p50} ns, p99 {p99} ns, max {max} ns");
+    }
+    if let Some(i) = &r.identification {
+        let within = i
+            .mass_within_3_percent_from_s
+            .map_or("never".to_string(), |t| format!("from {t:.2} s"));
+        println!(
+            "  identification  mass, inertia, drag {:.3?} (true {:.3?}); mass within 3 % {within}; {} updates",
+            i.final_scales, i.true_scales, i.updates
+        );
+        println!(
+            "                  gains {:.3?} (true {:.3?})",
+            i.final_rotor_gains, i.true_rotor_gains
+        );
     }
     if let Some(why) = &r.stopped_early {
         println!("  STOPPED EARLY   {why}");

@@ -58,6 +58,11 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     let scenario_cfg = ScenarioConfig::from_scenario(&preset)
         .with_overrides(opts.params_file.as_deref(), &params)?;
     let scenario = scenario_cfg.build(&scenario_name)?;
+    if scenario.identification.is_some() {
+        bail!(
+            "--param identify=true: the online identification runs in `rollo sim` only so far; the set's controller does not identify yet (docs/simulation.md)"
+        );
+    }
     let out = opts
         .out
         .clone()

@@ -35,10 +35,14 @@ use crate::control::{
 use crate::dynamics::{Body, ContactForce, Coordinates, Terms};
 use crate::geometry::ContactGeometry;
 use crate::governor::{Governor, GovernorSettings, Measured};
+use crate::identification::{Follower, IdentificationSettings, Identifier};
 use crate::plant::{DEFAULT_CONCAVITY_MARGIN, Plant, PlantError, PlantState, StageInput};
 use crate::terrain::AnalyticTerrain;
 
 mod contact;
+mod identify;
+pub use identify::Identified;
+use identify::identification;
 mod sample;
 mod scenario;
 mod summary;
@@ -183,6 +187,14 @@ pub struct ClosedLoop {
     gains: Vector6<f64>,
     /// The rotors' nominal response, the allocator's.
     rotor_response: RotorResponse,
+    /// The online identification, if the scenario has one, and the
+    /// model it scales.
+    identification: Option<identify::Identification>,
+    /// The mean thrusts the rotors were asked for over the period since
+    /// the last control instant (N), as the allocator's model has them.
+    thrusts_since: Vector6<f64>,
+    /// The identified parameters at each control instant's 10 ms mark.
+    pub identified: Vec<Identified>,
 }
 
 /// One allocation problem: G, orientation, τ and the contact model.
@@ -246,6 +258,11 @@ impl ClosedLoop {
             scenario.max_step,
         );
         plant.concavity_margin = scenario.concavity_margin;
+        if scenario.identification.is_some() && mode == ControlMode::Continuous {
+            return Err(SimulationError::Parameter(
+                "the identification runs at control instants: give a control rate",
+            ));
+        }
         let governor = match (scenario.governor, mode) {
             (None, _) => None,
             (Some(_), ControlMode::Continuous) => {
@@ -284,6 +301,9 @@ impl ClosedLoop {
             produced: RotorThrusts::new(true_rotors.response),
             gains: Vector6::from(true_rotors.gains),
             rotor_response: scenario.rotor_response,
+            identification: identification(scenario, mode),
+            thrusts_since: Vector6::zeros(),
+            identified: Vec::new(),
         }
         .with_actuation(scenario.actuation))
     }
@@ -312,6 +332,7 @@ impl ClosedLoop {
     fn command(&mut self, geom: &ContactGeometry, terms: &Terms) -> Result<Held, SimulationError> {
         let t = self.plant.t;
         let s = self.plant.state;
+        self.identify(t, geom);
         let integral = self.integral_now();
         let model_terms;
         let terms = if self.model == self.plant.body {
@@ -366,6 +387,7 @@ impl ClosedLoop {
             realise(t, &self.rotors, self.allocator.as_mut(), geom, &q, &out)
                 .ok_or(SimulationError::Allocation { t })?;
         self.produced.set(t, thrusts);
+        self.thrusts_since_now(t, &thrusts);
         Ok(Held {
             output: out,
             tau_omega,

@@ -59,6 +59,9 @@ pub struct Scenario {
     pub friction: f64,
     /// What a lift-off (λ·n < 0) does to the run.
     pub on_contact_loss: ContactLossPolicy,
+    /// Identify the robot's mass, drag and rotor gains while it runs and
+    /// control with them ([`crate::identification`]); `None`: the model's.
+    pub identification: Option<IdentificationSettings>,
 }
 
 /// The plant's true rotors (model error in the actuators).
@@ -121,6 +124,7 @@ impl Scenario {
             governor: None,
             friction: AllocatorSettings::default().friction,
             on_contact_loss: ContactLossPolicy::Flag,
+            identification: None,
         }
     }
 
@@ -155,6 +159,7 @@ impl Scenario {
             governor: None,
             friction: AllocatorSettings::default().friction,
             on_contact_loss: ContactLossPolicy::Flag,
+            identification: None,
         }
     }
 

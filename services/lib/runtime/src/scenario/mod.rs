@@ -128,6 +128,9 @@ pub struct ScenarioConfig {
     pub governed: bool,
     /// The governor's settings (used when `governed`).
     pub governor: GovernorSettings,
+    /// Identify the robot's mass, drag and rotor gains while it runs and
+    /// control with them (`rollo sim` only so far; the process set refuses it).
+    pub identify: bool,
     /// The plant's true values where they differ from the controller's
     /// model above (model error).
     pub plant: PlantTruth,
@@ -271,6 +274,7 @@ impl ScenarioConfig {
             on_contact_loss: s.on_contact_loss,
             governed: s.governor.is_some(),
             governor: s.governor.unwrap_or_default(),
+            identify: s.identification.is_some(),
             plant: match s.plant_body {
                 None => PlantTruth::default(),
                 Some(p) => PlantTruth {
@@ -485,6 +489,9 @@ impl ScenarioConfig {
             rotor_response,
             plant_rotors,
             governor: self.governed.then_some(self.governor),
+            identification: self
+                .identify
+                .then(rollo_model::identification::IdentificationSettings::default),
             friction: self.friction,
             on_contact_loss: self.on_contact_loss,
             name: name.into(),
