@@ -60,7 +60,7 @@ pub fn up(opts: &UpOptions) -> Result<Report> {
     let scenario = scenario_cfg.build(&scenario_name)?;
     if scenario.identification.is_some() {
         bail!(
-            "--param identify=true: the online identification runs in `rollo sim` only so far; the set's controller does not identify yet (docs/simulation.md)"
+            "--param identify=true: the online identification runs in `rollo sim` only so far; the set's controller does not identify yet (docs/rotors-and-governor.md)"
         );
     }
     let out = opts

@@ -20,8 +20,8 @@ mod overrides;
 mod rotors;
 pub use overrides::ParamError;
 
-/// The longest run a scenario may ask (s): one day. The plant keeps the
-/// run's record in memory (a row every 10 ms, about 2 GB a day).
+/// The longest run a scenario may ask (s): one day (`rollo sim` keeps its
+/// run's rows in memory, a row every 10 ms; the set streams them to disk).
 pub const MAX_DURATION_S: f64 = 86_400.0;
 
 /// Every parameter of a scenario. SI units; frames as in MODEL.md.
