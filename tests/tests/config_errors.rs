@@ -217,6 +217,25 @@ fn a_rotor_geometry_without_full_rank_is_refused() {
     assert_names(&msg, &["rotor_tilt_deg", "rank"]);
 }
 
+/// The online identification runs in `rollo sim` only: the set refuses
+/// it at start, naming the key and the page that says why, rather than run
+/// a controller that would not identify beside a report that says it does.
+#[test]
+fn identification_is_refused_by_the_set_until_its_controller_identifies() {
+    let msg = refused(&[
+        "up",
+        "--lockstep",
+        "--duration",
+        "0.1",
+        "--param",
+        "identify=true",
+    ]);
+    assert_names(
+        &msg,
+        &["identify=true", "rollo sim", "docs/rotors-and-governor.md"],
+    );
+}
+
 #[test]
 fn a_terrain_the_sphere_cannot_roll_on_is_refused_at_start() {
     // The crater's curvature radius is 0.77 m at the start: a 3 m sphere
