@@ -56,6 +56,16 @@ pub struct Px4Config {
     /// 921 600 baud, ~0.05 ms over Ethernet).
     #[serde(default = "default_link_latency_us")]
     pub link_latency_us: u64,
+    /// How far back the clock map looks for the link's fastest sample (s):
+    /// longer is steadier, shorter follows a drifting PX4 clock closer
+    /// (20 ppm over 10 s is 0.2 ms early). See `rollo_px4::clock`.
+    #[serde(default = "default_clock_window_s")]
+    pub clock_window_s: f64,
+    /// How fast the sample times' offset may rise (µs per s of PX4's time,
+    /// ppm): above any crystal's drift, and small enough that an IMU
+    /// interval stays PX4's (100 ppm is 0.4 µs of a 4 ms interval).
+    #[serde(default = "default_clock_slew_ppm")]
+    pub clock_slew_ppm: f64,
     /// With no sample from PX4 for this many periods, the motors are
     /// disarmed (NaN) and the heartbeat stops.
     #[serde(default = "default_silence_periods")]
@@ -112,6 +122,12 @@ fn default_motors() -> [u8; 6] {
 }
 fn default_link_latency_us() -> u64 {
     600
+}
+fn default_clock_window_s() -> f64 {
+    10.0
+}
+fn default_clock_slew_ppm() -> f64 {
+    100.0
 }
 fn default_silence_periods() -> u64 {
     3
@@ -183,6 +199,21 @@ impl Px4Config {
         for c in &self.thrust_curves {
             c.validate()
                 .map_err(|e| bad("thrust_curves", e.to_string()))?;
+        }
+        if !(self.clock_window_s.is_finite() && (0.1..=600.0).contains(&self.clock_window_s)) {
+            return Err(bad(
+                "clock_window_s",
+                format!("{} s is outside 0.1–600", self.clock_window_s),
+            ));
+        }
+        if !(self.clock_slew_ppm.is_finite() && (1.0..=10_000.0).contains(&self.clock_slew_ppm)) {
+            return Err(bad(
+                "clock_slew_ppm",
+                format!(
+                    "{} ppm is outside 1–10000 (a crystal drifts tens)",
+                    self.clock_slew_ppm
+                ),
+            ));
         }
         if self.silence_periods == 0 {
             return Err(bad("silence_periods", "must be at least 1"));
@@ -285,6 +316,8 @@ mod tests {
             ("heartbeat_hz = 1.0\n", "heartbeat_hz"),
             ("discover_within_s = 30.0\n", "discover_within_s"),
             ("silence_periods = 0\n", "silence_periods"),
+            ("clock_window_s = 0.0\n", "clock_window_s"),
+            ("clock_slew_ppm = nan\n", "clock_slew_ppm"),
             ("domain_id = 300\n", "domain_id"),
         ] {
             let c = parse(&format!("{base}{extra}"));

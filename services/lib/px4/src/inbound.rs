@@ -97,8 +97,6 @@ pub struct Inbound {
     reset_counter: Option<u8>,
 }
 
-/// How long the clock map's window is (ns).
-const CLOCK_WINDOW_NS: u64 = 1_000_000_000;
 /// An offset step beyond this restarts the clock map (ns).
 const CLOCK_STEP_NS: u64 = 100_000_000;
 
@@ -111,7 +109,12 @@ impl Inbound {
             cfg: cfg.clone(),
             period_ns,
             epoch_ns,
-            clock: ClockMap::new(CLOCK_WINDOW_NS, cfg.link_latency_us * 1000, CLOCK_STEP_NS),
+            clock: ClockMap::new(
+                (cfg.clock_window_s * 1e9) as u64,
+                cfg.link_latency_us * 1000,
+                CLOCK_STEP_NS,
+                cfg.clock_slew_ppm,
+            ),
             imu_seq: 0,
             fix_seq: 0,
             last_imu_us: None,
