@@ -731,13 +731,19 @@ fn holds_on_its_watchdog(events: &str, tag: &str) {
     let r = report(dir.path());
     let c: ControllerCounts = counts(&r);
     let cycles = c.cycles;
-    assert!(cycles > 0);
-    assert_eq!(c.estimate_deadline_holds, cycles);
+    // A hold for each of the run's samples (1 to 1000: none is due at the
+    // epoch), and the rest while the set stops, after its last sample.
+    let in_run = cycles - c.holds_run_ended;
+    assert!(
+        (900..=1000).contains(&in_run),
+        "{in_run} holds in the run: {c:?}"
+    );
+    assert_eq!(c.estimate_deadline_holds, in_run);
     // None ever came: no estimate, not a stale one, and the summary says so.
-    assert_eq!(c.holds_no_estimate, cycles);
+    assert_eq!(c.holds_no_estimate, in_run);
     assert!(
         printed.contains(&format!(
-            "holds: {cycles} of {cycles} cycles (no estimate {cycles})"
+            "holds: {in_run} of {cycles} cycles (no estimate {in_run})"
         )) && printed.contains("no estimator took the estimator's place"),
         "{printed}"
     );

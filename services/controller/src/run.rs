@@ -107,7 +107,14 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         eprintln!("controller: governor envelope from {samples} terrain jets along the path");
     }
     ctl.inject = Injector::new(&cfg.deployment.faults, topics::WRENCH, epoch);
+    // The run's last sample is the plant's last step (a driver's run
+    // lasts as long; an endless one has none).
     ctl.gate = gate(cfg, epoch);
+    if cfg.duration_s.is_finite() {
+        ctl.gate = ctl
+            .gate
+            .with_last_sample(epoch + cfg.steps() * cfg.period_ns());
+    }
     let diag_every = (0.1 / cfg.period_s()).round().max(1.0) as u64;
     let period = cfg.period_ns();
     // Runs the decided cycle, times it from the wake-up, counts a miss.
@@ -200,6 +207,7 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         holds_invalid_estimate: h.invalid_estimate,
         holds_no_terrain: h.no_terrain,
         holds_too_concave: h.too_concave,
+        holds_run_ended: h.run_ended,
         terrain_fallbacks: ctl.terrain_fallbacks,
         terrain_predicted_hits: ctl.terrain.taylor_hits,
         terrain_exact_queries: ctl.terrain.exact_queries,

@@ -58,7 +58,9 @@ pub struct GateCounts {
     pub skipped_cycles: u64,
     /// Fixed-rate cycles that ran on the same estimate as the one before.
     pub repeated_estimates: u64,
-    /// Holds because no estimate came by the watchdog deadline.
+    /// Holds because no estimate came by the watchdog deadline, for a
+    /// sample within the run (after its last sample: [`Hold::RunEnded`],
+    /// not counted here).
     pub estimate_deadline_holds: u64,
     /// Cycles published after the plant's tick that follows the one they
     /// answer, and cycles that never ran (estimates skipped for a newer
@@ -81,6 +83,8 @@ pub struct EstimateGate {
     deadline_ns: u64,
     /// When the last decided cycle must be published by (ns), if it can miss.
     due_ns: Option<u64>,
+    /// The run's last sample (ns, CLOCK_MONOTONIC; `u64::MAX`: none).
+    last_sample_ns: u64,
     counts: GateCounts,
 }
 
@@ -110,8 +114,17 @@ impl EstimateGate {
             latest: None,
             deadline_ns,
             due_ns: None,
+            last_sample_ns: u64::MAX,
             counts: GateCounts::default(),
         }
+    }
+
+    /// The run's last sample is at `last_sample_ns` (CLOCK_MONOTONIC): a
+    /// deadline for a later sample holds as [`Hold::RunEnded`], the set
+    /// stopping, not as a missing estimate.
+    pub fn with_last_sample(mut self, last_sample_ns: u64) -> Self {
+        self.last_sample_ns = last_sample_ns;
+        self
     }
 
     /// Whether each taken estimate is decided at once (lockstep) rather
@@ -188,13 +201,21 @@ impl EstimateGate {
                         .max(woke_ns + period_ns / 2);
                 }
                 None if woke_ns >= self.deadline_ns => {
-                    self.counts.estimate_deadline_holds += 1;
+                    // The sample whose estimate did not come is the tick
+                    // the deadline follows by its allowance (half a period
+                    // of slack: a driver's samples are not on the tick).
+                    let ended = self.deadline_ns.saturating_sub(allowance_ns)
+                        > self.last_sample_ns.saturating_add(period_ns / 2);
+                    if !ended {
+                        self.counts.estimate_deadline_holds += 1;
+                    }
                     self.counts.cycles += 1;
                     self.due_ns = None;
                     self.deadline_ns = (self.deadline_ns + period_ns).max(woke_ns + period_ns / 2);
                     // Never one yet (an estimator left out and not yet
                     // replaced) is not a stale one.
                     let why = match self.latest {
+                        _ if ended => Hold::RunEnded,
                         Some(_) => Hold::StaleEstimate,
                         None => Hold::NoEstimate,
                     };

@@ -148,6 +148,35 @@ fn with_no_estimate_by_the_deadline_the_cycle_holds_once_per_period() {
     );
 }
 
+/// The run's last sample is at 3 ms: its estimate is on time, the deadline
+/// for a 4 ms sample holds as the run's end (the set stopping), and only a
+/// missing estimate within the run counts as a deadline hold.
+#[test]
+fn after_the_runs_last_sample_the_cycle_holds_for_the_runs_end_not_a_missing_estimate() {
+    let mut g = gate(SYNC).with_last_sample(3 * PERIOD);
+    for k in 1..=2u64 {
+        assert!(g.offer(1, &estimate(1, k, k * PERIOD), k * PERIOD + 100_000));
+        controlled_on(g.decide(k * PERIOD + 100_000, None));
+    }
+    // The 3 ms sample's estimate does not come: a hold within the run.
+    let d = g.wake_by_ns();
+    assert_eq!(d, 3 * PERIOD + 500_000);
+    assert!(matches!(
+        g.decide(d, None),
+        Some(Decision::Hold(Hold::StaleEstimate, Some(_)))
+    ));
+    // The deadlines of 4 and 5 ms are after the run's last sample.
+    for _ in 0..2 {
+        let d = g.wake_by_ns();
+        assert!(matches!(
+            g.decide(d, None),
+            Some(Decision::Hold(Hold::RunEnded, Some(_)))
+        ));
+    }
+    let c = g.counts();
+    assert_eq!((c.cycles, c.estimate_deadline_holds), (5, 1));
+}
+
 #[test]
 fn the_fixed_rate_repeats_the_last_estimate_until_it_is_stale() {
     let mut g = gate(FIXED);

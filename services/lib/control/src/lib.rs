@@ -30,6 +30,9 @@ pub enum Hold {
     NoTerrain,
     /// The terrain is too concave for the sphere at the contact.
     TooConcave,
+    /// No estimate came because the run's last sample has passed: the set
+    /// is stopping (counted apart, not a fault of the run).
+    RunEnded,
 }
 
 /// Holds counted by reason.
@@ -45,6 +48,8 @@ pub struct HoldCounts {
     pub no_terrain: u64,
     /// [`Hold::TooConcave`] (count).
     pub too_concave: u64,
+    /// [`Hold::RunEnded`] (count).
+    pub run_ended: u64,
 }
 
 impl HoldCounts {
@@ -56,6 +61,7 @@ impl HoldCounts {
             Hold::InvalidEstimate => &mut self.invalid_estimate,
             Hold::NoTerrain => &mut self.no_terrain,
             Hold::TooConcave => &mut self.too_concave,
+            Hold::RunEnded => &mut self.run_ended,
         } += 1;
     }
 }

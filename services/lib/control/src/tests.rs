@@ -141,7 +141,8 @@ fn holds_are_counted_by_reason() {
             stale_estimate: 2,
             invalid_estimate: 1,
             no_terrain: 1,
-            too_concave: 3
+            too_concave: 3,
+            run_ended: 0
         }
     );
 }

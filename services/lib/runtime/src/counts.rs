@@ -212,6 +212,9 @@ pub struct ControllerCounts {
     pub holds_no_terrain: u64,
     /// Holds where the terrain is too concave for the law (MODEL.md §3).
     pub holds_too_concave: u64,
+    /// Holds after the run's last sample, while the set stops (not a
+    /// fault: no estimate is due).
+    pub holds_run_ended: u64,
     /// Cycles without a fresh terrain jet (the last good answer's
     /// expansion, or none).
     pub terrain_fallbacks: u64,
@@ -222,7 +225,7 @@ pub struct ControllerCounts {
     /// Cycles run on the same estimate as the one before.
     pub repeated_estimates: u64,
     /// Holds because no estimate came by the estimate deadline
-    /// (`controller.estimate_deadline_us`).
+    /// (`controller.estimate_deadline_us`), for a sample within the run.
     pub estimate_deadline_holds: u64,
     /// Hand-overs from one estimator to another.
     pub estimator_switches: u64,
