@@ -99,12 +99,17 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
     // The governor's speed envelope, from the terrain-map server's jets
     // along the path (every set member is up now), before the first cycle.
     if let Some(g) = ctl.governor.as_mut() {
+        // Every jet waited for: an answer late on a cold start is not a
+        // point with no terrain (σ* = 0 there, and the path slowed for it).
         let samples = g.prepare(
-            &mut ctl.terrain,
+            &mut ctl.terrain.patient(),
             scenario.concavity_margin,
             scenario.duration,
         );
-        eprintln!("controller: governor envelope from {samples} terrain jets along the path");
+        eprintln!(
+            "controller: governor envelope from {samples} terrain jets along the path ({} without a jet)",
+            g.envelope_missing_jets()
+        );
     }
     ctl.inject = Injector::new(&cfg.deployment.faults, topics::WRENCH, epoch);
     // The run's last sample is the plant's last step (a driver's run
@@ -230,6 +235,10 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         faults_injected: ctl.inject.injected,
         // When the transition ended, in µs of sample time (the report's
         // path error counts from there).
+        governor_envelope_missing_jets: ctl
+            .governor
+            .as_ref()
+            .map_or(0, |g| g.envelope_missing_jets() as u64),
         governor_transition_end_us: progress
             .map(|p| (p.transition_end * 1e6).round().max(0.0) as u64),
         record_rows_dropped: record.dropped,

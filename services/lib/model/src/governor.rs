@@ -212,6 +212,8 @@ pub struct Governor {
     /// The envelope's span (s of path time) and whether it repeats.
     span: f64,
     periodic: bool,
+    /// Envelope samples the terrain gave no jet for (σ* = 0 there).
+    missing_jets: usize,
     started: Option<Started>,
 }
 
@@ -264,6 +266,7 @@ impl Governor {
             envelope: Vec::new(),
             span,
             periodic,
+            missing_jets: 0,
             started: None,
         }
     }
@@ -271,6 +274,12 @@ impl Governor {
     /// The settings.
     pub fn settings(&self) -> &GovernorSettings {
         &self.settings
+    }
+
+    /// How many envelope samples the terrain gave no jet for at the last
+    /// [`Governor::prepare`]: σ* = 0 there, and the path is slowed for them.
+    pub fn envelope_missing_jets(&self) -> usize {
+        self.missing_jets
     }
 
     /// The controller's model of the body (the envelope's).

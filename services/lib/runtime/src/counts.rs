@@ -257,6 +257,10 @@ pub struct ControllerCounts {
     pub active_path_id: u64,
     /// Faults injected into its commands.
     pub faults_injected: u64,
+    /// Governor envelope samples the terrain gave no jet for before the
+    /// run (σ* = 0 there, the path slowed for them; a map's edge, or a
+    /// terrain-map server that did not answer).
+    pub governor_envelope_missing_jets: u64,
     /// When the governor's transition ended (µs of sample time; absent
     /// without a governor or before it ends).
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -215,9 +215,28 @@ impl JetSource for TerrainClient {
             self.taylor_hits += 1;
             return Ok(j);
         }
+        let deadline_ns = self.deadline_ns();
+        self.exact(c, deadline_ns)
+    }
+}
+
+/// A [`TerrainClient`] that asks for the exact jet of every point and
+/// waits for each as long as lockstep does: for the work before a run
+/// (the governor's envelope), where an answer late on a cold start must
+/// not become a point with no terrain.
+pub struct Patient<'a>(&'a mut TerrainClient);
+
+impl TerrainClient {
+    /// This client, asking for every jet and waiting for it ([`Patient`]).
+    pub fn patient(&mut self) -> Patient<'_> {
+        Patient(self)
+    }
+
+    /// Asks for the jet at `c` and waits up to `deadline_ns` for it.
+    fn exact(&mut self, c: Vector2<f64>, deadline_ns: u64) -> Result<Jet, JetUnavailable> {
+        let (x, y) = (c.x, c.y);
         self.exact_queries += 1;
         self.send(c)?;
-        let deadline_ns = self.deadline_ns();
         let start = now_ns();
         loop {
             self.drain(Some(c))?;
@@ -236,5 +255,12 @@ impl JetSource for TerrainClient {
             }
             wait_event_until(&self.answers, start + deadline_ns);
         }
+    }
+}
+
+impl JetSource for Patient<'_> {
+    fn jet_at(&mut self, x: f64, y: f64) -> Result<Jet, JetUnavailable> {
+        self.0.drain(None)?;
+        self.0.exact(Vector2::new(x, y), LOCKSTEP_DEADLINE_NS)
     }
 }

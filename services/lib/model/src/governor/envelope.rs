@@ -28,8 +28,13 @@ impl Governor {
         }
         let h = self.settings.profile_step;
         let n = (self.span / h).ceil() as usize + 1;
-        self.envelope = (0..n)
+        let samples: Vec<_> = (0..n)
             .map(|k| self.envelope_at(&reference, jets, concavity_margin, k as f64 * h))
+            .collect();
+        self.missing_jets = samples.iter().filter(|e| e.is_none()).count();
+        self.envelope = samples
+            .into_iter()
+            .map(|e| e.unwrap_or((0.0, 0.0)))
             .collect();
         n
     }
@@ -39,21 +44,20 @@ impl Governor {
     /// along the path keeps the contact, the friction cone and the force
     /// budget. On a banked path (the paper's circle on its bowl) slow is
     /// not feasible: gravity down the wall needs the speed's centripetal
-    /// force. Where no rate is, both are the rate of least demand.
+    /// force. Where no rate is, both are the rate of least demand. `None`
+    /// where the terrain gives no jet.
     fn envelope_at<J: JetSource + ?Sized>(
         &self,
         reference: &TrajectoryReference,
         jets: &mut J,
         margin: f64,
         s: f64,
-    ) -> (f64, f64) {
+    ) -> Option<(f64, f64)> {
         let p = reference.at(s);
-        let Ok(jet) = jets.jet_at(p.theta.x, p.theta.y) else {
-            return (0.0, 0.0);
-        };
+        let jet = jets.jet_at(p.theta.x, p.theta.y).ok()?;
         let Ok(geom) = ContactGeometry::new(p.theta.x, p.theta.y, &jet, self.body.radius, margin)
         else {
-            return (0.0, 0.0);
+            return Some((0.0, 0.0));
         };
         let set = &self.settings;
         let q = UnitQuaternion::identity();
@@ -109,10 +113,10 @@ impl Governor {
                 least = (demand.min(least.0), u);
             }
         }
-        match (lo, hi) {
+        Some(match (lo, hi) {
             (Some(lo), Some(hi)) => (lo.sqrt(), hi.sqrt()),
             _ => (least.1.sqrt(), least.1.sqrt()),
-        }
+        })
     }
 
     /// σ* at path time `s` (1 where the envelope was not sampled).
