@@ -14,7 +14,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
 use rollo_runtime::config::RunConfig;
-use rollo_runtime::counts::{EstimatorCounts, PlantCounts, Px4Counts};
+use rollo_runtime::counts::{ControllerCounts, EstimatorCounts, PlantCounts, Px4Counts};
 use rollo_runtime::results::ServiceResult;
 use serde_json::Value;
 
@@ -73,9 +73,9 @@ fn terminate(child: &mut Child) {
 
 /// How one attempt went.
 struct Attempt {
-    /// The largest difference of centre and contact point over the first
-    /// 4 s (m).
-    half: f64,
+    /// The largest difference of centre and contact point over the whole
+    /// run (m).
+    worst: f64,
     /// The largest difference of the centre's estimates over the first
     /// second (m), and of the attitude's (quaternion components).
     centre: f64,
@@ -84,8 +84,9 @@ struct Attempt {
     /// runs at the same sample time), and how many the direct run has.
     compared: usize,
     in_direct: usize,
-    /// Commands later than the plant's wait, and stalls, in either run:
-    /// the machine's, and with them a run is not paced.
+    /// Commands later than the plant's wait, stalls, holds for a late
+    /// estimate and terrain fallbacks, in either run: the machine's, and
+    /// with them a run is not paced.
     unpaced: u64,
     /// Samples and fixes the link sent that the driver did not pass on (best
     /// effort drops them when a reader stalls, the driver refuses them
@@ -97,31 +98,31 @@ struct Attempt {
 
 /// The circle through DDS against the same run without it, both with the
 /// plant paced (`plant.command_wait_us`: each step takes the command
-/// answering its sample, however late within 3.9 ms) and on a core of its
-/// own, so that the runs differ only by what the DDS path does to values
-/// and times (two runs without DDS are then the same to the bit).
+/// answering its sample, however late within 3.9 ms), on a core of its
+/// own, with every terrain jet of the controller asked and waited for
+/// (`terrain_query = "exact"`: a predicted jet is whichever answer came
+/// first), so that the runs differ only by what the DDS path does to
+/// values and times. Two runs without DDS are then the same to the bit.
 ///
-/// What is asserted, and why not more:
-/// - the estimates of the first second agree within 1 mm and 1e-3 (the
-///   defects this found gave 8–14 mm and 0.017: fixes gated out for their
-///   float32 rounding, fixes handed on after the sample they belong to);
-///   measured 95–300 µm, from a fix or two that arrive after their IMU
-///   sample (PX4's topics are not ordered with each other) and are fused
-///   from the estimator's history;
-/// - the circle within 1 cm over its first 4 s (measured 0.5–7.2 mm in
-///   six runs). Over all 8 s it was 1.5–32 mm (printed): this saturating
-///   scenario amplifies any perturbation about twofold every 0.5 s — one
-///   held command became 6.7 mm, a 1e-6 relative change of one estimator
-///   parameter 29 mm, in runs without DDS — so the late fix's 0.1 mm
-///   outgrows 1 cm before the end. That is the scenario's sensitivity,
-///   not the link's.
+/// What is asserted:
+/// - the estimates of the first second agree within 1 mm and 1e-3
+///   (measured 0.23 µm and 1.2e-7: PX4's float32 fields);
+/// - the circle within 1 cm over all 8 s. Measured 0.9, 1.1, 2.0, 4.7,
+///   5.8, 6.0 and 10.6 mm in seven runs. What is left is the sample
+///   times' rounding: each run's clock offset (110–280 µs, constant in a
+///   run) rounds `sample_time_s` differently in the last bit, and this
+///   saturating scenario grows a 1e-16 difference to millimetres by 8 s
+///   (two runs through DDS differ from each other from 8 ms on). An
+///   attempt over 1 cm is therefore tried again, twice at most; the
+///   defects this test found gave 1.15 m in every run (a clock map that
+///   stepped its offset when the window's fastest sample left it, and a
+///   governor envelope with holes where a terrain answer was late).
 ///
-/// An attempt with commands later than the wait, stalls, or samples and
-/// fixes that best effort dropped on a stalled reader (the machine's) is
-/// tried again, twice at most; one without them must have an estimate
-/// through DDS for at least 95 % of the direct run's in the first second
-/// (all 84 in every local run; a CI run with 78 had not said why, so the
-/// summary now prints what was lost and what waited for the first fix).
+/// An attempt with commands later than the wait, stalls, holds for a late
+/// estimate, terrain fallbacks, or samples and fixes that best effort
+/// dropped on a stalled reader (the machine's) is tried again likewise; one
+/// without them must have an estimate through DDS for at least 95 % of the
+/// direct run's in the first second (all 84 in every local run).
 #[test]
 fn the_papers_circle_through_dds_follows_the_same_run_without_it() {
     if !common::netns::possible() {
@@ -130,39 +131,42 @@ fn the_papers_circle_through_dds_follows_the_same_run_without_it() {
     let Some(py) = common::python::with_packages(&[("cyclonedds==11.0.1", "cyclonedds")]) else {
         return;
     };
-    let mut tried = Vec::new();
+    let (mut unpaced, mut apart) = (Vec::new(), Vec::new());
     for n in 0..3 {
         let a = attempt(&py, n);
         eprintln!("{}", a.summary);
-        if a.unpaced == 0 && a.lost == 0 {
-            assert!(
-                a.compared * 20 >= a.in_direct * 19,
-                "only {} of the direct run's {} estimates of the first second have one \
-                 through DDS at the same sample time",
-                a.compared,
-                a.in_direct
-            );
-            assert!(
-                a.centre < 1e-3 && a.attitude < 1e-3,
-                "the estimates through DDS are {} m and {} from the run without it",
-                a.centre,
-                a.attitude
-            );
-            assert!(
-                a.half < 0.01,
-                "the circle through DDS is {} m from the run without it",
-                a.half
-            );
+        if a.unpaced > 0 || a.lost > 0 {
+            unpaced.push((a.unpaced, a.lost));
+            continue;
+        }
+        assert!(
+            a.compared * 20 >= a.in_direct * 19,
+            "only {} of the direct run's {} estimates of the first second have one \
+             through DDS at the same sample time",
+            a.compared,
+            a.in_direct
+        );
+        assert!(
+            a.centre < 1e-3 && a.attitude < 1e-3,
+            "the estimates through DDS are {} m and {} from the run without it",
+            a.centre,
+            a.attitude
+        );
+        if a.worst < 0.01 {
             return;
         }
-        tried.push((a.unpaced, a.lost));
+        apart.push(a.worst);
     }
+    assert!(
+        apart.is_empty(),
+        "the circle through DDS is {apart:?} m from the run without it in every paced attempt"
+    );
     // Not a property of the link: the machine stalled the plant's side in
     // every attempt, and a run with a held command is not comparable.
     eprintln!(
-        "NOT CHECKED: every attempt had commands later than the plant's wait, stalls, or \
-         samples lost on a stalled reader ((ticks, samples) {tried:?}): this machine did not \
-         run the loop paced"
+        "NOT CHECKED: every attempt had commands later than the plant's wait, stalls, holds, \
+         or samples lost on a stalled reader ((ticks + holds + fallbacks, samples) {unpaced:?}): this machine did \
+         not run the loop paced"
     );
 }
 
@@ -185,6 +189,8 @@ fn attempt(py: &common::python::Python, n: u32) -> Attempt {
         "processes.plant.core=0",
         "--set",
         "processes.plant.priority=60",
+        "--set",
+        "controller.terrain_query=exact",
     ];
 
     // The same deployment with the plant in the set: px4.toml without [px4].
@@ -307,8 +313,8 @@ fn attempt(py: &common::python::Python, n: u32) -> Attempt {
     );
 
     // The circle through DDS against the run without it: the largest
-    // difference of centre and contact point over the first half (4 s),
-    // and over all of it.
+    // difference of centre and contact point over the first half (4 s,
+    // printed), and over all of it.
     let (a, b) = (
         rows(&direct.join("trajectory.csv")),
         rows(&plant_out.join("trajectory.csv")),
@@ -363,13 +369,27 @@ fn attempt(py: &common::python::Python, n: u32) -> Attempt {
         link["sample_to_motor_us"]["p50"].as_f64().unwrap(),
         link["sample_to_motor_us"]["p99"].as_f64().unwrap(),
     );
-    let unpaced = [&direct, &plant_out]
+    // What makes a run other than paced: ticks (commands later than the
+    // wait, stalls) at the plant, holds for a late estimate and terrain
+    // fallbacks at the controller, in either run.
+    let ticks: u64 = [&direct, &plant_out]
         .iter()
         .map(|dir| {
             let r: PlantCounts = ServiceResult::read_counts(dir).unwrap();
             r.late_rotor_commands + r.stalled_ticks_caught_up
         })
         .sum();
+    let (mut holds, mut fallbacks) = (0, 0);
+    for dir in [&direct, &dds] {
+        let c: ControllerCounts = ServiceResult::read_counts(dir).unwrap();
+        // Every jet of the governor's envelope was waited for: a run with
+        // holes in it slows the path where they are (as most real-time
+        // runs did, before).
+        assert_eq!(c.governor_envelope_missing_jets, 0, "{}", dir.display());
+        holds += c.estimate_deadline_holds;
+        fallbacks += c.terrain_fallbacks;
+    }
+    let unpaced = ticks + holds + fallbacks;
     // Samples and fixes the link carried that the driver did not pass on:
     // PX4's writers are best effort, and a reader stalled past its socket's
     // buffer loses what came meanwhile; and the driver refuses what comes
@@ -391,7 +411,7 @@ fn attempt(py: &common::python::Python, n: u32) -> Attempt {
         "closed loop through DDS: position difference {:.3} mm over the first 4 s, {:.2} mm over 8 s; \
          estimates of the first second {:.2} µm, {attitude:.1e} (quaternion); sample to motor p50 {p50:.0} µs, \
          p99 {p99:.0} µs through DDS against p50 {:.0} µs, p99 {:.0} µs in the set alone (added p50 {:.0} µs, \
-         p99 {:.0} µs); driver CPU {:.1} % of a core; late or stalled ticks {unpaced}; samples and fixes not passed on {lost}; \
+         p99 {:.0} µs); driver CPU {:.1} % of a core; late or stalled ticks {ticks}, holds {holds}, terrain fallbacks {fallbacks}; samples and fixes not passed on {lost}; \
          samples before the first fix {waiting}; fixes fused from history {async_fixes}, \
          refused in the run {refused:?}; estimates of the first second compared {compared} \
          (direct {in_direct}, DDS {in_dds}); link {link}",
@@ -410,7 +430,7 @@ fn attempt(py: &common::python::Python, n: u32) -> Attempt {
         "thrusts for too few of the plant's {steps} steps: {link}"
     );
     Attempt {
-        half,
+        worst,
         centre,
         attitude,
         compared,
