@@ -222,8 +222,7 @@ fn python_estimator_run(python: &common::python::Python, tag: &str) {
     assert_eq!(c.active_estimator_id, 2);
     assert_eq!(c.conflicting_estimates, 0);
     assert!(c.cycles >= 3000, "every step ran: {}", c.cycles);
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value = common::run::report(&out);
     let after = report["tracking"]["max_error_after_settle"]
         .as_f64()
         .unwrap();
@@ -320,7 +319,7 @@ fn lockstep_report(scenario: &str, ideal: bool, dir: &Path) -> serde_json::Value
         args.push("--ideal-sensors");
     }
     ok(&Command::new(ROLLO).args(&args).output().unwrap());
-    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
+    common::run::report(&out)
 }
 
 /// The Kalman filter in the loop, on the default MEMS sensors (both paper

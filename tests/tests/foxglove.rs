@@ -132,8 +132,7 @@ fn the_set_is_live_in_foxglove_s_own_client_and_bad_clients_leave_it_untouched()
 
     let o = set.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value = common::run::report(&out);
     assert_eq!(
         report["faults"].as_array().unwrap().len(),
         0,

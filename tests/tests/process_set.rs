@@ -272,8 +272,7 @@ fn real_time_run_reports_everything_and_leaves_nothing() {
     ok(&o);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("of the 1000 µs budget"), "{stdout}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value = common::run::report(&out);
     assert!(
         report["cycles"].as_u64().unwrap() > 1500,
         "cycles {}",
@@ -492,8 +491,7 @@ fn without_the_plant_a_driver_program_takes_its_place_and_the_report_is_the_sets
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("driver said `{said}`"));
     assert!(commands > 1000, "the driver took {commands} rotor commands");
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let r: serde_json::Value = common::run::report(&out);
     assert!(!out.join("trajectory.csv").exists(), "no plant, no truth");
     assert!(
         r["estimation"].is_null(),
@@ -586,8 +584,7 @@ fn lockstep_runs_the_governor_as_the_simulation_does() {
         "the set and the simulation differ by {early:e} m before 1.2 s"
     );
     // Both keep the path (after the governor's transition), the contact and ψ.
-    let set: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(a.join("report.json")).unwrap()).unwrap();
+    let set: serde_json::Value = common::run::report(&a);
     let sim: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(b.join("summary.json")).unwrap()).unwrap();
     for (who, g) in [("set", &set["path"]), ("sim", &sim["governor"])] {
@@ -724,9 +721,7 @@ fn an_interrupted_run_reports_how_long_it_ran_and_ctrl_c_exits_130() {
             .unwrap();
         let status = child.wait().unwrap();
         assert_eq!(status.code(), Some(code), "SIG{sig}: {status}");
-        let report: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
-                .unwrap();
+        let report: serde_json::Value = common::run::report(&out);
         assert_eq!(report["interrupted"], format!("SIG{sig}"));
         let ran = report["ran_s"].as_f64().unwrap();
         assert!((1.4..10.0).contains(&ran), "SIG{sig}: ran {ran} s of 20");

@@ -36,8 +36,7 @@ fn lockstep_recording(tag: &str) -> (tempfile::TempDir, serde_json::Value) {
         "--out",
         out.to_str().unwrap(),
     ]));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value = common::run::report(&out);
     assert_eq!(report["recording"]["missed"], 0, "{}", report["recording"]);
     (dir, report)
 }
@@ -360,8 +359,7 @@ fn the_run_records_are_written_while_the_set_runs() {
     // 8 s: the rows at 0, 10 ms, …, 8 s, in the plant's records.
     assert_eq!(read_csv(&trajectory).unwrap().len(), 801);
     assert_eq!(read_poses(&truth).unwrap().len(), 801);
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value = common::run::report(&out);
     assert_eq!(
         report["record_rows_dropped"],
         serde_json::json!({}),
@@ -394,8 +392,7 @@ fn a_recording_split_every_second_loses_nothing_at_a_split() {
         "--out",
         out.to_str().unwrap(),
     ]));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value = common::run::report(&out);
     let parts: Vec<std::path::PathBuf> = report["recording"]["parts"]
         .as_array()
         .unwrap()

@@ -7,6 +7,7 @@ use std::process::{Command, Output};
 pub mod netns;
 pub mod node;
 pub mod python;
+pub mod run;
 
 /// The rollo binary built from this workspace.
 pub const ROLLO: &str = env!("CARGO_BIN_EXE_rollo-under-test");
