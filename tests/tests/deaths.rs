@@ -164,16 +164,17 @@ fn without_restarts_a_death_stops_the_set_cleanly() {
 
 /// A second death while the first process is still restarting is handled
 /// at once: the launcher does not block while a restarted process comes up
-/// (its READY is one more event), so the estimator killed 10 ms after the
-/// controller's restart was spawned is detected before that restart is
+/// (its READY is one more event), so the estimator killed as the
+/// controller's restart is spawned is detected before that restart is
 /// ready, and both come back and control resumes.
 #[test]
 fn two_deaths_inside_one_restart_window_are_both_handled() {
     let _g = lock();
     let dir = tempfile::tempdir().expect("tempdir");
     let prefix = format!("rollo-two-{}", std::process::id());
-    // restart_delay_ms 20: the controller's restart is spawned at ~2.02 s
-    // and takes 40–150 ms to be READY; the estimator dies at 2.03 s.
+    // restart_delay_ms 20: the controller's restart is spawned at ~2.020 s
+    // and takes 5–150 ms to be READY (a CI run had it READY before 2.03 s,
+    // where the estimator used to die); the estimator dies at 2.021 s.
     let o = rollo(&[
         "up",
         "--duration",
@@ -183,7 +184,7 @@ fn two_deaths_inside_one_restart_window_are_both_handled() {
         "--kill",
         "controller@2",
         "--kill",
-        "estimator@2.03",
+        "estimator@2.021",
         "--out",
         dir.path().to_str().unwrap(),
     ]);
@@ -200,6 +201,14 @@ fn two_deaths_inside_one_restart_window_are_both_handled() {
     }
     let first_ready = first["ready_ns"].as_u64().expect("first restart ready");
     let second_detected = second["detected_ns"].as_u64().unwrap();
+    // The premise: the second kill came while the first was restarting.
+    let second_killed = second["killed_ns"].as_u64().unwrap();
+    assert!(
+        second_killed < first_ready,
+        "the first restart was READY {} µs after its death, before the second kill: \
+         the test's timing premise failed, not the launcher",
+        first["restart_us"]
+    );
     assert!(
         second_detected < first_ready,
         "the second death was seen {} µs after the first restart was ready",
