@@ -113,10 +113,13 @@ struct Attempt {
 ///   run) rounds `sample_time_s` differently in the last bit, and this
 ///   saturating scenario grows a 1e-16 difference to millimetres by 8 s
 ///   (two runs through DDS differ from each other from 8 ms on). An
-///   attempt over 1 cm is therefore tried again, twice at most; the
-///   defects this test found gave 1.15 m in every run (a clock map that
-///   stepped its offset when the window's fastest sample left it, and a
-///   governor envelope with holes where a terrain answer was late).
+///   attempt over 1 cm is therefore tried again, twice at most. The
+///   defects this test found: a governor envelope with holes where a
+///   terrain answer was late (1.15 m whenever one run had a hole the other
+///   had not; asserted absent below), and a clock map that stepped its
+///   offset when the window's fastest sample left it (185 µm in the first
+///   second's estimates, asserted within 1 mm above; its own unit tests
+///   guard the steps, which a quiet machine may not provoke here).
 ///
 /// An attempt with commands later than the wait, stalls, holds for a late
 /// estimate, terrain fallbacks, or samples and fixes that best effort
