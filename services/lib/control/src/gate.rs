@@ -120,8 +120,9 @@ impl EstimateGate {
     }
 
     /// The run's last sample is at `last_sample_ns` (CLOCK_MONOTONIC): a
-    /// deadline for a later sample holds as [`Hold::RunEnded`], the set
-    /// stopping, not as a missing estimate.
+    /// deadline (sensor-synchronous) or a tick (fixed rate) for a later
+    /// sample holds as [`Hold::RunEnded`], the set stopping, not as a
+    /// missing, repeated or stale estimate.
     pub fn with_last_sample(mut self, last_sample_ns: u64) -> Self {
         self.last_sample_ns = last_sample_ns;
         self
@@ -224,6 +225,16 @@ impl EstimateGate {
                 None => return None,
             },
             Trigger::FixedRate { period_ns } => {
+                // A tick after the run's last sample has no estimate due:
+                // the set is stopping (half a period of slack, as above).
+                let ended = fresh.is_none()
+                    && plant_tick_ns
+                        .is_some_and(|t| t > self.last_sample_ns.saturating_add(period_ns / 2));
+                if ended {
+                    self.counts.cycles += 1;
+                    self.due_ns = None;
+                    return Some(Decision::Hold(Hold::RunEnded, self.latest));
+                }
                 match fresh {
                     Some(e) => self.latest = Some(e),
                     None if self.latest.is_some() => self.counts.repeated_estimates += 1,

@@ -177,6 +177,26 @@ fn after_the_runs_last_sample_the_cycle_holds_for_the_runs_end_not_a_missing_est
     assert_eq!((c.cycles, c.estimate_deadline_holds), (5, 1));
 }
 
+/// The same at a fixed rate: the ticks after the run's last sample (3 ms)
+/// hold for the run's end, neither repeating the last estimate nor
+/// holding on it as stale.
+#[test]
+fn at_a_fixed_rate_the_ticks_after_the_runs_last_sample_hold_for_the_runs_end() {
+    let mut g = gate(FIXED).with_last_sample(3 * PERIOD);
+    for k in 1..=3u64 {
+        assert!(g.offer(1, &estimate(1, k, k * PERIOD), k * PERIOD + 100_000));
+        controlled_on(g.decide(k * PERIOD + 300_000, Some(k * PERIOD)));
+    }
+    for k in 4..30u64 {
+        assert!(matches!(
+            g.decide(k * PERIOD + 300_000, Some(k * PERIOD)),
+            Some(Decision::Hold(Hold::RunEnded, Some(_)))
+        ));
+    }
+    let c = g.counts();
+    assert_eq!((c.cycles, c.repeated_estimates), (29, 0));
+}
+
 #[test]
 fn the_fixed_rate_repeats_the_last_estimate_until_it_is_stale() {
     let mut g = gate(FIXED);
