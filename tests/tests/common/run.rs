@@ -9,12 +9,19 @@ use std::path::Path;
 use rollo_runtime::counts::Counts;
 use serde_json::Value;
 
-/// Real-time sets run one at a time: two at once on two cores starve each
-/// other and the timing figures below would be the machine's, not the set's.
-static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+/// Real-time sets run one at a time, each alone: two at once on two cores
+/// starve each other and the timing figures would be the machine's, not
+/// the set's. Lockstep sets, which measure no time, share the cores.
+static CORES: std::sync::RwLock<()> = std::sync::RwLock::new(());
 
-pub fn lock() -> std::sync::MutexGuard<'static, ()> {
-    REAL_TIME.lock().unwrap_or_else(|e| e.into_inner())
+/// The cores for a real-time set, alone.
+pub fn lock() -> std::sync::RwLockWriteGuard<'static, ()> {
+    CORES.write().unwrap_or_else(|e| e.into_inner())
+}
+
+/// The cores for a lockstep set, beside other lockstep sets.
+pub fn shared() -> std::sync::RwLockReadGuard<'static, ()> {
+    CORES.read().unwrap_or_else(|e| e.into_inner())
 }
 
 /// The run folder `dir`'s `report.json`.
@@ -77,4 +84,64 @@ pub fn thrusts(dir: &Path) -> Vec<[f64; 6]> {
 pub fn assert_clean(prefix: &str) {
     let left = rollo_runtime::ipc::leftover_files(prefix);
     assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+/// A prefix no other test (or run) uses.
+pub fn prefix(test: &str) -> String {
+    format!("t{}{test}", std::process::id())
+}
+
+/// A CSV record's rows after its header, as numbers.
+pub fn rows(path: &Path) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect()
+}
+
+/// Largest difference of the contact point and centre (m) between two runs.
+pub fn max_position_difference(a: &Path, b: &Path) -> f64 {
+    let (ra, rb) = (rows(a), rows(b));
+    assert_eq!(ra.len(), rb.len(), "same number of rows");
+    ra.iter()
+        .zip(&rb)
+        .map(|(x, y)| {
+            assert_eq!(x[0], y[0], "same sample times");
+            (1..7).map(|i| (x[i] - y[i]).abs()).fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The arguments that make a lockstep set comparable with `rollo sim`:
+/// ideal sensors, and the complementary estimator, which takes an exact fix
+/// as it is. (The Kalman filter's gyro-bias state takes up the O(Δt⁴)
+/// mismatch of its gyro integration against the plant's RK4, ~1e-6 m over
+/// 2 s: right for a filter, not bit-for-bit.)
+pub const COMPARABLE: [&str; 3] = [
+    "--ideal-sensors",
+    "--set",
+    "estimator.filter=\"complementary\"",
+];
+
+/// Files of `prefix` under /dev/shm and the iceoryx2 root (any depth).
+pub fn shm_entries(prefix: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for dir in ["/dev/shm", "/tmp/iceoryx2"] {
+        let mut stack = vec![std::path::PathBuf::from(dir)];
+        while let Some(d) = stack.pop() {
+            let Ok(rd) = std::fs::read_dir(&d) else {
+                continue;
+            };
+            for e in rd.flatten() {
+                let p = e.path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                    out.push(p.display().to_string());
+                }
+            }
+        }
+    }
+    out
 }
