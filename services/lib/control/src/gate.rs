@@ -128,6 +128,12 @@ impl EstimateGate {
         self
     }
 
+    /// Whether the sample due at `tick_ns` comes after the run's last one,
+    /// with half a period of slack: a driver's samples are not on the tick.
+    fn after_run(&self, tick_ns: u64, period_ns: u64) -> bool {
+        tick_ns > self.last_sample_ns.saturating_add(period_ns / 2)
+    }
+
     /// Whether each taken estimate is decided at once (lockstep) rather
     /// than the newest of a wake-up.
     pub fn per_estimate(&self) -> bool {
@@ -203,10 +209,9 @@ impl EstimateGate {
                 }
                 None if woke_ns >= self.deadline_ns => {
                     // The sample whose estimate did not come is the tick
-                    // the deadline follows by its allowance (half a period
-                    // of slack: a driver's samples are not on the tick).
-                    let ended = self.deadline_ns.saturating_sub(allowance_ns)
-                        > self.last_sample_ns.saturating_add(period_ns / 2);
+                    // the deadline follows by its allowance.
+                    let ended =
+                        self.after_run(self.deadline_ns.saturating_sub(allowance_ns), period_ns);
                     if !ended {
                         self.counts.estimate_deadline_holds += 1;
                     }
@@ -226,10 +231,9 @@ impl EstimateGate {
             },
             Trigger::FixedRate { period_ns } => {
                 // A tick after the run's last sample has no estimate due:
-                // the set is stopping (half a period of slack, as above).
-                let ended = fresh.is_none()
-                    && plant_tick_ns
-                        .is_some_and(|t| t > self.last_sample_ns.saturating_add(period_ns / 2));
+                // the set is stopping.
+                let ended =
+                    fresh.is_none() && plant_tick_ns.is_some_and(|t| self.after_run(t, period_ns));
                 if ended {
                     self.counts.cycles += 1;
                     self.due_ns = None;
