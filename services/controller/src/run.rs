@@ -233,12 +233,12 @@ pub fn run(ctx: &ProcessContext) -> Result<()> {
         paths_refused_governed: ctl.paths_governed,
         active_path_id: u64::from(ctl.paths.active()),
         faults_injected: ctl.inject.injected,
-        // When the transition ended, in µs of sample time (the report's
-        // path error counts from there).
         governor_envelope_missing_jets: ctl
             .governor
             .as_ref()
             .map_or(0, |g| g.envelope_missing_jets() as u64),
+        // When the transition ended, in µs of sample time (the report's
+        // path error counts from there).
         governor_transition_end_us: progress
             .map(|p| (p.transition_end * 1e6).round().max(0.0) as u64),
         record_rows_dropped: record.dropped,

@@ -260,7 +260,8 @@ impl TerrainClient {
 
 impl JetSource for Patient<'_> {
     fn jet_at(&mut self, x: f64, y: f64) -> Result<Jet, JetUnavailable> {
-        self.0.drain(None)?;
+        // No cached answer is used, so nothing to drain first: the wait
+        // drains as it goes.
         self.0.exact(Vector2::new(x, y), LOCKSTEP_DEADLINE_NS)
     }
 }
